@@ -1,0 +1,44 @@
+# cobra-casadi: every target creates .venv/ and installs what it needs on first use.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
+OUT ?= out
+
+.PHONY: all derive validate test test-fast bench mpc sweep-demo clean
+
+all: validate
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test,bench]'
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+## derive: SymPy derivation -> generated/ (C, manifest, compiled library); no-op when up to date
+derive: $(STAMP)
+	$(PY) -m cobra_derivation
+
+## validate: the paper's comparison (cascade model vs the PyBullet discrete ring) -> $(OUT)/validate
+validate: derive
+	$(PY) -m cobra_casadi validate --out $(OUT)/validate
+
+## test: the whole test suite (slow tests included)
+test: derive
+	$(PY) -m pytest -q
+
+## test-fast: everything but the tests marked slow
+test-fast: derive
+	$(PY) -m pytest -q -m "not slow"
+
+## bench: speed figures against the baselines the issues name
+bench: derive
+	$(PY) -m benchmarks
+
+## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md
+mpc: derive
+	$(PY) -m cobra_casadi.mpc_demo --out $(OUT)/mpc
+
+clean:
+	rm -rf $(OUT) generated/lib*.so generated/.build-* generated/.lock

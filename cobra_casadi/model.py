@@ -1,0 +1,233 @@
+"""Load the generated model: compiled C through ``casadi.external``, or serialized SX.
+
+Public entry points
+-------------------
+load_model()          the cached ``Model`` of generated/ (compiled where a C compiler exists).
+Model.function(name)  a ``casadi.Function`` of the derivation (compiled, or SX fallback).
+Model.sx(name)        the same Function as SX (for ``expand=True`` solvers and AD).
+Model.doc(name)       its docstring: order and units of every input and output.
+check_shape(), check_physical()   the input checks every entry point runs first.
+
+generated/ must match derivation/: a manifest whose source hash differs is refused with an
+error that says to run ``make derive``; a missing library is compiled from the committed C
+under a temporary name and renamed into place.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from cobra_derivation.build_info import FEASIBLE_FRACTION, library_name, source_hash
+
+REPO = Path(__file__).resolve().parent.parent
+MASS_MODELS = ("arc", "angle")
+
+
+class ModelOutOfDate(RuntimeError):
+    """generated/ does not match derivation/ (or is missing)."""
+
+
+def generated_dir() -> Path:
+    return Path(os.environ.get("COBRA_GENERATED_DIR", REPO / "generated"))
+
+
+def shape_band(perimeter: float) -> tuple[float, float]:
+    """Supported (b_min, b_max) in m for a ring of this perimeter: 1 %..99 % of P/4."""
+    return FEASIBLE_FRACTION[0] * perimeter / 4, FEASIBLE_FRACTION[1] * perimeter / 4
+
+
+def check_finite(name: str, value) -> None:
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} = {value!r} is not finite")
+
+
+def check_physical(mass: float | None = None, perimeter: float | None = None) -> None:
+    """Raise ValueError unless mass and perimeter are finite and positive."""
+    for name, value, unit in (("mass", mass, "kg"), ("perimeter", perimeter, "m")):
+        if value is None:
+            continue
+        check_finite(name, value)
+        if not value > 0:
+            raise ValueError(f"{name} = {value} {unit} must be > 0")
+
+
+def check_shape(b, perimeter: float, what: str = "b") -> None:
+    """Raise ValueError unless every b lies in the supported band inside (0, P/4)."""
+    check_physical(perimeter=perimeter)
+    check_finite(what, b)
+    lo, hi = shape_band(perimeter)
+    arr = np.atleast_1d(np.asarray(b, dtype=float))
+    bad = arr[(arr < lo) | (arr > hi)]
+    if bad.size:
+        raise ValueError(
+            f"{what} = {bad[0]:.6g} m is outside the feasible band [{lo:.6g}, {hi:.6g}] m "
+            f"({FEASIBLE_FRACTION[0]:.0%}..{FEASIBLE_FRACTION[1]:.0%} of P/4 = {perimeter / 4:.6g} m "
+            f"for perimeter {perimeter:.6g} m; the ellipse degenerates at 0 and P/4)"
+        )
+
+
+@dataclass
+class Model:
+    """The generated Functions, loaded once per process."""
+
+    manifest: dict
+    compiled: bool
+    library: Path | None
+    _functions: dict = field(default_factory=dict)
+    _sx: dict = field(default_factory=dict)
+    _serialized: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.manifest["functions"])
+
+    @property
+    def output_columns(self) -> list[str]:
+        return list(self.manifest["output_columns"])
+
+    def doc(self, name: str) -> str:
+        return self.manifest["functions"][name]["doc"]
+
+    def sx(self, name: str) -> ca.Function:
+        if name not in self._sx:
+            if name not in self._serialized:
+                raise KeyError(f"no generated function {name!r}; have {', '.join(self.names)}")
+            self._sx[name] = ca.Function.deserialize(self._serialized[name])
+        return self._sx[name]
+
+    def function(self, name: str) -> ca.Function:
+        if name not in self._functions:
+            if name not in self.manifest["functions"]:
+                raise KeyError(f"no generated function {name!r}; have {', '.join(self.names)}")
+            if self.compiled:
+                self._functions[name] = ca.external(name, str(self.library))
+            else:
+                self._functions[name] = self.sx(name)
+        return self._functions[name]
+
+    # --- checked, convenient entry points ---------------------------------------------------
+    def semi_axis_a(self, b: float, perimeter: float) -> tuple[float, float]:
+        """a = A(b) (m) and A'(b) for the fixed perimeter (m)."""
+        check_shape(b, perimeter)
+        a, dadb = self.function("semi_axis_a")(b, perimeter)
+        return float(a), float(dadb)
+
+    def posture(self, b: float, db: float, mass: float, perimeter: float, mass_model: str = "arc") -> dict:
+        """Posture outputs: a (m), da (m/s), inertia [I1, I2, I3] (kg m²), inertia_rate (kg m²/s)."""
+        _check_mass_model(mass_model)
+        check_physical(mass, perimeter)
+        check_shape(b, perimeter)
+        check_finite("db", db)
+        out = self.function(f"posture_{mass_model}")(b, db, mass, perimeter)
+        return {"a": float(out[0]), "da": float(out[1]),
+                "inertia": np.array(out[2]).ravel(), "inertia_rate": np.array(out[3]).ravel()}
+
+    def perimeter(self, a: float, b: float) -> float:
+        """P(a, b) (m) of the ellipse with semi-axes a, b (m)."""
+        for name, v in (("a", a), ("b", b)):
+            check_finite(name, v)
+            if not v > 0:
+                raise ValueError(f"{name} = {v} m must be > 0")
+        return float(self.function("perimeter")(a, b)[0])
+
+    def cascade_rhs(self, x, b: float, db: float, params, mass_model: str = "arc") -> np.ndarray:
+        """dx/dt of the cascade model for state x, shape (b, ḃ) and params [m, P, g, α]."""
+        _check_mass_model(mass_model)
+        check_params(params)
+        check_shape(b, params[1])
+        check_finite("x", x)
+        check_finite("db", db)
+        return np.array(self.function(f"cascade_rhs_{mass_model}")(x, [b, db], params)).ravel()
+
+    def outputs(self, x, b: float, db: float, ddb: float, params, mass_model: str = "arc") -> dict:
+        """User-facing outputs (SI units) of one state, keyed by the manifest's output columns."""
+        _check_mass_model(mass_model)
+        check_params(params)
+        check_shape(b, params[1])
+        check_finite("x", x)
+        check_finite("shape rates", [db, ddb])
+        vals = np.array(self.function(f"cascade_outputs_{mass_model}")(x, [b, db, ddb], params)).ravel()
+        return dict(zip(self.output_columns, vals))
+
+
+def check_params(params) -> None:
+    """params = [mass (kg), perimeter (m), gravity (m/s²), slope (rad)]."""
+    if len(params) != 4:
+        raise ValueError(f"params must be [mass, perimeter, gravity, slope], got {len(params)} values")
+    check_physical(params[0], params[1])
+    check_finite("gravity", params[2])
+    check_finite("slope", params[3])
+    if not -math.pi / 2 < params[3] < math.pi / 2:
+        raise ValueError(f"slope = {params[3]} rad is outside (-pi/2, pi/2)")
+
+
+def _check_mass_model(mass_model: str) -> None:
+    if mass_model not in MASS_MODELS:
+        raise ValueError(f"mass_model = {mass_model!r}; valid: {', '.join(MASS_MODELS)}")
+
+
+_LOCK = threading.Lock()
+_CACHE: dict[Path, Model] = {}
+_WARNED = False
+
+
+def _compile_missing(gen: Path, manifest: dict) -> Path | None:
+    """Compile the committed C into the library the manifest names; None if that fails."""
+    global _WARNED
+    lib = gen / library_name(manifest["c_sha256"])
+    if lib.exists():
+        return lib
+    from cobra_derivation.codegen import _Lock, compile_library
+
+    try:
+        with _Lock(gen):
+            if not lib.exists():
+                compile_library(gen / manifest["c_source"], lib)
+        return lib
+    except (OSError, Exception) as exc:  # no compiler, or it failed: fall back, once, loudly
+        if not _WARNED:
+            warnings.warn(
+                f"cobra_casadi: could not compile {gen / manifest['c_source']} ({exc}); "
+                "using the serialized SX functions (slower). Install a C compiler and run `make derive`.",
+                RuntimeWarning, stacklevel=3,
+            )
+            _WARNED = True
+        return None
+
+
+def load_model(directory: Path | None = None, *, compiled: bool = True) -> Model:
+    """Load (once per process) the model in ``directory`` (default: generated/)."""
+    import hashlib
+
+    gen = Path(directory) if directory is not None else generated_dir()
+    key = gen.resolve() / ("c" if compiled else "sx")
+    with _LOCK:
+        if key in _CACHE:
+            return _CACHE[key]
+        try:
+            manifest = json.loads((gen / "manifest.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise ModelOutOfDate(f"no usable {gen / 'manifest.json'} ({exc}): run `make derive`") from exc
+        expected = source_hash()
+        if manifest.get("source_hash") != expected:
+            raise ModelOutOfDate(
+                f"{gen} was generated from other derivation sources (manifest {manifest.get('source_hash', '?')[:12]}, "
+                f"derivation/ {expected[:12]}): run `make derive`"
+            )
+        c_path = gen / manifest["c_source"]
+        if not c_path.exists() or hashlib.sha256(c_path.read_bytes()).hexdigest() != manifest["c_sha256"]:
+            raise ModelOutOfDate(f"{c_path} is missing or differs from its manifest: run `make derive`")
+        serialized = json.loads((gen / "functions.json").read_text())
+        lib = _compile_missing(gen, manifest) if compiled else None
+        model = Model(manifest=manifest, compiled=lib is not None, library=lib, _serialized=serialized)
+        _CACHE[key] = model
+        return model

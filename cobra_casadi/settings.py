@@ -1,0 +1,64 @@
+"""Small helpers for settings dataclasses read from TOML tables.
+
+``from_table(cls, table, where)`` builds a dataclass from a dict, rejecting unknown keys (the
+message lists the valid ones), wrong types and non-finite numbers.  Every settings table of a
+scenario ([ring], [run], [discrete], [mpc], ...) goes through it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def coerce(value, tp, where: str):
+    """Check ``value`` against the annotation ``tp`` (float, int, str, bool, or Optional[...])."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Union or str(origin) == "types.UnionType":
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return coerce(value, args[0], where)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{where} = {value!r} must be a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"{where} = {value!r} is not finite")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} = {value!r} must be an integer")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} = {value!r} must be true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{where} = {value!r} must be a string")
+        return value
+    return value
+
+
+def from_table(cls, table, where: str):
+    """Instantiate dataclass ``cls`` from the TOML table ``table`` found at ``where``."""
+    if table is None:
+        return cls()
+    if not isinstance(table, dict):
+        raise ValueError(f"[{where}] must be a table, got {table!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(table) - fields)
+    if unknown:
+        raise ValueError(f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: {', '.join(sorted(fields))}")
+    kwargs = {k: coerce(v, hints[k], f"{where}.{k}") for k, v in table.items()}
+    return cls(**kwargs)
+
+
+def to_table(obj) -> dict:
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}

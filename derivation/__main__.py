@@ -1,0 +1,50 @@
+"""`python -m cobra_derivation [--out DIR] [--force] [--no-compile]`: what `make derive` runs.
+
+Does nothing (in well under a second) when generated/ already matches the derivation sources
+and its library is compiled; otherwise derives, generates C, compiles and writes the manifest.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .build_info import library_name, source_hash
+
+DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
+
+
+def up_to_date(out: Path) -> bool:
+    try:
+        manifest = json.loads((out / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return (manifest.get("source_hash") == source_hash()
+            and (out / manifest["c_source"]).exists()
+            and (out / library_name(manifest["c_sha256"])).exists())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m cobra_derivation", description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default: generated/)")
+    ap.add_argument("--force", action="store_true", help="rebuild even when up to date")
+    ap.add_argument("--no-compile", action="store_true", help="write sources only, do not compile")
+    args = ap.parse_args(argv)
+    if not args.force and not args.no_compile and up_to_date(args.out):
+        print(f"derive: {args.out} is up to date (source hash {source_hash()[:12]})")
+        return 0
+    from .codegen import generate  # imports SymPy and CasADi only when there is work to do
+
+    t0 = time.perf_counter()
+    manifest = generate(args.out, compile_c=not args.no_compile)
+    tm = manifest["_timing"]
+    print(f"derive: {len(manifest['functions'])} functions -> {args.out}  "
+          f"(derivation {tm['derive_s']:.1f} s, code generation {tm['codegen_s']:.1f} s, "
+          f"compilation {tm['compile_s']:.1f} s, total {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
