@@ -1,12 +1,148 @@
-"""Settings of the heading controller: the scenario's [mpc] table."""
+"""Settings of the heading controller: the scenario's [mpc] table.
+
+Every field has a default chosen from measurement (docs/mpc.md); a TOML ``[mpc]`` table may set
+any of them, unknown keys are rejected with the list of valid ones.  ``check(scenario)`` rejects
+settings that cannot work for a given ring and slope (an empty b band, N_min at or above
+m g cos α, ...) before anything runs.
+"""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+SOLVERS = ("rti", "ipopt", "fatrop")
+POSTURES = ("fit", "exact")
 
 
 @dataclass(frozen=True)
 class MPCSettings:
-    """control_dt: control interval (s); horizon: prediction horizon (intervals)."""
+    """Heading NMPC settings (SI units unless the name says otherwise).
+
+    Timing
+      control_dt: control interval (s); the input b̈ is held constant over it.
+      horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
+      rk_steps: explicit RK4 steps per control interval in the prediction model.
+    Model
+      mass_model: "" (the scenario's ring.mass_model), "arc" or "angle": the controller's posture.
+      posture: "fit" (Chebyshev fit of the generated posture Function over the b band: the same
+        derivation output, about 4x fewer operations) or "exact" (the generated Function itself).
+      posture_fit_tol: relative accuracy the fit must reach on the inertias over the band.
+    Constraints (at every node)
+      b_min_frac, b_max_frac: b band as fractions of P/4 (default well inside (0, P/4)).
+      db_max: |ḃ| bound (m/s); ddb_max: |b̈| bound (m/s²), the input.
+      n_min_frac: normal force N ≥ n_min_frac · m g cos α (must be in [0, 1)).
+      friction_mu: friction ratio |F_t| / N ≤ friction_mu (the discrete ring's μ is 5).
+      tilt_max_deg: |tilt| bound (degrees).
+    Cost
+      w_heading: weight on (heading − reference)² (1/rad²) at every node;
+      w_terminal: extra weight on the last node's heading error;
+      w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
+    Solver
+      solver: "rti" (one Gauss-Newton SQP iteration per step, QP by HPIPM, compiled model
+        functions), "ipopt" (full NLP solve, exact Hessian, expand=True, warm start) or
+        "fatrop" (full NLP solve exploiting the stage structure).
+      max_iter: iteration limit of ipopt / fatrop; time_limit_s: wall-time limit of one solve
+        (ipopt, fatrop; 0 = none); a solve beyond either counts as a failure.
+      qp_iter_max: HPIPM iteration limit (rti).
+      compile: compile the RTI functions with the C compiler (cached under cache_dir).
+      cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
+    Reporting
+      rms_from_s: RMS heading error is taken over t ≥ rms_from_s (s); the goals use 2 s.
+      settle_band_deg: settling time of a step: the error stays within this band afterwards.
+      reach_tol_deg: a step is reported unreachable if the plan ends farther than this from it.
+    """
 
     control_dt: float = 0.05
-    horizon: int = 40
+    horizon: int = 60
+    rk_steps: int = 2
+    mass_model: str = ""
+    posture: str = "fit"
+    posture_fit_tol: float = 1e-7
+    b_min_frac: float = 0.10
+    b_max_frac: float = 0.90
+    db_max: float = 1.0
+    ddb_max: float = 30.0
+    n_min_frac: float = 0.2
+    friction_mu: float = 5.0
+    tilt_max_deg: float = 45.0
+    w_heading: float = 1.0
+    w_terminal: float = 10.0
+    w_db: float = 1e-4
+    w_ddb: float = 1e-7
+    w_tilt_rate: float = 1e-5
+    solver: str = "rti"
+    max_iter: int = 100
+    time_limit_s: float = 0.0
+    qp_iter_max: int = 50
+    compile: bool = True
+    cache_dir: str = ""
+    rms_from_s: float = 1.0
+    settle_band_deg: float = 1.0
+    reach_tol_deg: float = 2.0
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Checks that need no scenario: names, signs, orders."""
+        if self.solver not in SOLVERS:
+            raise ValueError(f"mpc.solver = {self.solver!r}; valid: {', '.join(SOLVERS)}")
+        if self.posture not in POSTURES:
+            raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
+        if self.mass_model not in ("", "arc", "angle"):
+            raise ValueError(f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle")
+        positive = ("control_dt", "db_max", "ddb_max", "tilt_max_deg", "w_heading", "posture_fit_tol",
+                    "settle_band_deg", "reach_tol_deg")
+        for name in positive:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"mpc.{name} = {v} must be > 0")
+        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "time_limit_s", "rms_from_s", "friction_mu"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"mpc.{name} = {v} must be >= 0")
+        for name, lo in (("horizon", 2), ("rk_steps", 1), ("max_iter", 1), ("qp_iter_max", 1)):
+            if getattr(self, name) < lo:
+                raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")
+        if self.friction_mu <= 0:
+            raise ValueError(f"mpc.friction_mu = {self.friction_mu} must be > 0")
+        if not 0 < self.b_min_frac < 1 or not 0 < self.b_max_frac < 1:
+            raise ValueError(f"mpc.b_min_frac = {self.b_min_frac}, mpc.b_max_frac = {self.b_max_frac}: "
+                             "both must lie in (0, 1) (fractions of P/4)")
+        if self.b_min_frac >= self.b_max_frac:
+            raise ValueError(f"empty b band: mpc.b_min_frac = {self.b_min_frac} >= mpc.b_max_frac = {self.b_max_frac}")
+        if not 0 <= self.n_min_frac < 1:
+            raise ValueError(f"mpc.n_min_frac = {self.n_min_frac}: N_min must lie in [0, 1) x m g cos(alpha); "
+                             "at or above m g cos(alpha) (the mean normal force) no motion keeps it")
+        if self.tilt_max_deg >= 90:
+            raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
+
+    # --- what depends on the ring ---------------------------------------------------------------
+    def band(self, perimeter: float) -> tuple[float, float]:
+        """(b_min, b_max) in m for a ring of this perimeter."""
+        return self.b_min_frac * perimeter / 4, self.b_max_frac * perimeter / 4
+
+    def n_min(self, mass: float, gravity: float, slope_rad: float) -> float:
+        """N_min (N) = n_min_frac · m g cos α."""
+        return self.n_min_frac * mass * gravity * math.cos(slope_rad)
+
+    def check(self, scenario) -> None:
+        """Reject settings that cannot work for this scenario, naming the value and the bound."""
+        from .model import shape_band
+
+        P = scenario.ring.perimeter
+        lo, hi = self.band(P)
+        flo, fhi = shape_band(P)
+        if lo < flo or hi > fhi:
+            raise ValueError(f"mpc b band [{lo:.4g}, {hi:.4g}] m leaves the model's feasible band "
+                             f"[{flo:.4g}, {fhi:.4g}] m for perimeter {P} m")
+        b0 = scenario.input.b0
+        if not lo <= b0 <= hi:
+            raise ValueError(f"input.b0 = {b0} m (the initial shape) is outside the mpc b band [{lo:.4g}, {hi:.4g}] m")
+        m, g, alpha = scenario.params()[0], scenario.params()[2], scenario.params()[3]
+        mg = m * g * math.cos(alpha)
+        if self.n_min(m, g, alpha) >= mg:
+            raise ValueError(f"N_min = {self.n_min(m, g, alpha):.4g} N is not below m g cos(alpha) = {mg:.4g} N")
+        if abs(scenario.initial.tilt_deg) > self.tilt_max_deg:
+            raise ValueError(f"initial.tilt_deg = {scenario.initial.tilt_deg} is outside the mpc tilt bound "
+                             f"+-{self.tilt_max_deg} deg")

@@ -291,7 +291,7 @@ def _signature(f):
 
 
 #: Functions that CVODES differentiates through casadi.external get their Jacobian compiled too.
-WITH_JACOBIAN = tuple(f"cascade_ode_{m}" for m in MASS_MODELS)
+WITH_JACOBIAN = tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS) + ("tumbling_rhs",)
 
 
 def compile_library(c_path: Path, out_path: Path, cc: str | None = None) -> None:

@@ -179,6 +179,24 @@ int tumbling_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define tumbling_rhs_SZ_RES 1
 #define tumbling_rhs_SZ_IW 0
 #define tumbling_rhs_SZ_W 0
+int jac_tumbling_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_tumbling_rhs_checkout(void);
+void jac_tumbling_rhs_release(int mem);
+void jac_tumbling_rhs_incref(void);
+void jac_tumbling_rhs_decref(void);
+casadi_int jac_tumbling_rhs_n_in(void);
+casadi_int jac_tumbling_rhs_n_out(void);
+casadi_real jac_tumbling_rhs_default_in(casadi_int i);
+const char* jac_tumbling_rhs_name_in(casadi_int i);
+const char* jac_tumbling_rhs_name_out(casadi_int i);
+const casadi_int* jac_tumbling_rhs_sparsity_in(casadi_int i);
+const casadi_int* jac_tumbling_rhs_sparsity_out(casadi_int i);
+int jac_tumbling_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_tumbling_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_tumbling_rhs_SZ_ARG 4
+#define jac_tumbling_rhs_SZ_RES 3
+#define jac_tumbling_rhs_SZ_IW 0
+#define jac_tumbling_rhs_SZ_W 0
 int contact_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int contact_force_checkout(void);
 void contact_force_release(int mem);
@@ -269,6 +287,24 @@ int cascade_rhs_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define cascade_rhs_arc_SZ_RES 1
 #define cascade_rhs_arc_SZ_IW 0
 #define cascade_rhs_arc_SZ_W 0
+int jac_cascade_rhs_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_cascade_rhs_arc_checkout(void);
+void jac_cascade_rhs_arc_release(int mem);
+void jac_cascade_rhs_arc_incref(void);
+void jac_cascade_rhs_arc_decref(void);
+casadi_int jac_cascade_rhs_arc_n_in(void);
+casadi_int jac_cascade_rhs_arc_n_out(void);
+casadi_real jac_cascade_rhs_arc_default_in(casadi_int i);
+const char* jac_cascade_rhs_arc_name_in(casadi_int i);
+const char* jac_cascade_rhs_arc_name_out(casadi_int i);
+const casadi_int* jac_cascade_rhs_arc_sparsity_in(casadi_int i);
+const casadi_int* jac_cascade_rhs_arc_sparsity_out(casadi_int i);
+int jac_cascade_rhs_arc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_cascade_rhs_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_cascade_rhs_arc_SZ_ARG 4
+#define jac_cascade_rhs_arc_SZ_RES 3
+#define jac_cascade_rhs_arc_SZ_IW 0
+#define jac_cascade_rhs_arc_SZ_W 0
 int cascade_ode_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cascade_ode_arc_checkout(void);
 void cascade_ode_arc_release(int mem);
@@ -341,6 +377,24 @@ int cascade_rhs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define cascade_rhs_angle_SZ_RES 1
 #define cascade_rhs_angle_SZ_IW 0
 #define cascade_rhs_angle_SZ_W 0
+int jac_cascade_rhs_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_cascade_rhs_angle_checkout(void);
+void jac_cascade_rhs_angle_release(int mem);
+void jac_cascade_rhs_angle_incref(void);
+void jac_cascade_rhs_angle_decref(void);
+casadi_int jac_cascade_rhs_angle_n_in(void);
+casadi_int jac_cascade_rhs_angle_n_out(void);
+casadi_real jac_cascade_rhs_angle_default_in(casadi_int i);
+const char* jac_cascade_rhs_angle_name_in(casadi_int i);
+const char* jac_cascade_rhs_angle_name_out(casadi_int i);
+const casadi_int* jac_cascade_rhs_angle_sparsity_in(casadi_int i);
+const casadi_int* jac_cascade_rhs_angle_sparsity_out(casadi_int i);
+int jac_cascade_rhs_angle_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_cascade_rhs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_cascade_rhs_angle_SZ_ARG 4
+#define jac_cascade_rhs_angle_SZ_RES 3
+#define jac_cascade_rhs_angle_SZ_IW 0
+#define jac_cascade_rhs_angle_SZ_W 0
 int cascade_ode_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cascade_ode_angle_checkout(void);
 void cascade_ode_angle_release(int mem);
