@@ -326,7 +326,7 @@ class RTISolver:
         self.qp_data = compile_function(qp_data, cache_dir(s)) if s.compile else qp_data
         self.compiled = self.qp_data is not qp_data
         self.build_s = time.perf_counter() - t0
-        opts = {"N": N, "nx": [NZ] * (N + 1), "nu": [NU] * N, "ng": [ocp.n_path] * N + [0],
+        opts = {"N": N, "nx": [NZ] * (N + 1), "nu": [NU] * N + [0], "ng": [ocp.n_path] * N + [0],
                 "hpipm": {"iter_max": s.qp_iter_max, "mode": "speed"}, "error_on_fail": False,
                 "print_problem": False}
         self.qp = ca.conic("cobra_rti_hpipm", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)

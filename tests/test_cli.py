@@ -71,7 +71,7 @@ BAD = {
     "perimeter_neg": ("[ring]\nperimeter = -1.6\n", r"ring.perimeter = -1.6 must be > 0"),
     "wrong_type": ("[ring]\nmass = \"six\"\n", r"ring.mass = 'six' must be a number"),
     "b_too_small": ("[input]\nkind = \"constant\"\nb0 = 0.001\n", r"b\(t\) = 0.001 m is outside the feasible band \[0.004, 0.396\] m"),
-    "step_too_far": ("[input]\nkind = \"step\"\nb0 = 0.2\namplitude = 0.3\n", r"b\(t\) = 0.4\d* m is outside .* at t = 4 s"),
+    "step_too_far": ("[input]\nkind = \"step\"\nb0 = 0.2\namplitude = 0.3\n", r"b\(t\) = 0.5 m is outside .* at t = 4 s"),
     "bad_kind": ("[input]\nkind = \"ramp\"\n", r"input.kind = 'ramp'; valid: constant, impulse, step"),
     "cvodes": ("[run]\nrtol = 1e-17\natol = 1e-20\n", r"CVODES failed after t = 0 s of 4.0 s"),
 }
