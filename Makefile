@@ -12,7 +12,7 @@ all: validate
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[test,bench]'
+	$(PY) -m pip install -q -e '.[test]'
 	rm -f $(VENV)/.installed-*
 	touch $@
 
@@ -32,8 +32,9 @@ test: derive
 test-fast: derive
 	$(PY) -m pytest -q -m "not slow"
 
-## bench: speed figures against the baselines the issues name
+## bench: speed figures against the baselines the issues name (installs do-mpc for the comparison)
 bench: derive
+	$(PY) -m pip install -q -e '.[test,bench]'
 	$(PY) -m benchmarks
 
 ## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md

@@ -44,7 +44,12 @@ from .model import load_model
 from .mpc_settings import MPCSettings
 from .scenario import Scenario
 
-NZ, NU = 7, 1
+NZ, NU = 7, 2  # u = [b̈, slack of the path constraints]
+#: HPIPM replaces infinite bounds by this; its default 1e8 left the interior point unconverged
+#: after 100 iterations, 1e4 (far beyond any step of the scaled QP) converged in ~10.
+QP_INF = 1e4
+#: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
+W_SLACK = 100.0
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
 #: positions of z's tumbling part in the full state x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy]
 X_OF_Z = (0, 1, 3, 4, 5)
@@ -141,9 +146,10 @@ class HeadingOCP:
         z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", NU)
         y = post(z[5], z[6])
         xdot = self.tumbling(_full_x(z), y, self.params)
-        zdot = ca.vertcat(xdot[list(X_OF_Z)], z[6], u)
+        zdot = ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
-        force = self.contact(_full_x(z), y, u, self.params)
+        ddb, slack = u[0], u[1]
+        force = self.contact(_full_x(z), y, ddb, self.params)
         # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²)
         self.outputs = ca.Function("outputs", [z, u], [ca.vertcat(z[1] - math.pi, z[0] - math.pi / 2, force[2],
                                                                    force[0] ** 2 + force[1] ** 2)],
@@ -157,25 +163,32 @@ class HeadingOCP:
             k4 = self.rhs(zk + h * k3, u)
             zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
-        # path constraints, scaled to O(1): (N − N_min)/mg ≥ 0 and (μ² N² − |F_t|²)/mg² ≥ 0
+        # path constraints h(z, u) + slack ≥ 0, scaled to O(1): (N − N_min)/mg,
+        # (μ² N² − |F_t|²)/mg², 1 ∓ tilt/tilt_max.  The slack (≥ 0, an extra input per stage,
+        # penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless the
+        # constraints cannot all hold.
         mg = mass * gravity
-        self.path = ca.Function("path", [z, u], [ca.vertcat((force[2] - self.n_min) / mg,
-                                                            (s.friction_mu ** 2 * force[2] ** 2
-                                                             - force[0] ** 2 - force[1] ** 2) / mg ** 2)],
-                                ["z", "u"], ["h"])
-        self.n_path = 2
+        th = math.radians(s.tilt_max_deg)
+        tilt = z[0] - math.pi / 2
+        h = ca.vertcat((force[2] - self.n_min) / mg,
+                       (s.friction_mu ** 2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg ** 2,
+                       1 - tilt / th, 1 + tilt / th)
+        self.path = ca.Function("path", [z, u], [h + slack], ["z", "u"], ["h"])
+        self.n_path = 4
+        self.w_slack = W_SLACK
         # least-squares residual of one stage: r(z, u, ref)ᵀ r is the stage cost
         ref = ca.SX.sym("ref")
         self.residual = ca.Function("residual", [z, u, ref], [ca.vertcat(
             math.sqrt(s.w_heading) * (z[1] - math.pi - ref), math.sqrt(s.w_db) * z[6],
-            math.sqrt(s.w_tilt_rate) * z[2], math.sqrt(s.w_ddb) * u)], ["z", "u", "ref"], ["r"])
+            math.sqrt(s.w_tilt_rate) * z[2], math.sqrt(s.w_ddb) * u[0], math.sqrt(W_SLACK) * u[1])],
+            ["z", "u", "ref"], ["r"])
+        self.cost_linear = np.array([0.0, W_SLACK])  # the exact-penalty part, linear in the slack
         self.terminal = ca.Function("terminal", [z, ref], [math.sqrt(s.w_heading + s.w_terminal) * (z[1] - math.pi - ref)],
                                     ["z", "ref"], ["r"])
         b_lo, b_hi = self.band
-        th = math.radians(s.tilt_max_deg)
-        self.z_lb = np.array([math.pi / 2 - th, -np.inf, -np.inf, -np.inf, -np.inf, b_lo, -s.db_max])
-        self.z_ub = np.array([math.pi / 2 + th, np.inf, np.inf, np.inf, np.inf, b_hi, s.db_max])
-        self.u_lb, self.u_ub = np.array([-s.ddb_max]), np.array([s.ddb_max])
+        self.z_lb = np.array([-np.inf, -np.inf, -np.inf, -np.inf, -np.inf, b_lo, -s.db_max])
+        self.z_ub = np.array([np.inf, np.inf, np.inf, np.inf, np.inf, b_hi, s.db_max])
+        self.u_lb, self.u_ub = np.array([-s.ddb_max, 0.0]), np.array([s.ddb_max, np.inf])
         self._layout()
 
     # --- variable layout w = [z0, u0, z1, u1, ..., z_{N-1}, u_{N-1}, z_N] ------------------------
@@ -215,7 +228,7 @@ class HeadingOCP:
         g, lbg, ubg, eq = [Z[0] - z0], [0.0] * NZ, [0.0] * NZ, [True] * NZ
         for k in range(N):
             r = self.residual(Z[k], U[k], ref[k])
-            f += ca.dot(r, r)
+            f += ca.dot(r, r) + ca.dot(self.cost_linear, U[k])
             g += [Z[k + 1] - self.step(Z[k], U[k]), self.path(Z[k], U[k])]
             lbg += [0.0] * NZ + [0.0] * self.n_path
             ubg += [0.0] * NZ + [np.inf] * self.n_path
@@ -290,7 +303,9 @@ class RTISolver:
         Jr = ca.jacobian(r, v)
         h = ocp.path(zs, us)
         stage = ca.Function("stage", [zs, us, zn, rs],
-                            [zn - F, ca.jacobian(F, v), ca.mtimes(Jr.T, Jr), ca.mtimes(Jr.T, r), h, ca.jacobian(h, v)])
+                            [zn - F, ca.jacobian(F, v), ca.mtimes(Jr.T, Jr),
+                             ca.mtimes(Jr.T, r) + ca.vertcat(ca.DM.zeros(NZ), ocp.cost_linear), h,
+                             ca.jacobian(h, v)])
         rN = ocp.terminal(zs, rs)
         JN = ca.jacobian(rN, zs)
         term = ca.Function("term", [zs, rs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
@@ -327,15 +342,516 @@ class RTISolver:
         self.compiled = self.qp_data is not qp_data
         self.build_s = time.perf_counter() - t0
         opts = {"N": N, "nx": [NZ] * (N + 1), "nu": [NU] * N + [0], "ng": [ocp.n_path] * N + [0],
-                "hpipm": {"iter_max": s.qp_iter_max, "mode": "speed"}, "error_on_fail": False,
+                "inf": QP_INF, "hpipm": {"iter_max": s.qp_iter_max, "mode": "speed"}, "error_on_fail": False,
                 "print_problem": False}
         self.qp = ca.conic("cobra_rti_hpipm", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)
 
-    def solve(self, w, p):
+    def iterate(self, w, p):
+        """One Gauss-Newton SQP step from w: (w + dw, status, |dw|∞)."""
         H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p)
         sol = self.qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         stats = self.qp.stats()
         dw = np.array(sol["x"]).ravel()
         ok = bool(stats.get("success", False)) and np.all(np.isfinite(dw))
-        status = "ok" if ok else f"qp:{stats.get('return_status', 'failed')}"
-        return (np.asarray(w) + dw if ok else np.asarray(w)), status, {"qp_iter": stats.get("iter_count")}
+        status = "ok" if ok else f"qp:{HPIPM_STATUS.get(stats.get('return_status'), stats.get('return_status'))}"
+        return (np.asarray(w) + dw if ok else np.asarray(w)), status, float(np.max(np.abs(dw))) if ok else np.inf
+
+    def solve(self, w, p):
+        w, status, _ = self.iterate(w, p)
+        return w, status, {}
+
+    def converge(self, w, p, max_iter: int = 50, tol: float = 1e-6):
+        """Full SQP (Gauss-Newton, full steps) from w: used once before the loop starts."""
+        status, it = "not run", 0
+        for it in range(1, max_iter + 1):
+            w_new, status, step = self.iterate(w, p)
+            if status != "ok":
+                break
+            w = w_new
+            if step < tol:
+                break
+        return w, status, it
+
+
+HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan", 4: "inconsistent"}
+
+
+class NLPSolver:
+    """A full NLP solve per control step: IPOPT (exact Hessian, warm-started from the shifted
+    previous primal and dual solution) or fatrop (structure-exploiting interior point)."""
+
+    def __init__(self, ocp: HeadingOCP, name: str):
+        self.ocp, self.name = ocp, name
+        s = ocp.settings
+        nlp, self.lbg, self.ubg, eq = ocp.nlp()
+        if name == "ipopt":
+            ip = {"print_level": 0, "sb": "yes", "max_iter": s.max_iter, "tol": 1e-6,
+                  "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                  "warm_start_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                  "warm_start_slack_bound_push": 1e-6, "warm_start_slack_bound_frac": 1e-6,
+                  "mu_init": 1e-3}
+            if s.time_limit_s > 0:
+                ip["max_wall_time"] = s.time_limit_s
+            opts = {"expand": True, "print_time": False, "ipopt": ip}
+        elif name == "fatrop":
+            opts = {"expand": True, "print_time": False, "structure_detection": "auto", "equality": eq,
+                    "fatrop": {"print_level": 0, "max_iter": s.max_iter, "tolerance": 1e-6}}
+        else:
+            raise ValueError(f"solver = {name!r}; valid: rti, ipopt, fatrop")
+        t0 = time.perf_counter()
+        self.solver = ca.nlpsol(f"cobra_{name}", name, nlp, opts)
+        self.build_s = time.perf_counter() - t0
+        self.lam_g = self.lam_x = None
+        self.compiled = False
+
+    def shift_duals(self):
+        """Shift the multipliers one stage, like the primal guess."""
+        ocp = self.ocp
+        nc, nv = NZ + ocp.n_path, NZ + NU
+        if self.lam_g is not None:
+            lg = self.lam_g.copy()
+            lg[NZ:-nc] = self.lam_g[NZ + nc:]
+            self.lam_g = lg
+            lx = self.lam_x.copy()
+            lx[:-nv] = self.lam_x[nv:]
+            self.lam_x = lx
+
+    def solve(self, w, p):
+        args = {"x0": w, "p": p, "lbx": self.ocp.lbw, "ubx": self.ocp.ubw, "lbg": self.lbg, "ubg": self.ubg}
+        if self.lam_g is not None and self.name == "ipopt":
+            args["lam_g0"], args["lam_x0"] = self.lam_g, self.lam_x
+        sol = self.solver(**args)
+        st = self.solver.stats()
+        w_new = np.array(sol["x"]).ravel()
+        ok = bool(st.get("success", False)) and np.all(np.isfinite(w_new))
+        if ok:
+            self.lam_g, self.lam_x = np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel()
+        status = "ok" if ok else f"{self.name}:{st.get('return_status', 'failed')}"
+        return (w_new if ok else np.asarray(w)), status, {"iter": st.get("iter_count")}
+
+
+def make_solver(ocp: HeadingOCP, name: str | None = None):
+    name = name or ocp.settings.solver
+    return RTISolver(ocp) if name == "rti" else NLPSolver(ocp, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# Receding horizon
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class StepInfo:
+    status: str
+    solve_ms: float
+    fallback: bool
+    predicted_end_deg: float
+    ref_end_deg: float
+
+
+class Controller:
+    """Receding-horizon heading control: solve, apply the first input, shift the plan.
+
+    A solver failure, an exception, a NaN or a solve over settings.time_limit_s never stops the
+    loop: the controller applies the next input of the previous plan (shifted, so it is the
+    input that plan had for this step), counts it in ``failures`` and tries again next step.
+    """
+
+    def __init__(self, ocp: HeadingOCP, solver=None):
+        self.ocp = ocp
+        self.solver = solver if solver is not None and not isinstance(solver, str) else make_solver(ocp, solver)
+        self.w = None
+        self.failures = 0
+
+    def params(self, z, t: float, reference) -> np.ndarray:
+        refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
+        return np.concatenate([np.asarray(z, dtype=float), refs])
+
+    def reset(self, z0, t0: float = 0.0, reference=None):
+        """Start from a rollout of the model (b̈ = 0) and, given the reference, solve the OCP to
+        convergence before the loop starts (full SQP for rti, one cold solve otherwise): a real
+        controller does this while the robot waits.  Sets ``init`` (time, iterations, status)."""
+        self.w = self.ocp.initial_guess(z0)
+        self.failures = 0
+        self.init = {"solve_ms": 0.0, "iterations": 0, "status": "rollout only"}
+        if reference is None:
+            return
+        p = self.params(z0, t0, reference)
+        t = time.perf_counter()
+        if hasattr(self.solver, "converge"):
+            w, status, it = self.solver.converge(self.w, p)
+        else:
+            w, status, info = self.solver.solve(self.w, p)
+            it = info.get("iter")
+        self.init = {"solve_ms": (time.perf_counter() - t) * 1e3, "iterations": it, "status": status}
+        if status == "ok":
+            self.w = w
+
+    def _shift(self, w):
+        ocp = self.ocp
+        Z, U = ocp.split(w)
+        zN = Z[-1]
+        # the appended input brakes ḃ toward 0 (keeps b in its band if the plan is run out)
+        u_last = np.array([np.clip(-zN[6] / ocp.dt, ocp.u_lb[0], ocp.u_ub[0]), 0.0])
+        U2 = np.vstack([U[1:], u_last])
+        Z2 = np.vstack([Z[1:], np.array(ocp.step(zN, u_last)).ravel()])
+        return ocp.join(Z2, U2)
+
+    def safe_input(self, z, u):
+        """Clip u to |b̈| ≤ ddb_max and to what keeps |ḃ| ≤ db_max at the end of the interval."""
+        ocp, s = self.ocp, self.ocp.settings
+        lo = max(-s.ddb_max, (-s.db_max - z[6]) / ocp.dt)
+        hi = min(s.ddb_max, (s.db_max - z[6]) / ocp.dt)
+        return float(np.clip(u, lo, hi)) if lo <= hi else float(np.clip(-z[6] / ocp.dt, -s.ddb_max, s.ddb_max))
+
+    def __call__(self, z, t: float, reference) -> tuple[float, StepInfo]:
+        ocp = self.ocp
+        if self.w is None:
+            self.reset(z, t, reference)
+        p = self.params(z, t, reference)
+        refs = p[NZ:]
+        guess = self.w
+        t0 = time.perf_counter()
+        try:
+            w, status, _ = self.solver.solve(guess, p)
+        except Exception as exc:  # noqa: BLE001 - a failed solve must not end the loop
+            w, status = guess, f"error:{type(exc).__name__}"
+        solve_ms = (time.perf_counter() - t0) * 1e3
+        limit = ocp.settings.time_limit_s
+        if status == "ok" and limit > 0 and solve_ms > limit * 1e3:
+            status = "timeout"
+        fallback = status != "ok"
+        if fallback:
+            self.failures += 1
+            plan = guess
+        else:
+            plan = w
+        Z, U = ocp.split(plan)
+        u = self.safe_input(z, U[0, 0])
+        if hasattr(self.solver, "shift_duals"):
+            self.solver.shift_duals()
+        self.w = self._shift(w if status == "timeout" else plan)
+        info = StepInfo(status, solve_ms, fallback, math.degrees(Z[-1, 1] - math.pi), math.degrees(refs[-1]))
+        return u, info
+
+
+# ---------------------------------------------------------------------------------------------
+# References
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Reference:
+    """Heading reference (degrees) as a function of time (s); ``step_time``/``step_deg`` for steps."""
+
+    text: str
+    times: np.ndarray
+    values: np.ndarray
+    step_time: float | None = None
+    step_deg: float | None = None
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        if self.step_time is not None:
+            return np.where(t >= self.step_time, self.step_deg, 0.0)
+        return np.interp(t, self.times, self.values)
+
+
+def parse_reference(text: str) -> Reference:
+    """``hold`` (0 deg), ``step:+10`` / ``step:-10`` (a step at t = 1 s; ``step:+10@2`` at 2 s),
+    or the path of a CSV file of (t s, heading_deg) rows (header optional; linear in between,
+    held beyond the ends)."""
+    text = str(text).strip()
+    if text == "hold":
+        return Reference(text, np.array([0.0]), np.array([0.0]))
+    if text.startswith("step:"):
+        body = text[5:]
+        amp, _, at = body.partition("@")
+        try:
+            amp_v = float(amp)
+            t_v = float(at) if at else 1.0
+        except ValueError:
+            raise ValueError(f"reference {text!r}: expected step:<degrees>[@<seconds>], e.g. step:+10") from None
+        if not (math.isfinite(amp_v) and math.isfinite(t_v)) or t_v < 0:
+            raise ValueError(f"reference {text!r}: step size and time must be finite, time >= 0")
+        return Reference(text, np.array([0.0]), np.array([0.0]), step_time=t_v, step_deg=amp_v)
+    path = Path(text)
+    if path.suffix.lower() != ".csv":
+        raise ValueError(f"reference {text!r}: use hold, step:+10, step:-10 or a .csv file of (t, heading_deg)")
+    try:
+        lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    except OSError as exc:
+        raise ValueError(f"cannot read reference {path}: {exc.strerror or exc}") from None
+    rows = []
+    for i, ln in enumerate(lines):
+        parts = [q.strip() for q in ln.split(",")]
+        try:
+            rows.append([float(parts[0]), float(parts[1])])
+        except (ValueError, IndexError):
+            if i == 0:
+                continue  # header
+            raise ValueError(f"reference {path}: line {i + 1} {ln!r} is not 't, heading_deg'") from None
+    data = np.array(rows, dtype=float).reshape(-1, 2)
+    if len(data) == 0:
+        raise ValueError(f"reference {path}: no (t, heading_deg) rows")
+    if not np.all(np.isfinite(data)):
+        raise ValueError(f"reference {path}: non-finite values")
+    if np.any(np.diff(data[:, 0]) <= 0):
+        raise ValueError(f"reference {path}: times must increase strictly")
+    return Reference(text, data[:, 0], data[:, 1])
+
+
+# ---------------------------------------------------------------------------------------------
+# Plants
+# ---------------------------------------------------------------------------------------------
+class CascadePlant:
+    """The cascade model integrated by CVODES (compiled ``cascade_rhs_<mass_model>``), with the
+    shape state (b, ḃ) and b̈ held over each control interval.  One integrator, built once."""
+
+    name = "cascade"
+
+    def __init__(self, scenario: Scenario, control_dt: float, n_sub: int):
+        self.scenario = scenario
+        mm = scenario.ring.mass_model
+        rhs = load_model().function(f"cascade_rhs_{mm}")
+        X, u = ca.MX.sym("X", 10), ca.MX.sym("u")
+        ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], u)
+        grid = list(control_dt * np.arange(1, n_sub + 1) / n_sub)
+        opts = {"abstol": scenario.run.atol, "reltol": scenario.run.rtol, "linear_multistep_method": "adams",
+                "max_num_steps": 200000, "disable_internal_warnings": True}
+        self.F = ca.integrator("cobra_mpc_plant", "cvodes", {"x": X, "p": u, "ode": ode}, 0.0, grid, opts)
+        self.t = 0.0
+        self.X = np.concatenate([scenario.initial_state(), [scenario.input.b0, 0.0]])
+
+    def state(self):
+        """(x (8), b, ḃ): the plant state, read directly (the model's own state)."""
+        return self.X[:8].copy(), float(self.X[8]), float(self.X[9])
+
+    def advance(self, u: float, t_end: float):
+        """Integrate to t_end under b̈ = u; returns the output samples at the start of every
+        sub-interval (columns dict of arrays)."""
+        xs = np.array(self.F(x0=self.X, p=u)["xf"])
+        traj = np.hstack([self.X[:, None], xs])
+        n = traj.shape[1] - 1
+        times = self.t + (t_end - self.t) * np.arange(n + 1) / n
+        self.X, self.t = traj[:, -1].copy(), t_end
+        return self.outputs(traj[:, :-1], times[:-1], u)
+
+    def outputs(self, traj, times, u):
+        from .simulate import evaluate_outputs
+
+        shape = np.vstack([traj[8], traj[9], np.full(traj.shape[1], u)])
+        return evaluate_outputs(traj[:8], np.asarray(times), self.scenario, shape=shape)
+
+    def final_sample(self, u: float):
+        return self.outputs(self.X[:, None], np.array([self.t]), u)
+
+    def close(self):
+        pass
+
+
+class DiscretePlant:
+    """The PyBullet discrete ring (cobra_sim.ring.DiscreteRing): the controller reads the hub's
+    pose and rates through ``estimated_state()`` and its own commanded shape (b, ḃ)."""
+
+    name = "discrete"
+
+    def __init__(self, scenario: Scenario, control_dt: float, n_sub: int):
+        from cobra_sim.ring import DiscreteRing
+
+        self.ring = DiscreteRing(scenario)
+        self.n_sub, self.t = n_sub, 0.0
+        self.b, self.db = float(scenario.input.b0), 0.0
+        self._first = self.ring.measure()
+
+    def state(self):
+        return np.asarray(self.ring.estimated_state(), dtype=float), self.b, self.db
+
+    def advance(self, u: float, t_end: float):
+        t0, b0, db0 = self.t, self.b, self.db
+
+        def shape(t):
+            s = t - t0
+            return b0 + db0 * s + 0.5 * u * s * s, db0 + u * s, u
+
+        rows = [self._first] if self._first is not None else []
+        self._first = None
+        for j in range(1, self.n_sub + 1):
+            self.ring.step_to(t0 + (t_end - t0) * j / self.n_sub, shape)
+            rows.append(self.ring.measure())
+        self._pending = rows.pop()  # the end sample starts the next interval
+        self._first = self._pending
+        self.t = t_end
+        self.b, self.db = shape(t_end)[:2]
+        # contact columns of a sample describe the steps before it: shift them back one sample
+        cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        for k, v in cols.items():
+            if k == "ddb":
+                cols[k] = np.full(len(v), u)
+        return cols
+
+    def final_sample(self, u: float):
+        return {k: np.array([v]) for k, v in self._first.items()}
+
+    def close(self):
+        self.ring.close()
+
+
+def make_plant(name: str, scenario: Scenario, control_dt: float):
+    n_sub = max(1, int(round(control_dt / scenario.run.output_dt)))
+    if name == "cascade":
+        return CascadePlant(scenario, control_dt, n_sub)
+    if name == "discrete":
+        return DiscretePlant(scenario, control_dt, n_sub)
+    raise ValueError(f"plant = {name!r}; valid: cascade, discrete")
+
+
+# ---------------------------------------------------------------------------------------------
+# Closed loop
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class MPCResult:
+    scenario: Scenario
+    reference: Reference
+    plant: str
+    settings: MPCSettings
+    columns: dict
+    steps: dict
+    summary: dict = field(default_factory=dict)
+
+
+def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", settings: MPCSettings | None = None,
+                    duration: float | None = None, progress: bool = True, controller: Controller | None = None,
+                    label: str = "") -> MPCResult:
+    """Run the heading controller against ``plant`` ("cascade" or "discrete") for ``duration``
+    (default run.duration) seconds from the scenario's initial state and initial shape b0."""
+    from tqdm import tqdm
+
+    settings = settings if settings is not None else scenario.mpc
+    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
+    duration = float(scenario.run.duration if duration is None else duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration} s must be > 0")
+    if controller is None:
+        ocp = HeadingOCP(scenario, settings)  # checks the settings against the scenario first
+        controller = Controller(ocp)
+    ocp = controller.ocp
+    dt = ocp.dt
+    n_steps = int(math.ceil(duration / dt - 1e-9))
+    sim = make_plant(plant, scenario, dt)
+    pieces, steps = [], {k: [] for k in ("t", "u", "solve_ms", "status", "fallback", "predicted_end_deg",
+                                        "ref_end_deg")}
+    bar = tqdm(total=n_steps * dt, unit="s", disable=not progress, leave=False,
+               desc=label or f"mpc {ref.text} ({plant}, {settings.solver})",
+               bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}")
+    psi_prev = None
+    u = 0.0
+    x, b, db = sim.state()
+    controller.reset(z_from_x(x, b, db), 0.0, ref)
+    try:
+        for k in range(n_steps):
+            t = k * dt
+            x, b, db = sim.state()
+            if psi_prev is not None:  # the heading never wraps for the controller
+                x[1] += 2 * math.pi * round((psi_prev - x[1]) / (2 * math.pi))
+            psi_prev = x[1]
+            u, info = controller(z_from_x(x, b, db), t, ref)
+            cols = sim.advance(u, (k + 1) * dt)
+            n = len(cols["t"])
+            cols.update({"heading_ref_deg": ref(cols["t"]), "u": np.full(n, u), "solve_ms": np.full(n, info.solve_ms),
+                         "solver_status": np.full(n, 0.0 if not info.fallback else 1.0),
+                         "mpc_step": np.full(n, float(k))})
+            pieces.append(cols)
+            for key, val in (("t", t), ("u", u), ("solve_ms", info.solve_ms), ("status", info.status),
+                             ("fallback", info.fallback), ("predicted_end_deg", info.predicted_end_deg),
+                             ("ref_end_deg", info.ref_end_deg)):
+                steps[key].append(val)
+            bar.update(dt)
+            bar.set_postfix_str(f"solve {info.solve_ms:.1f} ms, failures {controller.failures}", refresh=False)
+        last = sim.final_sample(u)
+        n = len(last["t"])
+        last.update({"heading_ref_deg": ref(last["t"]), "u": np.full(n, u), "solve_ms": np.full(n, np.nan),
+                     "solver_status": np.full(n, 0.0), "mpc_step": np.full(n, float(n_steps))})
+        pieces.append(last)
+    finally:
+        bar.close()
+        sim.close()
+    keys = [k for k in pieces[0] if all(k in p for p in pieces)]
+    columns = {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
+    steps = {k: np.array(v) for k, v in steps.items()}
+    result = MPCResult(scenario, ref, plant, settings, columns, steps)
+    result.summary = summarize(result, ocp, controller)
+    return result
+
+
+def _rms(v):
+    return float(np.sqrt(np.mean(np.square(v)))) if len(v) else float("nan")
+
+
+def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dict:
+    c, s, st = result.columns, result.settings, result.steps
+    t = c["t"]
+    err = c["heading_deg"] - c["heading_ref_deg"]
+    ref = result.reference
+    settle = None
+    if ref.step_time is not None:
+        band = max(s.settle_band_deg, 0.0)
+        after = t >= ref.step_time
+        outside = np.nonzero(after & (np.abs(err) > band))[0]
+        if outside.size == 0:
+            settle = 0.0
+        elif outside[-1] < len(t) - 1:
+            settle = float(t[outside[-1] + 1] - ref.step_time)
+    tol = 1e-6
+    n_min = ocp.n_min
+    b_lo, b_hi = ocp.band
+    viol = {
+        "normal_force_below_n_min": int(np.sum(c["normal_force"] < n_min - tol)),
+        "friction_ratio_above_mu": int(np.sum(np.nan_to_num(c["friction_ratio"]) > s.friction_mu + tol)),
+        "tilt_beyond_bound": int(np.sum(np.abs(c["tilt_deg"]) > s.tilt_max_deg + tol)),
+        "b_outside_band": int(np.sum((c["b"] < b_lo - tol) | (c["b"] > b_hi + tol))),
+        "db_beyond_bound": int(np.sum(np.abs(c["db"]) > s.db_max + tol)),
+        "ddb_beyond_bound": int(np.sum(np.abs(st["u"]) > s.ddb_max + tol)),
+    }
+    if "lift_off" in c:
+        viol["lift_off_samples"] = int(np.sum(np.nan_to_num(c["lift_off"]) > 0))
+    solve = st["solve_ms"]
+    statuses, counts = np.unique(st["status"], return_counts=True)
+    miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > s.reach_tol_deg
+    final_err = float(err[-1])
+    last_s = st["t"] >= st["t"][-1] - 1.0
+    unreachable = bool(np.all(miss[last_s]) and abs(final_err) > s.reach_tol_deg)
+    out = {
+        "scenario": result.scenario.name,
+        "plant": result.plant,
+        "plant_mass_model": result.scenario.ring.mass_model,
+        "controller_mass_model": ocp.mass_model,
+        "posture": s.posture,
+        "posture_fit": ocp.fit.error if ocp.fit is not None else None,
+        "reference": ref.text,
+        "solver": controller.solver.name,
+        "compiled": bool(getattr(controller.solver, "compiled", False)),
+        "control_dt_s": ocp.dt,
+        "horizon": ocp.N,
+        "duration_s": float(t[-1]),
+        "rms_heading_error_deg": _rms(err[t >= s.rms_from_s]),
+        "rms_from_s": s.rms_from_s,
+        "rms_heading_error_after_2s_deg": _rms(err[t >= 2.0]),
+        "final_heading_error_deg": final_err,
+        "final_heading_deg": float(c["heading_deg"][-1]),
+        "settling_time_s": settle,
+        "settle_band_deg": s.settle_band_deg if ref.step_time is not None else None,
+        "max_abs_tilt_deg": float(np.max(np.abs(c["tilt_deg"]))),
+        "min_normal_force_N": float(np.nanmin(c["normal_force"])),
+        "n_min_N": n_min,
+        "max_friction_ratio": float(np.nanmax(c["friction_ratio"])),
+        "b_range_m": [float(np.min(c["b"])), float(np.max(c["b"]))],
+        "max_abs_db_m_s": float(np.max(np.abs(c["db"]))),
+        "constraint_violations": viol,
+        "solve_ms": {"median": float(np.median(solve)), "p90": float(np.percentile(solve, 90)),
+                     "max": float(np.max(solve)), "steps": int(len(solve))},
+        "solver_failures": int(np.sum(st["fallback"])),
+        "initial_solve": getattr(controller, "init", None),
+        "solver_status_counts": {str(k): int(v) for k, v in zip(statuses, counts)},
+        "unreachable_steps": int(np.sum(miss)),
+        "reference_unreachable": unreachable,
+    }
+    if "lift_off" in c:
+        out["lift_off"] = bool(viol["lift_off_samples"] > 0)
+    return out

@@ -16,14 +16,18 @@ from .build_info import library_name, source_hash
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
 
 
-def up_to_date(out: Path) -> bool:
+def sources_current(out: Path):
+    """The manifest if generated/ was derived from the current sources (C present), else None."""
+    import hashlib
+
     try:
         manifest = json.loads((out / "manifest.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return (manifest.get("source_hash") == source_hash()
-            and (out / manifest["c_source"]).exists()
-            and (out / library_name(manifest["c_sha256"])).exists())
+        c_bytes = (out / manifest["c_source"]).read_bytes()
+    except (OSError, ValueError, KeyError):
+        return None
+    if manifest.get("source_hash") != source_hash() or hashlib.sha256(c_bytes).hexdigest() != manifest["c_sha256"]:
+        return None
+    return manifest
 
 
 def main(argv=None) -> int:
@@ -32,7 +36,19 @@ def main(argv=None) -> int:
     ap.add_argument("--force", action="store_true", help="rebuild even when up to date")
     ap.add_argument("--no-compile", action="store_true", help="write sources only, do not compile")
     args = ap.parse_args(argv)
-    if not args.force and not args.no_compile and up_to_date(args.out):
+    manifest = None if args.force else sources_current(args.out)
+    if manifest is not None:
+        lib = args.out / library_name(manifest["c_sha256"])
+        if not lib.exists() and not args.no_compile:
+            # A fresh checkout: the committed C matches the derivation; only compile it.
+            from .codegen import _Lock, compile_library
+
+            t0 = time.perf_counter()
+            with _Lock(args.out):
+                if not lib.exists():
+                    compile_library(args.out / manifest["c_source"], lib)
+            print(f"derive: sources up to date; compiled {lib.name} in {time.perf_counter() - t0:.1f} s")
+            return 0
         print(f"derive: {args.out} is up to date (source hash {source_hash()[:12]})")
         return 0
     from .codegen import generate  # imports SymPy and CasADi only when there is work to do
