@@ -41,5 +41,9 @@ bench: derive
 mpc: derive
 	$(PY) -m cobra_casadi.mpc_demo --out $(OUT)/mpc
 
+## sweep-demo: impulse timing x amplitude map -> $(OUT)/sweep
+sweep-demo: derive
+	rm -rf $(OUT)/sweep && $(PY) -m cobra_casadi sweep sweeps/impulse_timing_amplitude.toml --out $(OUT)/sweep
+
 clean:
 	rm -rf $(OUT) generated/lib*.so generated/.build-* generated/.lock

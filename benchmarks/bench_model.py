@@ -172,14 +172,14 @@ def bench_cvodes():
     from scipy.integrate import solve_ivp
 
     from cobra_casadi import Scenario
-    from cobra_casadi.simulate import _integrate, simulate
+    from cobra_casadi.simulate import integrate_grid, simulate
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml")
     times = sc.output_times()
     x0 = sc.initial_state()
     simulate(sc)  # builds and caches the integrator
-    t_cv = _median_time(lambda: _integrate(sc, times, x0), repeat=15)
-    x_cv, stats = _integrate(sc, times, x0)
+    t_cv = _median_time(lambda: integrate_grid(sc, times), repeat=15)
+    x_cv, stats = integrate_grid(sc, times)
     t_sim = _median_time(lambda: simulate(sc), repeat=7)
     rhs = lambdified_cascade(sc.ring.mass_model)
     sig, par = sc.signal_vector(), sc.params()

@@ -50,6 +50,12 @@ NZ, NU = 7, 2  # u = [b̈, slack of the path constraints]
 QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
+#: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s)
+RATE_BOX = 10.0
+#: weight of constraint violations in the ℓ1 merit of the initial SQP's line search
+W_MERIT = 1e3
+#: iteration limit of the initial (cold) IPOPT solve before the loop starts
+INIT_MAX_ITER = 500
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
 #: positions of z's tumbling part in the full state x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy]
 X_OF_Z = (0, 1, 3, 4, 5)
@@ -170,7 +176,8 @@ class HeadingOCP:
         mg = mass * gravity
         th = math.radians(s.tilt_max_deg)
         tilt = z[0] - math.pi / 2
-        h = ca.vertcat((force[2] - self.n_min) / mg,
+        self.n_min_ocp = (s.n_min_frac + s.n_backoff_frac) * mass * gravity * math.cos(slope)
+        h = ca.vertcat((force[2] - self.n_min_ocp) / mg,
                        (s.friction_mu ** 2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg ** 2,
                        1 - tilt / th, 1 + tilt / th)
         self.path = ca.Function("path", [z, u], [h + slack], ["z", "u"], ["h"])
@@ -186,8 +193,13 @@ class HeadingOCP:
         self.terminal = ca.Function("terminal", [z, ref], [math.sqrt(s.w_heading + s.w_terminal) * (z[1] - math.pi - ref)],
                                     ["z", "ref"], ["r"])
         b_lo, b_hi = self.band
-        self.z_lb = np.array([-np.inf, -np.inf, -np.inf, -np.inf, -np.inf, b_lo, -s.db_max])
-        self.z_ub = np.array([np.inf, np.inf, np.inf, np.inf, np.inf, b_hi, s.db_max])
+        # a hard tilt box well beyond the soft bound keeps iterates away from the Euler
+        # singularity of the ring lying flat (θ = 0, π)
+        hard = math.radians(min(80.0, s.tilt_max_deg + 30.0))
+        # and boxes on the tilt and heading rates far beyond anything the ring does (|θ̇| stays
+        # below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured) keep linearised plans sane
+        self.z_lb = np.array([math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -np.inf, b_lo, -s.db_max])
+        self.z_ub = np.array([math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, np.inf, b_hi, s.db_max])
         self.u_lb, self.u_ub = np.array([-s.ddb_max, 0.0]), np.array([s.ddb_max, np.inf])
         self._layout()
 
@@ -214,10 +226,11 @@ class HeadingOCP:
         w[self.iu.ravel()] = np.asarray(U).ravel()
         return w
 
-    def nlp(self):
+    def nlp(self, objective: str = "track"):
         """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N]; g ordered
         [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k), path h(z_k, u_k)]; with the
-        equality flags and bounds lbg, ubg."""
+        equality flags and bounds lbg, ubg.  objective "max"/"min": the final heading instead of
+        tracking (plus the regularisation), for the reachability measurement."""
         N = self.N
         w = ca.SX.sym("w", self.nw)
         p = ca.SX.sym("p", NZ + N + 1)
@@ -233,8 +246,12 @@ class HeadingOCP:
             lbg += [0.0] * NZ + [0.0] * self.n_path
             ubg += [0.0] * NZ + [np.inf] * self.n_path
             eq += [True] * NZ + [False] * self.n_path
-        rN = self.terminal(Z[N], ref[N])
-        f += ca.dot(rN, rN)
+        if objective == "track":
+            rN = self.terminal(Z[N], ref[N])
+            f += ca.dot(rN, rN)
+        else:  # drop the tracking terms, keep the regularisation and the slack penalty
+            f -= sum(self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2 for k in range(N))
+            f += (-1.0 if objective == "max" else 1.0) * (Z[N][1] - math.pi)
         return {"x": w, "p": p, "f": f, "g": ca.vertcat(*g)}, np.array(lbg), np.array(ubg), eq
 
     def initial_guess(self, z0, u=None) -> np.ndarray:
@@ -242,10 +259,21 @@ class HeadingOCP:
         U = np.zeros((self.N, NU)) if u is None else np.asarray(u, dtype=float).reshape(self.N, NU)
         Z = [np.asarray(z0, dtype=float)]
         for k in range(self.N):
-            uk = U[k].copy()
-            # keep the shape inside its bounds: brake ḃ toward 0 near the band edges
-            Z.append(np.array(self.step(Z[-1], uk)).ravel())
+            U[k, 0] = self.shape_safe(Z[-1], U[k, 0])
+            U[k, 1] = 0.0
+            Z.append(np.array(self.step(Z[-1], U[k])).ravel())
         return self.join(np.array(Z), U)
+
+    def shape_safe(self, z, ddb: float) -> float:
+        """ddb clipped so that after one interval |ḃ| ≤ db_max and b stays in its band (when it
+        can; otherwise the strongest braking)."""
+        s, dt = self.settings, self.dt
+        b, db = float(z[5]), float(z[6])
+        lo = max(-s.ddb_max, (-s.db_max - db) / dt, 2 * (self.band[0] - b - db * dt) / dt ** 2)
+        hi = min(s.ddb_max, (s.db_max - db) / dt, 2 * (self.band[1] - b - db * dt) / dt ** 2)
+        if lo <= hi:
+            return float(np.clip(ddb, lo, hi))
+        return float(np.clip(-db / dt, -s.ddb_max, s.ddb_max))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -295,6 +323,7 @@ class RTISolver:
 
     def __init__(self, ocp: HeadingOCP):
         self.ocp = ocp
+        self._fg = None
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
         v = ca.vertcat(zs, us)
@@ -318,7 +347,9 @@ class RTISolver:
         defect, Jf, Hk, gk, hk, Jh = stage.map(N, "serial")(Zk, Uk, Zk1, ref[:N].T)
         HN, gN = term(zN, ref[N])
         nv = NZ + NU
-        reg = 1e-9 * ca.DM.eye(nv)
+        # Levenberg-Marquardt damping of the input step (b̈): a trust region for the one
+        # Gauss-Newton step per control step, without changing the OCP's optimum
+        reg = ca.diag(ca.DM([1e-9] * NZ + [s.rti_damping] + [1e-9] * (NU - 1)))
         H = ca.diagcat(*[Hk[:, k * nv:(k + 1) * nv] + reg for k in range(N)], HN + 1e-9 * ca.DM.eye(NZ))
         blocks = [ca.vertcat(Jf[:, k * nv:(k + 1) * nv], Jh[:, k * nv:(k + 1) * nv]) for k in range(N)]
         nc = NZ + ocp.n_path
@@ -360,15 +391,35 @@ class RTISolver:
         w, status, _ = self.iterate(w, p)
         return w, status, {}
 
-    def converge(self, w, p, max_iter: int = 50, tol: float = 1e-6):
-        """Full SQP (Gauss-Newton, full steps) from w: used once before the loop starts."""
+    def merit(self, w, p):
+        """ℓ1 merit: cost + W_MERIT·(|defects|₁ + path violations) (the exact-penalty function)."""
+        if self._fg is None:
+            nlp, self._lbg, self._ubg, _ = self.ocp.nlp()
+            self._fg = ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+        f, g = self._fg(w, p)
+        g = np.array(g).ravel()
+        viol = np.maximum(self._lbg - g, 0) + np.maximum(g - self._ubg, 0)
+        return float(f) + W_MERIT * float(np.sum(viol))
+
+    def converge(self, w, p, max_iter: int = 200, tol: float = 1e-6):
+        """Full SQP (Gauss-Newton with backtracking on the ℓ1 merit) from w: used once before the
+        loop starts, where full steps from a rollout diverge."""
         status, it = "not run", 0
+        m0 = self.merit(w, p)
         for it in range(1, max_iter + 1):
-            w_new, status, step = self.iterate(w, p)
+            w_full, status, step = self.iterate(w, p)
             if status != "ok":
                 break
-            w = w_new
-            if step < tol:
+            dw, t = w_full - w, 1.0
+            while t > 1e-4:
+                m1 = self.merit(w + t * dw, p)
+                if np.isfinite(m1) and m1 <= m0 - 1e-4 * t * abs(m0) * 0 - 1e-12:
+                    break
+                t *= 0.5
+            if t <= 1e-4:
+                break
+            w, m0 = w + t * dw, m1
+            if t * step < tol:
                 break
         return w, status, it
 
@@ -380,12 +431,13 @@ class NLPSolver:
     """A full NLP solve per control step: IPOPT (exact Hessian, warm-started from the shifted
     previous primal and dual solution) or fatrop (structure-exploiting interior point)."""
 
-    def __init__(self, ocp: HeadingOCP, name: str):
+    def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None):
         self.ocp, self.name = ocp, name
         s = ocp.settings
+        max_iter = max_iter or s.max_iter
         nlp, self.lbg, self.ubg, eq = ocp.nlp()
         if name == "ipopt":
-            ip = {"print_level": 0, "sb": "yes", "max_iter": s.max_iter, "tol": 1e-6,
+            ip = {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-6,
                   "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
                   "warm_start_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6,
                   "warm_start_slack_bound_push": 1e-6, "warm_start_slack_bound_frac": 1e-6,
@@ -395,7 +447,7 @@ class NLPSolver:
             opts = {"expand": True, "print_time": False, "ipopt": ip}
         elif name == "fatrop":
             opts = {"expand": True, "print_time": False, "structure_detection": "auto", "equality": eq,
-                    "fatrop": {"print_level": 0, "max_iter": s.max_iter, "tolerance": 1e-6}}
+                    "fatrop": {"print_level": 0, "max_iter": max_iter, "tolerance": 1e-6}}
         else:
             raise ValueError(f"solver = {name!r}; valid: rti, ipopt, fatrop")
         t0 = time.perf_counter()
@@ -476,11 +528,12 @@ class Controller:
             return
         p = self.params(z0, t0, reference)
         t = time.perf_counter()
-        if hasattr(self.solver, "converge"):
-            w, status, it = self.solver.converge(self.w, p)
-        else:
-            w, status, info = self.solver.solve(self.w, p)
-            it = info.get("iter")
+        if isinstance(self.solver, NLPSolver):
+            init = self.solver
+        else:  # full steps from a rollout diverge: converge with IPOPT once
+            init = NLPSolver(self.ocp, "ipopt", max_iter=INIT_MAX_ITER)
+        w, status, info = init.solve(self.w, p)
+        it = info.get("iter")
         self.init = {"solve_ms": (time.perf_counter() - t) * 1e3, "iterations": it, "status": status}
         if status == "ok":
             self.w = w
@@ -489,23 +542,28 @@ class Controller:
         ocp = self.ocp
         Z, U = ocp.split(w)
         zN = Z[-1]
-        # the appended input brakes ḃ toward 0 (keeps b in its band if the plan is run out)
-        u_last = np.array([np.clip(-zN[6] / ocp.dt, ocp.u_lb[0], ocp.u_ub[0]), 0.0])
+        # the appended input holds ḃ (b̈ = 0) unless that would leave the b band
+        b_next = zN[5] + zN[6] * ocp.dt
+        ddb = 0.0 if ocp.band[0] <= b_next <= ocp.band[1] else -zN[6] / ocp.dt
+        u_last = np.array([np.clip(ddb, ocp.u_lb[0], ocp.u_ub[0]), 0.0])
+        z_new = np.array(ocp.step(zN, u_last)).ravel()
+        if not (np.all(np.isfinite(z_new)) and np.all(z_new >= ocp.z_lb) and np.all(z_new <= ocp.z_ub)):
+            z_new = zN.copy()
         U2 = np.vstack([U[1:], u_last])
-        Z2 = np.vstack([Z[1:], np.array(ocp.step(zN, u_last)).ravel()])
-        return ocp.join(Z2, U2)
+        Z2 = np.vstack([Z[1:], z_new])
+        w2 = ocp.join(Z2, U2)
+        if not np.all(np.isfinite(w2)):
+            return None  # reinitialise from a rollout next step
+        return w2
 
     def safe_input(self, z, u):
-        """Clip u to |b̈| ≤ ddb_max and to what keeps |ḃ| ≤ db_max at the end of the interval."""
-        ocp, s = self.ocp, self.ocp.settings
-        lo = max(-s.ddb_max, (-s.db_max - z[6]) / ocp.dt)
-        hi = min(s.ddb_max, (s.db_max - z[6]) / ocp.dt)
-        return float(np.clip(u, lo, hi)) if lo <= hi else float(np.clip(-z[6] / ocp.dt, -s.ddb_max, s.ddb_max))
+        """The input actually applied: u within |b̈| ≤ ddb_max, keeping |ḃ| ≤ db_max and b in its band."""
+        return self.ocp.shape_safe(z, u)
 
     def __call__(self, z, t: float, reference) -> tuple[float, StepInfo]:
         ocp = self.ocp
         if self.w is None:
-            self.reset(z, t, reference)
+            self.w = ocp.initial_guess(z)
         p = self.params(z, t, reference)
         refs = p[NZ:]
         guess = self.w
@@ -522,6 +580,12 @@ class Controller:
         if fallback:
             self.failures += 1
             plan = guess
+            # next step starts from a dynamically consistent plan: the shifted inputs rolled out
+            # from the measured state (a failed QP often comes from a plan gone inconsistent)
+            Zg, Ug = ocp.split(guess)
+            rolled = ocp.initial_guess(z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, 1e3)))
+            if np.all(np.isfinite(rolled)):
+                guess = plan = rolled
         else:
             plan = w
         Z, U = ocp.split(plan)
@@ -742,6 +806,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
                bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}")
     psi_prev = None
     u = 0.0
+    plant_failure = None
     x, b, db = sim.state()
     controller.reset(z_from_x(x, b, db), 0.0, ref)
     try:
@@ -752,7 +817,11 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
                 x[1] += 2 * math.pi * round((psi_prev - x[1]) / (2 * math.pi))
             psi_prev = x[1]
             u, info = controller(z_from_x(x, b, db), t, ref)
-            cols = sim.advance(u, (k + 1) * dt)
+            try:
+                cols = sim.advance(u, (k + 1) * dt)
+            except RuntimeError as exc:  # the plant itself failed (e.g. CVODES): end the run here
+                plant_failure = {"time_s": t, "message": str(exc).strip().splitlines()[-1][:300]}
+                break
             n = len(cols["t"])
             cols.update({"heading_ref_deg": ref(cols["t"]), "u": np.full(n, u), "solve_ms": np.full(n, info.solve_ms),
                          "solver_status": np.full(n, 0.0 if not info.fallback else 1.0),
@@ -764,11 +833,14 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
                 steps[key].append(val)
             bar.update(dt)
             bar.set_postfix_str(f"solve {info.solve_ms:.1f} ms, failures {controller.failures}", refresh=False)
-        last = sim.final_sample(u)
-        n = len(last["t"])
-        last.update({"heading_ref_deg": ref(last["t"]), "u": np.full(n, u), "solve_ms": np.full(n, np.nan),
-                     "solver_status": np.full(n, 0.0), "mpc_step": np.full(n, float(n_steps))})
-        pieces.append(last)
+        last = sim.final_sample(u) if plant_failure is None else None
+        if last is None:
+            pieces.append({k: v[:0] for k, v in pieces[-1].items()} if pieces else {})
+        else:
+            n = len(last["t"])
+            last.update({"heading_ref_deg": ref(last["t"]), "u": np.full(n, u), "solve_ms": np.full(n, np.nan),
+                         "solver_status": np.full(n, 0.0), "mpc_step": np.full(n, float(n_steps))})
+            pieces.append(last)
     finally:
         bar.close()
         sim.close()
@@ -777,6 +849,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     steps = {k: np.array(v) for k, v in steps.items()}
     result = MPCResult(scenario, ref, plant, settings, columns, steps)
     result.summary = summarize(result, ocp, controller)
+    result.summary["plant_failure"] = plant_failure
     return result
 
 
@@ -854,4 +927,174 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     }
     if "lift_off" in c:
         out["lift_off"] = bool(viol["lift_off_samples"] > 0)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs
+# ---------------------------------------------------------------------------------------------
+MPC_COLUMNS = ("heading_ref_deg", "u", "solve_ms", "solver_status", "mpc_step")
+
+
+def plot_result(result: MPCResult, out_dir, prefix: str = "") -> list[Path]:
+    """PNG figures with units: heading vs reference, tilt, b and a, normal force, solve time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    c, st, s = result.columns, result.steps, result.settings
+    summ = result.summary
+    title = f"{result.reference.text} on the {result.plant} plant ({summ.get('solver', s.solver)})"
+    paths = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        path = out_dir / f"{prefix}{name}"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(c["t"], c["heading_deg"], label="heading")
+    ax.plot(c["t"], c["heading_ref_deg"], "k--", lw=1, label="reference")
+    ax.set(xlabel="time t (s)", ylabel="heading (deg)", title=f"Heading: {title}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, "heading.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(c["t"], c["tilt_deg"], label="tilt")
+    for sign in (1, -1):
+        ax.axhline(sign * s.tilt_max_deg, color="r", ls=":", lw=1, label="bound" if sign > 0 else None)
+    ax.set(xlabel="time t (s)", ylabel="tilt (deg)", title="Tilt (positive: CoM left of contact)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, "tilt.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(c["t"], c["b"], label="b (through the contact)")
+    ax.plot(c["t"], c["a"], label="a = A(b) (along travel)")
+    lo, hi = s.band(result.scenario.ring.perimeter)
+    ax.axhline(lo, color="r", ls=":", lw=1, label="b band")
+    ax.axhline(hi, color="r", ls=":", lw=1)
+    ax.set(xlabel="time t (s)", ylabel="semi-axis (m)", title="Shape: semi-axes b(t) and a(t)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, "shape.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(c["t"], c["normal_force"], label="normal force N")
+    ax.axhline(summ["n_min_N"], color="r", ls=":", label=f"N_min = {summ['n_min_N']:.2f} N")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set(xlabel="time t (s)", ylabel="normal force (N)", title="Contact normal force")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, "normal_force.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ok = ~st["fallback"].astype(bool)
+    ax.semilogy(st["t"][ok], st["solve_ms"][ok], ".", ms=3, label="solve")
+    if (~ok).any():
+        ax.semilogy(st["t"][~ok], st["solve_ms"][~ok], "rx", label="failed (previous plan applied)")
+    ax.axhline(1e3 * result.settings.control_dt, color="k", ls="--", lw=1, label="control interval")
+    ax.axhline(5.0, color="g", ls=":", lw=1, label="5 ms goal (median)")
+    ax.set(xlabel="time t (s)", ylabel="solve time per step (ms)", title="Solver time per control step")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    save(fig, "solve_time.png")
+    return paths
+
+
+def write_outputs(result: MPCResult, out_dir) -> None:
+    """trajectory.csv, summary.json and the figures into the (existing) folder out_dir."""
+    from .output import write_csv, write_json
+    from .simulate import CSV_COLUMNS
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_csv(out_dir / "trajectory.csv", result.columns, list(CSV_COLUMNS) + list(MPC_COLUMNS))
+    write_json(out_dir / "summary.json", result.summary)
+    plot_result(result, out_dir)
+
+
+def format_summary(s: dict) -> str:
+    sm = s["solve_ms"]
+    settle = "-" if s["settling_time_s"] is None else f"{s['settling_time_s']:.2f} s"
+    viol = sum(v for v in s["constraint_violations"].values())
+    lines = [
+        f"{s['reference']} on {s['plant']} ({s['solver']}, N = {s['horizon']}, dt = {s['control_dt_s']} s): "
+        f"RMS heading error {s['rms_heading_error_deg']:.2f} deg after {s['rms_from_s']:g} s, "
+        f"{s['rms_heading_error_after_2s_deg']:.2f} deg after 2 s; final error {s['final_heading_error_deg']:+.2f} deg; "
+        f"settling {settle}",
+        f"  max |tilt| {s['max_abs_tilt_deg']:.1f} deg, min normal force {s['min_normal_force_N']:.2f} N "
+        f"(N_min {s['n_min_N']:.2f} N), constraint-violating samples {viol}, solver failures {s['solver_failures']}",
+        f"  solve time median {sm['median']:.2f} ms, p90 {sm['p90']:.2f} ms, max {sm['max']:.2f} ms over {sm['steps']} steps",
+    ]
+    if s.get("reference_unreachable"):
+        lines.append(f"  reference unreachable: the plans end farther than {s.get('reach_tol_deg', 2)} deg from it "
+                     f"(final error {s['final_heading_error_deg']:+.2f} deg) while the constraints hold")
+    if s.get("plant_failure"):
+        lines.append(f"  plant failed at t = {s['plant_failure']['time_s']:.2f} s: {s['plant_failure']['message']}")
+    return "\n".join(lines)
+
+
+def main_mpc(args) -> int:
+    """``cobra mpc SCENARIO --plant cascade|discrete --reference REF --out DIR [--solver S] [--duration T]``."""
+    from .output import atomic_output
+
+    scenario = Scenario.from_toml(args.scenario)
+    settings = scenario.mpc
+    if getattr(args, "solver", None):
+        settings = dataclasses.replace(settings, solver=args.solver)
+    settings.check(scenario)
+    ref = parse_reference(args.reference)
+    duration = args.duration if getattr(args, "duration", None) is not None else scenario.run.duration
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"--duration = {duration} s must be > 0")
+    result = run_closed_loop(scenario, ref, plant=args.plant, settings=settings, duration=duration,
+                             progress=not getattr(args, "quiet", False))
+    with atomic_output(args.out) as tmp:
+        write_outputs(result, tmp)
+    print(format_summary(result.summary))
+    print(f"wrote {args.out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Reachability
+# ---------------------------------------------------------------------------------------------
+def reachable_headings(scenario: Scenario, times=(1.0, 2.0, 4.0), settings: MPCSettings | None = None,
+                       progress: bool = False) -> list[dict]:
+    """Smallest and largest heading (deg) reachable at each time from the scenario's initial
+    state and shape, under the controller's constraints (open-loop OCPs, IPOPT, perfect model).
+    Local optima: each value is a heading the ring does reach (a lower bound of the true range's
+    extent), with the IPOPT status."""
+    settings = settings if settings is not None else scenario.mpc
+    out = []
+    z0 = None
+    for T in times:
+        N = max(2, int(round(T / settings.control_dt)))
+        ocp = HeadingOCP(scenario, dataclasses.replace(settings, horizon=N))
+        if z0 is None:
+            z0 = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)
+        row = {"time_s": N * ocp.dt}
+        for sense in ("min", "max"):
+            nlp, lbg, ubg, _ = ocp.nlp(objective=sense)
+            t0 = time.perf_counter()
+            solver = ca.nlpsol("reach", "ipopt", nlp, {"print_time": False, "ipopt": {
+                "print_level": 0, "sb": "yes", "max_iter": 1000, "tol": 1e-6}})
+            sol = solver(x0=ocp.initial_guess(z0), p=np.concatenate([z0, np.zeros(N + 1)]),
+                         lbx=ocp.lbw, ubx=ocp.ubw, lbg=lbg, ubg=ubg)
+            Z, U = ocp.split(np.array(sol["x"]).ravel())
+            st = solver.stats()
+            row[f"{sense}_deg"] = math.degrees(Z[-1, 1] - math.pi)
+            row[f"{sense}_status"] = st["return_status"]
+            row[f"{sense}_max_slack"] = float(np.max(U[:, 1]))
+            row[f"{sense}_wall_s"] = time.perf_counter() - t0
+            if progress:
+                print(f"  reachable at {row['time_s']:.2f} s: {sense} {row[f'{sense}_deg']:+.2f} deg "
+                      f"({st['return_status']}, {row[f'{sense}_wall_s']:.1f} s)", flush=True)
+        out.append(row)
     return out

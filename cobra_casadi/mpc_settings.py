@@ -31,6 +31,8 @@ class MPCSettings:
       b_min_frac, b_max_frac: b band as fractions of P/4 (default well inside (0, P/4)).
       db_max: |ḃ| bound (m/s); ddb_max: |b̈| bound (m/s²), the input.
       n_min_frac: normal force N ≥ n_min_frac · m g cos α (must be in [0, 1)).
+      n_backoff_frac: the OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that
+        the plant, between nodes and under model error, stays above N_min (constraint tightening).
       friction_mu: friction ratio |F_t| / N ≤ friction_mu (the discrete ring's μ is 5).
       tilt_max_deg: |tilt| bound (degrees).
     Cost
@@ -44,6 +46,9 @@ class MPCSettings:
       max_iter: iteration limit of ipopt / fatrop; time_limit_s: wall-time limit of one solve
         (ipopt, fatrop; 0 = none); a solve beyond either counts as a failure.
       qp_iter_max: HPIPM iteration limit (rti).
+      rti_damping: Levenberg-Marquardt weight on the b̈ step of each RTI QP (a trust region:
+        the converged optimum is unchanged, one step per control step stays in the region
+        where the linearisation holds).
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
       cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
     Reporting
@@ -54,7 +59,7 @@ class MPCSettings:
 
     control_dt: float = 0.05
     horizon: int = 60
-    rk_steps: int = 2
+    rk_steps: int = 4
     mass_model: str = ""
     posture: str = "fit"
     posture_fit_tol: float = 1e-7
@@ -63,17 +68,19 @@ class MPCSettings:
     db_max: float = 1.0
     ddb_max: float = 30.0
     n_min_frac: float = 0.2
+    n_backoff_frac: float = 0.1
     friction_mu: float = 5.0
     tilt_max_deg: float = 45.0
     w_heading: float = 1.0
     w_terminal: float = 10.0
     w_db: float = 1e-4
-    w_ddb: float = 1e-7
+    w_ddb: float = 1e-5
     w_tilt_rate: float = 1e-5
     solver: str = "rti"
     max_iter: int = 100
     time_limit_s: float = 0.0
     qp_iter_max: int = 50
+    rti_damping: float = 1e-2
     compile: bool = True
     cache_dir: str = ""
     rms_from_s: float = 1.0
@@ -97,7 +104,7 @@ class MPCSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
-        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "time_limit_s", "rms_from_s", "friction_mu"):
+        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_damping", "n_backoff_frac", "time_limit_s", "rms_from_s", "friction_mu"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
@@ -114,6 +121,9 @@ class MPCSettings:
         if not 0 <= self.n_min_frac < 1:
             raise ValueError(f"mpc.n_min_frac = {self.n_min_frac}: N_min must lie in [0, 1) x m g cos(alpha); "
                              "at or above m g cos(alpha) (the mean normal force) no motion keeps it")
+        if self.n_min_frac + self.n_backoff_frac >= 1:
+            raise ValueError(f"mpc.n_min_frac + mpc.n_backoff_frac = {self.n_min_frac + self.n_backoff_frac:g}: "
+                             "the tightened N_min must stay below m g cos(alpha)")
         if self.tilt_max_deg >= 90:
             raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
 

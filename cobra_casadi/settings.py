@@ -7,6 +7,7 @@ scenario ([ring], [run], [discrete], [mpc], ...) goes through it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 
@@ -45,14 +46,19 @@ def coerce(value, tp, where: str):
     return value
 
 
+@functools.lru_cache(maxsize=None)
+def _schema(cls):
+    """Type hints and init field names of a settings dataclass (resolved once per class)."""
+    return typing.get_type_hints(cls), frozenset(f.name for f in dataclasses.fields(cls) if f.init)
+
+
 def from_table(cls, table, where: str):
     """Instantiate dataclass ``cls`` from the TOML table ``table`` found at ``where``."""
     if table is None:
         return cls()
     if not isinstance(table, dict):
         raise ValueError(f"[{where}] must be a table, got {table!r}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    hints, fields = _schema(cls)
     unknown = sorted(set(table) - fields)
     if unknown:
         raise ValueError(f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: {', '.join(sorted(fields))}")

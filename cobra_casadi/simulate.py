@@ -5,7 +5,9 @@ Public entry points
 simulate(scenario) -> Trajectory     the CVODES run of one scenario (compiled model).
 Trajectory                           arrays named as trajectory.csv's columns, plus summary().
 CSV_COLUMNS                          the column order of trajectory.csv.
-evaluate_outputs(x, t, scenario)     outputs of states x (8×n) at times t (shared with MPC/discrete).
+integrate_grid(scenario)             the bare CVODES states on the output grid (sweeps).
+output_matrix(x, t, scenario)        cascade_outputs of states x (8×n) at times t, as a matrix.
+evaluate_outputs(x, t, scenario)     the same as CSV-named columns (shared with MPC/discrete).
 SimulationError                      CVODES failed: carries the time reached and the message.
 """
 from __future__ import annotations
@@ -93,72 +95,102 @@ def _params(scenario: Scenario):
     return np.array(scenario.params())
 
 
-def evaluate_outputs(x: np.ndarray, t: np.ndarray, scenario: Scenario, shape=None) -> dict:
-    """All CSV columns for states ``x`` (8×n) at times ``t``.
+_MAPS: dict = {}
+
+
+def mapped(name: str, n: int) -> ca.Function:
+    """The compiled Function ``name`` mapped over n columns (cached)."""
+    key = (name, n)
+    if key not in _MAPS:
+        _MAPS[key] = load_model().function(name).map(n)
+    return _MAPS[key]
+
+
+def output_matrix(x: np.ndarray, t: np.ndarray, scenario: Scenario, shape=None) -> np.ndarray:
+    """``cascade_outputs`` (rows: the manifest's output_columns) of states x (8×n) at times t.
 
     ``shape`` (3×n: b, ḃ, b̈) defaults to the scenario's input signal at ``t``.
     """
-    model = load_model()
     x = np.atleast_2d(np.asarray(x, dtype=float))
     n = x.shape[1]
     if shape is None:
-        b, db, ddb = model.function("shape_signal").map(n)(t[None, :], np.tile(np.array(scenario.signal_vector())[:, None], n))
-        shape = np.vstack([np.array(b), np.array(db), np.array(ddb)])
-    f = model.function(f"cascade_outputs_{scenario.ring.mass_model}").map(n)
-    out = np.array(f(x, shape, np.tile(_params(scenario)[:, None], n)))
-    cols = dict(zip(model.output_columns, out))
-    result = {"t": np.asarray(t, dtype=float)}
-    for name in CSV_COLUMNS[1:]:
-        if name == "heading_deg":
-            result[name] = np.degrees(cols["heading"])
-        elif name == "tilt_deg":
-            result[name] = np.degrees(cols["tilt"])
-        elif name in STATE_NAMES:
-            result[name] = x[STATE_NAMES.index(name)]
-        elif name == "ddb":
-            result[name] = np.asarray(shape[2]).ravel()
-        else:
-            result[name] = cols[name]
-    return result
+        sig = np.tile(np.array(scenario.signal_vector())[:, None], n)
+        shape = np.vstack([np.array(v) for v in mapped("shape_signal", n)(np.asarray(t, dtype=float)[None, :], sig)])
+    out = mapped(f"cascade_outputs_{scenario.ring.mass_model}", n)(x, shape, np.tile(_params(scenario)[:, None], n))
+    return np.vstack([np.array(out), np.asarray(shape)[2:3]])  # the last row is b-ddot
+
+
+def evaluate_outputs(x: np.ndarray, t: np.ndarray, scenario: Scenario, shape=None) -> dict:
+    """All CSV columns for states ``x`` (8×n) at times ``t`` (see output_matrix)."""
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    out = output_matrix(x, t, scenario, shape)
+    cols = dict(zip(load_model().output_columns + ["ddb"], out))
+    cols["heading_deg"] = np.degrees(cols["heading"])
+    cols["tilt_deg"] = np.degrees(cols["tilt"])
+    cols.update(zip(STATE_NAMES, x))
+    cols["t"] = np.asarray(t, dtype=float)
+    return {name: cols[name] for name in CSV_COLUMNS}
 
 
 _INTEGRATORS: dict = {}
 
 
-def integrator(mass_model: str, times: tuple, rtol: float, atol: float) -> ca.Function:
-    """A cached CVODES integrator of ``cascade_ode_<mass_model>`` with outputs at ``times``.
+def _dae(mass_model: str, scaled: bool):
+    ode = load_model().function(f"cascade_ode_{mass_model}")
+    t, x = ca.MX.sym("t"), ca.MX.sym("x", 8)
+    if not scaled:
+        p = ca.MX.sym("p", 9)
+        return {"t": t, "x": x, "p": p, "ode": ode(t, x, p[:5], p[5:])}
+    # Time s in [0, 1] maps to t_start + s h: one integrator serves any interval.
+    p = ca.MX.sym("p", 11)
+    return {"t": t, "x": x, "p": p, "ode": p[10] * ode(p[9] + t * p[10], x, p[:5], p[5:9])}
+
+
+def integrator(mass_model: str, times: tuple | None, rtol: float, atol: float) -> ca.Function:
+    """A cached CVODES integrator of ``cascade_ode_<mass_model>`` with outputs at ``times``;
+    ``times=None`` gives the interval integrator (p = [signal, params, t_start, h], s in [0, 1]).
 
     Adams (non-stiff) with Newton iterations and the compiled Jacobian: measured fastest on the
     paper scenario (BDF took twice the right-hand-side evaluations).
     """
     key = (mass_model, times, rtol, atol)
     if key not in _INTEGRATORS:
-        ode = load_model().function(f"cascade_ode_{mass_model}")
-        t, x, p = ca.MX.sym("t"), ca.MX.sym("x", 8), ca.MX.sym("p", 9)
-        dae = {"t": t, "x": x, "p": p, "ode": ode(t, x, p[:5], p[5:])}
         opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
                 "max_num_steps": 200000, "disable_internal_warnings": True}
-        _INTEGRATORS[key] = ca.integrator(f"cobra_{mass_model}", "cvodes", dae, times[0], list(times[1:]), opts)
+        t0, tout = (0.0, [1.0]) if times is None else (times[0], list(times[1:]))
+        _INTEGRATORS[key] = ca.integrator(f"cobra_{mass_model}", "cvodes", _dae(mass_model, times is None), t0, tout, opts)
     return _INTEGRATORS[key]
 
 
-def _integrate(scenario: Scenario, times: np.ndarray, x0: np.ndarray):
+def integrate_grid(scenario: Scenario, times: np.ndarray | None = None):
+    """States (8×n) on ``times`` (default: the output grid) and CVODES statistics.
+
+    Raises RuntimeError (CasADi's) when CVODES fails.
+    """
+    times = scenario.output_times() if times is None else times
     run = scenario.run
+    x0 = scenario.initial_state()
     F = integrator(scenario.ring.mass_model, tuple(float(v) for v in times), run.rtol, run.atol)
-    p = np.concatenate([scenario.signal_vector(), _params(scenario)])
-    res = F(x0=x0, p=p)
+    res = F(x0=x0, p=np.concatenate([scenario.signal_vector(), _params(scenario)]))
     return np.hstack([x0[:, None], np.array(res["xf"])]), F.stats()
 
 
-def _failure_point(scenario: Scenario, times: np.ndarray, x0: np.ndarray):
+def _advance(scenario: Scenario, t_start: float, t_end: float, x: np.ndarray) -> np.ndarray:
+    """The state at t_end from x at t_start (the interval integrator)."""
+    run = scenario.run
+    F = integrator(scenario.ring.mass_model, None, run.rtol, run.atol)
+    p = np.concatenate([scenario.signal_vector(), _params(scenario), [t_start, t_end - t_start]])
+    return np.array(F(x0=x, p=p)["xf"]).ravel()
+
+
+def _failure_point(scenario: Scenario, times: np.ndarray):
     """Re-integrate output step by step to find where CVODES fails; returns (states, time, message)."""
-    xs = [x0]
+    xs = [scenario.initial_state()]
     for k in range(1, len(times)):
         try:
-            x_next, _ = _integrate(scenario, times[k - 1:k + 1], xs[-1])
+            xs.append(_advance(scenario, times[k - 1], times[k], xs[-1]))
         except RuntimeError as exc:
             return np.array(xs).T, float(times[k - 1]), str(exc).strip().splitlines()[-1]
-        xs.append(x_next[:, -1])
     return np.array(xs).T, float(times[-1]), ""
 
 
@@ -171,18 +203,14 @@ def _contact_loss(scenario: Scenario, x: np.ndarray, t: np.ndarray, normal: np.n
     if k == 0:
         return 0.0, x[:, :1]
     lo, hi = float(t[k - 1]), float(t[k])
-    x_lo = x[:, k - 1]
-    x_hi = x[:, k]
-    for _ in range(40):
+    x_lo, x_hi = x[:, k - 1], x[:, k]
+    while hi - lo > 1e-9:
         mid = 0.5 * (lo + hi)
-        xm, _ = _integrate(scenario, np.array([lo, mid]), x_lo)
-        nm = evaluate_outputs(xm[:, -1:], np.array([mid]), scenario)["normal_force"][0]
-        if nm > 0:
-            lo, x_lo = mid, xm[:, -1]
+        xm = _advance(scenario, lo, mid, x_lo)
+        if evaluate_outputs(xm[:, None], np.array([mid]), scenario)["normal_force"][0] > 0:
+            lo, x_lo = mid, xm
         else:
-            hi, x_hi = mid, xm[:, -1]
-        if hi - lo < 1e-9:
-            break
+            hi, x_hi = mid, xm
     return hi, x_hi[:, None]
 
 
@@ -196,13 +224,12 @@ def simulate(scenario: Scenario) -> Trajectory:
     if not isinstance(scenario, Scenario):
         raise TypeError(f"simulate() takes a Scenario, got {type(scenario).__name__}")
     times = scenario.output_times()
-    x0 = scenario.initial_state()
     t_wall = time.perf_counter()
     failure = None
     try:
-        x, stats = _integrate(scenario, times, x0)
+        x, stats = integrate_grid(scenario, times)
     except RuntimeError:
-        x, t_reached, message = _failure_point(scenario, times, x0)
+        x, t_reached, message = _failure_point(scenario, times)
         failure = (t_reached, message)
         times = times[: x.shape[1]]
         stats = {}

@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
-import importlib
 import itertools
 import json
 import math
@@ -124,7 +123,8 @@ def _parse_axis(name: str, spec, base: Scenario, where: str) -> Axis:
             values = np.geomspace(start, stop, num)
         else:
             values = np.linspace(start, stop, num)
-        return Axis(name, tuple(float(v) for v in values), log=scale == "log")
+        # 12 significant digits: 1.85, not linspace's 1.8499999999999999
+        return Axis(name, tuple(float(f"{v:.12g}") for v in values), log=scale == "log")
     if not isinstance(spec, list):
         raise ValueError(f"{where} = {spec!r} must be a list of values or a range table {{start, stop, num, scale}}")
     if not spec:
@@ -248,18 +248,21 @@ class Sweep:
         shape = [len(a.values) for a in self.axes]
         return [tuple(a.values[j] for a, j in zip(self.axes, np.unravel_index(i, shape))) for i in range(lo, hi)]
 
-    def to_dict(self) -> dict:
-        """Everything that decides the results (recorded in DIR/sweep.json)."""
-        return {"name": self.name, "base": self.base.to_dict(), "fields": list(self.fields),
+    def spec(self) -> dict:
+        """Everything that decides the results (names aside), as JSON-ready data."""
+        base = self.base.to_dict()
+        base.pop("name")
+        spec = {"base": base, "fields": list(self.fields),
                 "axes": None if self.axes is None else [dataclasses.asdict(a) for a in self.axes],
-                "points": [list(p) for p in self.explicit], "times": list(self.times),
-                "chunk_size": self.chunk_size}
+                "points": [list(p) for p in self.explicit], "times": list(self.times), "chunk_size": self.chunk_size}
+        return json.loads(json.dumps(spec, default=list))
 
     def fingerprint(self) -> str:
+        """Hash of spec() and of the generated model's C source: what --resume must match."""
         from .model import load_model
 
-        spec = {**self.to_dict(), "model": load_model().manifest.get("c_sha256")}
-        return hashlib.sha256(json.dumps(spec, sort_keys=True, default=list).encode()).hexdigest()
+        spec = {**self.spec(), "model": load_model().manifest.get("c_sha256")}
+        return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
 
 
 def load_sweep(path) -> Sweep:
@@ -281,18 +284,6 @@ def load_sweep(path) -> Sweep:
 def _grid_index(grid: np.ndarray, t: float):
     k = int(np.searchsorted(grid, t - 1e-9 * max(1.0, abs(t))))
     return k if k < len(grid) and abs(grid[k] - t) <= 1e-9 * max(1.0, abs(t)) else None
-
-
-_MAPS: dict = {}
-
-
-def _mapped(name: str, n: int):
-    from .model import load_model
-
-    key = (name, n)
-    if key not in _MAPS:
-        _MAPS[key] = load_model().function(name).map(n)
-    return _MAPS[key]
 
 
 def _finite(v):
@@ -325,42 +316,24 @@ def point_metrics(scenario: Scenario, times) -> dict:
     ``simulate()`` itself (contact-loss bisection, failure report).  Raises SimulationError.
     """
     from .model import load_model
-    from .simulate import integrator, simulate
+    from .simulate import integrate_grid, output_matrix, simulate
 
     grid = scenario.output_times()
-    x0 = scenario.initial_state()
-    run = scenario.run
-    F = integrator(scenario.ring.mass_model, tuple(float(v) for v in grid), run.rtol, run.atol)
-    p = np.concatenate([scenario.signal_vector(), np.array(scenario.params())])
     try:
-        xf = np.array(F(x0=x0, p=p)["xf"])
+        x, stats = integrate_grid(scenario, grid)
     except RuntimeError:
-        xf = None
-    if xf is not None:
-        n = grid.size
-        x = np.hstack([x0[:, None], xf])
-        b, db, ddb = _mapped("shape_signal", n)(grid[None, :], np.tile(np.array(scenario.signal_vector())[:, None], n))
-        shape = np.vstack([np.array(b), np.array(db), np.array(ddb)])
-        out = np.array(_mapped(f"cascade_outputs_{scenario.ring.mass_model}", n)(
-            x, shape, np.tile(np.array(scenario.params())[:, None], n)))
+        x = None
+    if x is not None:
+        out = output_matrix(x, grid, scenario)
         col = load_model().output_columns.index
         normal = out[col("normal_force")]
         if not np.any(normal <= 0):
-            stats = F.stats()
             return _metrics(grid, np.degrees(out[col("heading")]), np.degrees(out[col("tilt")]), normal,
                             out[col("friction_ratio")], None, int(stats.get("nsteps", 0)),
                             int(stats.get("nfevals", 0)), times)
-    # simulate() caches one integrator per contact-loss bisection step (~25 per run, 45 KiB each):
-    # forget those after the run so that a long sweep's memory stays bounded.
-    cache = getattr(importlib.import_module(".simulate", __package__), "_INTEGRATORS", {})
-    before = set(cache)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # on_contact_loss = "warn"
-            tr = simulate(scenario)
-    finally:
-        for key in set(cache) - before:
-            cache.pop(key, None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # on_contact_loss = "warn"
+        tr = simulate(scenario)
     c = tr.columns
     return _metrics(c["t"], c["heading_deg"], c["tilt_deg"], c["normal_force"], c["friction_ratio"],
                     tr.contact_loss_time, tr.stats["steps"], tr.stats["rhs_evaluations"], times)
@@ -372,24 +345,23 @@ _BASELINE_CACHE_SIZE = 4096
 _RUN_LOCK = threading.Lock()  # one CasADi run at a time per process (Dask workers may have threads)
 
 
-def _baseline_of(sc: Scenario, base: Scenario) -> Scenario:
-    u = base.input
-    return sc.with_updates({"input.kind": "constant", "input.amplitude": u.amplitude, "input.t0": u.t0,
-                            "input.sharpness": u.sharpness})
+def _baseline_metrics(sc: Scenario, base: Scenario, times):
+    """(metrics or SimulationError, ran) of the no-input baseline of ``sc``, cached per process.
 
-
-def _baseline_metrics(bl: Scenario, times):
-    """(metrics or SimulationError, ran) for a baseline, cached per process."""
+    The baseline is ``sc`` with input.kind = "constant" and the input's amplitude, t0 and
+    sharpness (which a constant b ignores) set to the base's, so points differing only in
+    them share it; the Scenario is built only when the cache misses."""
     from .simulate import SimulationError
 
-    d = bl.to_dict()
-    key = json.dumps({k: d[k] for k in SWEEPABLE_TABLES}, sort_keys=True)
-    key = (key, times)
+    d = sc.to_dict()
+    u = base.input
+    d["input"].update(kind="constant", amplitude=u.amplitude, t0=u.t0, sharpness=u.sharpness)
+    key = (json.dumps({k: d[k] for k in SWEEPABLE_TABLES}, sort_keys=True), times)
     if key in _BASELINES:
         _BASELINES.move_to_end(key)
         return _BASELINES[key], False
     try:
-        value = point_metrics(bl, times)
+        value = point_metrics(Scenario.from_dict(d), times)
     except SimulationError as exc:
         value = exc
     _BASELINES[key] = value
@@ -400,11 +372,17 @@ def _baseline_metrics(bl: Scenario, times):
 
 def run_chunk(task: dict) -> dict:
     """Run one chunk (a plain dict, see ``_task``) in this process; returns its rows as columns
-    plus ``_runs`` (CVODES runs done) and ``_wall`` (s).  Used by every executor."""
+    plus ``_runs`` (CVODES runs done), ``_wall`` and ``_cpu`` (s).  Used by every executor."""
     from .simulate import SimulationError
 
+    from .model import load_model
+
+    mine = load_model().manifest.get("c_sha256")
+    if mine != task["model"]:
+        raise RuntimeError(f"this worker's generated model ({str(mine)[:12]}) is not the sweep's ({task['model'][:12]}): "
+                           "install the same cobra-casadi and run `make derive` on every Dask worker")
     with _RUN_LOCK:
-        t_chunk = time.perf_counter()
+        t_chunk, cpu_chunk = time.perf_counter(), time.process_time()
         base = _BASES.get(task["fingerprint"])
         if base is None:
             base = _BASES[task["fingerprint"]] = Scenario.from_dict(task["base"])
@@ -427,13 +405,14 @@ def run_chunk(task: dict) -> dict:
                 rows.append({**row, "status": "solver_failed", "reason": f"input run: {exc}",
                              "wall_time_s": time.perf_counter() - t0})
                 continue
-            bm, ran = _baseline_metrics(_baseline_of(sc, base), want)
+            bm, ran = _baseline_metrics(sc, base, want)
             runs += ran
             row.update(_row(m, bm, times))
             row["wall_time_s"] = time.perf_counter() - t0
             rows.append(row)
         cols = {name: [r.get(name) for r in rows] for name in _columns(task["fields"], times)}
         cols["_runs"], cols["_wall"] = runs, time.perf_counter() - t_chunk
+        cols["_cpu"] = time.process_time() - cpu_chunk
         return cols
 
 
@@ -493,7 +472,10 @@ def _schema(sweep: Sweep):
 
 
 def _task(sweep: Sweep, k: int, fingerprint: str) -> dict:
-    return {"fingerprint": fingerprint, "base": sweep.base.to_dict(), "fields": list(sweep.fields),
+    from .model import load_model
+
+    return {"fingerprint": fingerprint, "model": load_model().manifest.get("c_sha256"),
+            "base": sweep.base.to_dict(), "fields": list(sweep.fields),
             "times": list(sweep.times), "first": k * sweep.chunk_size, "points": sweep.chunk_points(k)}
 
 
@@ -508,6 +490,7 @@ class Execution:
     resume: skip the chunks DIR already holds (DIR must hold the same sweep).
     yes: allow more points than the sweep's max_points.
     progress: show a tqdm bar (points, rate).
+    figures: write the PNG figures after the table.
     """
 
     workers: int | None = None
@@ -515,6 +498,7 @@ class Execution:
     resume: bool = False
     yes: bool = False
     progress: bool = True
+    figures: bool = True
 
     def __post_init__(self):
         if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
@@ -529,7 +513,8 @@ class Execution:
 
 
 def _worker_init(parent: int) -> None:
-    """Local workers die with the sweep process (Linux), even if it is killed with SIGKILL."""
+    """Local workers die with their parent (Linux), even if the sweep is killed with SIGKILL:
+    the sweep process (fork) or the fork server, which exits with the sweep process."""
     try:
         import ctypes
         import signal
@@ -539,6 +524,10 @@ def _worker_init(parent: int) -> None:
         pass
     if os.getppid() != parent:  # the parent died before prctl
         os._exit(1)
+
+
+def _forkserver_init() -> None:
+    _worker_init(os.getppid())
 
 
 @contextlib.contextmanager
@@ -553,11 +542,12 @@ def _local_executor(tasks, n_workers):
     from .model import load_model
 
     load_model()  # forked workers inherit the loaded model
-    ctx = mp.get_context("fork" if threading.active_count() == 1 else "forkserver")
-    if ctx.get_start_method() == "forkserver":
+    if threading.active_count() == 1:
+        ctx, init = mp.get_context("fork"), dict(initializer=_worker_init, initargs=(os.getpid(),))
+    else:
+        ctx, init = mp.get_context("forkserver"), dict(initializer=_forkserver_init)
         ctx.set_forkserver_preload([__name__])
-    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init,
-                               initargs=(os.getpid(),))
+    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, **init)
     futures = []
     try:
         futures = [pool.submit(run_chunk, t) for t in tasks]
@@ -622,8 +612,8 @@ def _done_chunks(out: Path, n_chunks: int) -> set:
     return done
 
 
-def _prepare(out: Path, sweep: Sweep, fingerprint: str, resume: bool) -> set:
-    """Create or check DIR; return the chunks already done."""
+def _check_out(out: Path, sweep: Sweep, fingerprint: str, resume: bool) -> set | None:
+    """Check DIR; return the chunks already done, or None if DIR holds no sweep yet."""
     manifest = out / "sweep.json"
     if manifest.exists():
         old = json.loads(manifest.read_text())
@@ -632,17 +622,21 @@ def _prepare(out: Path, sweep: Sweep, fingerprint: str, resume: bool) -> set:
             raise ValueError(f"{out} already holds sweep {old.get('name')!r} ({n_old} of {old.get('chunks')} chunks done); "
                              "pass --resume to continue it, or choose another --out")
         if old.get("fingerprint") != fingerprint:
-            why = ("the generated model changed since" if old.get("spec") == json.loads(json.dumps(sweep.to_dict(), default=list))
+            why = ("the generated model changed since" if old.get("spec") == sweep.spec()
                    else "the sweep file (base, fields, values, times or chunk_size) differs from")
             raise ValueError(f"cannot --resume into {out}: {why} the run that wrote it; choose another --out")
         for stale in (out / "chunks").glob(".*.tmp-*"):
             stale.unlink()
         return _done_chunks(out, sweep.n_chunks)
+    return None
+
+
+def _create_out(out: Path, sweep: Sweep, fingerprint: str) -> None:
+    """DIR/chunks and DIR/sweep.json, which records what is being run (for --resume)."""
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     spec = {"name": sweep.name, "fingerprint": fingerprint, "points": sweep.n_points, "chunks": sweep.n_chunks,
-            "chunk_size": sweep.chunk_size, "fields": list(sweep.fields), "spec": sweep.to_dict()}
-    _write_atomic(manifest, lambda p: p.write_text(json.dumps(spec, indent=2, default=list) + "\n"))
-    return set()
+            "chunk_size": sweep.chunk_size, "fields": list(sweep.fields), "spec": sweep.spec()}
+    _write_atomic(out / "sweep.json", lambda p: p.write_text(json.dumps(spec, indent=2) + "\n"))
 
 
 def _chunk_table(res: dict, schema):
@@ -658,7 +652,9 @@ class SweepResult:
     table: the results (pyarrow.Table, one row per point, ordered by point).
     out: the output folder.  figures: the PNGs written.
     points_run / runs: points and CVODES runs computed by this call (resumed chunks excluded).
-    wall_time_s: this call's wall time (s), executor start-up included.
+    wall_time_s: wall time (s) from the call to the last chunk written, executor start-up
+      included (runs_per_minute uses it); total_time_s adds the table and the figures;
+      cpu_time_s: CPU time the workers spent in the chunks (their share of shared cores).
     """
 
     table: object
@@ -667,6 +663,8 @@ class SweepResult:
     points_run: int = 0
     runs: int = 0
     wall_time_s: float = 0.0
+    total_time_s: float = 0.0
+    cpu_time_s: float = 0.0
 
     @property
     def runs_per_minute(self) -> float:
@@ -684,33 +682,43 @@ def run_sweep(sweep: Sweep, out, execution: Execution = Execution()) -> SweepRes
     t_start = time.perf_counter()
     out = Path(out)
     fingerprint = sweep.fingerprint()
-    done = _prepare(out, sweep, fingerprint, execution.resume)
+    done = _check_out(out, sweep, fingerprint, execution.resume)
+    fresh, done = done is None, done or set()
     todo = [k for k in range(sweep.n_chunks) if k not in done]
     schema = _schema(sweep)
     tasks = (_task(sweep, k, fingerprint) for k in todo)
     points_done = sum(min(sweep.chunk_size, sweep.n_points - k * sweep.chunk_size) for k in done)
     runs = points_run = 0
+    cpu = 0.0
     if todo:
         executor = (_dask_executor(tasks, execution.dask, execution.n_workers) if execution.dask
                     else _local_executor(tasks, min(execution.n_workers, len(todo))))
-        with executor as results:  # workers start before the bar's thread
+        with executor as results:  # workers start (or the scheduler answers) before DIR and the bar's thread
+            if fresh:
+                _create_out(out, sweep, fingerprint)
+            # (no tqdm object at all without a bar: a disabled one leaves its monitor thread running)
             bar = tqdm(total=sweep.n_points, initial=points_done, unit="pt", desc=sweep.name,
-                       disable=not execution.progress, dynamic_ncols=True)
+                       dynamic_ncols=True) if execution.progress else None
             try:
                 for res in results:
                     k = res["point"][0] // sweep.chunk_size
                     table = _chunk_table(res, schema)
                     _write_atomic(_chunk_path(out, k), lambda p: pq.write_table(table, p))
                     runs += res["_runs"]
+                    cpu += res["_cpu"]
                     points_run += table.num_rows
-                    bar.update(table.num_rows)
-                    bar.set_postfix_str(f"{60 * runs / (time.perf_counter() - t_start):.0f} runs/min", refresh=False)
+                    if bar is not None:
+                        bar.update(table.num_rows)
+                        bar.set_postfix_str(f"{60 * runs / (time.perf_counter() - t_start):.0f} runs/min",
+                                            refresh=False)
             finally:
-                bar.close()
+                if bar is not None:
+                    bar.close()
+    wall = time.perf_counter() - t_start
     table = _assemble(out, sweep, schema)
-    figures = plot_sweep(sweep, table, out)
+    figures = plot_sweep(sweep, table, out) if execution.figures else []
     return SweepResult(table=table, out=out, figures=figures, points_run=points_run, runs=runs,
-                       wall_time_s=time.perf_counter() - t_start)
+                       wall_time_s=wall, total_time_s=time.perf_counter() - t_start, cpu_time_s=cpu)
 
 
 def _assemble(out: Path, sweep: Sweep, schema):
@@ -756,6 +764,15 @@ def _coords(values, log: bool):
         return pos, edges, None
     labels = sorted(values, key=str)
     return np.arange(len(labels), dtype=float), np.arange(len(labels) + 1) - 0.5, labels
+
+
+def _plain_log_ticks(axis) -> None:
+    """Log axis ticks at 1, 2, 5 x 10^k, labelled as plain numbers."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
 
 
 def _legend_handles():
@@ -804,6 +821,7 @@ def _heatmap(sweep: Sweep, rows: dict, ax_x: Axis, ax_y: Axis, fixed: dict, path
     for axis, a, labels, setter in ((ax.xaxis, ax_x, xl, ax.set_xscale), (ax.yaxis, ax_y, yl, ax.set_yscale)):
         if a.log:
             setter("log")
+            _plain_log_ticks(axis)
         if labels:
             axis.set_ticks(np.arange(len(labels)), labels)
     ax.set(xlabel=LABELS.get(ax_x.field, ax_x.field), ylabel=LABELS.get(ax_y.field, ax_y.field),
@@ -854,6 +872,7 @@ def _lineplot(sweep: Sweep, rows: dict, axis: Axis, path: Path) -> None:
         a.grid(alpha=0.3)
         if axis.log:
             a.set_xscale("log")
+            _plain_log_ticks(a.xaxis)
     if labels:
         a2.set_xticks(np.arange(len(labels)), labels)
     a1.legend(fontsize=8)
@@ -911,6 +930,6 @@ def main_sweep(args) -> int:
     status = res.table.column("status").to_pylist()
     counts = ", ".join(f"{status.count(s)} {s}" for s in STATUSES if status.count(s))
     print(f"{sweep.name}: {sweep.n_points} points ({counts}); this run: {res.points_run} points, {res.runs} CVODES runs "
-          f"in {res.wall_time_s:.1f} s ({res.runs_per_minute:.0f} runs/min)")
+          f"in {res.wall_time_s:.1f} s ({res.runs_per_minute:.0f} runs/min); table and figures {res.total_time_s - res.wall_time_s:.1f} s")
     print(f"wrote {Path(args.out) / 'results.parquet'}, results.csv and {len(res.figures)} figure(s)")
     return 0

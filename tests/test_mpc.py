@@ -1,0 +1,188 @@
+"""Heading NMPC (issue 5): OCP dynamics = generated Functions, closed loop, robustness, checks."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cobra_casadi.mpc import (NZ, Controller, HeadingOCP, parse_reference, reachable_headings,
+                              run_closed_loop, z_from_x)
+from cobra_casadi.mpc_settings import MPCSettings
+from cobra_casadi.scenario import Scenario
+
+SCENARIO = "scenarios/paper_no_input.toml"
+#: short horizon keeps the tests fast; the defaults are measured in docs/mpc.md
+FAST = dict(horizon=20, cache_dir="")
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return Scenario.from_toml(SCENARIO)
+
+
+def _random_points(ocp, rng, n=20):
+    lo, hi = ocp.band
+    for _ in range(n):
+        x = np.array([math.pi / 2 + rng.uniform(-0.5, 0.5), math.pi + rng.uniform(-1, 1), 0.0,
+                      rng.uniform(-2, 2), rng.uniform(-1, 1), rng.uniform(2, 40), 0.0, 0.0])
+        b, db, ddb = rng.uniform(lo, hi), rng.uniform(-1, 1), rng.uniform(-30, 30)
+        yield x, b, db, ddb
+
+
+@pytest.mark.parametrize("mass_model", ["arc", "angle"])
+def test_ocp_dynamics_equal_generated_functions(model, scenario, rng, mass_model):
+    params = scenario.params()
+    exact = HeadingOCP(scenario, MPCSettings(posture="exact", mass_model=mass_model, **FAST))
+    fit = HeadingOCP(scenario, MPCSettings(posture="fit", mass_model=mass_model, **FAST))
+    rhs = model.function(f"cascade_rhs_{mass_model}")
+    outs = model.function(f"cascade_outputs_{mass_model}")
+    cols = model.output_columns
+    for x, b, db, ddb in _random_points(exact, rng):
+        ref = np.array(rhs(x, [b, db], params)).ravel()
+        want = np.concatenate([ref[[0, 1, 3, 4, 5]], [db, ddb]])
+        z = z_from_x(x, b, db)
+        for ocp, tol in ((exact, 1e-12), (fit, 1e-5)):
+            got = np.array(ocp.rhs(z, [ddb, 0.0])).ravel()
+            assert np.allclose(got, want, rtol=tol, atol=tol * np.abs(want).max()), (ocp.settings.posture, got, want)
+        o = np.array(outs(x, [b, db, ddb], params)).ravel()
+        heading, tilt, normal, ft2 = np.array(exact.outputs(z, [ddb, 0.0])).ravel()
+        assert heading == pytest.approx(o[cols.index("heading")], abs=1e-12)
+        assert tilt == pytest.approx(o[cols.index("tilt")], abs=1e-12)
+        assert normal == pytest.approx(o[cols.index("normal_force")], rel=1e-10, abs=1e-9)
+        assert ft2 == pytest.approx(o[cols.index("friction_x")] ** 2 + o[cols.index("friction_y")] ** 2, rel=1e-9, abs=1e-9)
+    assert fit.fit.error["inertia_rel"] <= fit.settings.posture_fit_tol
+
+
+def test_rk4_step_matches_cvodes(model, scenario):
+    """The prediction model's RK4 step against CVODES on the generated right-hand side."""
+    import casadi as ca
+
+    ocp = HeadingOCP(scenario, MPCSettings(posture="exact", **FAST))
+    x0 = scenario.initial_state()
+    rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
+    X = ca.MX.sym("X", 10)
+    ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], 2.0)
+    F = ca.integrator("F", "cvodes", {"x": X, "ode": ode}, 0, ocp.dt, {"reltol": 1e-11, "abstol": 1e-12})
+    xf = np.array(F(x0=np.concatenate([x0, [0.15, 0.1]]))["xf"]).ravel()
+    z1 = np.array(ocp.step(z_from_x(x0, 0.15, 0.1), [2.0, 0.0])).ravel()
+    assert np.allclose(z1, z_from_x(xf[:8], xf[8], xf[9]), atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def hold_runs(scenario):
+    s = MPCSettings(**FAST)
+    controlled = run_closed_loop(scenario, "hold", settings=s, duration=2.0, progress=False)
+    from cobra_casadi.simulate import simulate
+
+    free = simulate(scenario.with_updates({"run.duration": 2.0}))
+    return controlled, free
+
+
+def test_hold_reduces_heading_error(hold_runs):
+    controlled, free = hold_runs
+    t, h = free.t, free["heading_deg"]
+    rms_free = float(np.sqrt(np.mean(h[t >= 1.0] ** 2)))
+    rms_ctrl = controlled.summary["rms_heading_error_deg"]
+    assert rms_ctrl < 0.6 * rms_free, (rms_ctrl, rms_free)
+    c = controlled.columns
+    for name in ("heading_ref_deg", "u", "solve_ms", "solver_status", "heading_deg", "normal_force", "b", "a"):
+        assert name in c and len(c[name]) == len(c["t"])
+    assert np.all(np.abs(controlled.steps["u"]) <= controlled.settings.ddb_max + 1e-9)
+    assert controlled.summary["solve_ms"]["steps"] == 40
+
+
+def test_solver_failure_is_survived(scenario):
+    s = MPCSettings(**FAST)
+    ocp = HeadingOCP(scenario, s)
+    ctrl = Controller(ocp)
+    real = ctrl.solver.solve
+    calls = {"n": 0}
+
+    def flaky(w, p):
+        calls["n"] += 1
+        if calls["n"] in (5, 6):
+            raise RuntimeError("injected solver failure")
+        if calls["n"] == 9:
+            return w, "injected:nan", {}
+        return real(w, p)
+
+    ctrl.solver.solve = flaky
+    res = run_closed_loop(scenario, "hold", settings=s, duration=0.8, progress=False, controller=ctrl)
+    st = res.summary
+    assert st["solver_failures"] >= 3
+    assert st["solver_status_counts"].get("error:RuntimeError") == 2
+    assert len(res.steps["u"]) == 16 and np.all(np.isfinite(res.steps["u"]))
+    assert np.all(res.steps["status"][-3:] == "ok")  # recovered
+
+
+@pytest.mark.parametrize("table, match", [
+    ({"n_min_frac": 1.2}, "m g cos"),
+    ({"n_min_frac": 0.95}, "tightened N_min"),
+    ({"b_min_frac": 0.6, "b_max_frac": 0.4}, "empty b band"),
+    ({"solver": "magic"}, "valid: rti, ipopt, fatrop"),
+    ({"horizon": 1}, "horizon"),
+    ({"db_max": -1.0}, "db_max"),
+    ({"bogus": 1}, "unknown key"),
+])
+def test_infeasible_settings_are_rejected(table, match):
+    data = {"name": "x", "mpc": table}
+    with pytest.raises(ValueError, match=match):
+        Scenario.from_dict(data)
+
+
+def test_settings_checked_against_the_scenario(scenario):
+    with pytest.raises(ValueError, match="initial shape"):
+        HeadingOCP(scenario.with_updates({"input.b0": 0.38}), MPCSettings(b_max_frac=0.9))
+    with pytest.raises(ValueError, match="feasible band"):
+        HeadingOCP(scenario, MPCSettings(b_min_frac=0.005))
+
+
+def test_references(tmp_path):
+    assert parse_reference("hold")(3.0) == 0.0
+    r = parse_reference("step:+10")
+    assert r(0.99) == 0.0 and r(1.0) == 10.0
+    assert parse_reference("step:-10@2")(1.5) == 0.0
+    f = tmp_path / "ref.csv"
+    f.write_text("t,heading_deg\n0,0\n2,10\n")
+    assert parse_reference(str(f))(1.0) == pytest.approx(5.0)
+    for bad in ("step:ten", "circle", str(tmp_path / "missing.csv")):
+        with pytest.raises(ValueError):
+            parse_reference(bad)
+    f.write_text("t,heading_deg\n1,0\n0,10\n")
+    with pytest.raises(ValueError, match="increase"):
+        parse_reference(str(f))
+
+
+def test_cli_writes_outputs(tmp_path):
+    from cobra_casadi.cli import main
+
+    out = tmp_path / "run"
+    rc = main(["mpc", SCENARIO, "--plant", "cascade", "--reference", "step:-10@0.2", "--duration", "0.5",
+               "--out", str(out), "--quiet"])
+    assert rc == 0
+    for name in ("trajectory.csv", "summary.json", "heading.png", "tilt.png", "shape.png", "normal_force.png",
+                 "solve_time.png"):
+        assert (out / name).exists(), name
+    assert main(["mpc", SCENARIO, "--reference", "step:x", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
+def test_discrete_plant_loop_runs(scenario):
+    pytest.importorskip("pybullet")
+    sc = scenario.with_updates({"discrete.elements": 24, "discrete.time_step": 1 / 1000})
+    res = run_closed_loop(sc, "hold", plant="discrete", settings=MPCSettings(**FAST), duration=1.0, progress=False)
+    c = res.columns
+    assert c["t"][-1] == pytest.approx(1.0)
+    assert "lift_off" in c and "contacts" in c
+    assert np.all(np.isfinite(res.steps["u"]))
+    assert res.summary["solve_ms"]["steps"] == 20
+
+
+@pytest.mark.slow
+def test_reachability_brackets_the_uncontrolled_heading(scenario):
+    from cobra_casadi.simulate import simulate
+
+    rows = reachable_headings(scenario, times=(1.0,), settings=MPCSettings(rk_steps=2, **FAST))
+    free = simulate(scenario.with_updates({"run.duration": 1.0}))["heading_deg"][-1]
+    assert rows[0]["min_deg"] <= free + 0.5 and rows[0]["max_deg"] >= free - 0.5
