@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .model import check_shape, shape_band
-from .settings import from_table, to_table
+from .settings import from_table, read_toml, to_table
 
 GRAVITY = 9.81  # m/s²
 INPUT_KINDS = ("constant", "impulse", "step")
@@ -147,17 +146,7 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path) -> "Scenario":
-        path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ValueError(f"cannot read scenario {path}: {exc.strerror or exc}") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{path}: malformed TOML: {exc}") from None
-        data.setdefault("name", path.stem)
-        return cls.from_dict(data, where=str(path))
+        return cls.from_dict(read_toml(path, "scenario"), where=str(path))
 
     def to_dict(self) -> dict:
         out = {"name": self.name}

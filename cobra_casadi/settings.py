@@ -1,5 +1,6 @@
 """Small helpers for settings dataclasses read from TOML tables.
 
+``read_toml(path, what)`` parses a TOML file with errors that name it.
 ``from_table(cls, table, where)`` builds a dataclass from a dict, rejecting unknown keys (the
 message lists the valid ones), wrong types and non-finite numbers.  Every settings table of a
 scenario ([ring], [run], [discrete], [mpc], ...) goes through it.
@@ -64,6 +65,24 @@ def from_table(cls, table, where: str):
         raise ValueError(f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: {', '.join(sorted(fields))}")
     kwargs = {k: coerce(v, hints[k], f"{where}.{k}") for k, v in table.items()}
     return cls(**kwargs)
+
+
+def read_toml(path, what: str) -> dict:
+    """Parse the TOML file ``path``; a ValueError names the ``what`` file and the problem."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: malformed TOML: {exc}") from None
+    data.setdefault("name", path.stem)
+    return data
 
 
 def to_table(obj) -> dict:

@@ -29,7 +29,6 @@ import math
 import os
 import threading
 import time
-import tomllib
 import typing
 import warnings
 from collections import OrderedDict
@@ -39,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .scenario import Scenario, field_names
-from .settings import coerce
+from .settings import coerce, read_toml
 
 #: Tables whose fields change a cascade run (discrete/mpc fields do not).
 SWEEPABLE_TABLES = ("ring", "slope", "initial", "input", "run")
@@ -268,15 +267,7 @@ class Sweep:
 def load_sweep(path) -> Sweep:
     """Read and check a sweep TOML file (a relative ``base`` path is relative to the file)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ValueError(f"cannot read sweep {path}: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: malformed TOML: {exc}") from None
-    data.setdefault("name", path.stem)
+    data = read_toml(path, "sweep")
     return Sweep.from_dict(data, where=str(path), root=path.resolve().parent)
 
 
