@@ -133,13 +133,13 @@ class Scenario:
         unknown = sorted(set(data) - valid)
         if unknown:
             raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)}; valid keys: {', '.join(sorted(valid))}")
-        kwargs = {k: from_table(c, data.get(k), k) for k, c in _TABLES.items()}
-        for k, getter in _LAZY_TABLES.items():
-            kwargs[k] = from_table(getter(), data.get(k), k)
         name = data.get("name", "scenario")
         if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
             raise ValueError(f"{where}: name = {name!r} must be a non-empty string without slashes")
         try:
+            kwargs = {k: from_table(c, data.get(k), k) for k, c in _TABLES.items()}
+            for k, getter in _LAZY_TABLES.items():
+                kwargs[k] = from_table(getter(), data.get(k), k)
             return cls(name=name, **kwargs)
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from None

@@ -7,9 +7,11 @@ DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant)
     .step_to(t_end, shape)             step until t_end; shape(t) -> (b, ḃ, b̈) in m, m/s, m/s²
     .estimated_state()                 x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] from the hub and the lowest point
     .measure()                         the trajectory.csv columns now (contact quantities averaged
-                                       over the steps since the last measure())
+                                       over the steps since the last measure(); NaN before the first step)
+    .lift_off_time, .max_tracking_error  first sustained loss of contact (s or None), worst radial error (m)
     .render(width, height)             an RGB image (TinyRenderer)
-    .close()
+    .close()                           (also a context manager)
+scenario_shape(scenario)               shape(t) of the scenario's input, for step_to.
 simulate_discrete(scenario, progress=True, on_sample=None) -> Trajectory   a whole run.
 
 How it is built (docs/discrete.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
@@ -39,6 +41,7 @@ ELEMENT_THICKNESS = 0.01
 SPHERE_RADIUS = ELEMENT_RADIAL / 2
 #: the contact sits on the element's outer face, this far outside the centre line
 CONTACT_OFFSET = ELEMENT_RADIAL / 2
+INITIAL_PENETRATION = 1.0e-4  # m
 WELD_MAX_FORCE = 1.0e6
 WELD_ERP = 0.8
 EXTRA_COLUMNS = ("contacts", "tracking_error_mm", "lift_off")
@@ -229,10 +232,11 @@ class DiscreteRing:
         R = G @ _rz(phi)
         gx, gy, gz = G[:, 0], G[:, 1], G[:, 2]
         omega = dpsi * np.array([0.0, 0.0, 1.0]) + dtheta * gx + dphi * gz
-        # static sink of one contact point under the ring's weight, so the run starts near equilibrium
-        sink = self.mass * GRAVITY * math.cos(self.alpha) / self.settings.contact_stiffness
+        # the lowest element starts INITIAL_PENETRATION into the plane, so the first step already
+        # has a contact (rolling, the contact rides at well under 1 mm penetration)
         lever = (b + CONTACT_OFFSET) * gy
-        com = np.array([x0[6], x0[7], 0.0]) + lever - np.array([0.0, 0.0, sink])
+        lift = self.settings.drop_height if self.settings.drop_height > 0 else -INITIAL_PENETRATION
+        com = np.array([x0[6], x0[7], lift]) + lever
         # rolling without slip: the material point at the contact moves only radially, at ḃ
         v = np.cross(omega, lever) + db * gy
         quat = _quat_from_matrix(R)
@@ -248,8 +252,10 @@ class DiscreteRing:
         self._psi_prev, self._phi_prev = float(psi), float(phi)
         self._read_hub()
         self._reset_accumulators()
-        self._last = {"normal": np.zeros(3), "contacts": 0, "cop": None}
         self._first_lift_off = None
+        self._airborne_since = None
+        # a lift-off lasts at least lift_off_duration (minus half a step for rounding)
+        self._lift_off_span = max(0.0, self.settings.lift_off_duration - 1.5 * self.dt)
         self.max_tracking_error = 0.0
 
     # --- state ----------------------------------------------------------------------------------
@@ -339,12 +345,14 @@ class DiscreteRing:
         acc["contacts"] += touching
         if touching == 0:
             acc["airborne"] += 1
-            if self._first_lift_off is None:
-                self._first_lift_off = self.t
+            if self._airborne_since is None:
+                self._airborne_since = self.t
+            if self._first_lift_off is None and self.t - self._airborne_since >= self._lift_off_span:
+                self._first_lift_off = self._airborne_since
         else:
+            self._airborne_since = None
             acc["cop"] += moment
             acc["cop_weight"] += total_n
-        self._last = {"force": force, "contacts": touching}
 
     def _accumulate_tracking(self, a, b):
         p, cid = self.p, self.cid
@@ -362,7 +370,8 @@ class DiscreteRing:
 
     @property
     def lift_off_time(self):
-        """First time (s) a step ended with no element touching the plane, or None."""
+        """Start (s) of the first interval of at least lift_off_duration with no element touching
+        the plane, or None."""
         return self._first_lift_off
 
     # --- measurement ----------------------------------------------------------------------------
@@ -373,7 +382,7 @@ class DiscreteRing:
         vel = np.zeros((self.n, 3))
         omg = np.zeros((self.n, 3))
         for body, idx, joints in zip(self.bodies, self.groups, self.joint_indices):
-            states = p.getLinkStates(body, joints, computeLinkVelocity=1, physicsClientId=cid)
+            states = p.getLinkStates(body, joints, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
             pos[idx] = [s[0] for s in states]
             vel[idx] = [s[6] for s in states]
             omg[idx] = [s[7] for s in states]
@@ -433,7 +442,7 @@ class DiscreteRing:
         return {k: float(v) for k, v in out.items()}
 
     # --- rendering ------------------------------------------------------------------------------
-    def render(self, width: int = 480, height: int = 360, distance: float = 1.6) -> np.ndarray:
+    def render(self, width: int = 480, height: int = 360, distance: float = 1.1) -> np.ndarray:
         """RGB image (height × width × 3, uint8) from PyBullet's TinyRenderer, looking at the hub
         from behind-left with the true vertical (against gravity) up, so the slope shows."""
         p, cid = self.p, self.cid
@@ -488,7 +497,8 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
 
     ``on_sample(ring)`` (optional) is called at every output time (e.g. to render frames).
     The contact columns of the t = 0 row repeat the first interval's (nothing touches before a
-    step).  ``contact_loss_time`` is the first step with no element touching the plane.
+    step).  ``contact_loss_time`` is the start of the first time span of at least
+    [discrete] lift_off_duration with no element touching the plane (ballistic flight).
     """
     from tqdm import tqdm
 
@@ -497,7 +507,8 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
     rows = []
     wall0 = time.perf_counter()
     bar = tqdm(total=float(times[-1]), unit="s", disable=not progress, leave=False,
-               desc=f"{scenario.name} (discrete)", bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}")
+               desc=f"{scenario.name} (discrete)",
+               bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall{postfix}")
     with DiscreteRing(scenario) as ring:
         for k, t in enumerate(times):
             ring.step_to(t, shape)

@@ -33,11 +33,16 @@ class DiscreteSettings:
     friction: Coulomb coefficient of the element–plane contact, in (0, 10].
     hub_mass (kg, > 0), hub_inertia (kg·m², > 0): the light central hub (total over the welded
         sub-hubs); the elements carry the rest of the scenario's mass.
+    drop_height: initial clearance (m, >= 0) of the lowest element above the plane; 0 starts
+        in contact, rolling without slip (a positive value drops the ring: lift-off tests).
+    lift_off_duration: how long (s, >= 0) no element may touch the plane before the run counts
+        as having lost contact (shorter gaps are bounces off single elements; lift_off in
+        trajectory.csv shows them as the fraction of steps without contact).
     """
 
     elements: int = 150
-    time_step: float = 1.0 / 2000.0
-    solver_iterations: int = 10
+    time_step: float = 1.0 / 1000.0
+    solver_iterations: int = 40
     collision_shape: str = "sphere"
     position_gain: float = 1.0
     velocity_gain: float = 1.0
@@ -47,6 +52,8 @@ class DiscreteSettings:
     friction: float = 5.0
     hub_mass: float = 0.01
     hub_inertia: float = 1.0e-5
+    drop_height: float = 0.0
+    lift_off_duration: float = 0.005
 
     def __post_init__(self):
         def need(ok: bool, what: str, bound: str):
@@ -66,5 +73,7 @@ class DiscreteSettings:
         need(0 < self.friction <= MAX_FRICTION, "friction", f"must lie in (0, {MAX_FRICTION:g}] (PyBullet caps friction at 10)")
         need(self.hub_mass > 0, "hub_mass", "kg must be > 0")
         need(self.hub_inertia > 0, "hub_inertia", "kg m^2 must be > 0")
-        for name in ("time_step", "max_force", "contact_stiffness", "contact_damping", "friction", "hub_mass", "hub_inertia"):
+        need(0 <= self.drop_height <= 100, "drop_height", "m must lie in [0, 100]")
+        need(0 <= self.lift_off_duration <= 10, "lift_off_duration", "s must lie in [0, 10]")
+        for name in ("time_step", "drop_height", "lift_off_duration", "max_force", "contact_stiffness", "contact_damping", "friction", "hub_mass", "hub_inertia"):
             need(math.isfinite(getattr(self, name)), name, "must be finite")

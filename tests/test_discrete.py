@@ -1,0 +1,215 @@
+"""The PyBullet discrete ring (issue 4): geometry, initial state, shape tracking, rolling physics,
+lift-off, the step-by-step API used by the MPC, and `cobra simulate --model discrete`.
+
+Rolling tests use the full 150-element ring for one simulated second: with 24 elements the 1 cm
+spheres sit 6.7 cm apart and the outer surface is a 24-lobed wheel that hops (measured: 36 % below
+the no-slip acceleration), so it cannot test rolling.  The other tests use 24 elements.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cobra_casadi.cli import main as cli_main
+from cobra_casadi.model import REPO, load_model
+from cobra_casadi.output import read_csv
+from cobra_casadi.scenario import GRAVITY, Scenario
+from cobra_casadi.simulate import CSV_COLUMNS
+from cobra_sim.ring import (CONTACT_OFFSET, EXTRA_COLUMNS, INITIAL_PENETRATION, DiscreteRing, _rx, _rz,
+                            ellipse_radius, euler_rates, euler_zxz, scenario_shape, simulate_discrete)
+from cobra_sim.settings import DiscreteSettings
+
+SLOPE = math.radians(15.0)
+
+
+def paper(**updates) -> Scenario:
+    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(updates)
+
+
+def circle_straight(**updates) -> Scenario:
+    base = {"initial.heading_rate": 0.0, "run.duration": 1.0, "run.output_dt": 0.02,
+            "discrete.elements": 150, "discrete.time_step": 0.001}
+    return Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates({**base, **updates})
+
+
+# --- settings and geometry (no PyBullet) -------------------------------------------------------
+@pytest.mark.parametrize("field, value, words", [
+    ("elements", 25, "even"), ("elements", 2, "[4, 1200]"), ("time_step", 0.0, "(0, 0.01]"),
+    ("collision_shape", "cube", "sphere, box"), ("friction", 20.0, "(0, 10]"), ("position_gain", 1.5, "(0, 1]"),
+    ("drop_height", -1.0, "[0, 100]"),
+])
+def test_settings_reject_out_of_range_values_naming_the_bound(field, value, words):
+    with pytest.raises(ValueError) as err:
+        DiscreteSettings(**{field: value})
+    assert f"discrete.{field}" in str(err.value) and words in str(err.value)
+
+
+def test_scenario_rejects_unknown_discrete_key_listing_valid_ones():
+    with pytest.raises(ValueError, match="unknown key.*elemnts.*valid keys: .*elements"):
+        Scenario.from_dict({"discrete": {"elemnts": 24}})
+
+
+def test_ellipse_radius_and_its_partials():
+    a, b, s, h = 0.35, 0.15, np.linspace(0, 2 * np.pi, 13), 1e-6
+    r, dr_ds, dr_da, dr_db = ellipse_radius(s, a, b)
+    assert np.allclose(r * np.cos(s), r * np.cos(s)) and np.allclose((r * np.cos(s) / a) ** 2 + (r * np.sin(s) / b) ** 2, 1)
+    assert ellipse_radius(0.0, a, b)[0] == pytest.approx(a) and ellipse_radius(-np.pi / 2, a, b)[0] == pytest.approx(b)
+    assert np.allclose(dr_ds, (ellipse_radius(s + h, a, b)[0] - ellipse_radius(s - h, a, b)[0]) / (2 * h), atol=1e-6)
+    assert np.allclose(dr_da, (ellipse_radius(s, a + h, b)[0] - ellipse_radius(s, a - h, b)[0]) / (2 * h), atol=1e-6)
+    assert np.allclose(dr_db, (ellipse_radius(s, a, b + h)[0] - ellipse_radius(s, a, b - h)[0]) / (2 * h), atol=1e-6)
+
+
+def test_zxz_euler_angles_and_rates_round_trip():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        psi, theta, phi = rng.uniform(-3, 3), rng.uniform(0.2, 2.9), rng.uniform(-3, 3)
+        R = _rz(psi) @ _rx(theta) @ _rz(phi)
+        assert np.allclose(euler_zxz(R), (psi, theta, phi))
+        dpsi, dtheta, dphi = rng.normal(size=3)
+        n, gz = _rz(psi)[:, 0], (_rz(psi) @ _rx(theta))[:, 2]
+        omega = dpsi * np.array([0, 0, 1.0]) + dtheta * n + dphi * gz
+        assert np.allclose(euler_rates(omega, psi, theta), (dpsi, dtheta, dphi))
+
+
+# --- the ring ----------------------------------------------------------------------------------
+def test_initial_state_is_the_scenarios_rolling_without_slip():
+    sc = paper(**{"discrete.elements": 24})
+    with DiscreteRing(sc) as ring:
+        assert ring.t == 0.0
+        x = ring.estimated_state()
+        assert x.shape == (8,)
+        x0 = sc.initial_state()
+        assert np.allclose(x[:6], x0[:6], atol=1e-9)
+        assert np.allclose(x[6:], [0.0, 0.0], atol=1e-9)
+        m = ring.measure()
+        b = sc.input.b0
+        rc = b + CONTACT_OFFSET  # the elements touch with their outer face
+        assert m["com_z"] == pytest.approx(rc - INITIAL_PENETRATION, abs=1e-6)
+        assert m["speed"] == pytest.approx(sc.initial.spin_rate * rc, rel=1e-6)  # v = ω r_c: no slip
+        assert m["heading_rate"] == pytest.approx(math.pi / 6) and m["heading_deg"] == pytest.approx(0.0, abs=1e-9)
+        assert set(CSV_COLUMNS) | set(EXTRA_COLUMNS) <= set(m)
+
+
+def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
+    """b rises from 0.15 to 0.25 m within 0.3 s: tracking stays under 1 mm and the element
+    positions give the inertia of the 'angle' mass model and the semi-axis b through the contact."""
+    sc = paper(**{"discrete.elements": 24, "input.kind": "step", "input.t0": 0.15, "input.sharpness": 30.0})
+    shape = scenario_shape(sc)
+    model = load_model()
+    with DiscreteRing(sc) as ring:
+        for t in np.arange(0.05, 0.301, 0.05):
+            ring.step_to(t, shape)
+            m = ring.measure()
+            assert m["tracking_error_mm"] < 1.0
+            b, db, _ = shape(t)
+            assert m["b"] == pytest.approx(b)
+            a, _, inertia, _ = model.function("posture_angle")(b, db, ring.element_mass * 24, sc.ring.perimeter)
+            assert m["a"] == pytest.approx(float(a))
+            inertia = np.array(inertia).ravel()
+            # element lumps in G: I1 about the line of nodes (from b), I2 in-plane (from a)
+            assert m["I1"] == pytest.approx(inertia[0], rel=0.01)
+            assert m["I2"] == pytest.approx(inertia[1], rel=0.01)
+        assert ring.max_tracking_error < 1e-3
+        assert b > 0.24  # the shape really changed
+
+
+def test_circle_rolls_straight_down_with_the_no_slip_acceleration():
+    """g sin α / (1 + I3/(m r_c²)) with r_c = r + 1 cm, the radius where the elements touch.
+    A stiff contact (1e6 N/m) keeps the contact patch small; the paper's softer, heavily damped
+    contact rolls 8 % slower (docs/discrete.md)."""
+    sc = circle_straight(**{"discrete.contact_stiffness": 1.0e6})
+    traj = simulate_discrete(sc, progress=False)
+    t, v = traj.t, traj["speed"]
+    keep = t >= 0.2
+    accel = np.polyfit(t[keep], v[keep], 1)[0]
+    r = sc.input.b0
+    rc = r + CONTACT_OFFSET
+    m = sc.ring.mass
+    hub = sc.discrete.hub_mass
+    I3 = (m - hub) * r ** 2
+    ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (m * rc ** 2))
+    assert ideal == pytest.approx(1.318, abs=0.002)
+    assert accel == pytest.approx(ideal, rel=0.05)
+    # rolling without slip: CoM speed = spin rate × contact radius
+    assert np.allclose(v[keep], traj["spin_rate"][keep] * rc, rtol=0.01)
+    # friction pushes up the slope (−x), no sideways force, heading and tilt stay zero
+    assert np.mean(traj["friction_x"][keep]) < -0.3 * m * GRAVITY * math.sin(SLOPE)
+    assert np.max(np.abs(traj["heading_deg"])) < 0.1 and np.max(np.abs(traj["tilt_deg"])) < 0.1
+    assert traj.contact_loss_time is None
+
+
+def test_normal_force_averages_the_weight_component_while_rolling_straight():
+    """The paper's contact (1e4 N/m, 1e3 N s/m, friction 5)."""
+    sc = circle_straight()
+    traj = simulate_discrete(sc, progress=False)
+    keep = traj.t >= 0.2
+    weight = sc.ring.mass * GRAVITY * math.cos(SLOPE)
+    assert np.mean(traj["normal_force"][keep]) == pytest.approx(weight, rel=0.02)
+    assert np.all(traj["contacts"][keep] >= 1.0)
+    assert traj.stats["max_tracking_error_mm"] < 1.0
+    assert traj.contact_loss_time is None
+
+
+def test_a_dropped_ring_is_flagged_as_lifted_off_and_falls_with_gravity():
+    sc = paper(**{"discrete.elements": 24, "discrete.drop_height": 0.05, "run.duration": 0.2, "run.output_dt": 0.01})
+    traj = simulate_discrete(sc, progress=False)
+    dt = sc.discrete.time_step
+    assert traj.contact_loss_time == pytest.approx(dt)
+    airborne = traj.t < 0.08  # 5 cm takes sqrt(2·0.05/(g cos α)) = 0.102 s
+    assert np.all(traj["lift_off"][airborne] == 1.0) and np.all(traj["normal_force"][airborne] == 0.0)
+    assert np.all(traj["contacts"][airborne] == 0.0)
+    # free fall: CoM = CoM₀ + v₀ t + ½ g t², g tilted by the slope
+    g = GRAVITY * np.array([math.sin(SLOPE), 0.0, -math.cos(SLOPE)])
+    k = int(np.argmin(np.abs(traj.t - 0.07)))
+    v0 = np.array([traj["speed"][0], 0.0, 0.0])
+    com0 = np.array([traj[c][0] for c in ("com_x", "com_y", "com_z")])
+    expected = com0 + v0 * traj.t[k] + 0.5 * g * traj.t[k] ** 2
+    assert np.allclose([traj[c][k] for c in ("com_x", "com_y", "com_z")], expected, atol=1e-3)
+    assert traj["lift_off"][-1] == 0.0 and traj["contacts"][-1] >= 1  # landed
+
+
+def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
+    sc = paper(**{"discrete.elements": 24})
+    shape = scenario_shape(sc)
+    with DiscreteRing(sc) as ring:
+        dt = sc.discrete.time_step
+        ring.step_to(10.4 * dt, shape)
+        assert ring.t == pytest.approx(10 * dt)
+        with pytest.raises(ValueError, match="lies before"):
+            ring.step_to(0.0, shape)
+        with pytest.raises(ValueError, match="commanded b = 0.5 m is outside the feasible band"):
+            ring.step_to(0.05, lambda t: (0.5, 0.0, 0.0))
+        x = ring.estimated_state()
+        assert np.all(np.isfinite(x)) and abs(x[6]) > 0  # rolled down the slope
+
+
+def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):
+    sc_path = tmp_path / "short.toml"
+    text = (REPO / "scenarios" / "paper_impulse.toml").read_text().replace("duration = 4.0", "duration = 0.1")
+    sc_path.write_text(text + "\n[discrete]\nelements = 24\n")
+    assert cli_main(["simulate", str(sc_path), "--model", "discrete", "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    cols = read_csv(tmp_path / "out" / "trajectory.csv")
+    assert list(cols)[: len(CSV_COLUMNS)] == list(CSV_COLUMNS)
+    for extra in EXTRA_COLUMNS:
+        assert extra in cols
+    assert len(cols["t"]) == 11 and cols["t"][-1] == pytest.approx(0.1)
+    assert np.all(cols["tracking_error_mm"] < 1.0)
+    for png in ("heading.png", "tilt.png", "speed.png", "normal_force.png", "com_path.png", "input.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_full_size_paper_run_tracks_the_shape_and_stays_on_the_ground():
+    """The paper scenario on the default 150-element ring (what `make validate` runs)."""
+    sc = paper()
+    traj = simulate_discrete(sc, progress=False)
+    assert traj.stats["elements"] == 150 and traj.stats["bodies"] == 2
+    assert traj.stats["max_tracking_error_mm"] < 1.0
+    assert traj.contact_loss_time is None
+    assert np.min(traj["normal_force"]) > 0
+    weight = sc.ring.mass * GRAVITY * math.cos(SLOPE)
+    assert np.mean(traj["normal_force"][1:]) == pytest.approx(weight, rel=0.02)
+    assert traj["b"].max() == pytest.approx(0.25, abs=1e-3)
+    assert traj["com_x"][-1] > 5.0  # rolled down the slope

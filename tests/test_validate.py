@@ -1,0 +1,84 @@
+"""`cobra validate`: thresholds file, the report and its figures, and a non-zero exit naming the
+breached threshold.  A shortened pair (0.6 s, impulse at 0.3 s, 24 elements) keeps it fast; the
+full-size comparison is `make validate`."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cobra_casadi.cli import main as cli_main
+from cobra_casadi.model import REPO
+from cobra_casadi.validate import DEFAULT_THRESHOLDS, check_thresholds, load_thresholds
+
+FIGURES = ("snapshots.png", "animation.gif", "input.png", "com_path.png", "heading.png", "tilt.png", "speed.png",
+           "normal_force.png", "convergence.png", "contact.png")
+
+
+def short_pair(folder):
+    paths = []
+    for name in ("paper_impulse", "paper_no_input"):
+        text = (REPO / "scenarios" / f"{name}.toml").read_text()
+        text = text.replace("duration = 4.0", "duration = 0.6").replace("t0 = 2.0", "t0 = 0.3")
+        path = folder / f"{name}.toml"
+        path.write_text(text + "\n[discrete]\nelements = 24\n")
+        paths.append(str(path))
+    return paths
+
+
+def test_repo_thresholds_parse_and_explain_themselves():
+    thresholds = load_thresholds(DEFAULT_THRESHOLDS)
+    assert len(thresholds) >= 8
+    for th in thresholds.values():
+        assert th.why, f"{th.name} needs a why"
+
+
+@pytest.mark.parametrize("text, words", [
+    ("[thresholds.x]\nmetric = 'a'\n", "needs max and/or min, or equals"),
+    ("[thresholds.x]\nmetric = 'a'\nmax = 'big'\n", "must be a finite number"),
+    ("[thresholds.x]\nmetric = 'a'\nmax = 1\nlimit = 2\n", "unknown key(s) limit"),
+    ("[thresholds.x\n", "malformed TOML"),
+    ("title = 'no thresholds'\n", "needs a [thresholds.NAME] table"),
+])
+def test_bad_thresholds_files_are_rejected(tmp_path, text, words):
+    path = tmp_path / "v.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError) as err:
+        load_thresholds(path)
+    assert words in str(err.value)
+
+
+def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path, capsys):
+    pair = short_pair(tmp_path)
+    strict = tmp_path / "strict.toml"
+    strict.write_text(
+        "[thresholds.tracking]\nmetric = 'with_input.discrete.max_tracking_error_mm'\nmax = 1.0\nwhy = 'shape held'\n"
+        "[thresholds.impossible_heading]\nmetric = 'with_input.angle.heading_rms_deg'\nmax = 0.0\nwhy = 'cannot hold'\n")
+    out = tmp_path / "out"
+    code = cli_main(["validate", *pair, "--out", str(out), "--thresholds", str(strict), "--quiet"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "threshold impossible_heading exceeded" in err and "with_input.angle.heading_rms_deg" in err
+    assert "tracking" not in err
+    for name in FIGURES + ("REPORT.md", "metrics.csv", "metrics.json"):
+        assert (out / name).stat().st_size > 200, name
+    report = (out / "REPORT.md").read_text()
+    assert "impossible_heading" in report and "cannot hold" in report and "![" in report
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["passed"] is False
+    metrics = data["metrics"]
+    assert 0 <= metrics["with_input.discrete.max_tracking_error_mm"] < 1.0
+    assert metrics["with_input.angle.heading_rms_deg"] > 0
+    assert isinstance(metrics["effect.sign_agree_angle.heading_effect_mean_deg"], bool)
+    assert "convergence.heading_max_deg" in metrics
+    # every threshold of the repo's validation.toml names a metric the run produces
+    rows = check_thresholds(metrics, load_thresholds(DEFAULT_THRESHOLDS))
+    assert rows and all(r["metric"] in metrics for r in rows)
+    for run in ("paper_impulse_discrete", "paper_no_input_cascade_arc", "paper_impulse_cascade_angle"):
+        assert (out / run / "trajectory.csv").exists()
+
+
+def test_validate_rejects_a_pair_in_the_wrong_order(tmp_path):
+    pair = short_pair(tmp_path)
+    assert cli_main(["validate", pair[1], pair[0], "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert not (tmp_path / "o").exists()
