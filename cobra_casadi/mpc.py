@@ -52,8 +52,6 @@ QP_INF = 1e4
 W_SLACK = 100.0
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s)
 RATE_BOX = 10.0
-#: weight of constraint violations in the ℓ1 merit of the initial SQP's line search
-W_MERIT = 1e3
 #: iteration limit of the initial (cold) IPOPT solve before the loop starts
 INIT_MAX_ITER = 500
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
@@ -114,8 +112,9 @@ class PostureFit:
         return s * b1 - b2 + c[0]
 
     def y(self, b, db):
-        """y = [I1, I2, I3, dI1, dI2, dI3, b, ḃ] (SX/MX expressions)."""
-        s = self._s(b)
+        """y = [I1, I2, I3, dI1, dI2, dI3, b, ḃ] (SX/MX expressions).  Outside the fitted band
+        the fit is held at its ends (a safety net: the OCP keeps b inside the band)."""
+        s = ca.fmin(ca.fmax(self._s(b), -1), 1)
         i1, i2 = (self._clenshaw(s, self.coef[:, j]) for j in range(2))
         d1, d2 = (self._clenshaw(s, self.dcoef[:, j]) * db for j in range(2))
         return ca.vertcat(i1, i2, i1 + i2, d1, d2, d1 + d2, b, db)
@@ -265,15 +264,26 @@ class HeadingOCP:
         return self.join(np.array(Z), U)
 
     def shape_safe(self, z, ddb: float) -> float:
-        """ddb clipped so that after one interval |ḃ| ≤ db_max and b stays in its band (when it
-        can; otherwise the strongest braking)."""
+        """The b̈ closest to ``ddb`` with |b̈| ≤ ddb_max that keeps, over the interval and after
+        it (allowing for the braking distance ḃ²/2b̈_max), |ḃ| ≤ db_max and b inside its band;
+        if none does, the one that violates least."""
         s, dt = self.settings, self.dt
         b, db = float(z[5]), float(z[6])
-        lo = max(-s.ddb_max, (-s.db_max - db) / dt, 2 * (self.band[0] - b - db * dt) / dt ** 2)
-        hi = min(s.ddb_max, (s.db_max - db) / dt, 2 * (self.band[1] - b - db * dt) / dt ** 2)
-        if lo <= hi:
-            return float(np.clip(ddb, lo, hi))
-        return float(np.clip(-db / dt, -s.ddb_max, s.ddb_max))
+        lo, hi = self.band
+        amax = s.ddb_max
+        cand = np.unique(np.clip(np.concatenate([[ddb], np.linspace(-amax, amax, 121)]), -amax, amax))
+        tau = np.linspace(0.0, dt, 6)[:, None]
+        bt = b + db * tau + 0.5 * cand * tau ** 2
+        dbt = db + cand * tau
+        reach_hi = bt + np.maximum(dbt, 0) ** 2 / (2 * amax)
+        reach_lo = bt - np.minimum(dbt, 0) ** 2 / (2 * amax)
+        excess = (np.maximum(reach_hi - hi, 0) + np.maximum(lo - reach_lo, 0)
+                  + np.maximum(np.abs(dbt) - s.db_max, 0)).max(axis=0)
+        ok = excess <= 1e-12
+        if ok.any():
+            c = cand[ok]
+            return float(c[np.argmin(np.abs(c - ddb))])
+        return float(cand[np.argmin(excess)])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -323,7 +333,6 @@ class RTISolver:
 
     def __init__(self, ocp: HeadingOCP):
         self.ocp = ocp
-        self._fg = None
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
         v = ca.vertcat(zs, us)
@@ -338,7 +347,7 @@ class RTISolver:
         rN = ocp.terminal(zs, rs)
         JN = ca.jacobian(rN, zs)
         term = ca.Function("term", [zs, rs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
-        W, P = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", NZ + N + 1)
+        W, P, D = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", NZ + N + 1), ca.MX.sym("damping")
         ZU = ca.reshape(W[: N * (NZ + NU)], NZ + NU, N)
         zN = W[N * (NZ + NU):]
         Zk, Uk = ZU[:NZ, :], ZU[NZ:, :]
@@ -349,7 +358,7 @@ class RTISolver:
         nv = NZ + NU
         # Levenberg-Marquardt damping of the input step (b̈): a trust region for the one
         # Gauss-Newton step per control step, without changing the OCP's optimum
-        reg = ca.diag(ca.DM([1e-9] * NZ + [s.rti_damping] + [1e-9] * (NU - 1)))
+        reg = ca.diag(ca.vertcat(ca.DM([1e-9] * NZ), D, ca.DM([1e-9] * (NU - 1))))
         H = ca.diagcat(*[Hk[:, k * nv:(k + 1) * nv] + reg for k in range(N)], HN + 1e-9 * ca.DM.eye(NZ))
         blocks = [ca.vertcat(Jf[:, k * nv:(k + 1) * nv], Jh[:, k * nv:(k + 1) * nv]) for k in range(N)]
         nc = NZ + ocp.n_path
@@ -365,21 +374,21 @@ class RTISolver:
         dz0 = P[:NZ] - W[:NZ]
         lbx = ca.vertcat(dz0, lbw[NZ:] - W[NZ:])
         ubx = ca.vertcat(dz0, ubw[NZ:] - W[NZ:])
-        # hpipm wants finite bounds
-        qp_data = ca.Function("cobra_rti_qp", [W, P], [H, g, A, lba, uba, lbx, ubx],
-                              ["w", "p"], ["h", "g", "a", "lba", "uba", "lbx", "ubx"])
+        qp_data = ca.Function("cobra_rti_qp", [W, P, D], [H, g, A, lba, uba, lbx, ubx],
+                              ["w", "p", "damping"], ["h", "g", "a", "lba", "uba", "lbx", "ubx"])
         t0 = time.perf_counter()
         self.qp_data = compile_function(qp_data, cache_dir(s)) if s.compile else qp_data
         self.compiled = self.qp_data is not qp_data
         self.build_s = time.perf_counter() - t0
         opts = {"N": N, "nx": [NZ] * (N + 1), "nu": [NU] * N + [0], "ng": [ocp.n_path] * N + [0],
-                "inf": QP_INF, "hpipm": {"iter_max": s.qp_iter_max, "mode": "speed"}, "error_on_fail": False,
+                "inf": QP_INF, "hpipm": {"iter_max": s.qp_iter_max, "mode": s.qp_mode}, "error_on_fail": False,
                 "print_problem": False}
         self.qp = ca.conic("cobra_rti_hpipm", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)
 
-    def iterate(self, w, p):
+    def iterate(self, w, p, damping=None):
         """One Gauss-Newton SQP step from w: (w + dw, status, |dw|∞)."""
-        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p)
+        damping = self.ocp.settings.rti_damping if damping is None else damping
+        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping)
         sol = self.qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         stats = self.qp.stats()
         dw = np.array(sol["x"]).ravel()
@@ -388,40 +397,13 @@ class RTISolver:
         return (np.asarray(w) + dw if ok else np.asarray(w)), status, float(np.max(np.abs(dw))) if ok else np.inf
 
     def solve(self, w, p):
-        w, status, _ = self.iterate(w, p)
-        return w, status, {}
-
-    def merit(self, w, p):
-        """ℓ1 merit: cost + W_MERIT·(|defects|₁ + path violations) (the exact-penalty function)."""
-        if self._fg is None:
-            nlp, self._lbg, self._ubg, _ = self.ocp.nlp()
-            self._fg = ca.Function("fg", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
-        f, g = self._fg(w, p)
-        g = np.array(g).ravel()
-        viol = np.maximum(self._lbg - g, 0) + np.maximum(g - self._ubg, 0)
-        return float(f) + W_MERIT * float(np.sum(viol))
-
-    def converge(self, w, p, max_iter: int = 200, tol: float = 1e-6):
-        """Full SQP (Gauss-Newton with backtracking on the ℓ1 merit) from w: used once before the
-        loop starts, where full steps from a rollout diverge."""
-        status, it = "not run", 0
-        m0 = self.merit(w, p)
-        for it in range(1, max_iter + 1):
-            w_full, status, step = self.iterate(w, p)
+        s = self.ocp.settings
+        for _ in range(s.sqp_iterations):
+            w_new, status, _ = self.iterate(w, p)
             if status != "ok":
                 break
-            dw, t = w_full - w, 1.0
-            while t > 1e-4:
-                m1 = self.merit(w + t * dw, p)
-                if np.isfinite(m1) and m1 <= m0 - 1e-4 * t * abs(m0) * 0 - 1e-12:
-                    break
-                t *= 0.5
-            if t <= 1e-4:
-                break
-            w, m0 = w + t * dw, m1
-            if t * step < tol:
-                break
-        return w, status, it
+            w = w_new
+        return w, status, {}
 
 
 HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan", 4: "inconsistent"}
@@ -519,7 +501,8 @@ class Controller:
 
     def reset(self, z0, t0: float = 0.0, reference=None):
         """Start from a rollout of the model (b̈ = 0) and, given the reference, solve the OCP to
-        convergence before the loop starts (full SQP for rti, one cold solve otherwise): a real
+        convergence before the loop starts (a cold IPOPT solve; for rti too, whose full
+        Gauss-Newton steps diverge from a rollout): a real
         controller does this while the robot waits.  Sets ``init`` (time, iterations, status)."""
         self.w = self.ocp.initial_guess(z0)
         self.failures = 0
@@ -542,10 +525,8 @@ class Controller:
         ocp = self.ocp
         Z, U = ocp.split(w)
         zN = Z[-1]
-        # the appended input holds ḃ (b̈ = 0) unless that would leave the b band
-        b_next = zN[5] + zN[6] * ocp.dt
-        ddb = 0.0 if ocp.band[0] <= b_next <= ocp.band[1] else -zN[6] / ocp.dt
-        u_last = np.array([np.clip(ddb, ocp.u_lb[0], ocp.u_ub[0]), 0.0])
+        # the appended input holds ḃ (b̈ = 0) unless that would take b out of its band
+        u_last = np.array([ocp.shape_safe(zN, 0.0), 0.0])
         z_new = np.array(ocp.step(zN, u_last)).ravel()
         if not (np.all(np.isfinite(z_new)) and np.all(z_new >= ocp.z_lb) and np.all(z_new <= ocp.z_ub)):
             z_new = zN.copy()
@@ -734,20 +715,15 @@ class DiscretePlant:
             s = t - t0
             return b0 + db0 * s + 0.5 * u * s * s, db0 + u * s, u
 
-        rows = [self._first] if self._first is not None else []
-        self._first = None
+        rows = [self._first]  # the sample at t0, measured at the end of the previous interval
         for j in range(1, self.n_sub + 1):
             self.ring.step_to(t0 + (t_end - t0) * j / self.n_sub, shape)
             rows.append(self.ring.measure())
-        self._pending = rows.pop()  # the end sample starts the next interval
-        self._first = self._pending
+        self._first = rows.pop()  # the end sample starts the next interval
         self.t = t_end
         self.b, self.db = shape(t_end)[:2]
-        # contact columns of a sample describe the steps before it: shift them back one sample
         cols = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-        for k, v in cols.items():
-            if k == "ddb":
-                cols[k] = np.full(len(v), u)
+        cols["ddb"] = np.full(len(rows), u)
         return cols
 
     def final_sample(self, u: float):
@@ -788,6 +764,9 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     from tqdm import tqdm
 
     settings = settings if settings is not None else scenario.mpc
+    if plant == "discrete" and not settings.mass_model:
+        # the discrete ring is built of equal lumps at equal hub angles: the "angle" mass model
+        settings = dataclasses.replace(settings, mass_model="angle")
     ref = reference if isinstance(reference, Reference) else parse_reference(reference)
     duration = float(scenario.run.duration if duration is None else duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -924,6 +903,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "solver_status_counts": {str(k): int(v) for k, v in zip(statuses, counts)},
         "unreachable_steps": int(np.sum(miss)),
         "reference_unreachable": unreachable,
+        "reach_tol_deg": s.reach_tol_deg,
     }
     if "lift_off" in c:
         out["lift_off"] = bool(viol["lift_off_samples"] > 0)
@@ -1033,8 +1013,8 @@ def format_summary(s: dict) -> str:
         f"  solve time median {sm['median']:.2f} ms, p90 {sm['p90']:.2f} ms, max {sm['max']:.2f} ms over {sm['steps']} steps",
     ]
     if s.get("reference_unreachable"):
-        lines.append(f"  reference unreachable: the plans end farther than {s.get('reach_tol_deg', 2)} deg from it "
-                     f"(final error {s['final_heading_error_deg']:+.2f} deg) while the constraints hold")
+        lines.append(f"  reference unreachable: every plan of the last second ends farther than {s['reach_tol_deg']:g} deg "
+                     f"from it (final error {s['final_heading_error_deg']:+.2f} deg); see reachable_headings()")
     if s.get("plant_failure"):
         lines.append(f"  plant failed at t = {s['plant_failure']['time_s']:.2f} s: {s['plant_failure']['message']}")
     return "\n".join(lines)

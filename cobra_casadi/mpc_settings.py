@@ -23,7 +23,8 @@ class MPCSettings:
       horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
       rk_steps: explicit RK4 steps per control interval in the prediction model.
     Model
-      mass_model: "" (the scenario's ring.mass_model), "arc" or "angle": the controller's posture.
+      mass_model: "" (the scenario's ring.mass_model on the cascade plant, "angle" on the discrete
+        ring, which is built of equal lumps at equal hub angles), "arc" or "angle".
       posture: "fit" (Chebyshev fit of the generated posture Function over the b band: the same
         derivation output, about 4x fewer operations) or "exact" (the generated Function itself).
       posture_fit_tol: relative accuracy the fit must reach on the inertias over the band.
@@ -45,7 +46,8 @@ class MPCSettings:
         "fatrop" (full NLP solve exploiting the stage structure).
       max_iter: iteration limit of ipopt / fatrop; time_limit_s: wall-time limit of one solve
         (ipopt, fatrop; 0 = none); a solve beyond either counts as a failure.
-      qp_iter_max: HPIPM iteration limit (rti).
+      qp_iter_max: HPIPM iteration limit (rti); qp_mode: HPIPM mode (speed_abs, speed, balance, robust).
+      sqp_iterations: Gauss-Newton SQP iterations per control step (rti; 1 = real-time iteration).
       rti_damping: Levenberg-Marquardt weight on the b̈ step of each RTI QP (a trust region:
         the converged optimum is unchanged, one step per control step stays in the region
         where the linearisation holds).
@@ -80,12 +82,14 @@ class MPCSettings:
     max_iter: int = 100
     time_limit_s: float = 0.0
     qp_iter_max: int = 50
+    qp_mode: str = "speed"
     rti_damping: float = 1e-2
+    sqp_iterations: int = 1
     compile: bool = True
     cache_dir: str = ""
     rms_from_s: float = 1.0
     settle_band_deg: float = 1.0
-    reach_tol_deg: float = 2.0
+    reach_tol_deg: float = 5.0
 
     def __post_init__(self):
         self.validate()
@@ -94,6 +98,8 @@ class MPCSettings:
         """Checks that need no scenario: names, signs, orders."""
         if self.solver not in SOLVERS:
             raise ValueError(f"mpc.solver = {self.solver!r}; valid: {', '.join(SOLVERS)}")
+        if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
+            raise ValueError(f"mpc.qp_mode = {self.qp_mode!r}; valid: speed_abs, speed, balance, robust")
         if self.posture not in POSTURES:
             raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
         if self.mass_model not in ("", "arc", "angle"):
@@ -108,7 +114,7 @@ class MPCSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
-        for name, lo in (("horizon", 2), ("rk_steps", 1), ("max_iter", 1), ("qp_iter_max", 1)):
+        for name, lo in (("horizon", 2), ("rk_steps", 1), ("max_iter", 1), ("qp_iter_max", 1), ("sqp_iterations", 1)):
             if getattr(self, name) < lo:
                 raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")
         if self.friction_mu <= 0:

@@ -1,0 +1,199 @@
+"""Heading NMPC (issue 5): solve time per step, tracking, do-mpc side by side, reachability.
+
+``run()`` prints, on this machine:
+  1. the default controller (settings in cobra_casadi/mpc_settings.py) on the cascade plant over
+     6 s from the paper's initial state for hold, step:+10 and step:-10: RMS heading error after
+     2 s against the goals (1.5, 4, 1.5 deg), min normal force vs N_min, solve time median / p90
+     / max against 5 ms / 25 ms;
+  2. do-mpc (PyPI, its defaults: orthogonal collocation, IPOPT with MUMPS) on the same OCP (same
+     model Functions, cost, bounds, path constraints, horizon and interval) against our
+     controller in one run on the same plant and reference: median solve times and their ratio
+     (goal >= 10x), tracking of both;
+  3. the reachable heading range at 1, 2, 4 s from the paper's initial state under the
+     constraints (open-loop OCPs), which shows where a tracking goal is out of reach.
+
+    python -m benchmarks.bench_mpc [--quick]
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import warnings
+
+import numpy as np
+
+warnings.filterwarnings("ignore", message="The .* feature", category=UserWarning)
+
+GOALS_RMS = {"hold": 1.5, "step:+10": 4.0, "step:-10": 1.5}
+GOAL_MEDIAN_MS, GOAL_MAX_MS, GOAL_RATIO = 5.0, 25.0, 10.0
+SCENARIO = "scenarios/paper_no_input.toml"
+
+
+def _scenario():
+    from pathlib import Path
+
+    from cobra_casadi.scenario import Scenario
+
+    return Scenario.from_toml(Path(__file__).resolve().parent.parent / SCENARIO)
+
+
+class DoMPCController:
+    """do-mpc with its defaults on our OCP, behind the interface run_closed_loop drives."""
+
+    class _Name:
+        name = "do-mpc"
+        compiled = False
+
+    def __init__(self, ocp):
+        import casadi as ca
+        import do_mpc
+
+        from cobra_casadi.mpc import NZ, NU, W_SLACK
+
+        self.ocp, self.failures, self.solver = ocp, 0, self._Name()
+        s = ocp.settings
+        model = do_mpc.model.Model("continuous", "SX")
+        z = model.set_variable("_x", "z", (NZ, 1))
+        u = model.set_variable("_u", "u", (NU, 1))
+        ref = model.set_variable("_tvp", "ref")
+        model.set_rhs("z", ocp.rhs(z, u))
+        model.setup()
+        mpc = do_mpc.controller.MPC(model)
+        mpc.settings.n_horizon = ocp.N
+        mpc.settings.t_step = ocp.dt
+        mpc.settings.store_full_solution = False
+        mpc.settings.supress_ipopt_output()
+        err = z[1] - math.pi - ref
+        lterm = (s.w_heading * err ** 2 + s.w_db * z[6] ** 2 + s.w_tilt_rate * z[2] ** 2 + s.w_ddb * u[0] ** 2
+                 + W_SLACK * (u[1] + u[1] ** 2))
+        mpc.set_objective(lterm=lterm, mterm=(s.w_heading + s.w_terminal) * err ** 2)
+        big = 1e20
+        mpc.bounds["lower", "_x", "z"] = np.where(np.isfinite(ocp.z_lb), ocp.z_lb, -big)
+        mpc.bounds["upper", "_x", "z"] = np.where(np.isfinite(ocp.z_ub), ocp.z_ub, big)
+        mpc.bounds["lower", "_u", "u"] = ocp.u_lb
+        mpc.bounds["upper", "_u", "u"] = np.where(np.isfinite(ocp.u_ub), ocp.u_ub, big)
+        mpc.set_nl_cons("path", -ocp.path(z, u), ub=np.zeros(ocp.n_path))
+        tvp = mpc.get_tvp_template()
+        self._tvp = tvp
+        self._ref = lambda t: np.zeros_like(np.asarray(t, dtype=float))
+
+        def tvp_fun(t_now):
+            r = np.radians(self._ref(float(np.asarray(t_now).ravel()[0]) + ocp.dt * np.arange(ocp.N + 1)))
+            for k in range(ocp.N + 1):
+                tvp["_tvp", k, "ref"] = r[k]
+            return tvp
+
+        mpc.set_tvp_fun(tvp_fun)
+        mpc.setup()
+        self.mpc = mpc
+        self.ca = ca
+
+    def reset(self, z0, t0=0.0, reference=None):
+        self._ref = reference
+        self.mpc.x0 = np.asarray(z0, dtype=float)
+        self.mpc.u0 = np.zeros(2)
+        self.mpc.set_initial_guess()
+        t = time.perf_counter()
+        self.mpc.make_step(np.asarray(z0, dtype=float))  # the cold first solve, before the loop
+        self.init = {"solve_ms": (time.perf_counter() - t) * 1e3,
+                     "status": self.mpc.solver_stats.get("return_status")}
+        self.mpc.t0 = t0
+
+    def __call__(self, z, t, reference):
+        from cobra_casadi.mpc import StepInfo
+
+        self._ref = reference
+        self.mpc.t0 = t
+        t0 = time.perf_counter()
+        try:
+            u = np.array(self.mpc.make_step(np.asarray(z, dtype=float))).ravel()
+            status = "ok" if self.mpc.solver_stats.get("success") else str(self.mpc.solver_stats.get("return_status"))
+        except Exception as exc:  # noqa: BLE001
+            u, status = np.zeros(2), f"error:{type(exc).__name__}"
+        ms = (time.perf_counter() - t0) * 1e3
+        if status != "ok":
+            self.failures += 1
+        u0 = self.ocp.shape_safe(z, float(u[0]))
+        return u0, StepInfo(status, ms, status != "ok", float("nan"), float("nan"))
+
+
+def _line(name, s):
+    sm = s["solve_ms"]
+    return (f"  {name:<22} {s['reference']:<9} RMS>2s {s['rms_heading_error_after_2s_deg']:6.2f} deg  "
+            f"RMS>1s {s['rms_heading_error_deg']:6.2f} deg  min N {s['min_normal_force_N']:6.2f} N  "
+            f"solve med {sm['median']:8.2f}  p90 {sm['p90']:8.2f}  max {sm['max']:8.2f} ms  "
+            f"failures {s['solver_failures']}")
+
+
+def bench_tracking(duration=6.0, references=("hold", "step:+10", "step:-10")):
+    from cobra_casadi.mpc import run_closed_loop
+
+    sc = _scenario()
+    s = sc.mpc
+    print(f"-- tracking on the cascade plant, {duration:g} s from the paper's initial state "
+          f"(solver {s.solver}, N = {s.horizon}, dt = {s.control_dt} s, rk_steps = {s.rk_steps}, posture {s.posture})")
+    out = {}
+    for ref in references:
+        r = run_closed_loop(sc, ref, duration=duration, progress=False)
+        out[ref] = r.summary
+        g = GOALS_RMS.get(ref)
+        ok = r.summary["rms_heading_error_after_2s_deg"] <= g if g else None
+        print(_line("ours", r.summary) + (f"  goal <= {g} deg: {'met' if ok else 'NOT met'}" if g else ""))
+        v = r.summary["constraint_violations"]
+        print(f"    N_min {r.summary['n_min_N']:.2f} N: samples below {v['normal_force_below_n_min']}; "
+              f"initial solve {r.summary['initial_solve']['solve_ms']:.0f} ms before t = 0")
+    med = max(o["solve_ms"]["median"] for o in out.values())
+    mx = max(o["solve_ms"]["max"] for o in out.values())
+    print(f"  solve time: worst median {med:.2f} ms (goal <= {GOAL_MEDIAN_MS}), worst max {mx:.2f} ms "
+          f"(goal <= {GOAL_MAX_MS}): {'met' if med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS else 'NOT met'}")
+    return out
+
+
+def bench_do_mpc(duration=3.0, reference="hold"):
+    from cobra_casadi.mpc import HeadingOCP, run_closed_loop
+
+    sc = _scenario()
+    print(f"-- do-mpc (defaults) vs ours on the same OCP, {reference}, {duration:g} s, cascade plant, "
+          f"N = {sc.mpc.horizon}, dt = {sc.mpc.control_dt} s")
+    try:
+        import do_mpc  # noqa: F401
+    except ImportError:
+        print("  do-mpc is not installed (pip install do-mpc): skipped")
+        return None
+    ours = run_closed_loop(sc, reference, duration=duration, progress=False).summary
+    ctrl = DoMPCController(HeadingOCP(sc, sc.mpc))
+    theirs = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
+    print(_line("ours (" + ours["solver"] + ")", ours))
+    print(_line("do-mpc", theirs))
+    ratio = theirs["solve_ms"]["median"] / ours["solve_ms"]["median"]
+    better = ours["rms_heading_error_deg"] <= theirs["rms_heading_error_deg"]
+    print(f"  median solve-time ratio do-mpc / ours = {ratio:.0f}x (goal >= {GOAL_RATIO:g}x); tracking (RMS after "
+          f"1 s) ours {ours['rms_heading_error_deg']:.2f} vs do-mpc {theirs['rms_heading_error_deg']:.2f} deg: "
+          f"{'equal or better' if better else 'worse'}")
+    return ours, theirs, ratio
+
+
+def bench_reachability(times=(1.0, 2.0, 4.0)):
+    from cobra_casadi.mpc import reachable_headings
+
+    sc = _scenario()
+    print(f"-- reachable heading from the paper's initial state (|db| <= {sc.mpc.db_max} m/s, "
+          f"|ddb| <= {sc.mpc.ddb_max} m/s^2, N >= (n_min_frac + n_backoff_frac) m g cos(alpha), open-loop IPOPT, local optima)")
+    rows = reachable_headings(sc, times)
+    for r in rows:
+        print(f"  t = {r['time_s']:.1f} s: [{r['min_deg']:+7.2f}, {r['max_deg']:+7.2f}] deg "
+              f"({r['min_status']}, {r['max_status']}; {r['min_wall_s'] + r['max_wall_s']:.0f} s)")
+    return rows
+
+
+def run(quick: bool = False) -> None:
+    print("== bench_mpc: heading NMPC (issue 5) ==")
+    bench_tracking(duration=2.0 if quick else 6.0)
+    bench_do_mpc(duration=1.0 if quick else 3.0)
+    bench_reachability((1.0,) if quick else (1.0, 2.0, 4.0))
+
+
+if __name__ == "__main__":
+    run(quick="--quick" in sys.argv[1:])
