@@ -6,6 +6,7 @@ load_model()          the cached ``Model`` of generated/ (compiled where a C com
 Model.function(name)  a ``casadi.Function`` of the derivation (compiled, or SX fallback).
 Model.sx(name)        the same Function as SX (for ``expand=True`` solvers and AD).
 Model.doc(name)       its docstring: order and units of every input and output.
+Model.mapped(name, n) the compiled Function mapped over n columns (cached).
 check_shape(), check_physical()   the input checks every entry point runs first.
 
 generated/ must match derivation/: a manifest whose source hash differs is refused with an
@@ -85,6 +86,7 @@ class Model:
     _functions: dict = field(default_factory=dict)
     _sx: dict = field(default_factory=dict)
     _serialized: dict = field(default_factory=dict)
+    _maps: dict = field(default_factory=dict)
 
     @property
     def names(self) -> list[str]:
@@ -93,6 +95,13 @@ class Model:
     @property
     def output_columns(self) -> list[str]:
         return list(self.manifest["output_columns"])
+
+    def mapped(self, name: str, n: int) -> ca.Function:
+        """``function(name)`` mapped over n columns, built once per (name, n)."""
+        key = (name, n)
+        if key not in self._maps:
+            self._maps[key] = self.function(name).map(n)
+        return self._maps[key]
 
     def doc(self, name: str) -> str:
         return self.manifest["functions"][name]["doc"]
@@ -193,7 +202,7 @@ def _compile_missing(gen: Path, manifest: dict) -> Path | None:
             if not lib.exists():
                 compile_library(gen / manifest["c_source"], lib)
         return lib
-    except (OSError, Exception) as exc:  # no compiler, or it failed: fall back, once, loudly
+    except Exception as exc:  # no compiler, or it failed: fall back, once, loudly
         if not _WARNED:
             warnings.warn(
                 f"cobra_casadi: could not compile {gen / manifest['c_source']} ({exc}); "

@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -256,6 +255,6 @@ def shape_signal(t, signal):
     from .model import load_model
 
     t = np.atleast_1d(np.asarray(t, dtype=float))
-    f = load_model().function("shape_signal").map(t.size)
+    f = load_model().mapped("shape_signal", t.size)
     b, db, ddb = f(t[None, :], np.repeat(np.asarray(signal, dtype=float)[:, None], t.size, axis=1))
     return np.array(b).ravel(), np.array(db).ravel(), np.array(ddb).ravel()

@@ -12,7 +12,6 @@ SimulationError                      CVODES failed: carries the time reached and
 """
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -95,17 +94,6 @@ def _params(scenario: Scenario):
     return np.array(scenario.params())
 
 
-_MAPS: dict = {}
-
-
-def mapped(name: str, n: int) -> ca.Function:
-    """The compiled Function ``name`` mapped over n columns (cached)."""
-    key = (name, n)
-    if key not in _MAPS:
-        _MAPS[key] = load_model().function(name).map(n)
-    return _MAPS[key]
-
-
 def output_matrix(x: np.ndarray, t: np.ndarray, scenario: Scenario, shape=None) -> np.ndarray:
     """``cascade_outputs`` (rows: the manifest's output_columns) of states x (8×n) at times t.
 
@@ -115,8 +103,8 @@ def output_matrix(x: np.ndarray, t: np.ndarray, scenario: Scenario, shape=None) 
     n = x.shape[1]
     if shape is None:
         sig = np.tile(np.array(scenario.signal_vector())[:, None], n)
-        shape = np.vstack([np.array(v) for v in mapped("shape_signal", n)(np.asarray(t, dtype=float)[None, :], sig)])
-    out = mapped(f"cascade_outputs_{scenario.ring.mass_model}", n)(x, shape, np.tile(_params(scenario)[:, None], n))
+        shape = np.vstack([np.array(v) for v in load_model().mapped("shape_signal", n)(np.asarray(t, dtype=float)[None, :], sig)])
+    out = load_model().mapped(f"cascade_outputs_{scenario.ring.mass_model}", n)(x, shape, np.tile(_params(scenario)[:, None], n))
     return np.vstack([np.array(out), np.asarray(shape)[2:3]])  # the last row is b-ddot
 
 
@@ -238,9 +226,8 @@ def simulate(scenario: Scenario) -> Trajectory:
     loss_time, x_loss = _contact_loss(scenario, x, times, cols["normal_force"])
     if loss_time is not None and scenario.run.on_contact_loss == "stop":
         keep = times < loss_time
-        x = np.hstack([x[:, keep], x_loss])
-        times = np.append(times[keep], loss_time)
-        cols = evaluate_outputs(x, times, scenario)
+        at_loss = evaluate_outputs(x_loss, np.array([loss_time]), scenario)
+        cols = {k: np.append(v[keep], at_loss[k]) for k, v in cols.items()}
         failure = None  # whatever CVODES did after contact was lost is outside the model
     elif loss_time is not None:
         warnings.warn(f"{scenario.name}: normal force crosses zero at t = {loss_time:.4f} s; "

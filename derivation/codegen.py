@@ -169,7 +169,6 @@ def build_functions():
     tm = tumbling.derive_tumbling()
     x_sx, y_sx, par_sx = ca.SX.sym("x", 8), ca.SX.sym("y", 8), ca.SX.sym("params", 4)
     ddb_sx = ca.SX.sym("ddb")
-    qdd_sx = ca.SX.sym("qdd", 3)
     base_syms = list(tm.x) + list(tm.y) + list(tm.params)
     base_vals = [x_sx[i] for i in range(8)] + [y_sx[i] for i in range(8)] + [par_sx[0], par_sx[2], par_sx[3]]
     M_sx = ca.reshape(ca.vertcat(*sx_of(list(tm.mass_matrix.T), base_syms, base_vals)), 8, 8)

@@ -69,7 +69,7 @@ def derive_tumbling() -> TumblingModel:
     th, ps, ph, b = (sp.Function(n)(t) for n in ("theta", "psi", "phi", "b"))
     I = [sp.Function(f"I{k}")(t) for k in (1, 2, 3)]
     m, g, alpha = sp.symbols("mass gravity slope", positive=True)
-    e1, e2, e3 = sp.eye(3).col(0), sp.eye(3).col(1), sp.eye(3).col(2)
+    e2, e3 = sp.eye(3).col(1), sp.eye(3).col(2)
 
     R = rot_z(ps) * rot_x(th)  # G -> C
     Omega = sp.Matrix([th.diff(t), ps.diff(t) * sp.sin(th), ps.diff(t) * sp.cos(th)])

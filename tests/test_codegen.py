@@ -1,6 +1,5 @@
 """Code generation: the committed generated/ is current, stale builds are refused, fallback works."""
 import json
-import os
 import shutil
 import subprocess
 import sys

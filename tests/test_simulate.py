@@ -1,5 +1,4 @@
 """CVODES simulation of scenarios: physics checks on trajectories, contact loss, the Python API."""
-import math
 from pathlib import Path
 
 import numpy as np
