@@ -9,6 +9,7 @@ DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant)
     .measure()                         the trajectory.csv columns now (contact quantities averaged
                                        over the steps since the last measure(); NaN before the first step)
     .lift_off_time, .max_tracking_error  first sustained loss of contact (s or None), worst radial error (m)
+    .max_weld_error                    worst distance of a sub-hub from the first hub at the measure() times (m)
     .render(width, height)             an RGB image (TinyRenderer)
     .close()                           (also a context manager)
 scenario_shape(scenario)               shape(t) of the scenario's input, for step_to.
@@ -16,7 +17,7 @@ simulate_discrete(scenario, progress=True, on_sample=None) -> Trajectory   a who
 
 How it is built (docs/discrete.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
 joint from a light hub.  A PyBullet multibody holds at most 128 degrees of freedom, so the
-elements are dealt round-robin onto ⌈N/120⌉ bodies whose hubs are welded together.  The plane
+elements are dealt round-robin onto ⌈N/links_per_body⌉ bodies whose hubs are welded together.  The plane
 frame C of the cascade model is PyBullet's world frame: the plane is flat (z = 0) and gravity is
 tilted, g = 9.81 (sin α, 0, −cos α).  The hub frame is the body frame B of the cascade model
 (ring in its x-y plane), so the z-x-z Euler angles of the hub are θ, ψ, φ directly and element i
@@ -33,8 +34,6 @@ from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
 from cobra_casadi.simulate import CSV_COLUMNS, Trajectory
 
-#: most links of one multibody whose motors PyBullet still honours (128 DoF minus the base's 7, minus a margin)
-MAX_LINKS_PER_BODY = 120
 #: the paper's element: 2 cm radial × P/N tangential × 1 cm thick; the sphere has the same outer reach
 ELEMENT_RADIAL = 0.02
 ELEMENT_THICKNESS = 0.01
@@ -138,7 +137,7 @@ class DiscreteRing:
         self.gravity = GRAVITY * np.array([math.sin(self.alpha), 0.0, -math.cos(self.alpha)])
         self.element_mass = (ring.mass - cfg.hub_mass) / self.n
         self.beta = 2 * math.pi * np.arange(self.n) / self.n
-        self.n_bodies = -(-self.n // MAX_LINKS_PER_BODY)
+        self.n_bodies = -(-self.n // cfg.links_per_body)
         # element i goes to body i % n_bodies, as link i // n_bodies
         self.groups = [np.arange(k, self.n, self.n_bodies) for k in range(self.n_bodies)]
         self.cid = p.connect(p.DIRECT)
@@ -203,7 +202,8 @@ class DiscreteRing:
                 p.changeDynamics(body, j, lateralFriction=cfg.friction, restitution=0.0,
                                  contactStiffness=cfg.contact_stiffness, contactDamping=cfg.contact_damping,
                                  jointDamping=0.0, linearDamping=0.0, angularDamping=0.0,
-                                 localInertiaDiagonal=list(self.element_inertia), physicsClientId=cid)
+                                 localInertiaDiagonal=list(self.element_inertia),
+                                 frictionAnchor=int(cfg.friction_anchor), physicsClientId=cid)
                 p.setCollisionFilterGroupMask(body, j, 2, 1, physicsClientId=cid)
                 # no joint motor until the first step commands one
                 p.setJointMotorControl2(body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
@@ -257,6 +257,7 @@ class DiscreteRing:
         # a lift-off lasts at least lift_off_duration (minus half a step for rounding)
         self._lift_off_span = max(0.0, self.settings.lift_off_duration - 1.5 * self.dt)
         self.max_tracking_error = 0.0
+        self.max_weld_error = 0.0
 
     # --- state ----------------------------------------------------------------------------------
     def _read_hub(self):
@@ -375,6 +376,13 @@ class DiscreteRing:
         return self._first_lift_off
 
     # --- measurement ----------------------------------------------------------------------------
+    def _check_welds(self):
+        """Worst distance (m) of a sub-hub from the first hub so far: how rigid the welds are."""
+        p, cid = self.p, self.cid
+        for body in self.bodies[1:]:
+            pos = np.array(p.getBasePositionAndOrientation(body, physicsClientId=cid)[0])
+            self.max_weld_error = max(self.max_weld_error, float(np.linalg.norm(pos - self.hub["pos"])))
+
     def _links(self):
         """Positions, velocities (world) and angular velocities of every element, in element order."""
         p, cid = self.p, self.cid
@@ -400,6 +408,7 @@ class DiscreteRing:
         dtheta, dpsi, dphi = self.hub["rates"]
         a, b, da, db, ddb = self._shape
         pos, vel, omg = self._links()
+        self._check_welds()
         me, mh = self.element_mass, self.settings.hub_mass
         com = (me * pos.sum(axis=0) + mh * self.hub["pos"]) / self.mass
         vcom = (me * vel.sum(axis=0) + mh * self.hub["vel"]) / self.mass
@@ -530,6 +539,8 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
             "solver_iterations": ring.settings.solver_iterations, "collision_shape": ring.settings.collision_shape,
             "steps": ring._step_count, "wall_time_s": wall, "wall_per_sim_s": wall / max(ring.t, 1e-12),
             "max_tracking_error_mm": 1000.0 * ring.max_tracking_error,
+            "max_weld_error_mm": 1000.0 * ring.max_weld_error,
+            "links_per_body": ring.settings.links_per_body, "friction_anchor": ring.settings.friction_anchor,
         }
         lift = ring.lift_off_time
     return Trajectory(scenario=scenario, columns=columns, model="discrete", contact_loss_time=lift, stats=stats)

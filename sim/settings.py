@@ -13,6 +13,8 @@ from dataclasses import dataclass
 COLLISION_SHAPES = ("sphere", "box")
 #: PyBullet multiplies the friction of the two bodies in contact and caps the product at 10.
 MAX_FRICTION = 10.0
+#: most links of one multibody whose motors PyBullet still honours (128 DoF minus the base's 7, minus a margin)
+MAX_LINKS_PER_BODY = 120
 
 
 @dataclass(frozen=True)
@@ -23,6 +25,16 @@ class DiscreteSettings:
         twin at the same radius; 4..1200).
     time_step: physics step (s), in (0, 0.01].
     solver_iterations: PyBullet constraint-solver iterations per step (1..1000).
+    links_per_body: most elements on one multibody (1..120).  The elements are dealt round-robin
+        onto ceil(N / links_per_body) multibodies whose light hubs are welded together (a
+        multibody holds at most 128 degrees of freedom).  The solver's cost per step grows with
+        (constraint rows x links) of each body, so small bodies are faster: 150 elements cost
+        3.7 / 2.9 / 2.2 / 1.7 / 1.6 / 1.9 s wall per simulated second with 2 / 3 / 5 / 10 / 15 /
+        25 bodies; with 50 or more bodies the welds go soft (tracking error > 1 mm).
+    friction_anchor: PyBullet's friction anchors on the elements (True, default): a sticking
+        element's contact point is held in place at the position level, so the slip that the
+        iterative solver leaves at the velocity level does not accumulate.  Without them the
+        heading depends on the step and the iteration count by several degrees (docs/discrete.md).
     collision_shape: "sphere" (radius 1 cm, one contact point per element: the thin-ring
         assumption of the cascade model; default) or "box" (the paper's 2 cm × P/N × 1 cm brick).
     position_gain, velocity_gain: actuator gains of PyBullet's POSITION_CONTROL, in (0, 1];
@@ -42,7 +54,9 @@ class DiscreteSettings:
 
     elements: int = 150
     time_step: float = 1.0 / 1000.0
-    solver_iterations: int = 40
+    solver_iterations: int = 60
+    links_per_body: int = 15
+    friction_anchor: bool = True
     collision_shape: str = "sphere"
     position_gain: float = 1.0
     velocity_gain: float = 1.0
@@ -64,6 +78,9 @@ class DiscreteSettings:
         need(self.elements % 2 == 0, "elements", "must be even (opposite elements are mirrored)")
         need(0 < self.time_step <= 0.01, "time_step", "s must lie in (0, 0.01]")
         need(1 <= self.solver_iterations <= 1000, "solver_iterations", "must lie in [1, 1000]")
+        need(isinstance(self.links_per_body, int) and 1 <= self.links_per_body <= MAX_LINKS_PER_BODY, "links_per_body",
+             f"must be an integer in [1, {MAX_LINKS_PER_BODY}] (PyBullet ignores motors on links beyond)")
+        need(isinstance(self.friction_anchor, bool), "friction_anchor", "must be true or false")
         need(self.collision_shape in COLLISION_SHAPES, "collision_shape", f"must be one of {', '.join(COLLISION_SHAPES)}")
         need(0 < self.position_gain <= 1, "position_gain", "must lie in (0, 1]")
         need(0 < self.velocity_gain <= 1, "velocity_gain", "must lie in (0, 1]")

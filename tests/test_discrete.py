@@ -38,7 +38,8 @@ def circle_straight(**updates) -> Scenario:
 @pytest.mark.parametrize("field, value, words", [
     ("elements", 25, "even"), ("elements", 2, "[4, 1200]"), ("time_step", 0.0, "(0, 0.01]"),
     ("collision_shape", "cube", "sphere, box"), ("friction", 20.0, "(0, 10]"), ("position_gain", 1.5, "(0, 1]"),
-    ("drop_height", -1.0, "[0, 100]"),
+    ("drop_height", -1.0, "[0, 100]"), ("links_per_body", 121, "[1, 120]"), ("links_per_body", 0, "[1, 120]"),
+    ("friction_anchor", 1, "true or false"),
 ])
 def test_settings_reject_out_of_range_values_naming_the_bound(field, value, words):
     with pytest.raises(ValueError) as err:
@@ -205,8 +206,9 @@ def test_full_size_paper_run_tracks_the_shape_and_stays_on_the_ground():
     """The paper scenario on the default 150-element ring (what `make validate` runs)."""
     sc = paper()
     traj = simulate_discrete(sc, progress=False)
-    assert traj.stats["elements"] == 150 and traj.stats["bodies"] == 2
+    assert traj.stats["elements"] == 150 and traj.stats["bodies"] == 10  # 15 elements per body
     assert traj.stats["max_tracking_error_mm"] < 1.0
+    assert traj.stats["max_weld_error_mm"] < 0.1  # the ten welded hubs move as one (measured 0.04 mm)
     assert traj.contact_loss_time is None
     assert np.min(traj["normal_force"]) > 0
     weight = sc.ring.mass * GRAVITY * math.cos(SLOPE)
