@@ -347,7 +347,8 @@ class RTISolver:
         rN = ocp.terminal(zs, rs)
         JN = ca.jacobian(rN, zs)
         term = ca.Function("term", [zs, rs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
-        W, P, D = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", NZ + N + 1), ca.MX.sym("damping")
+        W, P = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", NZ + N + 1)
+        D, DS = ca.MX.sym("damping"), ca.MX.sym("state_damping")
         ZU = ca.reshape(W[: N * (NZ + NU)], NZ + NU, N)
         zN = W[N * (NZ + NU):]
         Zk, Uk = ZU[:NZ, :], ZU[NZ:, :]
@@ -358,8 +359,11 @@ class RTISolver:
         nv = NZ + NU
         # Levenberg-Marquardt damping of the input step (b̈): a trust region for the one
         # Gauss-Newton step per control step, without changing the OCP's optimum
-        reg = ca.diag(ca.vertcat(ca.DM([1e-9] * NZ), D, ca.DM([1e-9] * (NU - 1))))
-        H = ca.diagcat(*[Hk[:, k * nv:(k + 1) * nv] + reg for k in range(N)], HN + 1e-9 * ca.DM.eye(NZ))
+        # and (state_damping) of the tumbling states' steps θ, ψ, θ̇, ψ̇, φ̇: a trust region in the
+        # state space against the large linearised excursions a long horizon plans
+        ds = ca.vertcat(1e-9 + DS * ca.DM.ones(5), ca.DM([1e-9] * 2))
+        reg = ca.diag(ca.vertcat(ds, D, ca.DM([1e-9] * (NU - 1))))
+        H = ca.diagcat(*[Hk[:, k * nv:(k + 1) * nv] + reg for k in range(N)], HN + ca.diag(ds))
         blocks = [ca.vertcat(Jf[:, k * nv:(k + 1) * nv], Jh[:, k * nv:(k + 1) * nv]) for k in range(N)]
         nc = NZ + ocp.n_path
         shift = ca.DM(nc * N, ocp.nw)
@@ -374,21 +378,25 @@ class RTISolver:
         dz0 = P[:NZ] - W[:NZ]
         lbx = ca.vertcat(dz0, lbw[NZ:] - W[NZ:])
         ubx = ca.vertcat(dz0, ubw[NZ:] - W[NZ:])
-        qp_data = ca.Function("cobra_rti_qp", [W, P, D], [H, g, A, lba, uba, lbx, ubx],
-                              ["w", "p", "damping"], ["h", "g", "a", "lba", "uba", "lbx", "ubx"])
+        qp_data = ca.Function("cobra_rti_qp", [W, P, D, DS], [H, g, A, lba, uba, lbx, ubx],
+                              ["w", "p", "damping", "state_damping"], ["h", "g", "a", "lba", "uba", "lbx", "ubx"])
         t0 = time.perf_counter()
         self.qp_data = compile_function(qp_data, cache_dir(s)) if s.compile else qp_data
         self.compiled = self.qp_data is not qp_data
         self.build_s = time.perf_counter() - t0
+        # HPIPM's own residual tolerances (~1e-8) made 29 of 120 QPs of a step:+10 run stop at the
+        # iteration limit (87-200 iterations needed); at 1e-4 they converge in 13-21 to the same cost
+        tol = {} if s.qp_tol <= 0 else {k: s.qp_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")}
         opts = {"N": N, "nx": [NZ] * (N + 1), "nu": [NU] * N + [0], "ng": [ocp.n_path] * N + [0],
-                "inf": QP_INF, "hpipm": {"iter_max": s.qp_iter_max, "mode": s.qp_mode}, "error_on_fail": False,
+                "inf": QP_INF, "hpipm": {"iter_max": s.qp_iter_max, "mode": s.qp_mode, **tol}, "error_on_fail": False,
                 "print_problem": False}
         self.qp = ca.conic("cobra_rti_hpipm", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)
 
     def iterate(self, w, p, damping=None):
         """One Gauss-Newton SQP step from w: (w + dw, status, |dw|∞)."""
-        damping = self.ocp.settings.rti_damping if damping is None else damping
-        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping)
+        s = self.ocp.settings
+        damping = s.rti_damping if damping is None else damping
+        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, s.rti_state_damping)
         sol = self.qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
         stats = self.qp.stats()
         dw = np.array(sol["x"]).ravel()
@@ -397,13 +405,16 @@ class RTISolver:
         return (np.asarray(w) + dw if ok else np.asarray(w)), status, float(np.max(np.abs(dw))) if ok else np.inf
 
     def solve(self, w, p):
+        """sqp_iterations Gauss-Newton steps from w; a failed QP after a successful one ends the
+        iterations and keeps the last successful iterate (status ok)."""
         s = self.ocp.settings
+        done = 0
         for _ in range(s.sqp_iterations):
             w_new, status, _ = self.iterate(w, p)
             if status != "ok":
                 break
-            w = w_new
-        return w, status, {}
+            w, done = w_new, done + 1
+        return w, ("ok" if done else status), {"iter": done}
 
 
 HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan", 4: "inconsistent"}
@@ -881,6 +892,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "compiled": bool(getattr(controller.solver, "compiled", False)),
         "control_dt_s": ocp.dt,
         "horizon": ocp.N,
+        "lookahead_s": ocp.N * ocp.dt,
         "duration_s": float(t[-1]),
         "rms_heading_error_deg": _rms(err[t >= s.rms_from_s]),
         "rms_from_s": s.rms_from_s,

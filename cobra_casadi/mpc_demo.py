@@ -31,7 +31,7 @@ def report(rows, reach, scenario, duration) -> str:
         "# Closed-loop heading control (NMPC): demo report", "",
         f"Scenario `{scenario.name}` (paper initial state: upright, heading 0, spin 2π rad/s, heading rate "
         f"π/6 rad/s, 15° slope, b0 = {scenario.input.b0} m), {duration:g} s per run.",
-        f"Controller: solver `{s.solver}`, horizon N = {s.horizon} × {s.control_dt} s, RK4 × {s.rk_steps} per "
+        f"Controller: solver `{s.solver}`, horizon N = {s.horizon} intervals ({s.lookahead():g} s look-ahead, control interval {s.control_dt} s), RK4 × {s.rk_steps} per "
         f"interval, posture `{s.posture}` of the `{s.mass_model or scenario.ring.mass_model}` mass model "
         f"(`angle` on the discrete ring unless set); "
         f"|ḃ| ≤ {s.db_max} m/s, |b̈| ≤ {s.ddb_max} m/s², N ≥ {s.n_min_frac}·m g cos α "

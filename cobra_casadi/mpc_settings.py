@@ -47,10 +47,15 @@ class MPCSettings:
       max_iter: iteration limit of ipopt / fatrop; time_limit_s: wall-time limit of one solve
         (ipopt, fatrop; 0 = none); a solve beyond either counts as a failure.
       qp_iter_max: HPIPM iteration limit (rti); qp_mode: HPIPM mode (speed_abs, speed, balance, robust).
+      qp_tol: HPIPM's residual tolerances (stationarity, equality, inequality, complementarity;
+        0 = HPIPM's own defaults).
       sqp_iterations: Gauss-Newton SQP iterations per control step (rti; 1 = real-time iteration).
       rti_damping: Levenberg-Marquardt weight on the b̈ step of each RTI QP (a trust region:
         the converged optimum is unchanged, one step per control step stays in the region
         where the linearisation holds).
+      rti_state_damping: Levenberg-Marquardt weight on the steps of the tumbling states
+        (θ, ψ, θ̇, ψ̇, φ̇) in each RTI QP (rad², rad²/s² units; 0 = none): a trust region against the
+        large excursions a linearisation over a long horizon plans.
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
       cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
     Reporting
@@ -60,7 +65,7 @@ class MPCSettings:
     """
 
     control_dt: float = 0.05
-    horizon: int = 60
+    horizon: int = 100
     rk_steps: int = 4
     mass_model: str = ""
     posture: str = "fit"
@@ -83,7 +88,9 @@ class MPCSettings:
     time_limit_s: float = 0.0
     qp_iter_max: int = 50
     qp_mode: str = "speed"
+    qp_tol: float = 1e-4
     rti_damping: float = 1e-2
+    rti_state_damping: float = 3e-2
     sqp_iterations: int = 1
     compile: bool = True
     cache_dir: str = ""
@@ -110,7 +117,7 @@ class MPCSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
-        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_damping", "n_backoff_frac", "time_limit_s", "rms_from_s", "friction_mu"):
+        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_damping", "rti_state_damping", "qp_tol", "n_backoff_frac", "time_limit_s", "rms_from_s", "friction_mu"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
@@ -132,6 +139,10 @@ class MPCSettings:
                              "the tightened N_min must stay below m g cos(alpha)")
         if self.tilt_max_deg >= 90:
             raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
+
+    def lookahead(self) -> float:
+        """The prediction horizon in seconds."""
+        return self.horizon * self.control_dt
 
     # --- what depends on the ring ---------------------------------------------------------------
     def band(self, perimeter: float) -> tuple[float, float]:

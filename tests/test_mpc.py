@@ -10,9 +10,9 @@ from cobra_casadi.mpc_settings import MPCSettings
 from cobra_casadi.scenario import Scenario
 
 SCENARIO = "scenarios/paper_no_input.toml"
-#: the SX virtual machine (no 30-45 s C compilation) keeps the tests fast; the defaults are
-#: measured in docs/mpc.md
-FAST = dict(compile=False)
+#: the SX virtual machine (no 30-45 s C compilation) and a shorter horizon than the default
+#: (a cheaper initial IPOPT solve) keep the tests fast; the defaults are measured in docs/mpc.md
+FAST = dict(compile=False, horizon=60)
 #: shorter horizon (cheaper initial solve) where only the machinery is tested
 SHORT = dict(compile=False, horizon=40)
 
@@ -125,6 +125,7 @@ def test_solver_failure_is_survived(scenario):
     ({"horizon": 1}, "horizon"),
     ({"db_max": -1.0}, "db_max"),
     ({"bogus": 1}, "unknown key"),
+    ({"rti_state_damping": -1.0}, "rti_state_damping"),
 ])
 def test_infeasible_settings_are_rejected(table, match):
     data = {"name": "x", "mpc": table}
