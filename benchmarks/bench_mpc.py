@@ -10,7 +10,10 @@
      controller in one run on the same plant and reference: median solve times and their ratio
      (goal >= 10x), tracking of both;
   3. the reachable heading range at 1, 2, 4 s from the paper's initial state under the
-     constraints (open-loop OCPs), which shows where a tracking goal is out of reach.
+     constraints (open-loop OCPs), which shows where a tracking goal is out of reach;
+  4. the whole run optimised at once (one IPOPT solve over all 6 s from the initial state,
+     perfect model, inputs then applied open loop to the same plant) for step:+10: what a
+     receding-horizon controller could hope for at best.
 
     python -m benchmarks.bench_mpc [--quick]
 """
@@ -119,6 +122,34 @@ class DoMPCController:
         return u0, StepInfo(status, ms, status != "ok", float("nan"), float("nan"))
 
 
+class WholeRunOptimum:
+    """The whole run as one OCP (horizon = duration), solved once before t = 0 by IPOPT from a
+    rollout; its inputs are then applied open loop (run_closed_loop's controller interface)."""
+
+    class _Name:
+        name = "ipopt, whole run"
+        compiled = False
+
+    def __init__(self, ocp):
+        self.ocp, self.failures, self.solver = ocp, 0, self._Name()
+
+    def reset(self, z0, t0=0.0, reference=None):
+        from cobra_casadi.mpc import NLPSolver
+
+        ocp = self.ocp
+        p = np.concatenate([np.asarray(z0, dtype=float), np.radians(reference(t0 + ocp.dt * np.arange(ocp.N + 1)))])
+        t = time.perf_counter()
+        w, status, info = NLPSolver(ocp, "ipopt", max_iter=3000).solve(ocp.initial_guess(z0), p)
+        self.U = ocp.split(w)[1]
+        self.init = {"solve_ms": (time.perf_counter() - t) * 1e3, "iterations": info.get("iter"), "status": status}
+
+    def __call__(self, z, t, reference):
+        from cobra_casadi.mpc import StepInfo
+
+        k = min(int(round(t / self.ocp.dt)), len(self.U) - 1)
+        return self.ocp.shape_safe(z, float(self.U[k, 0])), StepInfo("ok", 0.0, False, float("nan"), float("nan"))
+
+
 def _line(name, s):
     sm = s["solve_ms"]
     return (f"  {name:<22} {s['reference']:<9} RMS>2s {s['rms_heading_error_after_2s_deg']:6.2f} deg  "
@@ -188,11 +219,31 @@ def bench_reachability(times=(1.0, 2.0, 4.0)):
     return rows
 
 
+def bench_whole_run(duration=6.0, reference="step:+10"):
+    import dataclasses
+
+    from cobra_casadi.mpc import HeadingOCP, run_closed_loop
+
+    sc = _scenario()
+    n = int(round(duration / sc.mpc.control_dt))
+    ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n))
+    ctrl = WholeRunOptimum(ocp)
+    r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
+    g = GOALS_RMS.get(reference)
+    print(f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT {ctrl.init['status']}, "
+          f"{ctrl.init['solve_ms'] / 1e3:.0f} s), inputs applied open loop to the cascade plant:")
+    print(f"  RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= {g} deg), min N "
+          f"{r['min_normal_force_N']:.2f} N, samples below N_min {r['constraint_violations']['normal_force_below_n_min']}")
+    return r
+
+
 def run(quick: bool = False) -> None:
     print("== bench_mpc: heading NMPC (issue 5) ==")
     bench_tracking(duration=2.0 if quick else 6.0)
     bench_do_mpc(duration=1.0 if quick else 3.0)
     bench_reachability((1.0,) if quick else (1.0, 2.0, 4.0))
+    if not quick:
+        bench_whole_run()
 
 
 if __name__ == "__main__":
