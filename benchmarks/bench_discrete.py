@@ -44,13 +44,13 @@ def run() -> None:
     print(f"discrete ring: {cfg.collision_shape} elements, step {cfg.time_step * 1e3:.3g} ms, "
           f"{cfg.solver_iterations} solver iterations (paper scenario)")
     print(f"{'N':>5} {'bodies':>6} {'wall s / sim s':>15}")
+    costs = {}
     for n in COST_ELEMENTS:
-        cost, bodies = wall_per_sim_second(base.with_updates({"discrete.elements": n}), COST_DURATION)
+        cost, bodies = costs[n] = wall_per_sim_second(base.with_updates({"discrete.elements": n}), COST_DURATION)
         flag = "" if n != 150 else ("  (target <= 3 s: met)" if cost <= TARGET_WALL_PER_SIM_S else "  (target <= 3 s: NOT met)")
         print(f"{n:>5} {bodies:>6} {cost:>15.2f}{flag}")
-    two = base.with_updates({"discrete.links_per_body": 75})
-    baseline, _ = wall_per_sim_second(two, COST_DURATION)
-    default, bodies = wall_per_sim_second(base, COST_DURATION)
+    baseline, _ = wall_per_sim_second(base.with_updates({"discrete.elements": 150, "discrete.links_per_body": 75}), COST_DURATION)
+    default, bodies = costs[150]
     print(f"N = 150, 2 bodies of 75 (baseline) {baseline:.2f} s vs {bodies} bodies of {cfg.links_per_body} "
           f"{default:.2f} s wall per simulated second: {baseline / default:.2f}x faster")
     full = simulate_discrete(base, progress=False)

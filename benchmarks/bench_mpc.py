@@ -122,34 +122,6 @@ class DoMPCController:
         return u0, StepInfo(status, ms, status != "ok", float("nan"), float("nan"))
 
 
-class WholeRunOptimum:
-    """The whole run as one OCP (horizon = duration), solved once before t = 0 by IPOPT from a
-    rollout; its inputs are then applied open loop (run_closed_loop's controller interface)."""
-
-    class _Name:
-        name = "ipopt, whole run"
-        compiled = False
-
-    def __init__(self, ocp):
-        self.ocp, self.failures, self.solver = ocp, 0, self._Name()
-
-    def reset(self, z0, t0=0.0, reference=None):
-        from cobra_casadi.mpc import NLPSolver
-
-        ocp = self.ocp
-        p = np.concatenate([np.asarray(z0, dtype=float), np.radians(reference(t0 + ocp.dt * np.arange(ocp.N + 1)))])
-        t = time.perf_counter()
-        w, status, info = NLPSolver(ocp, "ipopt", max_iter=3000).solve(ocp.initial_guess(z0), p)
-        self.U = ocp.split(w)[1]
-        self.init = {"solve_ms": (time.perf_counter() - t) * 1e3, "iterations": info.get("iter"), "status": status}
-
-    def __call__(self, z, t, reference):
-        from cobra_casadi.mpc import StepInfo
-
-        k = min(int(round(t / self.ocp.dt)), len(self.U) - 1)
-        return self.ocp.shape_safe(z, float(self.U[k, 0])), StepInfo("ok", 0.0, False, float("nan"), float("nan"))
-
-
 def _line(name, s):
     sm = s["solve_ms"]
     return (f"  {name:<22} {s['reference']:<9} RMS>2s {s['rms_heading_error_after_2s_deg']:6.2f} deg  "
@@ -222,12 +194,21 @@ def bench_reachability(times=(1.0, 2.0, 4.0)):
 def bench_whole_run(duration=6.0, reference="step:+10"):
     import dataclasses
 
-    from cobra_casadi.mpc import HeadingOCP, run_closed_loop
+    from cobra_casadi.mpc import Controller, HeadingOCP, NLPSolver, StepInfo, run_closed_loop
+
+    class WholeRunOptimum(Controller):
+        """The whole run as one OCP (horizon = duration), solved to convergence by IPOPT in
+        Controller.reset before t = 0; its inputs are then applied open loop."""
+
+        def __call__(self, z, t, reference):
+            U = self.ocp.split(self.w)[1]  # the plan of t = 0: never shifted
+            k = min(int(round(t / self.ocp.dt)), len(U) - 1)
+            return self.ocp.shape_safe(z, float(U[k, 0])), StepInfo("ok", 0.0, False, float("nan"), float("nan"))
 
     sc = _scenario()
     n = int(round(duration / sc.mpc.control_dt))
     ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n))
-    ctrl = WholeRunOptimum(ocp)
+    ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000))
     r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
     g = GOALS_RMS.get(reference)
     print(f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT {ctrl.init['status']}, "

@@ -892,7 +892,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "compiled": bool(getattr(controller.solver, "compiled", False)),
         "control_dt_s": ocp.dt,
         "horizon": ocp.N,
-        "lookahead_s": ocp.N * ocp.dt,
+        "lookahead_s": ocp.settings.lookahead(),
         "duration_s": float(t[-1]),
         "rms_heading_error_deg": _rms(err[t >= s.rms_from_s]),
         "rms_from_s": s.rms_from_s,
@@ -930,10 +930,7 @@ MPC_COLUMNS = ("heading_ref_deg", "u", "solve_ms", "solver_status", "mpc_step")
 
 def plot_result(result: MPCResult, out_dir, prefix: str = "") -> list[Path]:
     """PNG figures with units: heading vs reference, tilt, b and a, normal force, solve time."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import finish_axes, plt, save_figure
 
     out_dir = Path(out_dir)
     c, st, s = result.columns, result.steps, result.settings
@@ -941,29 +938,22 @@ def plot_result(result: MPCResult, out_dir, prefix: str = "") -> list[Path]:
     title = f"{result.reference.text} on the {result.plant} plant ({summ.get('solver', s.solver)})"
     paths = []
 
-    def save(fig, name):
-        fig.tight_layout()
-        path = out_dir / f"{prefix}{name}"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+    def save(fig, ax, name, which="major"):
+        finish_axes(ax, which)
+        paths.append(save_figure(fig, out_dir / f"{prefix}{name}"))
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(c["t"], c["heading_deg"], label="heading")
     ax.plot(c["t"], c["heading_ref_deg"], "k--", lw=1, label="reference")
     ax.set(xlabel="time t (s)", ylabel="heading (deg)", title=f"Heading: {title}")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, "heading.png")
+    save(fig, ax, "heading.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(c["t"], c["tilt_deg"], label="tilt")
     for sign in (1, -1):
         ax.axhline(sign * s.tilt_max_deg, color="r", ls=":", lw=1, label="bound" if sign > 0 else None)
     ax.set(xlabel="time t (s)", ylabel="tilt (deg)", title="Tilt (positive: CoM left of contact)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, "tilt.png")
+    save(fig, ax, "tilt.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(c["t"], c["b"], label="b (through the contact)")
@@ -972,18 +962,14 @@ def plot_result(result: MPCResult, out_dir, prefix: str = "") -> list[Path]:
     ax.axhline(lo, color="r", ls=":", lw=1, label="b band")
     ax.axhline(hi, color="r", ls=":", lw=1)
     ax.set(xlabel="time t (s)", ylabel="semi-axis (m)", title="Shape: semi-axes b(t) and a(t)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, "shape.png")
+    save(fig, ax, "shape.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(c["t"], c["normal_force"], label="normal force N")
     ax.axhline(summ["n_min_N"], color="r", ls=":", label=f"N_min = {summ['n_min_N']:.2f} N")
     ax.axhline(0, color="k", lw=0.8)
     ax.set(xlabel="time t (s)", ylabel="normal force (N)", title="Contact normal force")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    save(fig, "normal_force.png")
+    save(fig, ax, "normal_force.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ok = ~st["fallback"].astype(bool)
@@ -993,9 +979,7 @@ def plot_result(result: MPCResult, out_dir, prefix: str = "") -> list[Path]:
     ax.axhline(1e3 * result.settings.control_dt, color="k", ls="--", lw=1, label="control interval")
     ax.axhline(5.0, color="g", ls=":", lw=1, label="5 ms goal (median)")
     ax.set(xlabel="time t (s)", ylabel="solve time per step (ms)", title="Solver time per control step")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    save(fig, "solve_time.png")
+    save(fig, ax, "solve_time.png", which="both")
     return paths
 
 

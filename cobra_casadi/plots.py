@@ -3,6 +3,8 @@
 Public entry point: plot_runs(runs, out_dir, marks=()) where ``runs`` is a list of
 (label, columns) pairs (columns: dict of arrays named as trajectory.csv) and ``marks`` a list of
 (time, label) drawn as vertical lines (e.g. contact loss).  Returns the written paths.
+finish_axes(ax) and save_figure(fig, path) give every figure of the project the same grid,
+legend and file settings.
 """
 from __future__ import annotations
 
@@ -19,6 +21,20 @@ FIGURES = {
     "speed.png": ("t", "speed", "time t (s)", "CoM speed along travel (m/s)", "CoM speed along the direction of travel"),
     "normal_force.png": ("t", "normal_force", "time t (s)", "normal force N (N)", "Contact normal force"),
 }
+
+
+def finish_axes(ax, which: str = "major") -> None:
+    """Light grid (on ``which`` ticks) and a small legend."""
+    ax.grid(alpha=0.3, which=which)
+    ax.legend(fontsize=8)
+
+
+def save_figure(fig, path, dpi: int = 110) -> Path:
+    """Lay out, write as PNG and close ``fig``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return Path(path)
 
 
 def _marks(ax, marks):
@@ -40,24 +56,16 @@ def plot_runs(runs, out_dir, marks=(), prefix: str = "") -> list[Path]:
             ax.axhline(0, color="k", lw=0.8)
         _marks(ax, marks)
         ax.set(xlabel=xl, ylabel=yl, title=title)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        paths.append(out_dir / f"{prefix}{fname}")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        finish_axes(ax)
+        paths.append(save_figure(fig, out_dir / f"{prefix}{fname}"))
     # CoM path in the plane: x down the slope, y across it.
     fig, ax = plt.subplots(figsize=(7, 5))
     for label, c in runs:
         ax.plot(c["com_x"], c["com_y"], label=label)
     ax.set(xlabel="x, down the slope (m)", ylabel="y, across the slope (m)", title="CoM path in the plane")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out_dir / f"{prefix}com_path.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    finish_axes(ax)
+    paths.append(save_figure(fig, out_dir / f"{prefix}com_path.png"))
     # The input: b(t) and a(t).
     fig, ax = plt.subplots(figsize=(7, 4))
     for label, c in runs:
@@ -65,10 +73,6 @@ def plot_runs(runs, out_dir, marks=(), prefix: str = "") -> list[Path]:
         ax.plot(c["t"], c["a"], ls="--", label=f"a, {label}")
     _marks(ax, marks)
     ax.set(xlabel="time t (s)", ylabel="semi-axis (m)", title="Shape input: b(t) through the contact, a(t) = A(b)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    paths.append(out_dir / f"{prefix}input.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    finish_axes(ax)
+    paths.append(save_figure(fig, out_dir / f"{prefix}input.png"))
     return paths

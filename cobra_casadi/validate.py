@@ -26,6 +26,7 @@ import numpy as np
 
 from .model import REPO
 from .output import atomic_output, write_csv, write_json
+from .plots import finish_axes, plot_runs, plt, save_figure
 from .scenario import Scenario
 from .simulate import CSV_COLUMNS, Trajectory, simulate
 
@@ -236,15 +237,6 @@ def run_validation(paths=None, quiet=False, frames=True) -> dict:
 
 
 # --- figures ------------------------------------------------------------------------------------
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _gimbal(theta: float, psi: float) -> np.ndarray:
     cp, sp, ct, st = math.cos(psi), math.sin(psi), math.cos(theta), math.sin(theta)
     return np.array([[cp, -sp * ct, sp * st], [sp, cp * ct, -cp * st], [0.0, st, ct]])
@@ -291,7 +283,6 @@ def _index(columns: dict, t: float) -> int:
 
 def snapshot_figure(path, cascade: Trajectory, frames: dict, times=SNAPSHOT_TIMES) -> Path:
     """Both models side by side at several times: TinyRenderer (top), cascade in 3D (bottom)."""
-    plt = _plt()
     times = [t for t in times if t <= cascade.t[-1] + 1e-9]
     fig = plt.figure(figsize=(2.6 * len(times), 5.4))
     for j, t in enumerate(times):
@@ -304,17 +295,13 @@ def snapshot_figure(path, cascade: Trajectory, frames: dict, times=SNAPSHOT_TIME
         ax3 = fig.add_subplot(2, len(times), len(times) + j + 1, projection="3d")
         draw_cascade(ax3, cascade.columns, _index(cascade.columns, t), f"cascade ({cascade.scenario.ring.mass_model}), t = {t:.1f} s")
     fig.suptitle(f"{cascade.scenario.name}: PyBullet discrete ring (top) and cascade model (bottom)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=100)
 
 
 def animation_gif(path, cascade: Trajectory, frames: dict) -> Path:
     """Animated GIF: the discrete ring (TinyRenderer) beside the cascade model, every GIF_DT s."""
     import imageio.v2 as imageio
 
-    plt = _plt()
     images = []
     fig = plt.figure(figsize=(4.0, 3.0), dpi=100)
     for t in sorted(frames):
@@ -334,7 +321,6 @@ def animation_gif(path, cascade: Trajectory, frames: dict) -> Path:
 
 
 def convergence_figure(path, full: Trajectory, half: Trajectory, marks=()) -> Path:
-    plt = _plt()
     fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     for traj, label in ((full, f"dt = {full.stats['time_step_s'] * 1e3:.3g} ms"), (half, f"dt = {half.stats['time_step_s'] * 1e3:.3g} ms")):
         axes[0].plot(traj.t, traj["heading_deg"], label=label)
@@ -342,19 +328,14 @@ def convergence_figure(path, full: Trajectory, half: Trajectory, marks=()) -> Pa
     for ax in axes:
         for t, label in marks:
             ax.axvline(t, color="red", ls=":", lw=1.2)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        finish_axes(ax)
     axes[0].set(ylabel="heading (deg)", title=f"{full.scenario.name}: discrete ring at the step and at half the step")
     axes[1].set(xlabel="time t (s)", ylabel="tilt (deg)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path)
 
 
 def contact_figure(path, runs: dict, marks=()) -> Path:
     """Discrete ring: touching elements and radial tracking error over time."""
-    plt = _plt()
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for role, r in runs.items():
         d = r["discrete"]
@@ -363,14 +344,10 @@ def contact_figure(path, runs: dict, marks=()) -> Path:
     for ax in axes:
         for t, label in marks:
             ax.axvline(t, color="red", ls=":", lw=1.2)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        finish_axes(ax)
     axes[0].set(ylabel="touching elements (mean)", title="Discrete ring: contact and actuator tracking")
     axes[1].set(xlabel="time t (s)", ylabel="worst radial error (mm)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path)
 
 
 # --- report -------------------------------------------------------------------------------------
@@ -465,7 +442,6 @@ def write_report(path, result: dict, rows: list[dict], marks) -> None:
 
 def main_validate(args) -> int:
     """``cobra validate [SCENARIOS] --out DIR [--thresholds FILE] [--quiet]``."""
-    from .plots import plot_runs
 
     quiet = bool(getattr(args, "quiet", False))
     thresholds = load_thresholds(getattr(args, "thresholds", None))
