@@ -208,14 +208,21 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
     sc = _scenario()
     n = int(round(duration / sc.mpc.control_dt))
     ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n))
-    ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000))
-    r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
     g = GOALS_RMS.get(reference)
-    print(f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT {ctrl.init['status']}, "
-          f"{ctrl.init['solve_ms'] / 1e3:.0f} s), inputs applied open loop to the cascade plant:")
-    print(f"  RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= {g} deg), min N "
-          f"{r['min_normal_force_N']:.2f} N, samples below N_min {r['constraint_violations']['normal_force_below_n_min']}")
-    return r
+    print(f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT, perfect model and "
+          f"future), inputs applied open loop to the cascade plant:")
+    out = {}
+    # the controller's cost (heading error from t = 0), and the metric itself (from t = 2 s):
+    # the second is the best any controller can reach on "RMS after 2 s" (up to local optima)
+    for label, track_from in (("controller's cost", 0.0), ("cost = the metric", 2.0)):
+        ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000, track_from_s=track_from))
+        r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
+        out[label] = r
+        print(f"  {label:<18} RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= {g} deg), "
+              f"min N {r['min_normal_force_N']:.2f} N, samples below N_min "
+              f"{r['constraint_violations']['normal_force_below_n_min']} (IPOPT {ctrl.init['status']}, "
+              f"{ctrl.init['solve_ms'] / 1e3:.0f} s)")
+    return out
 
 
 def run(quick: bool = False) -> None:

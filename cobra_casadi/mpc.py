@@ -52,6 +52,9 @@ QP_INF = 1e4
 W_SLACK = 100.0
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s)
 RATE_BOX = 10.0
+#: and on |φ̇| (rad/s): the spin reaches ~30 rad/s at 6 s, a 5 s plan's end ~70; beyond this
+#: box rollouts and QP steps of a plan gone astray produced 1e59 values and NaN QP data
+SPIN_BOX = 200.0
 #: iteration limit of the initial (cold) IPOPT solve before the loop starts
 INIT_MAX_ITER = 500
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
@@ -160,27 +163,47 @@ class HeadingOCP:
                                                                    force[0] ** 2 + force[1] ** 2)],
                                    ["z", "u"], ["out"])
         h = self.dt / s.rk_steps
-        zk = z
+        zk, inner = z, []
         for _ in range(s.rk_steps):
+            inner.append(zk)
             k1 = self.rhs(zk, u)
             k2 = self.rhs(zk + h / 2 * k1, u)
             k3 = self.rhs(zk + h / 2 * k2, u)
             k4 = self.rhs(zk + h * k3, u)
             zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
-        # path constraints h(z, u) + slack ≥ 0, scaled to O(1): (N − N_min)/mg,
-        # (μ² N² − |F_t|²)/mg², 1 ∓ tilt/tilt_max.  The slack (≥ 0, an extra input per stage,
-        # penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless the
-        # constraints cannot all hold.
+        # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
+        # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
+        # the constraints cannot all hold.  Rows:
+        # - (N − N_min)/mg at path_checks points per interval (N swings with the wobble, ~1.7 ×
+        #   spin: between 50 ms nodes the plant fell 4 N below a node-only bound);
+        # - (μ² N² − |F_t|²)/mg² and 1 ∓ tilt/tilt_max at the node;
+        # - b inside its band at the interval's interior check points (b is quadratic in time
+        #   under a constant b̈: these rows are linear) and the braking reach b + ḃ|ḃ|/(2 b̈_max)
+        #   at its end (a plan may not arrive where even full braking leaves the band), as
+        #   fractions of the band: the checks the applied input must pass (shape_safe), so that
+        #   a converged plan passes unchanged.  Soft like the rest: as hard rows the linearised
+        #   reach made late QPs infeasible (HPIPM NaN from t = 4 s on step:+10).
         mg = mass * gravity
         th = math.radians(s.tilt_max_deg)
         tilt = z[0] - math.pi / 2
         self.n_min_ocp = (s.n_min_frac + s.n_backoff_frac) * mass * gravity * math.cos(slope)
-        h = ca.vertcat((force[2] - self.n_min_ocp) / mg,
-                       (s.friction_mu ** 2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg ** 2,
-                       1 - tilt / th, 1 + tilt / th)
-        self.path = ca.Function("path", [z, u], [h + slack], ["z", "u"], ["h"])
-        self.n_path = 4
+        every = s.rk_steps // s.path_checks
+        normal = [force[2]] + [self.contact(_full_x(zj), post(zj[5], zj[6]), ddb, self.params)[2]
+                               for zj in inner[every::every]]
+        b_lo, b_hi = self.band
+        b, db = z[5], z[6]
+        b_end, db_end = b + db * self.dt + 0.5 * ddb * self.dt ** 2, db + ddb * self.dt
+        shape = ca.vertcat(*[b + db * tau + 0.5 * ddb * tau ** 2 for tau in (j * h for j in range(every, s.rk_steps, every))],
+                           b_end + db_end * ca.fabs(db_end) / (2 * s.ddb_max))
+        width = b_hi - b_lo
+        rows = ca.vertcat(*[(nj - self.n_min_ocp) / mg for nj in normal],
+                          (s.friction_mu ** 2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg ** 2,
+                          1 - tilt / th, 1 + tilt / th, (shape - b_lo) / width, (b_hi - shape) / width) + slack
+        self.path = ca.Function("path", [z, u], [rows], ["z", "u"], ["h"])
+        # one Function for both, so that the RK stages are built once in the QP data and the NLP
+        self.step_path = ca.Function("step_path", [z, u], [zk, rows], ["z", "u"], ["z_next", "h"])
+        self.n_path = rows.shape[0]
         self.w_slack = W_SLACK
         # least-squares residual of one stage: r(z, u, ref)ᵀ r is the stage cost
         ref = ca.SX.sym("ref")
@@ -197,8 +220,8 @@ class HeadingOCP:
         hard = math.radians(min(80.0, s.tilt_max_deg + 30.0))
         # and boxes on the tilt and heading rates far beyond anything the ring does (|θ̇| stays
         # below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured) keep linearised plans sane
-        self.z_lb = np.array([math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -np.inf, b_lo, -s.db_max])
-        self.z_ub = np.array([math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, np.inf, b_hi, s.db_max])
+        self.z_lb = np.array([math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -SPIN_BOX, b_lo, -s.db_max])
+        self.z_ub = np.array([math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, SPIN_BOX, b_hi, s.db_max])
         self.u_lb, self.u_ub = np.array([-s.ddb_max, 0.0]), np.array([s.ddb_max, np.inf])
         self._layout()
 
@@ -225,11 +248,13 @@ class HeadingOCP:
         w[self.iu.ravel()] = np.asarray(U).ravel()
         return w
 
-    def nlp(self, objective: str = "track"):
+    def nlp(self, objective: str = "track", track_from_s: float = 0.0):
         """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N]; g ordered
         [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k), path h(z_k, u_k)]; with the
         equality flags and bounds lbg, ubg.  objective "max"/"min": the final heading instead of
-        tracking (plus the regularisation), for the reachability measurement."""
+        tracking (plus the regularisation), for the reachability measurement.  track_from_s:
+        the heading error counts only at nodes from this time on (the benchmark's bound on the
+        "RMS after 2 s" metric; the controller tracks from the start)."""
         N = self.N
         w = ca.SX.sym("w", self.nw)
         p = ca.SX.sym("p", NZ + N + 1)
@@ -241,45 +266,65 @@ class HeadingOCP:
         for k in range(N):
             r = self.residual(Z[k], U[k], ref[k])
             f += ca.dot(r, r) + ca.dot(self.cost_linear, U[k])
-            g += [Z[k + 1] - self.step(Z[k], U[k]), self.path(Z[k], U[k])]
+            zn, hk = self.step_path(Z[k], U[k])
+            g += [Z[k + 1] - zn, hk]
             lbg += [0.0] * NZ + [0.0] * self.n_path
             ubg += [0.0] * NZ + [np.inf] * self.n_path
             eq += [True] * NZ + [False] * self.n_path
         if objective == "track":
             rN = self.terminal(Z[N], ref[N])
             f += ca.dot(rN, rN)
+            f -= sum(self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2
+                     for k in range(N) if k * self.dt < track_from_s - 1e-9)
         else:  # drop the tracking terms, keep the regularisation and the slack penalty
             f -= sum(self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2 for k in range(N))
             f += (-1.0 if objective == "max" else 1.0) * (Z[N][1] - math.pi)
         return {"x": w, "p": p, "f": f, "g": ca.vertcat(*g)}, np.array(lbg), np.array(ubg), eq
 
     def initial_guess(self, z0, u=None) -> np.ndarray:
-        """A dynamically consistent guess: the model rolled out from z0 under u (default 0)."""
+        """A dynamically consistent guess: the model rolled out from z0 under u (default 0).
+        Where the rollout leaves the state boxes (a plan's inputs can tip the open-loop model
+        over), the rest of the guess holds the last state inside them: a gap the next QP closes,
+        instead of a tail of 1e59 values that poison its data."""
         U = np.zeros((self.N, NU)) if u is None else np.asarray(u, dtype=float).reshape(self.N, NU)
         Z = [np.asarray(z0, dtype=float)]
+        inside = True
         for k in range(self.N):
             U[k, 0] = self.shape_safe(Z[-1], U[k, 0])
             U[k, 1] = 0.0
-            Z.append(np.array(self.step(Z[-1], U[k])).ravel())
+            if inside:
+                z_next = np.array(self.step(Z[-1], U[k])).ravel()
+                inside = bool(np.all(np.isfinite(z_next)) and np.all(z_next >= self.z_lb) and np.all(z_next <= self.z_ub))
+            Z.append(z_next if inside else Z[-1].copy())
         return self.join(np.array(Z), U)
 
     def shape_safe(self, z, ddb: float) -> float:
-        """The b̈ closest to ``ddb`` with |b̈| ≤ ddb_max that keeps, over the interval and after
-        it (allowing for the braking distance ḃ²/2b̈_max), |ḃ| ≤ db_max and b inside its band;
-        if none does, the one that violates least."""
+        """The b̈ closest to ``ddb`` (to 0.03 m/s²) with |b̈| ≤ ddb_max that keeps b inside its
+        band over the whole interval (the exact extremum of the quadratic b(t)), |ḃ| ≤ db_max and
+        the braking reach b + ḃ|ḃ|/(2 b̈_max) inside the band at its end, so that full braking can
+        always keep the band; ``ddb`` itself when it passes.  If none passes, the one that
+        violates least.  The OCP has the same rows (b at interior points, the reach, |ḃ| at the
+        nodes), so a converged plan passes unchanged."""
         s, dt = self.settings, self.dt
         b, db = float(z[5]), float(z[6])
         lo, hi = self.band
         amax = s.ddb_max
-        cand = np.unique(np.clip(np.concatenate([[ddb], np.linspace(-amax, amax, 121)]), -amax, amax))
-        tau = np.linspace(0.0, dt, 6)[:, None]
-        bt = b + db * tau + 0.5 * cand * tau ** 2
-        dbt = db + cand * tau
-        reach_hi = bt + np.maximum(dbt, 0) ** 2 / (2 * amax)
-        reach_lo = bt - np.minimum(dbt, 0) ** 2 / (2 * amax)
-        excess = (np.maximum(reach_hi - hi, 0) + np.maximum(lo - reach_lo, 0)
-                  + np.maximum(np.abs(dbt) - s.db_max, 0)).max(axis=0)
-        ok = excess <= 1e-12
+        cand = np.concatenate([[ddb], np.linspace(-amax, amax, 2001)])
+        cand = cand[np.abs(cand) <= amax] if abs(ddb) > amax else cand
+        b_end, db_end = b + db * dt + 0.5 * cand * dt ** 2, db + cand * dt
+        # interior extremum of b(t) where ḃ = 0 inside the interval
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_ext = np.where(cand != 0, -db / cand, -1.0)
+        inside = (t_ext > 0) & (t_ext < dt)
+        b_ext = np.where(inside, b + db * t_ext + 0.5 * cand * t_ext ** 2, b_end)
+        reach = b_end + db_end * np.abs(db_end) / (2 * amax)
+        b_max = np.maximum.reduce([np.full_like(cand, b), b_end, b_ext, reach])
+        b_min = np.minimum.reduce([np.full_like(cand, b), b_end, b_ext, reach])
+        excess = np.maximum.reduce([np.maximum(b_max - hi, 0), np.maximum(lo - b_min, 0),
+                                    np.maximum(np.abs(db_end) - s.db_max, 0)])
+        ok = excess <= 1e-9
+        if ok[0] and abs(ddb) <= amax:
+            return float(ddb)
         if ok.any():
             c = cand[ok]
             return float(c[np.argmin(np.abs(c - ddb))])
@@ -336,10 +381,9 @@ class RTISolver:
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
         v = ca.vertcat(zs, us)
-        F = ocp.step(zs, us)
+        F, h = ocp.step_path(zs, us)
         r = ocp.residual(zs, us, rs)
         Jr = ca.jacobian(r, v)
-        h = ocp.path(zs, us)
         stage = ca.Function("stage", [zs, us, zn, rs],
                             [zn - F, ca.jacobian(F, v), ca.mtimes(Jr.T, Jr),
                              ca.mtimes(Jr.T, r) + ca.vertcat(ca.DM.zeros(NZ), ocp.cost_linear), h,
@@ -391,16 +435,29 @@ class RTISolver:
                 "inf": QP_INF, "hpipm": {"iter_max": s.qp_iter_max, "mode": s.qp_mode, **tol}, "error_on_fail": False,
                 "print_problem": False}
         self.qp = ca.conic("cobra_rti_hpipm", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)
+        # the same QP in HPIPM's robust mode, tried once when the fast mode fails: late in a run
+        # (spin 50-70 rad/s at the horizon's end) its sensitivities are large and the speed
+        # mode can return NaN where the robust one converges
+        opts_robust = {**opts, "hpipm": {**opts["hpipm"], "mode": "robust"}}
+        self.qp_robust = (None if s.qp_mode == "robust" else
+                          ca.conic("cobra_rti_hpipm_robust", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts_robust))
+        self.robust_retries = 0
 
     def iterate(self, w, p, damping=None):
         """One Gauss-Newton SQP step from w: (w + dw, status, |dw|∞)."""
         s = self.ocp.settings
         damping = s.rti_damping if damping is None else damping
         H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, s.rti_state_damping)
-        sol = self.qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
-        stats = self.qp.stats()
-        dw = np.array(sol["x"]).ravel()
-        ok = bool(stats.get("success", False)) and np.all(np.isfinite(dw))
+        for qp in (self.qp, self.qp_robust):
+            if qp is None:
+                break
+            sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+            stats = qp.stats()
+            dw = np.array(sol["x"]).ravel()
+            ok = bool(stats.get("success", False)) and np.all(np.isfinite(dw))
+            if ok:
+                break
+            self.robust_retries += qp is self.qp
         status = "ok" if ok else f"qp:{HPIPM_STATUS.get(stats.get('return_status'), stats.get('return_status'))}"
         return (np.asarray(w) + dw if ok else np.asarray(w)), status, float(np.max(np.abs(dw))) if ok else np.inf
 
@@ -424,11 +481,11 @@ class NLPSolver:
     """A full NLP solve per control step: IPOPT (exact Hessian, warm-started from the shifted
     previous primal and dual solution) or fatrop (structure-exploiting interior point)."""
 
-    def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None):
+    def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None, track_from_s: float = 0.0):
         self.ocp, self.name = ocp, name
         s = ocp.settings
         max_iter = max_iter or s.max_iter
-        nlp, self.lbg, self.ubg, eq = ocp.nlp()
+        nlp, self.lbg, self.ubg, eq = ocp.nlp(track_from_s=track_from_s)
         if name == "ipopt":
             ip = {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": 1e-6,
                   "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
@@ -490,6 +547,7 @@ class StepInfo:
     fallback: bool
     predicted_end_deg: float
     ref_end_deg: float
+    planned_u: float = float("nan")  # the plan's b̈ before the shape-safety filter (m/s²)
 
 
 class Controller:
@@ -585,7 +643,8 @@ class Controller:
         if hasattr(self.solver, "shift_duals"):
             self.solver.shift_duals()
         self.w = self._shift(w if status == "timeout" else plan)
-        info = StepInfo(status, solve_ms, fallback, math.degrees(Z[-1, 1] - math.pi), math.degrees(refs[-1]))
+        info = StepInfo(status, solve_ms, fallback, math.degrees(Z[-1, 1] - math.pi), math.degrees(refs[-1]),
+                        float(U[0, 0]))
         return u, info
 
 
@@ -789,8 +848,8 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     dt = ocp.dt
     n_steps = int(math.ceil(duration / dt - 1e-9))
     sim = make_plant(plant, scenario, dt)
-    pieces, steps = [], {k: [] for k in ("t", "u", "solve_ms", "status", "fallback", "predicted_end_deg",
-                                        "ref_end_deg")}
+    pieces, steps = [], {k: [] for k in ("t", "u", "planned_u", "solve_ms", "status", "fallback",
+                                        "predicted_end_deg", "ref_end_deg")}
     bar = tqdm(total=n_steps * dt, unit="s", disable=not progress, leave=False,
                desc=label or f"mpc {ref.text} ({plant}, {settings.solver})",
                bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}")
@@ -817,7 +876,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
                          "solver_status": np.full(n, 0.0 if not info.fallback else 1.0),
                          "mpc_step": np.full(n, float(k))})
             pieces.append(cols)
-            for key, val in (("t", t), ("u", u), ("solve_ms", info.solve_ms), ("status", info.status),
+            for key, val in (("t", t), ("u", u), ("planned_u", info.planned_u), ("solve_ms", info.solve_ms), ("status", info.status),
                              ("fallback", info.fallback), ("predicted_end_deg", info.predicted_end_deg),
                              ("ref_end_deg", info.ref_end_deg)):
                 steps[key].append(val)
@@ -875,6 +934,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     if "lift_off" in c:
         viol["lift_off_samples"] = int(np.sum(np.nan_to_num(c["lift_off"]) > 0))
     solve = st["solve_ms"]
+    adjusted = ~st["fallback"].astype(bool) & (np.abs(st["u"] - st["planned_u"]) > 1e-9)
     statuses, counts = np.unique(st["status"], return_counts=True)
     miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > s.reach_tol_deg
     final_err = float(err[-1])
@@ -911,6 +971,9 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "solve_ms": {"median": float(np.median(solve)), "p90": float(np.percentile(solve, 90)),
                      "max": float(np.max(solve)), "steps": int(len(solve))},
         "solver_failures": int(np.sum(st["fallback"])),
+        # steps whose plan's b̈ the shape-safety filter changed (fallbacks excluded), and by how much
+        "inputs_adjusted": int(np.sum(adjusted)),
+        "max_input_adjustment_m_s2": float(np.max(np.abs(st["u"] - st["planned_u"])[adjusted], initial=0.0)),
         "initial_solve": getattr(controller, "init", None),
         "solver_status_counts": {str(k): int(v) for k, v in zip(statuses, counts)},
         "unreachable_steps": int(np.sum(miss)),

@@ -22,6 +22,9 @@ class MPCSettings:
       control_dt: control interval (s); the input b̈ is held constant over it.
       horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
       rk_steps: explicit RK4 steps per control interval in the prediction model.
+      path_checks: points per control interval (the node and every rk_steps/path_checks RK
+        steps after it) where the OCP enforces N ≥ N_min and b inside its band; must divide
+        rk_steps.  1 = the nodes only.
     Model
       mass_model: "" (the scenario's ring.mass_model on the cascade plant, "angle" on the discrete
         ring, which is built of equal lumps at equal hub angles), "arc" or "angle".
@@ -67,6 +70,7 @@ class MPCSettings:
     control_dt: float = 0.05
     horizon: int = 100
     rk_steps: int = 4
+    path_checks: int = 2
     mass_model: str = ""
     posture: str = "fit"
     posture_fit_tol: float = 1e-7
@@ -75,7 +79,7 @@ class MPCSettings:
     db_max: float = 1.0
     ddb_max: float = 30.0
     n_min_frac: float = 0.2
-    n_backoff_frac: float = 0.1
+    n_backoff_frac: float = 0.05
     friction_mu: float = 5.0
     tilt_max_deg: float = 45.0
     w_heading: float = 1.0
@@ -124,6 +128,8 @@ class MPCSettings:
         for name, lo in (("horizon", 2), ("rk_steps", 1), ("max_iter", 1), ("qp_iter_max", 1), ("sqp_iterations", 1)):
             if getattr(self, name) < lo:
                 raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")
+        if self.path_checks < 1 or self.rk_steps % self.path_checks:
+            raise ValueError(f"mpc.path_checks = {self.path_checks} must be >= 1 and divide mpc.rk_steps = {self.rk_steps}")
         if self.friction_mu <= 0:
             raise ValueError(f"mpc.friction_mu = {self.friction_mu} must be > 0")
         if not 0 < self.b_min_frac < 1 or not 0 < self.b_max_frac < 1:

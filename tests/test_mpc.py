@@ -70,6 +70,68 @@ def test_rk4_step_matches_cvodes(model, scenario):
     assert np.allclose(z1, z_from_x(xf[:8], xf[8], xf[9]), atol=1e-6)
 
 
+def test_normal_force_row_between_nodes_matches_cvodes(model, scenario):
+    """The OCP's N ≥ N_min row at the interval's middle (path_checks = 2) is the generated
+    contact force at the state CVODES reaches at dt/2 under the same b̈: an intersample bound,
+    not a copy of the node's."""
+    import casadi as ca
+
+    s = MPCSettings(posture="exact", path_checks=2, **FAST)
+    ocp = HeadingOCP(scenario, s)
+    mass, _, gravity, _ = ocp.params
+    x0, b0, db0, ddb = scenario.initial_state(), 0.25, 0.4, 5.0
+    x0[0], x0[3], x0[5] = math.pi / 2 + 0.3, 2.0, 15.0  # tilted, wobbling: N changes within dt
+    rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
+    outs = model.function(f"cascade_outputs_{scenario.ring.mass_model}")
+    X = ca.MX.sym("X", 10)
+    ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], ddb)
+    F = ca.integrator("F", "cvodes", {"x": X, "ode": ode}, 0, ocp.dt / 2, {"reltol": 1e-11, "abstol": 1e-12})
+    xm = np.array(F(x0=np.concatenate([x0, [b0, db0]]))["xf"]).ravel()
+    n_mid = np.array(outs(xm[:8], [xm[8], xm[9], ddb], scenario.params())).ravel()[model.output_columns.index("normal_force")]
+    n_node = np.array(outs(x0, [b0, db0, ddb], scenario.params())).ravel()[model.output_columns.index("normal_force")]
+    rows = np.array(ocp.path(z_from_x(x0, b0, db0), [ddb, 0.0])).ravel()
+    assert rows[0] * mass * gravity + ocp.n_min_ocp == pytest.approx(n_node, rel=1e-9)
+    assert rows[1] * mass * gravity + ocp.n_min_ocp == pytest.approx(n_mid, rel=1e-4)
+    assert abs(n_mid - n_node) > 1.0  # the two points differ: the row is not the node's again
+
+
+def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario):
+    """An input whose b(t) peaks above the band between two nodes is braked just enough (the
+    exact quadratic b(t), and full braking still possible at the interval's end); an input
+    that passes is returned unchanged and gives non-negative shape rows in the OCP."""
+    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    lo, hi = ocp.band
+    dt, amax = ocp.dt, ocp.settings.ddb_max
+    z = z_from_x(scenario.initial_state(), hi - 0.002, 0.15)
+    gentle = -2.0  # b would rise 5.6 mm above b_hi
+    u = ocp.shape_safe(z, gentle)
+    assert u < gentle - 1.0
+    tau = np.linspace(0, dt, 2001)
+    b_t = z[5] + z[6] * tau + 0.5 * u * tau ** 2
+    assert b_t.max() <= hi + 1e-9
+    b_end, db_end = b_t[-1], z[6] + u * dt
+    assert b_end + max(db_end, 0) ** 2 / (2 * amax) <= hi + 1e-9
+    assert ocp.shape_safe(z, u - 0.5) == u - 0.5  # passes: unchanged
+    rows = np.array(ocp.path(z, [u - 0.5, 0.0])).ravel()
+    assert np.all(rows[-4:] >= -1e-9)  # interior b and braking reach, both sides
+    rows_gentle = np.array(ocp.path(z, [gentle, 0.0])).ravel()
+    assert rows_gentle[-4:].min() < -1e-3  # the OCP sees the same violation
+    # a state whose braking reach is already outside the band: the least violating input
+    assert ocp.shape_safe(z_from_x(scenario.initial_state(), hi, 1.0), 0.0) == -amax
+
+
+def test_rollout_guess_stays_inside_the_state_boxes(scenario):
+    """Inputs that tip the open-loop model over give a guess held at its last in-box state,
+    never a tail of huge values (which once poisoned the QP data with NaN)."""
+    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    z0 = z_from_x(scenario.initial_state(), 0.15, 0.0)
+    u = np.zeros((ocp.N, 2))
+    u[:, 0] = 30.0 * np.sign(np.sin(np.arange(ocp.N) * 0.7))  # bang-bang shape changes
+    Z, _ = ocp.split(ocp.initial_guess(z0, u))
+    assert np.all(np.isfinite(Z))
+    assert np.all(Z >= ocp.z_lb - 1e-12) and np.all(Z <= ocp.z_ub + 1e-12)
+
+
 @pytest.fixture(scope="module")
 def hold_runs(scenario):
     s = MPCSettings(**FAST)
@@ -126,6 +188,7 @@ def test_solver_failure_is_survived(scenario):
     ({"db_max": -1.0}, "db_max"),
     ({"bogus": 1}, "unknown key"),
     ({"rti_state_damping": -1.0}, "rti_state_damping"),
+    ({"path_checks": 3}, "divide mpc.rk_steps"),
 ])
 def test_infeasible_settings_are_rejected(table, match):
     data = {"name": "x", "mpc": table}
@@ -220,3 +283,17 @@ def test_unreachable_reference_is_reported(scenario):
     v = s["constraint_violations"]
     assert v["b_outside_band"] == v["db_beyond_bound"] == v["ddb_beyond_bound"] == 0
     assert s["solve_ms"]["steps"] == 40
+
+
+def test_readme_mpc_table_is_valid():
+    """The [mpc] example in the README parses into settings equal to the defaults it states."""
+    import re
+    import tomllib
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    block = re.search(r"```toml\n(\[mpc\]\n.*?)```", text, re.S).group(1)
+    table = tomllib.loads(block)["mpc"]
+    sc = Scenario.from_dict({"name": "readme", "mpc": table})
+    assert sc.mpc == MPCSettings(**table)
+    assert all(getattr(MPCSettings(), k) == v for k, v in table.items())  # the README states the defaults
