@@ -38,6 +38,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from threadpoolctl import threadpool_limits
 from numpy.polynomial import chebyshev as cheb
 
 from .model import load_model
@@ -876,6 +877,10 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     u = 0.0
     plant_failure = None
     x, b, db = sim.state()
+    # one BLAS thread: OpenBLAS's idle worker threads spin against the control loop's own thread
+    # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
+    # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
+    blas = threadpool_limits(limits=1)
     controller.reset(z_from_x(x, b, db), 0.0, ref)
     try:
         for k in range(n_steps):
@@ -910,6 +915,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
                          "solver_status": np.full(n, 0.0), "mpc_step": np.full(n, float(n_steps))})
             pieces.append(last)
     finally:
+        blas.restore_original_limits()
         bar.close()
         sim.close()
     keys = [k for k in pieces[0] if all(k in p for p in pieces)]
