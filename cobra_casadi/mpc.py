@@ -904,7 +904,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
                              ("fallback", info.fallback), ("predicted_end_deg", info.predicted_end_deg),
                              ("ref_end_deg", info.ref_end_deg)):
                 steps[key].append(val)
-            bar.update(dt)
+            bar.update((k + 1) * dt - bar.n)  # no float drift past the total (tqdm would warn and clamp)
             bar.set_postfix_str(f"solve {info.solve_ms:.1f} ms, failures {controller.failures}", refresh=False)
         last = sim.final_sample(u) if plant_failure is None else None
         if last is None:
@@ -1086,11 +1086,13 @@ def write_outputs(result: MPCResult, out_dir) -> None:
 def format_summary(s: dict) -> str:
     sm = s["solve_ms"]
     settle = "-" if s["settling_time_s"] is None else f"{s['settling_time_s']:.2f} s"
+    rms2 = s["rms_heading_error_after_2s_deg"]  # NaN (null in summary.json) for runs under 2 s
     viol = sum(v for v in s["constraint_violations"].values())
     lines = [
         f"{s['reference']} on {s['plant']} ({s['solver']}, N = {s['horizon']}, dt = {s['control_dt_s']} s): "
         f"RMS heading error {s['rms_heading_error_deg']:.2f} deg after {s['rms_from_s']:g} s, "
-        f"{s['rms_heading_error_after_2s_deg']:.2f} deg after 2 s; final error {s['final_heading_error_deg']:+.2f} deg; "
+        + (f"{rms2:.2f} deg after 2 s; " if rms2 is not None and math.isfinite(rms2) else "(the run ends before 2 s); ")
+        + f"final error {s['final_heading_error_deg']:+.2f} deg; "
         f"settling {settle}",
         f"  max |tilt| {s['max_abs_tilt_deg']:.1f} deg, min normal force {s['min_normal_force_N']:.2f} N "
         f"(N_min {s['n_min_N']:.2f} N), constraint-violating samples {viol}, solver failures {s['solver_failures']}",
