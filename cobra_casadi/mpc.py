@@ -458,26 +458,24 @@ class RTISolver:
         # the same QP in HPIPM's robust mode, tried once when the fast mode fails: late in a run
         # (spin 50-70 rad/s at the horizon's end) its sensitivities are large and the speed
         # mode can return NaN where the robust one converges
-        opts_robust = {**opts, "hpipm": {**opts["hpipm"], "mode": "robust"}}
-        self.qp_robust = (None if s.qp_mode == "robust" else
-                          ca.conic("cobra_rti_hpipm_robust", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts_robust))
-        self.robust_retries = 0
+        if s.qp_mode != "robust":
+            opts_robust = {**opts, "hpipm": {**opts["hpipm"], "mode": "robust"}}
+            self.qps = [self.qp, ca.conic("cobra_rti_hpipm_robust", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts_robust)]
+        else:
+            self.qps = [self.qp]
 
     def iterate(self, w, p, damping=None):
         """One Gauss-Newton SQP step from w: (w + dw, status, |dw|∞)."""
         s = self.ocp.settings
         damping = s.rti_damping if damping is None else damping
         H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, s.rti_state_damping)
-        for qp in (self.qp, self.qp_robust):
-            if qp is None:
-                break
+        for qp in self.qps:
             sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
             stats = qp.stats()
             dw = np.array(sol["x"]).ravel()
             ok = bool(stats.get("success", False)) and np.all(np.isfinite(dw))
             if ok:
                 break
-            self.robust_retries += qp is self.qp
         status = "ok" if ok else f"qp:{HPIPM_STATUS.get(stats.get('return_status'), stats.get('return_status'))}"
         return (np.asarray(w) + dw if ok else np.asarray(w)), status, float(np.max(np.abs(dw))) if ok else np.inf
 
@@ -881,8 +879,8 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
     # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
     blas = threadpool_limits(limits=1)
-    controller.reset(z_from_x(x, b, db), 0.0, ref)
     try:
+        controller.reset(z_from_x(x, b, db), 0.0, ref)
         for k in range(n_steps):
             t = k * dt
             x, b, db = sim.state()
