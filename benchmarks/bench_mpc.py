@@ -115,11 +115,11 @@ class DoMPCController:
             status = "ok" if self.mpc.solver_stats.get("success") else str(self.mpc.solver_stats.get("return_status"))
         except Exception as exc:  # noqa: BLE001
             u, status = np.zeros(2), f"error:{type(exc).__name__}"
-        ms = (time.perf_counter() - t0) * 1e3
+        u0 = self.ocp.safe_input(z, float(u[0]))
+        ms = (time.perf_counter() - t0) * 1e3  # as ours: the solve and the safety filter
         if status != "ok":
             self.failures += 1
-        u0 = self.ocp.shape_safe(z, float(u[0]))
-        return u0, StepInfo(status, ms, status != "ok", float("nan"), float("nan"))
+        return u0, StepInfo(status, ms, status != "ok", float("nan"), float("nan"), float(u[0]))
 
 
 def _line(name, s):
@@ -203,7 +203,7 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
         def __call__(self, z, t, reference):
             U = self.ocp.split(self.w)[1]  # the plan of t = 0: never shifted
             k = min(int(round(t / self.ocp.dt)), len(U) - 1)
-            return self.ocp.shape_safe(z, float(U[k, 0])), StepInfo("ok", 0.0, False, float("nan"), float("nan"))
+            return self.ocp.safe_input(z, float(U[k, 0])), StepInfo("ok", 0.0, False, float("nan"), float("nan"))
 
     sc = _scenario()
     n = int(round(duration / sc.mpc.control_dt))

@@ -8,9 +8,14 @@ control interval, so b(t) is quadratic and the normal force (which needs b̈) is
 everywhere.  Dynamics: the generated ``tumbling_rhs`` fed by the generated posture (``exact``)
 or by a Chebyshev fit of it over the b band (``fit``, ~4x fewer operations, relative error
 ≤ posture_fit_tol, measured at build time), integrated by explicit RK4 (multiple shooting).
-Path constraints at every node: b band, |ḃ|, |b̈|, |tilt| as bounds, and N ≥ N_min,
-|F_t|² ≤ μ² N² from the generated ``contact_force``.  Cost: heading error (ψ − π − ref, which
+Path constraints at every node: b band, |ḃ|, |b̈|, |tilt| as bounds, and (soft rows) N ≥ N_min
+at path_checks points per interval, |F_t|² ≤ μ² N² from the generated ``contact_force``, b in
+its band over the interval and its braking reach.  Cost: heading error (ψ − π − ref, which
 cannot wrap) plus small regularisation of ḃ, b̈ and tilt rate.
+
+Around the OCP: a reference governor (the reference clipped to the heading ± ref_window_deg)
+and a safety filter on the applied input (HeadingOCP.safe_input: b band, |ḃ|, and N ≥ N_min,
+|F_t| ≤ μ N at force_checks + 1 points of the interval on the prediction model).
 
 Public entry points
 -------------------
@@ -58,6 +63,8 @@ RATE_BOX = 10.0
 SPIN_BOX = 200.0
 #: iteration limit of the initial (cold) IPOPT solve before the loop starts
 INIT_MAX_ITER = 500
+#: candidate b̈ values (evenly spaced over ±ddb_max) the safety filter tries when the plan's fails
+FORCE_GRID = 61
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
 #: positions of z's tumbling part in the full state x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy]
 X_OF_Z = (0, 1, 3, 4, 5)
@@ -173,18 +180,32 @@ class HeadingOCP:
             k4 = self.rhs(zk + h * k3, u)
             zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
+        # the safety filter's model (safe_input): RK4 substeps of dt/force_checks and the forces
+        zf, uf = ca.SX.sym("z", NZ), ca.SX.sym("u")
+        hf, uu = self.dt / max(s.force_checks, 1), ca.vertcat(uf, 0)
+        k1 = self.rhs(zf, uu)
+        k2 = self.rhs(zf + hf / 2 * k1, uu)
+        k3 = self.rhs(zf + hf / 2 * k2, uu)
+        k4 = self.rhs(zf + hf * k3, uu)
+        self.rk4 = ca.Function("rk4_check", [zf, uf], [zf + hf / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        fc = self.contact(_full_x(zf), post(zf[5], zf[6]), uf, self.params)
+        self.forces = ca.Function("forces", [zf, uf], [fc[2], ca.sqrt(fc[0] ** 2 + fc[1] ** 2)])
+        # built here, not on first use inside the loop (code generation to hash, dlopen: ~15 ms)
+        self._force_functions = {n: self._force_function(n) for n in (1, FORCE_GRID + 1)} if s.force_checks else {}
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
         # the constraints cannot all hold.  Rows:
         # - (N − N_min)/mg at path_checks points per interval (N swings with the wobble, ~1.7 ×
         #   spin: between 50 ms nodes the plant fell 4 N below a node-only bound);
         # - (μ² N² − |F_t|²)/mg² and 1 ∓ tilt/tilt_max at the node;
-        # - b inside its band at the interval's interior check points (b is quadratic in time
-        #   under a constant b̈: these rows are linear) and the braking reach b + ḃ|ḃ|/(2 b̈_max)
-        #   at its end (a plan may not arrive where even full braking leaves the band), as
-        #   fractions of the band: the checks the applied input must pass (shape_safe), so that
-        #   a converged plan passes unchanged.  Soft like the rest: as hard rows the linearised
-        #   reach made late QPs infeasible (HPIPM NaN from t = 4 s on step:+10).
+        # - b inside its band over the whole interval: b(t) is quadratic under a constant b̈, so
+        #   it lies within the hull of its Bézier points b, b + ḃ dt/2, b(dt): with the nodes in
+        #   the band (bounds), the middle point's row b + ḃ dt/2 in the band suffices (linear; a
+        #   row at dt/2 instead missed the extremum near the start of an interval, where the
+        #   safety filter then braked hard and the normal force went negative); and the braking
+        #   reach b + ḃ|ḃ|/(2 b̈_max) at the interval's end (a plan may not arrive where braking
+        #   leaves the band).  As fractions of the band.  Soft like the rest: as hard rows the
+        #   linearised reach made late QPs infeasible (HPIPM NaN from t = 4 s on step:+10).
         mg = mass * gravity
         th = math.radians(s.tilt_max_deg)
         tilt = z[0] - math.pi / 2
@@ -195,8 +216,7 @@ class HeadingOCP:
         b_lo, b_hi = self.band
         b, db = z[5], z[6]
         b_end, db_end = b + db * self.dt + 0.5 * ddb * self.dt ** 2, db + ddb * self.dt
-        shape = ca.vertcat(*[b + db * tau + 0.5 * ddb * tau ** 2 for tau in (j * h for j in range(every, s.rk_steps, every))],
-                           b_end + db_end * ca.fabs(db_end) / (2 * s.ddb_max))
+        shape = ca.vertcat(b + db * self.dt / 2, b_end + db_end * ca.fabs(db_end) / (2 * s.ddb_max))
         width = b_hi - b_lo
         rows = ca.vertcat(*[(nj - self.n_min_ocp) / mg for nj in normal],
                           (s.friction_mu ** 2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg ** 2,
@@ -302,34 +322,96 @@ class HeadingOCP:
     def shape_safe(self, z, ddb: float) -> float:
         """The b̈ closest to ``ddb`` (to 0.03 m/s²) with |b̈| ≤ ddb_max that keeps b inside its
         band over the whole interval (the exact extremum of the quadratic b(t)), |ḃ| ≤ db_max and
-        the braking reach b + ḃ|ḃ|/(2 b̈_max) inside the band at its end, so that full braking can
-        always keep the band; ``ddb`` itself when it passes.  If none passes, the one that
-        violates least.  The OCP has the same rows (b at interior points, the reach, |ḃ| at the
-        nodes), so a converged plan passes unchanged."""
-        s, dt = self.settings, self.dt
-        b, db = float(z[5]), float(z[6])
-        lo, hi = self.band
-        amax = s.ddb_max
+        the braking reach b + ḃ|ḃ|/(2 b̈_max) and the next interval's Bézier middle point inside
+        the band at its end, so that full braking can always keep the band; ``ddb`` itself when
+        it passes.  If none passes, the one that
+        violates least.  The OCP's rows (the Bézier middle point, which implies the band over the
+        interval, the reach, |ḃ| at the nodes) are stricter, so a converged plan passes unchanged."""
+        amax = self.settings.ddb_max
+        if abs(ddb) <= amax and self.shape_excess(z, [ddb])[0] <= 1e-9:
+            return float(ddb)
         cand = np.concatenate([[ddb], np.linspace(-amax, amax, 2001)])
         cand = cand[np.abs(cand) <= amax] if abs(ddb) > amax else cand
-        b_end, db_end = b + db * dt + 0.5 * cand * dt ** 2, db + cand * dt
-        # interior extremum of b(t) where ḃ = 0 inside the interval
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_ext = np.where(cand != 0, -db / cand, -1.0)
-        inside = (t_ext > 0) & (t_ext < dt)
-        b_ext = np.where(inside, b + db * t_ext + 0.5 * cand * t_ext ** 2, b_end)
-        reach = b_end + db_end * np.abs(db_end) / (2 * amax)
-        b_max = np.maximum.reduce([np.full_like(cand, b), b_end, b_ext, reach])
-        b_min = np.minimum.reduce([np.full_like(cand, b), b_end, b_ext, reach])
-        excess = np.maximum.reduce([np.maximum(b_max - hi, 0), np.maximum(lo - b_min, 0),
-                                    np.maximum(np.abs(db_end) - s.db_max, 0)])
+        excess = self.shape_excess(z, cand)
         ok = excess <= 1e-9
-        if ok[0] and abs(ddb) <= amax:
-            return float(ddb)
         if ok.any():
             c = cand[ok]
             return float(c[np.argmin(np.abs(c - ddb))])
         return float(cand[np.argmin(excess)])
+
+    def shape_excess(self, z, cand) -> np.ndarray:
+        """How far (m or m/s) each b̈ in ``cand`` takes b out of its band over the interval, the
+        braking reach out of it at the end or |ḃ| beyond db_max; 0 where all hold."""
+        s, dt = self.settings, self.dt
+        b, db = float(z[5]), float(z[6])
+        lo, hi = self.band
+        cand = np.asarray(cand, dtype=float)
+        b_end, db_end = b + db * dt + 0.5 * cand * dt ** 2, db + cand * dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_ext = np.where(cand != 0, -db / cand, -1.0)
+        inside = (t_ext > 0) & (t_ext < dt)
+        b_ext = np.where(inside, b + db * t_ext + 0.5 * cand * t_ext ** 2, b_end)
+        reach = b_end + db_end * np.abs(db_end) / (2 * s.ddb_max)
+        middle = b_end + db_end * dt / 2  # the next interval's Bézier middle point (an OCP row)
+        b_max = np.maximum.reduce([np.full_like(cand, b), b_end, b_ext, reach, middle])
+        b_min = np.minimum.reduce([np.full_like(cand, b), b_end, b_ext, reach, middle])
+        return np.maximum.reduce([np.maximum(b_max - hi, 0), np.maximum(lo - b_min, 0),
+                                  np.maximum(np.abs(db_end) - s.db_max, 0)])
+
+    def force_margin(self, z, cand) -> np.ndarray:
+        """For each b̈ in ``cand`` held over the interval from z: the minimum over force_checks + 1
+        evenly spaced points (node to interval end) of N − N_min and of μ N − |F_t|, in N
+        (one row per candidate)."""
+        cand = np.atleast_1d(np.asarray(cand, dtype=float))
+        n = len(cand)
+        if n not in self._force_functions:
+            self._force_functions[n] = self._force_function(n)
+        return np.array(self._force_functions[n](np.asarray(z, dtype=float), cand[None, :])).T
+
+    def _force_function(self, n: int) -> ca.Function:
+        """(z (7), b̈ (1×n)) -> 2×n: the force margins of n candidates, compiled when
+        settings.compile."""
+        s = self.settings
+        z, u = ca.MX.sym("z", NZ), ca.MX.sym("u")
+        zk, n_margin, f_margin = z, [], []
+        for j in range(s.force_checks + 1):
+            if j:
+                zk = self.rk4(zk, u)
+            normal, tangential = self.forces(zk, u)
+            n_margin.append(normal - self.n_min)
+            f_margin.append(s.friction_mu * normal - tangential)
+        one = ca.Function("one", [z, u], [ca.vertcat(ca.mmin(ca.vertcat(*n_margin)), ca.mmin(ca.vertcat(*f_margin)))])
+        zs, us = ca.MX.sym("z", NZ), ca.MX.sym("u", 1, n)
+        f = ca.Function(f"cobra_force_check_{n}", [zs, us], [one.map(n, "serial")(ca.repmat(zs, 1, n), us)])
+        return compile_function(f, cache_dir(s)) if s.compile else f
+
+    def safe_input(self, z, ddb: float) -> float:
+        """The input actually applied: the b̈ closest to ``ddb`` (to ~0.02 m/s²) that passes
+        shape_safe's checks and keeps, on the prediction model over the whole interval
+        (force_checks + 1 points), N ≥ N_min and |F_t| ≤ μ N: a safety filter behind the OCP,
+        whose rows hold at path_checks points per interval only.  ``ddb`` itself when it
+        passes.  If no b̈ passes: the shape-safe one with the largest force margin."""
+        u = self.shape_safe(z, ddb)
+        if self.settings.force_checks == 0 or self.force_margin(z, [u]).min() >= 0:
+            return u
+        amax = self.settings.ddb_max
+        grid = np.concatenate([[u], np.linspace(-amax, amax, FORCE_GRID)])
+        excess = self.shape_excess(z, grid)
+        shape_ok = excess <= 1e-9
+        margin = self.force_margin(z, grid).min(axis=1)
+        ok = shape_ok & (margin >= 0)
+        if not ok.any():
+            pool = shape_ok if shape_ok.any() else excess == excess.min()
+            return float(grid[pool][np.argmax(margin[pool])])
+        good = float(grid[ok][np.argmin(np.abs(grid[ok] - u))])
+        bad = good + math.copysign(min(2 * amax / (FORCE_GRID - 1), abs(u - good)), u - good)
+        for _ in range(6):  # bisection toward the plan's b̈, from the grid point next to it
+            mid = 0.5 * (good + bad)
+            if self.shape_excess(z, [mid])[0] <= 1e-9 and self.force_margin(z, [mid]).min() >= 0:
+                good = mid
+            else:
+                bad = mid
+        return good
 
 
 # ---------------------------------------------------------------------------------------------
@@ -565,7 +647,8 @@ class StepInfo:
     fallback: bool
     predicted_end_deg: float
     ref_end_deg: float
-    planned_u: float = float("nan")  # the plan's b̈ before the shape-safety filter (m/s²)
+    planned_u: float = float("nan")  # the plan's b̈ before the safety filter (m/s²)
+    governed: bool = False  # the reference governor clipped this step's reference
 
 
 class Controller:
@@ -583,7 +666,18 @@ class Controller:
         self.failures = 0
 
     def params(self, z, t: float, reference) -> np.ndarray:
+        """[z, the horizon's reference (rad)], the reference clipped to the current heading
+        ± ref_window_deg (the reference governor; ``governed`` says whether it clipped)."""
         refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
+        self.ref_end = float(refs[-1])
+        window = math.radians(self.ocp.settings.ref_window_deg)
+        if window > 0:
+            heading = float(z[1]) - math.pi
+            clipped = np.clip(refs, heading - window, heading + window)
+            self.governed = bool(np.any(clipped != refs))
+            refs = clipped
+        else:
+            self.governed = False
         return np.concatenate([np.asarray(z, dtype=float), refs])
 
     def reset(self, z0, t0: float = 0.0, reference=None):
@@ -625,44 +719,45 @@ class Controller:
         return w2
 
     def safe_input(self, z, u):
-        """The input actually applied: u within |b̈| ≤ ddb_max, keeping |ḃ| ≤ db_max and b in its band."""
-        return self.ocp.shape_safe(z, u)
+        """The input actually applied: HeadingOCP.safe_input (b band, |ḃ|, |b̈|, N and friction)."""
+        return self.ocp.safe_input(z, u)
 
     def __call__(self, z, t: float, reference) -> tuple[float, StepInfo]:
         ocp = self.ocp
         if self.w is None:
             self.w = ocp.initial_guess(z)
         p = self.params(z, t, reference)
-        refs = p[NZ:]
         guess = self.w
         t0 = time.perf_counter()
         try:
             w, status, _ = self.solver.solve(guess, p)
         except Exception as exc:  # noqa: BLE001 - a failed solve must not end the loop
             w, status = guess, f"error:{type(exc).__name__}"
-        solve_ms = (time.perf_counter() - t0) * 1e3
         limit = ocp.settings.time_limit_s
-        if status == "ok" and limit > 0 and solve_ms > limit * 1e3:
+        if status == "ok" and limit > 0 and time.perf_counter() - t0 > limit:
             status = "timeout"
         fallback = status != "ok"
+        plan = guess if fallback else w  # on failure: the shifted previous plan
+        planned_u = float(ocp.split(plan)[1][0, 0])
+        planned_u = planned_u if math.isfinite(planned_u) else 0.0
+        u = self.safe_input(z, planned_u)
+        # measurement to applied input: the solve and the safety filter (what follows prepares
+        # the next step, after the input is out)
+        solve_ms = (time.perf_counter() - t0) * 1e3
         if fallback:
             self.failures += 1
-            plan = guess
             # next step starts from a dynamically consistent plan: the shifted inputs rolled out
             # from the measured state (a failed QP often comes from a plan gone inconsistent)
-            Zg, Ug = ocp.split(guess)
+            Ug = ocp.split(guess)[1]
             rolled = ocp.initial_guess(z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, 1e3)))
             if np.all(np.isfinite(rolled)):
-                guess = plan = rolled
-        else:
-            plan = w
-        Z, U = ocp.split(plan)
-        u = self.safe_input(z, U[0, 0])
+                plan = rolled
+        Z = ocp.split(plan)[0]
         if hasattr(self.solver, "shift_duals"):
             self.solver.shift_duals()
         self.w = self._shift(w if status == "timeout" else plan)
-        info = StepInfo(status, solve_ms, fallback, math.degrees(Z[-1, 1] - math.pi), math.degrees(refs[-1]),
-                        float(U[0, 0]))
+        info = StepInfo(status, solve_ms, fallback, math.degrees(Z[-1, 1] - math.pi), math.degrees(self.ref_end),
+                        planned_u, self.governed)
         return u, info
 
 
@@ -867,7 +962,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     n_steps = int(math.ceil(duration / dt - 1e-9))
     sim = make_plant(plant, scenario, dt)
     pieces, steps = [], {k: [] for k in ("t", "u", "planned_u", "solve_ms", "status", "fallback",
-                                        "predicted_end_deg", "ref_end_deg")}
+                                        "predicted_end_deg", "ref_end_deg", "governed")}
     bar = tqdm(total=n_steps * dt, unit="s", disable=not progress, leave=False,
                desc=label or f"mpc {ref.text} ({plant}, {settings.solver})",
                bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}")
@@ -900,7 +995,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
             pieces.append(cols)
             for key, val in (("t", t), ("u", u), ("planned_u", info.planned_u), ("solve_ms", info.solve_ms), ("status", info.status),
                              ("fallback", info.fallback), ("predicted_end_deg", info.predicted_end_deg),
-                             ("ref_end_deg", info.ref_end_deg)):
+                             ("ref_end_deg", info.ref_end_deg), ("governed", info.governed)):
                 steps[key].append(val)
             bar.update((k + 1) * dt - bar.n)  # no float drift past the total (tqdm would warn and clamp)
             bar.set_postfix_str(f"solve {info.solve_ms:.1f} ms, failures {controller.failures}", refresh=False)
@@ -1000,6 +1095,9 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "initial_solve": getattr(controller, "init", None),
         "solver_status_counts": {str(k): int(v) for k, v in zip(statuses, counts)},
         "unreachable_steps": int(np.sum(miss)),
+        # steps whose horizon reference the governor clipped to heading ± ref_window_deg
+        "governed_steps": int(np.sum(st["governed"])),
+        "ref_window_deg": s.ref_window_deg,
         "reference_unreachable": unreachable,
         "reach_tol_deg": s.reach_tol_deg,
     }

@@ -1,10 +1,12 @@
 """``make mpc``: the three references on both plants, and REPORT.md with figures and a table.
 
     python -m cobra_casadi.mpc_demo --out out/mpc [--duration 6] [--plants cascade,discrete]
-                                    [--references hold,step:+10,step:-10] [--no-reach] [--quiet]
+                                    [--references hold,step:+10,step:-10]
+                                    [--unreachable step:+90@1,step:-90@1] [--no-reach] [--quiet]
 
 Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's initial shape
 b0 = 0.15 m), each into OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures), then
+runs the unreachable references on the cascade plant (reported as such, every constraint kept?),
 measures the reachable heading range (1, 2, 4 s) and writes OUT/REPORT.md and OUT/summary.json.
 """
 from __future__ import annotations
@@ -22,10 +24,10 @@ GOALS = {"hold": 1.5, "step:+10": 4.0, "step:-10": 1.5}
 
 
 def _folder(plant: str, ref: str) -> str:
-    return f"{plant}_{ref.replace(':', '').replace('+', 'plus').replace('-', 'minus')}"
+    return f"{plant}_{ref.replace(':', '').replace('+', 'plus').replace('-', 'minus').replace('@', '_at_')}"
 
 
-def report(rows, reach, scenario, duration) -> str:
+def report(rows, reach, scenario, duration, unreachable=()) -> str:
     s = scenario.mpc
     lines = [
         "# Closed-loop heading control (NMPC): demo report", "",
@@ -53,6 +55,25 @@ def report(rows, reach, scenario, duration) -> str:
             f"{sm['median']:.2f} / {sm['p90']:.2f} / {sm['max']:.2f} | {summ['solver_failures']} |")
     lines += ["", "Violating samples: plant samples (100 Hz) below N_min, above the friction ratio, beyond the "
               "tilt bound, outside the b band or beyond |ḃ| (and lift-off samples on the discrete ring).", ""]
+    if unreachable:
+        lines += ["## Unreachable references (cascade plant)", "",
+                  f"The OCP tracks the reference clipped to the heading ± {s.ref_window_deg:g}° (`ref_window_deg`); "
+                  "every applied b̈ passes the safety filter (b band, |ḃ|, and N ≥ N_min, friction ratio ≤ μ "
+                  f"at {s.force_checks + 1} points of its interval on the prediction model).", "",
+                  "| reference | reported unreachable | unreachable steps | governed steps | final heading (deg) | "
+                  "samples below N_min | friction | tilt | b band | ḃ | b̈ | min N (N) | max friction ratio | "
+                  "inputs adjusted | solve median / max (ms) | failures |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for ref, summ in unreachable:
+            v, sm = summ["constraint_violations"], summ["solve_ms"]
+            lines.append(
+                f"| {ref} | {'yes' if summ['reference_unreachable'] else 'no'} | {summ['unreachable_steps']} | "
+                f"{summ['governed_steps']} | {summ['final_heading_deg']:+.1f} | {v['normal_force_below_n_min']} | "
+                f"{v['friction_ratio_above_mu']} | {v['tilt_beyond_bound']} | {v['b_outside_band']} | "
+                f"{v['db_beyond_bound']} | {v['ddb_beyond_bound']} | {summ['min_normal_force_N']:.2f} | "
+                f"{summ['max_friction_ratio']:.2f} | {summ['inputs_adjusted']} | {sm['median']:.2f} / {sm['max']:.2f} | "
+                f"{summ['solver_failures']} |")
+        lines.append("")
     if reach:
         lines += ["## Reachable heading from the paper's initial state", "",
                   "Open-loop OCPs (IPOPT, perfect model, the controller's constraints, N ≥ N_min plus the back-off) "
@@ -63,7 +84,7 @@ def report(rows, reach, scenario, duration) -> str:
             lines.append(f"| {r['time_s']:.1f} | {r['min_deg']:+.2f} | {r['max_deg']:+.2f} |")
         lines.append("")
     lines += ["## Figures", ""]
-    for plant, ref, _ in rows:
+    for plant, ref, _ in [*rows, *(("cascade", r, u) for r, u in unreachable)]:
         f = _folder(plant, ref)
         lines += [f"### {plant}, {ref}", "",
                   f"![heading]({f}/heading.png) ![tilt]({f}/tilt.png)",
@@ -79,6 +100,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument("--plants", default="cascade,discrete")
     ap.add_argument("--references", default="hold,step:+10,step:-10")
+    ap.add_argument("--unreachable", default="step:+90@1,step:-90@1",
+                    help="references far beyond reach, run on the cascade plant ('' = none)")
     ap.add_argument("--no-reach", action="store_true", help="skip the reachability measurement")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
@@ -96,10 +119,18 @@ def main(argv=None) -> int:
                     write_outputs(res, tmp / _folder(plant, ref))
                     rows.append((plant, ref, res.summary))
                     print(format_summary(res.summary), flush=True)
+            unreachable = []
+            for ref in [r for r in args.unreachable.split(",") if r]:
+                res = run_closed_loop(scenario, ref, plant="cascade", duration=args.duration,
+                                      progress=not args.quiet, label=f"cascade {ref}")
+                write_outputs(res, tmp / _folder("cascade", ref))
+                unreachable.append((ref, res.summary))
+                print(format_summary(res.summary), flush=True)
             reach = [] if args.no_reach else reachable_headings(scenario, (1.0, 2.0, 4.0), progress=not args.quiet)
             write_json(tmp / "summary.json", {"runs": [{"plant": p, "reference": r, **s} for p, r, s in rows],
+                                              "unreachable": [{"plant": "cascade", "reference": r, **s} for r, s in unreachable],
                                               "reachability": reach})
-            (tmp / "REPORT.md").write_text(report(rows, reach, scenario, args.duration))
+            (tmp / "REPORT.md").write_text(report(rows, reach, scenario, args.duration, unreachable))
     except ValueError as exc:
         print(f"mpc_demo: error: {exc}", file=sys.stderr)
         return 2

@@ -23,8 +23,12 @@ class MPCSettings:
       horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
       rk_steps: explicit RK4 steps per control interval in the prediction model.
       path_checks: points per control interval (the node and every rk_steps/path_checks RK
-        steps after it) where the OCP enforces N ≥ N_min and b inside its band; must divide
-        rk_steps.  1 = the nodes only.
+        steps after it) where the OCP enforces N ≥ N_min; must divide rk_steps.  1 = the
+        nodes only.
+      force_checks: the input about to be applied is checked on the prediction model at
+        force_checks + 1 evenly spaced points over its interval for N ≥ N_min and |F_t| ≤ μ N;
+        if the plan's b̈ fails, the closest b̈ that passes is applied (a safety filter behind the
+        OCP's rows, which hold at the path_checks points only).  0 = no check.
     Model
       mass_model: "" (the scenario's ring.mass_model on the cascade plant, "angle" on the discrete
         ring, which is built of equal lumps at equal hub angles), "arc" or "angle".
@@ -43,6 +47,12 @@ class MPCSettings:
       w_heading: weight on (heading − reference)² (1/rad²) at every node;
       w_terminal: extra weight on the last node's heading error;
       w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
+    Reference
+      ref_window_deg: the OCP tracks the reference clipped to the current heading ±
+        ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
+        (90° in 1 s) every plan rode the force constraints and the plant's normal force fell
+        below N_min between the check points.  hold and step:−10 never reach the window,
+        step:+10 touches it on 6 of 120 steps (summary.json: governed_steps).
     Solver
       solver: "rti" (one Gauss-Newton SQP iteration per step, QP by HPIPM, compiled model
         functions), "ipopt" (full NLP solve, exact Hessian, expand=True, warm start) or
@@ -71,6 +81,7 @@ class MPCSettings:
     horizon: int = 100
     rk_steps: int = 4
     path_checks: int = 2
+    force_checks: int = 20
     mass_model: str = ""
     posture: str = "fit"
     posture_fit_tol: float = 1e-7
@@ -87,6 +98,7 @@ class MPCSettings:
     w_db: float = 1e-4
     w_ddb: float = 1e-5
     w_tilt_rate: float = 1e-5
+    ref_window_deg: float = 20.0
     solver: str = "rti"
     max_iter: int = 100
     time_limit_s: float = 0.0
@@ -121,11 +133,11 @@ class MPCSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
-        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_damping", "rti_state_damping", "qp_tol", "n_backoff_frac", "time_limit_s", "rms_from_s", "friction_mu"):
+        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_damping", "rti_state_damping", "qp_tol", "ref_window_deg", "n_backoff_frac", "time_limit_s", "rms_from_s", "friction_mu"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
-        for name, lo in (("horizon", 2), ("rk_steps", 1), ("max_iter", 1), ("qp_iter_max", 1), ("sqp_iterations", 1)):
+        for name, lo in (("horizon", 2), ("rk_steps", 1), ("force_checks", 0), ("max_iter", 1), ("qp_iter_max", 1), ("sqp_iterations", 1)):
             if getattr(self, name) < lo:
                 raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")
         if self.path_checks < 1 or self.rk_steps % self.path_checks:

@@ -95,10 +95,12 @@ def test_normal_force_row_between_nodes_matches_cvodes(model, scenario):
     assert abs(n_mid - n_node) > 1.0  # the two points differ: the row is not the node's again
 
 
-def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario):
+def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
     """An input whose b(t) peaks above the band between two nodes is braked just enough (the
     exact quadratic b(t), and full braking still possible at the interval's end); an input
-    that passes is returned unchanged and gives non-negative shape rows in the OCP."""
+    that passes is returned unchanged.  The OCP's shape rows (Bézier middle point b + ḃ dt/2
+    and the braking reach) flag that state, and wherever they hold with both nodes in the
+    band, b(t) stays in the band over the whole interval."""
     ocp = HeadingOCP(scenario, MPCSettings(**FAST))
     lo, hi = ocp.band
     dt, amax = ocp.dt, ocp.settings.ddb_max
@@ -112,12 +114,74 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario):
     b_end, db_end = b_t[-1], z[6] + u * dt
     assert b_end + max(db_end, 0) ** 2 / (2 * amax) <= hi + 1e-9
     assert ocp.shape_safe(z, u - 0.5) == u - 0.5  # passes: unchanged
-    rows = np.array(ocp.path(z, [u - 0.5, 0.0])).ravel()
-    assert np.all(rows[-4:] >= -1e-9)  # interior b and braking reach, both sides
     rows_gentle = np.array(ocp.path(z, [gentle, 0.0])).ravel()
-    assert rows_gentle[-4:].min() < -1e-3  # the OCP sees the same violation
+    assert rows_gentle[-4:].min() < -1e-3  # the OCP sees the violation
     # a state whose braking reach is already outside the band: the least violating input
     assert ocp.shape_safe(z_from_x(scenario.initial_state(), hi, 1.0), 0.0) == -amax
+    # sufficiency of the rows: 2000 random (b, ḃ, b̈) near the band's edges
+    checked = 0
+    for _ in range(2000):
+        b, db, ddb = rng.uniform(lo, hi), rng.uniform(-1, 1), rng.uniform(-amax, amax)
+        z = z_from_x(scenario.initial_state(), b, db)
+        rows = np.array(ocp.path(z, [ddb, 0.0])).ravel()[-4:]
+        b_t = b + db * tau + 0.5 * ddb * tau ** 2
+        if rows.min() >= 0 and lo <= b_t[-1] <= hi:
+            checked += 1
+            assert lo - 1e-12 <= b_t.min() and b_t.max() <= hi + 1e-12
+            # and the filter passes it unchanged where the next node's rows and |ḃ| bound hold too
+            z_next = z_from_x(scenario.initial_state(), b_t[-1], db + ddb * dt)
+            if abs(z_next[6]) <= ocp.settings.db_max and np.array(ocp.path(z_next, [0.0, 0.0])).ravel()[[-4, -2]].min() >= 0:
+                assert ocp.shape_excess(z, [ddb])[0] <= 1e-9
+    assert checked > 500
+
+
+def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
+    """A b̈ that drives N below N_min within the interval is replaced by the closest one that
+    keeps N ≥ N_min and |F_t| ≤ μ N at every point, checked here independently with CVODES
+    and the generated outputs on a 1 ms grid; one that passes is applied unchanged."""
+    import casadi as ca
+
+    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    x0, b0, db0 = scenario.initial_state(), scenario.input.b0, 0.0
+    z = z_from_x(x0, b0, db0)
+    rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
+    outs = model.function(f"cascade_outputs_{scenario.ring.mass_model}")
+    cols = model.output_columns
+    X, U = ca.MX.sym("X", 10), ca.MX.sym("u")
+    ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], U)
+    grid = list(np.linspace(0, ocp.dt, 51)[1:])
+    F = ca.integrator("F", "cvodes", {"x": X, "p": U, "ode": ode}, 0, grid, {"reltol": 1e-10, "abstol": 1e-12})
+
+    def plant_forces(u):
+        xs = np.hstack([np.concatenate([x0, [b0, db0]])[:, None], np.array(F(x0=np.concatenate([x0, [b0, db0]]), p=u)["xf"])])
+        o = np.array([np.array(outs(xs[:8, j], [xs[8, j], xs[9, j], u], scenario.params())).ravel() for j in range(xs.shape[1])])
+        return o[:, cols.index("normal_force")], o[:, cols.index("friction_ratio")]
+
+    bad = -30.0
+    n_bad, _ = plant_forces(bad)
+    assert n_bad.min() < ocp.n_min - 10  # the plan's input would drop N far below N_min
+    u = ocp.safe_input(z, bad)
+    normal, ratio = plant_forces(u)
+    assert normal.min() >= ocp.n_min - 1e-3 and ratio.max() <= ocp.settings.friction_mu + 1e-6
+    assert ocp.force_margin(z, [u - 0.05]).min() < 0  # the closest such input (toward the plan's)
+    assert ocp.safe_input(z, 5.0) == 5.0  # passes: unchanged
+
+
+def test_reference_governor_clips_to_the_heading_window(scenario):
+    """The OCP's reference stays within heading ± ref_window_deg; a reference inside the window
+    is passed unchanged; 0 switches the governor off."""
+    ocp = HeadingOCP(scenario, MPCSettings(**SHORT))
+    ctl = Controller(ocp, "ipopt")
+    z = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)
+    heading = math.degrees(z[1] - math.pi)
+    p = ctl.params(z, 0.0, parse_reference("step:+90@0.5"))
+    assert ctl.governed and np.degrees(p[7:]).max() == pytest.approx(heading + 20.0)
+    assert ctl.ref_end == pytest.approx(math.radians(90.0))  # unreachability is judged on the real one
+    p = ctl.params(z, 0.0, parse_reference("step:+10@0.5"))
+    assert not ctl.governed and np.degrees(p[7:]).max() == pytest.approx(10.0)
+    off = Controller(HeadingOCP(scenario, MPCSettings(ref_window_deg=0.0, **SHORT)), "ipopt")
+    p = off.params(z, 0.0, parse_reference("step:+90@0.5"))
+    assert not off.governed and np.degrees(p[7:]).max() == pytest.approx(90.0)
 
 
 def test_rollout_guess_stays_inside_the_state_boxes(scenario):
@@ -254,6 +318,26 @@ def test_cli_writes_outputs(tmp_path):
 
 
 @pytest.mark.slow
+def test_demo_writes_the_report(tmp_path):
+    """``make mpc``'s module end to end on a short run: REPORT.md with both tables and figures."""
+    from pathlib import Path
+
+    from cobra_casadi.mpc_demo import main
+
+    toml = tmp_path / "sc.toml"
+    toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\ncompile = false\n")
+    out = tmp_path / "demo"
+    rc = main(["--out", str(out), "--scenario", str(toml), "--duration", "0.5", "--plants", "cascade",
+               "--references", "hold", "--unreachable", "step:+90@0.2", "--no-reach", "--quiet"])
+    assert rc == 0
+    report = (out / "REPORT.md").read_text()
+    assert "| cascade | arc | hold |" in report and "| step:+90@0.2 |" in report
+    assert (out / "cascade_stepplus90_at_0.2" / "heading.png").exists()
+    assert main(["--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
+    assert not (tmp_path / "bad").exists()
+
+
+@pytest.mark.slow
 def test_discrete_plant_loop_runs(scenario):
     pytest.importorskip("pybullet")
     sc = scenario.with_updates({"discrete.elements": 24, "discrete.time_step": 1 / 1000})
@@ -280,8 +364,8 @@ def test_unreachable_reference_is_reported(scenario):
     res = run_closed_loop(scenario, "step:+90@1", settings=MPCSettings(**SHORT), duration=2.0, progress=False)
     s = res.summary
     assert s["reference_unreachable"] is True
-    v = s["constraint_violations"]
-    assert v["b_outside_band"] == v["db_beyond_bound"] == v["ddb_beyond_bound"] == 0
+    assert s["governed_steps"] == 40
+    assert all(v == 0 for v in s["constraint_violations"].values()), s["constraint_violations"]
     assert s["solve_ms"]["steps"] == 40
 
 
