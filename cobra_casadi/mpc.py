@@ -63,6 +63,8 @@ RATE_BOX = 10.0
 SPIN_BOX = 200.0
 #: iteration limit of the initial (cold) IPOPT solve before the loop starts
 INIT_MAX_ITER = 500
+#: b (m) or ḃ (m/s) beyond their bounds that the shape checks still count as inside (rounding)
+SHAPE_TOL = 1e-9
 #: candidate b̈ values (evenly spaced over ±ddb_max) the safety filter tries when the plan's fails
 FORCE_GRID = 61
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
@@ -73,6 +75,15 @@ X_OF_Z = (0, 1, 3, 4, 5)
 def z_from_x(x, b: float, db: float) -> np.ndarray:
     x = np.asarray(x, dtype=float).ravel()
     return np.concatenate([x[list(X_OF_Z)], [b, db]])
+
+
+def _rk4(rhs: ca.Function, z, u, h: float):
+    """One classical RK4 step of length h under the input u held constant."""
+    k1 = rhs(z, u)
+    k2 = rhs(z + h / 2 * k1, u)
+    k3 = rhs(z + h / 2 * k2, u)
+    k4 = rhs(z + h * k3, u)
+    return z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def _full_x(z):
@@ -174,20 +185,11 @@ class HeadingOCP:
         zk, inner = z, []
         for _ in range(s.rk_steps):
             inner.append(zk)
-            k1 = self.rhs(zk, u)
-            k2 = self.rhs(zk + h / 2 * k1, u)
-            k3 = self.rhs(zk + h / 2 * k2, u)
-            k4 = self.rhs(zk + h * k3, u)
-            zk = zk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            zk = _rk4(self.rhs, zk, u, h)
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
         # the safety filter's model (safe_input): RK4 substeps of dt/force_checks and the forces
         zf, uf = ca.SX.sym("z", NZ), ca.SX.sym("u")
-        hf, uu = self.dt / max(s.force_checks, 1), ca.vertcat(uf, 0)
-        k1 = self.rhs(zf, uu)
-        k2 = self.rhs(zf + hf / 2 * k1, uu)
-        k3 = self.rhs(zf + hf / 2 * k2, uu)
-        k4 = self.rhs(zf + hf * k3, uu)
-        self.rk4 = ca.Function("rk4_check", [zf, uf], [zf + hf / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        self.rk4 = ca.Function("rk4_check", [zf, uf], [_rk4(self.rhs, zf, ca.vertcat(uf, 0), self.dt / max(s.force_checks, 1))])
         fc = self.contact(_full_x(zf), post(zf[5], zf[6]), uf, self.params)
         self.forces = ca.Function("forces", [zf, uf], [fc[2], ca.sqrt(fc[0] ** 2 + fc[1] ** 2)])
         # built here, not on first use inside the loop (code generation to hash, dlopen: ~15 ms)
@@ -328,12 +330,12 @@ class HeadingOCP:
         violates least.  The OCP's rows (the Bézier middle point, which implies the band over the
         interval, the reach, |ḃ| at the nodes) are stricter, so a converged plan passes unchanged."""
         amax = self.settings.ddb_max
-        if abs(ddb) <= amax and self.shape_excess(z, [ddb])[0] <= 1e-9:
+        if abs(ddb) <= amax and self.shape_excess(z, [ddb])[0] <= SHAPE_TOL:
             return float(ddb)
         cand = np.concatenate([[ddb], np.linspace(-amax, amax, 2001)])
         cand = cand[np.abs(cand) <= amax] if abs(ddb) > amax else cand
         excess = self.shape_excess(z, cand)
-        ok = excess <= 1e-9
+        ok = excess <= SHAPE_TOL
         if ok.any():
             c = cand[ok]
             return float(c[np.argmin(np.abs(c - ddb))])
@@ -385,6 +387,13 @@ class HeadingOCP:
         f = ca.Function(f"cobra_force_check_{n}", [zs, us], [one.map(n, "serial")(ca.repmat(zs, 1, n), us)])
         return compile_function(f, cache_dir(s)) if s.compile else f
 
+    def _filter_checks(self, z, cand):
+        """(passes, shape passes, shape excess, min force margin) per candidate b̈."""
+        excess = self.shape_excess(z, cand)
+        margin = self.force_margin(z, cand).min(axis=1)
+        shape_ok = excess <= SHAPE_TOL
+        return shape_ok & (margin >= 0), shape_ok, excess, margin
+
     def safe_input(self, z, ddb: float) -> float:
         """The input actually applied: the b̈ closest to ``ddb`` (to ~0.02 m/s²) that passes
         shape_safe's checks and keeps, on the prediction model over the whole interval
@@ -396,10 +405,7 @@ class HeadingOCP:
             return u
         amax = self.settings.ddb_max
         grid = np.concatenate([[u], np.linspace(-amax, amax, FORCE_GRID)])
-        excess = self.shape_excess(z, grid)
-        shape_ok = excess <= 1e-9
-        margin = self.force_margin(z, grid).min(axis=1)
-        ok = shape_ok & (margin >= 0)
+        ok, shape_ok, excess, margin = self._filter_checks(z, grid)
         if not ok.any():
             pool = shape_ok if shape_ok.any() else excess == excess.min()
             return float(grid[pool][np.argmax(margin[pool])])
@@ -407,7 +413,7 @@ class HeadingOCP:
         bad = good + math.copysign(min(2 * amax / (FORCE_GRID - 1), abs(u - good)), u - good)
         for _ in range(6):  # bisection toward the plan's b̈, from the grid point next to it
             mid = 0.5 * (good + bad)
-            if self.shape_excess(z, [mid])[0] <= 1e-9 and self.force_margin(z, [mid]).min() >= 0:
+            if self._filter_checks(z, [mid])[0][0]:
                 good = mid
             else:
                 bad = mid
@@ -1089,7 +1095,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "solve_ms": {"median": float(np.median(solve)), "p90": float(np.percentile(solve, 90)),
                      "max": float(np.max(solve)), "steps": int(len(solve))},
         "solver_failures": int(np.sum(st["fallback"])),
-        # steps whose plan's b̈ the shape-safety filter changed (fallbacks excluded), and by how much
+        # steps whose plan's b̈ the safety filter changed (fallbacks excluded), and by how much
         "inputs_adjusted": int(np.sum(adjusted)),
         "max_input_adjustment_m_s2": float(np.max(np.abs(st["u"] - st["planned_u"])[adjusted], initial=0.0)),
         "initial_solve": getattr(controller, "init", None),

@@ -110,22 +110,17 @@ def main(argv=None) -> int:
         scenario.mpc.check(scenario)
         plants = [p for p in args.plants.split(",") if p]
         refs = [r for r in args.references.split(",") if r]
-        rows = []
         with atomic_output(args.out) as tmp:
-            for plant in plants:
-                for ref in refs:
-                    res = run_closed_loop(scenario, ref, plant=plant, duration=args.duration,
-                                          progress=not args.quiet, label=f"{plant} {ref}")
-                    write_outputs(res, tmp / _folder(plant, ref))
-                    rows.append((plant, ref, res.summary))
-                    print(format_summary(res.summary), flush=True)
-            unreachable = []
-            for ref in [r for r in args.unreachable.split(",") if r]:
-                res = run_closed_loop(scenario, ref, plant="cascade", duration=args.duration,
-                                      progress=not args.quiet, label=f"cascade {ref}")
-                write_outputs(res, tmp / _folder("cascade", ref))
-                unreachable.append((ref, res.summary))
+
+            def run(plant, ref):
+                res = run_closed_loop(scenario, ref, plant=plant, duration=args.duration,
+                                      progress=not args.quiet, label=f"{plant} {ref}")
+                write_outputs(res, tmp / _folder(plant, ref))
                 print(format_summary(res.summary), flush=True)
+                return res.summary
+
+            rows = [(plant, ref, run(plant, ref)) for plant in plants for ref in refs]
+            unreachable = [(ref, run("cascade", ref)) for ref in args.unreachable.split(",") if ref]
             reach = [] if args.no_reach else reachable_headings(scenario, (1.0, 2.0, 4.0), progress=not args.quiet)
             write_json(tmp / "summary.json", {"runs": [{"plant": p, "reference": r, **s} for p, r, s in rows],
                                               "unreachable": [{"plant": "cascade", "reference": r, **s} for r, s in unreachable],
