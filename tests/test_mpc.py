@@ -253,6 +253,8 @@ def test_solver_failure_is_survived(scenario):
     ({"bogus": 1}, "unknown key"),
     ({"rti_state_damping": -1.0}, "rti_state_damping"),
     ({"path_checks": 3}, "divide mpc.rk_steps"),
+    ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
+    ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),
 ])
 def test_infeasible_settings_are_rejected(table, match):
     data = {"name": "x", "mpc": table}
@@ -334,6 +336,8 @@ def test_demo_writes_the_report(tmp_path):
     assert "| cascade | arc | hold |" in report and "| step:+90@0.2 |" in report
     assert (out / "cascade_stepplus90_at_0.2" / "heading.png").exists()
     assert main(["--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
+    assert not (tmp_path / "bad").exists()
+    assert main(["--out", str(tmp_path / "bad"), "--references", "", "--unreachable", "step:+90@x", "--quiet"]) == 2
     assert not (tmp_path / "bad").exists()
 
 
