@@ -63,7 +63,7 @@ def bench_derive():
     with tempfile.TemporaryDirectory() as d:
         manifest = codegen.write_sources(Path(d))
         t0 = time.perf_counter()
-        codegen.compile_library(Path(d) / manifest["c_source"], Path(d) / "lib.so")
+        codegen.compile_libraries(Path(d), manifest)
         compile_s = time.perf_counter() - t0
     tm = manifest["_timing"]
     total = tm["derive_s"] + tm["codegen_s"] + compile_s
@@ -97,8 +97,9 @@ def bench_rhs():
         src = Path(d) / "harness.c"
         src.write_text(HARNESS)
         so = Path(d) / "libharness.so"
-        subprocess.run(["gcc", "-O2", "-fPIC", "-shared", str(src), str(model.library), "-o", str(so),
-                        f"-Wl,-rpath,{model.library.parent}"], check=True)
+        library = model.libraries["cobra_model"]
+        subprocess.run(["gcc", "-O2", "-fPIC", "-shared", str(src), str(library), "-o", str(so),
+                        f"-Wl,-rpath,{library.parent}"], check=True)
         lib = ctypes.CDLL(str(so))
         lib.loop_tumbling_rhs.restype = ctypes.c_double
         dp = ctypes.POINTER(ctypes.c_double)

@@ -10,8 +10,9 @@ Model.mapped(name, n) the compiled Function mapped over n columns (cached).
 check_shape(), check_physical()   the input checks every entry point runs first.
 
 generated/ must match derivation/: a manifest whose source hash differs is refused with an
-error that says to run ``make derive``; a missing library is compiled from the committed C
-under a temporary name and renamed into place.
+error that says to run ``make derive``; missing libraries are compiled from the committed C
+(cobra_derivation.build_info.compile_libraries: in parallel, under a temporary name, renamed
+into place).
 """
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from cobra_derivation.build_info import FEASIBLE_FRACTION, library_name, source_hash
+from cobra_derivation.build_info import FEASIBLE_FRACTION, BuildLock, compile_libraries, source_hash
 
 REPO = Path(__file__).resolve().parent.parent
 MASS_MODELS = ("arc", "angle")
@@ -82,7 +83,7 @@ class Model:
 
     manifest: dict
     compiled: bool
-    library: Path | None
+    libraries: dict | None  # {library stem: path of the compiled library}
     _functions: dict = field(default_factory=dict)
     _sx: dict = field(default_factory=dict)
     _serialized: dict = field(default_factory=dict)
@@ -118,7 +119,8 @@ class Model:
             if name not in self.manifest["functions"]:
                 raise KeyError(f"no generated function {name!r}; have {', '.join(self.names)}")
             if self.compiled:
-                self._functions[name] = ca.external(name, str(self.library))
+                lib = self.libraries[self.manifest["functions"][name]["library"]]
+                self._functions[name] = ca.external(name, str(lib))
             else:
                 self._functions[name] = self.sx(name)
         return self._functions[name]
@@ -189,23 +191,18 @@ _CACHE: dict[Path, Model] = {}
 _WARNED = False
 
 
-def _compile_missing(gen: Path, manifest: dict) -> Path | None:
-    """Compile the committed C into the library the manifest names; None if that fails."""
+def _compile_missing(gen: Path, manifest: dict) -> dict | None:
+    """Compile the committed C into the libraries the manifest names; None if that fails."""
     global _WARNED
-    lib = gen / library_name(manifest["c_sha256"])
-    if lib.exists():
-        return lib
-    from cobra_derivation.codegen import _Lock, compile_library
-
     try:
-        with _Lock(gen):
-            if not lib.exists():
-                compile_library(gen / manifest["c_source"], lib)
-        return lib
+        if all((gen / lib["library"]).exists() for lib in manifest["libraries"].values()):
+            return {stem: gen / lib["library"] for stem, lib in manifest["libraries"].items()}
+        with BuildLock(gen):
+            return compile_libraries(gen, manifest)
     except Exception as exc:  # no compiler, or it failed: fall back, once, loudly
         if not _WARNED:
             warnings.warn(
-                f"cobra_casadi: could not compile {gen / manifest['c_source']} ({exc}); "
+                f"cobra_casadi: could not compile the C of {gen} ({exc}); "
                 "using the serialized SX functions (slower). Install a C compiler and run `make derive`.",
                 RuntimeWarning, stacklevel=3,
             )
@@ -232,11 +229,12 @@ def load_model(directory: Path | None = None, *, compiled: bool = True) -> Model
                 f"{gen} was generated from other derivation sources (manifest {manifest.get('source_hash', '?')[:12]}, "
                 f"derivation/ {expected[:12]}): run `make derive`"
             )
-        c_path = gen / manifest["c_source"]
-        if not c_path.exists() or hashlib.sha256(c_path.read_bytes()).hexdigest() != manifest["c_sha256"]:
-            raise ModelOutOfDate(f"{c_path} is missing or differs from its manifest: run `make derive`")
+        for lib in manifest.get("libraries", {}).values():
+            c_path = gen / lib["c_source"]
+            if not c_path.exists() or hashlib.sha256(c_path.read_bytes()).hexdigest() != lib["c_sha256"]:
+                raise ModelOutOfDate(f"{c_path} is missing or differs from its manifest: run `make derive`")
         serialized = json.loads((gen / "functions.json").read_text())
-        lib = _compile_missing(gen, manifest) if compiled else None
-        model = Model(manifest=manifest, compiled=lib is not None, library=lib, _serialized=serialized)
+        libs = _compile_missing(gen, manifest) if compiled else None
+        model = Model(manifest=manifest, compiled=libs is not None, libraries=libs, _serialized=serialized)
         _CACHE[key] = model
         return model

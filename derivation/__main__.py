@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from .build_info import library_name, source_hash
+from .build_info import BuildLock, compile_libraries, source_hash
 
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
 
@@ -22,12 +22,12 @@ def sources_current(out: Path):
 
     try:
         manifest = json.loads((out / "manifest.json").read_text())
-        c_bytes = (out / manifest["c_source"]).read_bytes()
+        for lib in manifest["libraries"].values():
+            if hashlib.sha256((out / lib["c_source"]).read_bytes()).hexdigest() != lib["c_sha256"]:
+                return None
     except (OSError, ValueError, KeyError):
         return None
-    if manifest.get("source_hash") != source_hash() or hashlib.sha256(c_bytes).hexdigest() != manifest["c_sha256"]:
-        return None
-    return manifest
+    return manifest if manifest.get("source_hash") == source_hash() else None
 
 
 def main(argv=None) -> int:
@@ -38,16 +38,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     manifest = None if args.force else sources_current(args.out)
     if manifest is not None:
-        lib = args.out / library_name(manifest["c_sha256"])
-        if not lib.exists() and not args.no_compile:
+        missing = [lib["library"] for lib in manifest["libraries"].values() if not (args.out / lib["library"]).exists()]
+        if missing and not args.no_compile:
             # A fresh checkout: the committed C matches the derivation; only compile it.
-            from .codegen import _Lock, compile_library
-
             t0 = time.perf_counter()
-            with _Lock(args.out):
-                if not lib.exists():
-                    compile_library(args.out / manifest["c_source"], lib)
-            print(f"derive: sources up to date; compiled {lib.name} in {time.perf_counter() - t0:.1f} s")
+            with BuildLock(args.out):
+                compile_libraries(args.out, manifest)
+            print(f"derive: sources up to date; compiled {', '.join(missing)} in {time.perf_counter() - t0:.1f} s")
             return 0
         print(f"derive: {args.out} is up to date (source hash {source_hash()[:12]})")
         return 0

@@ -2,19 +2,31 @@
 
 source_hash() is what generated/manifest.json records: a sha256 of this package's sources and
 SETTINGS.  The runtime refuses a generated/ folder whose manifest names another hash.
+library_of(name) says which C library a generated Function lives in; compile_libraries() builds
+the missing ones in parallel (both `make derive` and the runtime loader use it, under BuildLock).
 """
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import subprocess
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: Iterations of the arithmetic–geometric mean in P(a, b); six reach machine precision for
 #: b/a (or a/b) down to 1e-3.  Newton steps on u = a² for a = A(b): four reach machine
 #: precision on the supported band (tests/test_posture.py).
-SETTINGS = {"agm_iterations": 6, "newton_steps": 4, "coarse_agm_iterations": 4}
-LIBRARY_STEM = "cobra_model"
+#: contact_windows: the discrete ring's contact windows W (2W + 1 elements around the lowest
+#: point), one generated twin each, and a PyBullet contact step for the first
+#: pybullet_windows of them; the runtime picks the smallest that covers the patch (sim/contact.py).
+SETTINGS = {"agm_iterations": 6, "newton_steps": 4, "coarse_agm_iterations": 4, "contact_windows": [8, 12, 24, 48],
+            "pybullet_windows": 3}
+#: The generated C is split in three libraries: the cascade model's (small), and the discrete
+#: ring's in two halves of similar size that the two cores compile side by side (the twin's
+#: Jacobians make them 30 times the cascade's C).
+LIBRARY_STEMS = ("cobra_model", "cobra_discrete", "cobra_twin")
 #: The supported band of b as fractions of P/4: the ellipse degenerates at both ends.
 FEASIBLE_FRACTION = (0.01, 0.99)
 
@@ -28,6 +40,70 @@ def source_hash() -> str:
     return h.hexdigest()
 
 
-def library_name(c_hash: str) -> str:
-    """File name of the compiled library for a C source of sha256 ``c_hash``."""
-    return f"lib{LIBRARY_STEM}_{c_hash[:12]}.so"
+def library_of(name: str) -> str:
+    """The library stem of generated Function ``name``: the twin's two largest windows go to
+    cobra_twin, the rest of the discrete ring to cobra_discrete, the cascade model to cobra_model."""
+    big = {f"twin_{kind}_w{w}" for kind in ("rhs", "outputs") for w in SETTINGS["contact_windows"][-2:]}
+    if name in big:
+        return LIBRARY_STEMS[2]
+    return LIBRARY_STEMS[1] if name.startswith(("twin_", "ring_contact_step")) else LIBRARY_STEMS[0]
+
+
+def library_name(stem: str, c_hash: str) -> str:
+    """File name of the compiled library ``stem`` for a C source of sha256 ``c_hash``."""
+    return f"lib{stem}_{c_hash[:12]}.so"
+
+
+def compile_library(c_path: Path, out_path: Path, cc: str | None = None) -> None:
+    """Compile ``c_path`` into ``out_path`` atomically (temporary name, then rename)."""
+    cc = cc or os.environ.get("CC", "gcc")
+    tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
+    cmd = [cc, "-O3", "-fPIC", "-shared", str(c_path), "-o", str(tmp), "-lm"]
+    try:
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+        os.replace(tmp, out_path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def compile_libraries(directory: Path, manifest: dict, reuse: Path | None = None) -> dict:
+    """Compile every library of ``manifest`` missing from ``directory`` from its C there, as many
+    at a time as there are cores; a library already built in ``reuse`` from the same C (its name
+    carries the C's hash) is copied instead.  Returns {stem: path of the library}."""
+    import shutil
+
+    todo, paths = [], {}
+    for stem, lib in manifest["libraries"].items():
+        paths[stem] = directory / lib["library"]
+        if paths[stem].exists():
+            continue
+        if reuse is not None and (reuse / lib["library"]).exists():
+            shutil.copy2(reuse / lib["library"], paths[stem])
+        else:
+            todo.append((directory / lib["c_source"], paths[stem]))
+    with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
+        for future in [pool.submit(compile_library, c, out) for c, out in todo]:
+            future.result()
+    return paths
+
+
+class BuildLock:
+    """An exclusive lock on ``<dir>/.lock`` so two builds never interleave their renames."""
+
+    def __init__(self, directory: Path):
+        directory.mkdir(parents=True, exist_ok=True)
+        self.path = directory / ".lock"
+
+    def __enter__(self):
+        import fcntl
+
+        self.fh = open(self.path, "w")
+        fcntl.flock(self.fh, fcntl.LOCK_EX)
+        return self
+
+    def __exit__(self, *exc):
+        import fcntl
+
+        fcntl.flock(self.fh, fcntl.LOCK_UN)
+        self.fh.close()

@@ -3,8 +3,9 @@
 Public entry points
 -------------------
 build_functions()   every model Function (casadi.Function, SX) with its docstring.
-generate(out_dir)   write generated/: C source and header, serialized SX functions,
-                    manifest.json; compile the shared library.  Atomic and locked.
+generate(out_dir)   write generated/: C sources and headers (two libraries, see
+                    build_info.library_of), serialized SX functions, manifest.json; compile the
+                    shared libraries.  Atomic and locked.
 source_hash()       hash of the derivation sources and settings (what the manifest records).
 
 Canonical parameter vector of every Function that needs one:
@@ -16,7 +17,6 @@ import hashlib
 import json
 import os
 import shutil
-import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -25,8 +25,8 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from . import posture, signal, tumbling
-from .build_info import LIBRARY_STEM, SETTINGS, library_name, source_hash
+from . import discrete, posture, signal, tumbling
+from .build_info import LIBRARY_STEMS, SETTINGS, BuildLock, compile_libraries, library_name, library_of, source_hash
 
 NEWTON_STEPS = SETTINGS["newton_steps"]
 MASS_MODELS = ("arc", "angle")
@@ -279,6 +279,9 @@ def build_functions():
             f"User-facing outputs of the cascade model (mass model '{model}'): heading = psi - pi "
             "(0 = down the slope), tilt = theta - pi/2 (positive: CoM left of the contact).",
         )
+
+    # --- the discrete ring: contact law, twin, PyBullet contact step --------------------------
+    funcs.update(discrete.build_functions(semi_axis, SETTINGS["contact_windows"], SETTINGS["pybullet_windows"], _fn))
     return funcs
 
 
@@ -290,20 +293,8 @@ def _signature(f):
 
 
 #: Functions that CVODES differentiates through casadi.external get their Jacobian compiled too.
-WITH_JACOBIAN = tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS) + ("tumbling_rhs",)
-
-
-def compile_library(c_path: Path, out_path: Path, cc: str | None = None) -> None:
-    """Compile ``c_path`` into ``out_path`` atomically (temporary name, then rename)."""
-    cc = cc or os.environ.get("CC", "gcc")
-    tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
-    cmd = [cc, "-O3", "-fPIC", "-shared", str(c_path), "-o", str(tmp), "-lm"]
-    try:
-        subprocess.run(cmd, check=True, capture_output=True, text=True)
-        os.replace(tmp, out_path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+WITH_JACOBIAN = (tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS) + ("tumbling_rhs",)
+                 + tuple(f"twin_rhs_w{w}" for w in SETTINGS["contact_windows"]))
 
 
 def write_sources(out_dir: Path, funcs=None) -> dict:
@@ -313,57 +304,40 @@ def write_sources(out_dir: Path, funcs=None) -> dict:
     t_derive = time.perf_counter() - t0
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
-    cg = ca.CodeGenerator(f"{LIBRARY_STEM}.c", {"with_header": True})
-    for name, (f, _doc) in funcs.items():
-        cg.add(f)
-        if name in WITH_JACOBIAN:
-            cg.add(f.jacobian())
-    cg.generate(str(out_dir) + os.sep)
-    c_path = out_dir / f"{LIBRARY_STEM}.c"
-    header = ["/* cobra-casadi generated model: DO NOT EDIT, run `make derive`.", " *"]
-    for name, (_f, doc) in funcs.items():
-        header += [f" * {name}"] + [f" *   {line}" if line else " *" for line in doc.splitlines()] + [" *"]
-    header += [" */", ""]
-    c_path.write_text("\n".join(header) + c_path.read_text())
+    libraries, combined = {}, hashlib.sha256()
+    for stem in LIBRARY_STEMS:
+        mine = {name: fd for name, fd in funcs.items() if library_of(name) == stem}
+        cg = ca.CodeGenerator(f"{stem}.c", {"with_header": True})
+        for name, (f, _doc) in mine.items():
+            cg.add(f)
+            if name in WITH_JACOBIAN:
+                cg.add(f.jacobian())
+        cg.generate(str(out_dir) + os.sep)
+        c_path = out_dir / f"{stem}.c"
+        header = ["/* cobra-casadi generated model: DO NOT EDIT, run `make derive`.", " *"]
+        for name, (_f, doc) in mine.items():
+            header += [f" * {name}"] + [f" *   {line}" if line else " *" for line in doc.splitlines()] + [" *"]
+        header += [" */", ""]
+        c_path.write_text("\n".join(header) + c_path.read_text())
+        c_hash = hashlib.sha256(c_path.read_bytes()).hexdigest()
+        combined.update(c_hash.encode())
+        libraries[stem] = {"c_source": c_path.name, "c_sha256": c_hash, "library": library_name(stem, c_hash)}
     serialized = {name: f.serialize() for name, (f, _doc) in funcs.items()}
     (out_dir / "functions.json").write_text(json.dumps(serialized, indent=0, sort_keys=True) + "\n")
-    c_hash = hashlib.sha256(c_path.read_bytes()).hexdigest()
     manifest = {
         "source_hash": source_hash(),
         "settings": SETTINGS,
         "casadi_version": ca.__version__,
         "sympy_version": sp.__version__,
-        "c_source": c_path.name,
-        "c_sha256": c_hash,
-        "library": library_name(c_hash),
+        "c_sha256": combined.hexdigest(),  # of all the C: what sweeps fingerprint
+        "libraries": libraries,
         "parameters": list(PARAM_NAMES),
         "output_columns": list(OUTPUT_COLUMNS),
-        "functions": {name: {**_signature(f), "doc": doc} for name, (f, doc) in funcs.items()},
+        "functions": {name: {**_signature(f), "doc": doc, "library": library_of(name)} for name, (f, doc) in funcs.items()},
     }
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     manifest["_timing"] = {"derive_s": t_derive, "codegen_s": time.perf_counter() - t0}
     return manifest
-
-
-class _Lock:
-    """An exclusive lock on ``<dir>/.lock`` so two builds never interleave their renames."""
-
-    def __init__(self, directory: Path):
-        directory.mkdir(parents=True, exist_ok=True)
-        self.path = directory / ".lock"
-
-    def __enter__(self):
-        import fcntl
-
-        self.fh = open(self.path, "w")
-        fcntl.flock(self.fh, fcntl.LOCK_EX)
-        return self
-
-    def __exit__(self, *exc):
-        import fcntl
-
-        fcntl.flock(self.fh, fcntl.LOCK_UN)
-        self.fh.close()
 
 
 def generate(out_dir: Path, compile_c: bool = True) -> dict:
@@ -372,19 +346,21 @@ def generate(out_dir: Path, compile_c: bool = True) -> dict:
     Returns the manifest with a ``_timing`` entry (derive_s, codegen_s, compile_s).
     """
     out_dir = Path(out_dir)
-    with _Lock(out_dir):
+    with BuildLock(out_dir):
         tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=out_dir))
         try:
             manifest = write_sources(tmp)
             t0 = time.perf_counter()
             if compile_c:
-                compile_library(tmp / manifest["c_source"], tmp / manifest["library"])
+                compile_libraries(tmp, manifest, reuse=out_dir)
             manifest["_timing"]["compile_s"] = time.perf_counter() - t0
             # Old libraries go first; the manifest is renamed last, so a reader that sees the
-            # new manifest also finds the new C source and library.
-            for old in out_dir.glob(f"lib{LIBRARY_STEM}_*.so"):
-                if old.name != manifest["library"]:
-                    old.unlink()
+            # new manifest also finds the new C sources and libraries.
+            keep = {lib["library"] for lib in manifest["libraries"].values()}
+            for stem in LIBRARY_STEMS:
+                for old in out_dir.glob(f"lib{stem}_*.so"):
+                    if old.name not in keep:
+                        old.unlink()
             for item in sorted(tmp.iterdir(), key=lambda p: p.name == "manifest.json"):
                 os.replace(item, out_dir / item.name)
         finally:

@@ -449,6 +449,42 @@ int cascade_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define cascade_outputs_angle_SZ_RES 1
 #define cascade_outputs_angle_SZ_IW 0
 #define cascade_outputs_angle_SZ_W 0
+int contact_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int contact_law_checkout(void);
+void contact_law_release(int mem);
+void contact_law_incref(void);
+void contact_law_decref(void);
+casadi_int contact_law_n_in(void);
+casadi_int contact_law_n_out(void);
+casadi_real contact_law_default_in(casadi_int i);
+const char* contact_law_name_in(casadi_int i);
+const char* contact_law_name_out(casadi_int i);
+const casadi_int* contact_law_sparsity_in(casadi_int i);
+const casadi_int* contact_law_sparsity_out(casadi_int i);
+int contact_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int contact_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define contact_law_SZ_ARG 4
+#define contact_law_SZ_RES 1
+#define contact_law_SZ_IW 0
+#define contact_law_SZ_W 0
+int lattice_inertia(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int lattice_inertia_checkout(void);
+void lattice_inertia_release(int mem);
+void lattice_inertia_incref(void);
+void lattice_inertia_decref(void);
+casadi_int lattice_inertia_n_in(void);
+casadi_int lattice_inertia_n_out(void);
+casadi_real lattice_inertia_default_in(casadi_int i);
+const char* lattice_inertia_name_in(casadi_int i);
+const char* lattice_inertia_name_out(casadi_int i);
+const casadi_int* lattice_inertia_sparsity_in(casadi_int i);
+const casadi_int* lattice_inertia_sparsity_out(casadi_int i);
+int lattice_inertia_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int lattice_inertia_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define lattice_inertia_SZ_ARG 5
+#define lattice_inertia_SZ_RES 1
+#define lattice_inertia_SZ_IW 0
+#define lattice_inertia_SZ_W 0
 void cobra_model_casadi_version(int* major, int* minor, int* patch);
 int cobra_model_casadi_int_size(void);
 int cobra_model_casadi_real_size(void);

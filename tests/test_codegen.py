@@ -22,8 +22,9 @@ def test_committed_generated_code_is_up_to_date(tmp_path):
     manifest = codegen.write_sources(tmp_path)
     committed = json.loads((GEN / "manifest.json").read_text())
     assert committed["source_hash"] == source_hash() == manifest["source_hash"]
-    assert (tmp_path / "cobra_model.c").read_text() == (GEN / "cobra_model.c").read_text()
-    assert committed["c_sha256"] == manifest["c_sha256"]
+    for stem in ("cobra_model", "cobra_discrete", "cobra_twin"):
+        assert (tmp_path / f"{stem}.c").read_text() == (GEN / f"{stem}.c").read_text()
+    assert committed["c_sha256"] == manifest["c_sha256"] and committed["libraries"] == manifest["libraries"]
     assert (tmp_path / "functions.json").read_text() == (GEN / "functions.json").read_text()
 
 
@@ -39,10 +40,15 @@ def test_every_function_has_named_io_and_a_docstring(model):
     assert model.compiled, "the test machine has a C compiler: the compiled library must be in use"
 
 
-def copy_generated(tmp_path):
+def copy_generated(tmp_path, libraries=()):
+    """generated/ without its compiled libraries, but for the stems in ``libraries``."""
     dst = tmp_path / "generated"
     dst.mkdir()
-    for name in ("manifest.json", "cobra_model.c", "cobra_model.h", "functions.json"):
+    manifest = json.loads((GEN / "manifest.json").read_text())
+    names = ["manifest.json", "functions.json"]
+    for stem, lib in manifest["libraries"].items():
+        names += [lib["c_source"], f"{stem}.h"] + ([lib["library"]] if stem in libraries else [])
+    for name in names:
         shutil.copy(GEN / name, dst / name)
     return dst
 
@@ -68,9 +74,11 @@ def test_edited_c_source_is_refused(tmp_path):
 
 
 def test_missing_library_is_compiled_from_the_committed_c(tmp_path):
-    dst = copy_generated(tmp_path)
+    """The cascade model's library is missing (the discrete ring's two are there: compiling them
+    takes minutes, and it is the same path)."""
+    dst = copy_generated(tmp_path, libraries=("cobra_discrete", "cobra_twin"))
     m = load_model(dst)
-    assert m.compiled and m.library.exists() and m.library.parent == dst
+    assert m.compiled and all(p.exists() and p.parent == dst for p in m.libraries.values())
     ref = load_model()
     args = ([1.5, 3.0, 0.1, 0.2, 0.5, 6.0, 0, 0], [0.2, 0.1], [6, 1.6, 9.81, 0.26])
     np.testing.assert_array_equal(np.array(m.function("cascade_rhs_arc")(*args)),
@@ -78,7 +86,7 @@ def test_missing_library_is_compiled_from_the_committed_c(tmp_path):
 
 
 def test_without_a_compiler_it_falls_back_to_sx_with_one_warning(tmp_path, monkeypatch):
-    dst = copy_generated(tmp_path)
+    dst = copy_generated(tmp_path, libraries=("cobra_discrete", "cobra_twin"))
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     monkeypatch.setattr(model_mod, "_WARNED", False)
     with warnings.catch_warnings(record=True) as caught:
@@ -101,7 +109,12 @@ def test_derive_is_a_no_op_when_nothing_changed():
 
 @pytest.mark.slow
 def test_two_concurrent_builds_leave_a_consistent_folder(tmp_path):
+    """Both rebuild everything (--force) at once; the libraries built from the same C are reused
+    by hash (their names carry it), so the two derivations race on the renames, not on gcc."""
     dst = tmp_path / "gen"
+    dst.mkdir()
+    for lib in json.loads((GEN / "manifest.json").read_text())["libraries"].values():
+        shutil.copy(GEN / lib["library"], dst / lib["library"])
     cmd = [sys.executable, "-m", "cobra_derivation", "--out", str(dst), "--force"]
     procs = [subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
     for p in procs:
@@ -109,7 +122,8 @@ def test_two_concurrent_builds_leave_a_consistent_folder(tmp_path):
         assert p.returncode == 0, err.decode()
     names = sorted(p.name for p in dst.iterdir())
     assert not [n for n in names if n.startswith(".build-")]
-    assert len([n for n in names if n.endswith(".so")]) == 1
+    assert len([n for n in names if n.endswith(".so")]) == 3  # one per library: the second build reused them
     m = load_model(dst)
     assert m.compiled
-    assert (dst / "cobra_model.c").read_text() == (GEN / "cobra_model.c").read_text()
+    for stem in ("cobra_model", "cobra_discrete", "cobra_twin"):
+        assert (dst / f"{stem}.c").read_text() == (GEN / f"{stem}.c").read_text()
