@@ -1,8 +1,8 @@
 """The ``cobra`` command line (also ``python -m cobra_casadi``).
 
-  cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|discrete]
-  cobra validate [SCENARIOS ...] --out DIR
-  cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR
+  cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|discrete] [--engine pybullet|twin]
+  cobra validate [SCENARIOS ...] --out DIR [--engine pybullet|twin]
+  cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR [--engine pybullet|twin]
   cobra sweep SWEEP.toml --out DIR
 
 Errors print one line ``cobra: error: ...`` and exit with status 2, leaving no output files.
@@ -26,21 +26,21 @@ def _simulate(args) -> int:
     from .scenario import Scenario
     from .simulate import CSV_COLUMNS, SimulationError, simulate
 
-    scenarios = [Scenario.from_toml(p) for p in args.scenarios]
+    scenarios = [with_engine(Scenario.from_toml(p), args.engine) for p in args.scenarios]
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise CommandError(f"scenario names must differ to share --out, got {', '.join(names)}")
     runs = []
     for sc in scenarios:
-        if args.model == "discrete":
-            from cobra_sim.ring import simulate_discrete
+        try:
+            if args.model == "discrete":
+                from cobra_sim.ring import simulate_discrete
 
-            traj = simulate_discrete(sc, progress=not args.quiet)
-        else:
-            try:
+                traj = simulate_discrete(sc, progress=not args.quiet)
+            else:
                 traj = simulate(sc)
-            except SimulationError as exc:
-                raise CommandError(str(exc)) from None
+        except SimulationError as exc:
+            raise CommandError(str(exc)) from None
         runs.append(traj)
         s = traj.summary()
         msg = (f"{sc.name} ({traj.model}, {sc.ring.mass_model}): heading {s['final_heading_deg']:+.2f} deg, "
@@ -50,7 +50,8 @@ def _simulate(args) -> int:
         if traj.contact_loss_time is not None:
             print(f"{sc.name}: contact lost (normal force <= 0) at t = {traj.contact_loss_time:.4f} s"
                   + (" - run stopped there" if sc.run.on_contact_loss == "stop" else " - continued (warn)"))
-    extra = ("contacts", "tracking_error_mm", "lift_off")
+    from cobra_sim.contact import EXTRA_COLUMNS as extra
+
     with atomic_output(args.out) as tmp:
         for traj in runs:
             folder = tmp if len(runs) == 1 else tmp / traj.scenario.name
@@ -61,6 +62,16 @@ def _simulate(args) -> int:
         plot_runs([(f"{t.scenario.name} ({t.model})", t.columns) for t in runs], tmp, marks=marks)
     print(f"wrote {args.out}")
     return 0
+
+
+def with_engine(scenario, engine):
+    """``scenario`` with [discrete] engine = ``engine`` (None: as the scenario says)."""
+    return scenario if engine is None else scenario.with_updates({"discrete.engine": engine})
+
+
+def _add_engine(parser, what):
+    parser.add_argument("--engine", choices=("pybullet", "twin"), default=None,
+                        help=f"{what} (default: the scenario's [discrete] engine)")
 
 
 def _validate(args) -> int:
@@ -88,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("scenarios", nargs="+", type=Path, help="scenario TOML files (several: overlaid figures)")
     sp.add_argument("--out", required=True, type=Path, help="output folder")
     sp.add_argument("--model", choices=("cascade", "discrete"), default="cascade")
+    _add_engine(sp, "the discrete ring's engine: PyBullet or the engine-free twin")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_simulate)
 
@@ -96,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--out", required=True, type=Path)
     vp.add_argument("--thresholds", type=Path, default=None, help="validation.toml (default: the repo's)")
     vp.add_argument("--quiet", action="store_true")
+    _add_engine(vp, "run only this engine's ring (default: both, PyBullet and the twin)")
     vp.set_defaults(func=_validate)
 
     mp = sub.add_parser("mpc", help="closed-loop heading control")
@@ -106,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     mp.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
     mp.add_argument("--out", required=True, type=Path)
     mp.add_argument("--quiet", action="store_true")
+    _add_engine(mp, "the discrete plant's engine")
     mp.set_defaults(func=_mpc)
 
     wp = sub.add_parser("sweep", help="parameter sweeps of the input's heading effect")

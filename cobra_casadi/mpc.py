@@ -881,15 +881,16 @@ class CascadePlant:
 
 
 class DiscretePlant:
-    """The PyBullet discrete ring (cobra_sim.ring.DiscreteRing): the controller reads the hub's
-    pose and rates through ``estimated_state()`` and its own commanded shape (b, ḃ)."""
+    """The discrete ring of the scenario's engine (PyBullet's DiscreteRing or the TwinRing): the
+    controller reads the hub's pose and rates through ``estimated_state()`` and its own
+    commanded shape (b, ḃ).  ``b_range``: the band the controller may command (m)."""
 
     name = "discrete"
 
-    def __init__(self, scenario: Scenario, control_dt: float, n_sub: int):
-        from cobra_sim.ring import DiscreteRing
+    def __init__(self, scenario: Scenario, control_dt: float, n_sub: int, b_range=None):
+        from cobra_sim.ring import make_ring
 
-        self.ring = DiscreteRing(scenario)
+        self.ring = make_ring(scenario, b_range)
         self.n_sub, self.t = n_sub, 0.0
         self.b, self.db = float(scenario.input.b0), 0.0
         self._first = self.ring.measure()
@@ -922,12 +923,12 @@ class DiscretePlant:
         self.ring.close()
 
 
-def make_plant(name: str, scenario: Scenario, control_dt: float):
+def make_plant(name: str, scenario: Scenario, control_dt: float, b_range=None):
     n_sub = max(1, int(round(control_dt / scenario.run.output_dt)))
     if name == "cascade":
         return CascadePlant(scenario, control_dt, n_sub)
     if name == "discrete":
-        return DiscretePlant(scenario, control_dt, n_sub)
+        return DiscretePlant(scenario, control_dt, n_sub, b_range)
     raise ValueError(f"plant = {name!r}; valid: cascade, discrete")
 
 
@@ -966,7 +967,7 @@ def run_closed_loop(scenario: Scenario, reference, plant: str = "cascade", setti
     ocp = controller.ocp
     dt = ocp.dt
     n_steps = int(math.ceil(duration / dt - 1e-9))
-    sim = make_plant(plant, scenario, dt)
+    sim = make_plant(plant, scenario, dt, b_range=ocp.settings.band(scenario.ring.perimeter))
     pieces, steps = [], {k: [] for k in ("t", "u", "planned_u", "solve_ms", "status", "fallback",
                                         "predicted_end_deg", "ref_end_deg", "governed")}
     bar = tqdm(total=n_steps * dt, unit="s", disable=not progress, leave=False,
@@ -1213,6 +1214,8 @@ def main_mpc(args) -> int:
     from .output import atomic_output
 
     scenario = Scenario.from_toml(args.scenario)
+    if getattr(args, "engine", None):
+        scenario = scenario.with_updates({"discrete.engine": args.engine})
     settings = scenario.mpc
     if getattr(args, "solver", None):
         settings = dataclasses.replace(settings, solver=args.solver)

@@ -13,7 +13,9 @@ DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant)
     .render(width, height)             an RGB image (TinyRenderer)
     .close()                           (also a context manager)
 scenario_shape(scenario)               shape(t) of the scenario's input, for step_to.
-simulate_discrete(scenario, progress=True, on_sample=None) -> Trajectory   a whole run.
+simulate_discrete(scenario, progress=True, on_sample=None) -> Trajectory   a whole run, on the
+                                       scenario's engine ([discrete] engine: this ring or the twin).
+make_ring(scenario, b_range=None)      the ring object of the scenario's engine.
 
 How it is built (docs/discrete.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
 joint from a light hub.  A PyBullet multibody holds at most 128 degrees of freedom, so the
@@ -22,6 +24,11 @@ frame C of the cascade model is PyBullet's world frame: the plane is flat (z = 0
 tilted, g = 9.81 (sin α, 0, −cos α).  The hub frame is the body frame B of the cascade model
 (ring in its x-y plane), so the z-x-z Euler angles of the hub are θ, ψ, φ directly and element i
 sits at the gimbal-frame angle s_i = β_i + φ, where it must be at r(s_i) = ab/√(b²cos²s_i + a²sin²s_i).
+
+Contact (``[discrete] contact``): "paper" turns the ring–plane collisions off and applies, every
+step, the paper's law to the elements of the contact window (cobra_sim.contact), computed by the
+generated ``ring_contact_step_w<W>`` from the link states (linearly implicit in the friction,
+see its docstring); "pybullet" is PyBullet's own solver contact (k, c as ERP/CFM).
 """
 from __future__ import annotations
 
@@ -34,16 +41,15 @@ from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
 from cobra_casadi.simulate import CSV_COLUMNS, Trajectory
 
-#: the paper's element: 2 cm radial × P/N tangential × 1 cm thick; the sphere has the same outer reach
+from .contact import EXTRA_COLUMNS, PYBULLET_WINDOWS, WINDOWS, contact_window, discrete_vector, ellipse_radius, gimbal, ring_start
+
+#: the paper's element: 2 cm radial × P/N tangential × 1 cm thick (the box's inertia for both shapes)
 ELEMENT_RADIAL = 0.02
 ELEMENT_THICKNESS = 0.01
-SPHERE_RADIUS = ELEMENT_RADIAL / 2
-#: the contact sits on the element's outer face, this far outside the centre line
-CONTACT_OFFSET = ELEMENT_RADIAL / 2
+#: PyBullet's own contact starts the lowest sphere this far in, so the first step has a contact
 INITIAL_PENETRATION = 1.0e-4  # m
 WELD_MAX_FORCE = 1.0e6
 WELD_ERP = 0.8
-EXTRA_COLUMNS = ("contacts", "tracking_error_mm", "lift_off")
 
 
 def _pybullet():
@@ -53,26 +59,9 @@ def _pybullet():
 
 
 # --- geometry -----------------------------------------------------------------------------------
-def ellipse_radius(s, a, b):
-    """r(s) = ab/√(b²cos²s + a²sin²s) and its partials ∂r/∂s, ∂r/∂a, ∂r/∂b."""
-    c, sn = np.cos(s), np.sin(s)
-    d = b * b * c * c + a * a * sn * sn
-    d32 = d * np.sqrt(d)
-    r = a * b / np.sqrt(d)
-    dr_ds = -a * b * (a * a - b * b) * sn * c / d32
-    dr_da = b ** 3 * c * c / d32
-    dr_db = a ** 3 * sn * sn / d32
-    return r, dr_ds, dr_da, dr_db
-
-
 def _rz(q):
     c, s = math.cos(q), math.sin(q)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rx(q):
-    c, s = math.cos(q), math.sin(q)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def euler_zxz(R):
@@ -115,12 +104,17 @@ def _unwrap(angle: float, previous: float) -> float:
 
 
 class DiscreteRing:
-    """The discrete ring of ``scenario`` (its [discrete] table), at t = 0 in the scenario's
-    initial state, rolling without slip on its lowest point."""
+    """The PyBullet ring of ``scenario`` (its [discrete] table), at t = 0 in the common start
+    (cobra_sim.contact.RingStart).  ``b_range`` (m): the span of b the run will command, which
+    sets the contact window (default: the scenario's input)."""
 
-    def __init__(self, scenario: Scenario):
+    engine = "pybullet"
+
+    def __init__(self, scenario: Scenario, b_range=None):
         if not isinstance(scenario, Scenario):
             raise TypeError(f"DiscreteRing() takes a Scenario, got {type(scenario).__name__}")
+        if scenario.discrete.engine != "pybullet":
+            scenario = scenario.with_updates({"discrete.engine": "pybullet"})
         p = _pybullet()
         self.p = p
         self.scenario = scenario
@@ -132,18 +126,29 @@ class DiscreteRing:
         self.mass = ring.mass
         self.perimeter = ring.perimeter
         self.n = cfg.elements
-        self.dt = cfg.time_step
+        self.dt = cfg.step
+        self.paper = cfg.contact == "paper"
+        self.params = np.array(scenario.params())
+        self.discrete = np.array(discrete_vector(scenario))
+        if self.paper:
+            # the box's corners: one generated window; spheres: the smallest that covers the patch
+            self.window = (WINDOWS[1] if cfg.collision_shape == "box"
+                           else contact_window(scenario, b_range, windows=PYBULLET_WINDOWS))
+            kind = "box8_" if cfg.collision_shape == "box" else ""
+            self._contact_step = self.model.function(f"ring_contact_step_{kind}w{self.window}")
         self.alpha = math.radians(scenario.slope.angle_deg)
         self.gravity = GRAVITY * np.array([math.sin(self.alpha), 0.0, -math.cos(self.alpha)])
         self.element_mass = (ring.mass - cfg.hub_mass) / self.n
         self.beta = 2 * math.pi * np.arange(self.n) / self.n
-        self.n_bodies = -(-self.n // cfg.links_per_body)
+        self.n_bodies = -(-self.n // cfg.body_size)
         # element i goes to body i % n_bodies, as link i // n_bodies
         self.groups = [np.arange(k, self.n, self.n_bodies) for k in range(self.n_bodies)]
         self.cid = p.connect(p.DIRECT)
         self._closed = False
         try:
             self._build()
+            if self.paper:
+                self._contact_buffers()
             self._set_initial_state()
         except Exception:
             self.close()
@@ -153,7 +158,7 @@ class DiscreteRing:
     def _build(self):
         p, cfg, cid = self.p, self.settings, self.cid
         p.setGravity(*self.gravity, physicsClientId=cid)
-        p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=cfg.solver_iterations,
+        p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=cfg.iterations,
                                     numSubSteps=0, enableConeFriction=1, deterministicOverlappingPairs=1,
                                     physicsClientId=cid)
         plane_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
@@ -166,14 +171,19 @@ class DiscreteRing:
         p.setCollisionFilterGroupMask(self.plane, -1, 1, 2, physicsClientId=cid)
 
         tangential = self.perimeter / self.n
+        half = np.array([ELEMENT_RADIAL / 2, tangential / 2, ELEMENT_THICKNESS / 2])
+        # the box's corners in the element frame (x radial, y tangential, z along the ring normal)
+        self.corners = half * np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+        rs = max(cfg.sphere_radius, 1e-3)  # a visible marker also for r_s = 0
         if cfg.collision_shape == "box":
-            half = [ELEMENT_RADIAL / 2, tangential / 2, ELEMENT_THICKNESS / 2]
-            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid)
+            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=cid)
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid)
         else:
-            col = p.createCollisionShape(p.GEOM_SPHERE, radius=SPHERE_RADIUS, physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_SPHERE, radius=SPHERE_RADIUS, rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid)
-        mark = p.createVisualShape(p.GEOM_SPHERE, radius=SPHERE_RADIUS, rgbaColor=[0.9, 0.5, 0.1, 1], physicsClientId=cid)
+            col = p.createCollisionShape(p.GEOM_SPHERE, radius=rs, physicsClientId=cid)
+            vis = p.createVisualShape(p.GEOM_SPHERE, radius=rs, rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid)
+        if self.paper:
+            col = -1  # the law replaces PyBullet's contact: no collision shapes at all
+        mark = p.createVisualShape(p.GEOM_SPHERE, radius=rs, rgbaColor=[0.9, 0.5, 0.1, 1], physicsClientId=cid)
         hub_vis = p.createVisualShape(p.GEOM_SPHERE, radius=0.02, rgbaColor=[0.3, 0.3, 0.3, 1], physicsClientId=cid)
         # the same brick inertia for both collision shapes: only the contact geometry differs
         me = self.element_mass
@@ -199,12 +209,16 @@ class DiscreteRing:
                              localInertiaDiagonal=[cfg.hub_inertia / self.n_bodies] * 3, physicsClientId=cid)
             p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=cid)
             for j in range(m):
-                p.changeDynamics(body, j, lateralFriction=cfg.friction, restitution=0.0,
-                                 contactStiffness=cfg.contact_stiffness, contactDamping=cfg.contact_damping,
-                                 jointDamping=0.0, linearDamping=0.0, angularDamping=0.0,
-                                 localInertiaDiagonal=list(self.element_inertia),
-                                 frictionAnchor=int(cfg.friction_anchor), physicsClientId=cid)
-                p.setCollisionFilterGroupMask(body, j, 2, 1, physicsClientId=cid)
+                if self.paper:
+                    p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0,
+                                     localInertiaDiagonal=list(self.element_inertia), physicsClientId=cid)
+                else:
+                    p.changeDynamics(body, j, lateralFriction=cfg.friction, restitution=0.0,
+                                     contactStiffness=cfg.contact_stiffness, contactDamping=cfg.contact_damping,
+                                     jointDamping=0.0, linearDamping=0.0, angularDamping=0.0,
+                                     localInertiaDiagonal=list(self.element_inertia),
+                                     frictionAnchor=int(cfg.friction_anchor), physicsClientId=cid)
+                    p.setCollisionFilterGroupMask(body, j, 2, 1, physicsClientId=cid)
                 # no joint motor until the first step commands one
                 p.setJointMotorControl2(body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
             self.bodies.append(body)
@@ -214,32 +228,19 @@ class DiscreteRing:
             p.changeConstraint(weld, maxForce=WELD_MAX_FORCE, erp=WELD_ERP, physicsClientId=cid)
         self.joint_indices = [list(range(len(idx))) for idx in self.groups]
 
-    def _shape_at(self, b, db):
-        check_shape(b, self.perimeter, what="commanded b")
-        a, dadb = self.model.function("semi_axis_a")(b, self.perimeter)
-        return float(a), float(dadb) * db
-
     def _set_initial_state(self):
         p, cid, sc = self.p, self.cid, self.scenario
-        x0 = sc.initial_state()
-        theta, psi, phi, dtheta, dpsi, dphi = x0[:6]
-        from cobra_casadi.scenario import shape_signal
-
-        b, db, ddb = (float(v[0]) for v in shape_signal([0.0], sc.signal_vector()))
-        a, da = self._shape_at(b, db)
-        self._shape = (a, b, da, db, ddb)
-        G = _rz(psi) @ _rx(theta)
-        R = G @ _rz(phi)
-        gx, gy, gz = G[:, 0], G[:, 1], G[:, 2]
-        omega = dpsi * np.array([0.0, 0.0, 1.0]) + dtheta * gx + dphi * gz
-        # the lowest element starts INITIAL_PENETRATION into the plane, so the first step already
-        # has a contact (rolling, the contact rides at well under 1 mm penetration)
-        lever = (b + CONTACT_OFFSET) * gy
-        lift = self.settings.drop_height if self.settings.drop_height > 0 else -INITIAL_PENETRATION
-        com = np.array([x0[6], x0[7], lift]) + lever
-        # rolling without slip: the material point at the contact moves only radially, at ḃ
-        v = np.cross(omega, lever) + db * gy
-        quat = _quat_from_matrix(R)
+        start = ring_start(sc)
+        theta, psi, phi = start.theta, start.psi, start.phi
+        a, b, da, db = start.a, start.b, start.da, start.db
+        self._shape = (a, b, da, db, start.ddb)
+        com, v, omega = start.com, start.velocity, start.omega
+        if not self.paper and self.settings.drop_height == 0:
+            # PyBullet's contact: the lowest sphere INITIAL_PENETRATION in, not at the law's sink
+            com = com + np.array([0.0, 0.0, start.sink - INITIAL_PENETRATION])
+        G = gimbal(theta, psi)
+        quat = _quat_from_matrix(G @ _rz(phi))
+        dphi = sc.initial_state()[5]
         r, dr_ds, dr_da, dr_db = ellipse_radius(self.beta + phi, a, b)
         rdot = dr_ds * dphi + dr_da * da + dr_db * db
         for body, idx in zip(self.bodies, self.groups):
@@ -276,7 +277,7 @@ class DiscreteRing:
 
     def estimated_state(self) -> np.ndarray:
         """x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] in the cascade convention, from the hub's pose and
-        velocities; p_c is the lowest point of the commanded ellipse's outer face."""
+        velocities; p_c is the lowest point of the spheres on the commanded ellipse."""
         theta, psi, phi = self.hub["euler"]
         dtheta, dpsi, dphi = self.hub["rates"]
         pc = self._lowest_point()
@@ -285,24 +286,37 @@ class DiscreteRing:
     def _lowest_point(self):
         b = self._shape[1]
         gy = self.hub["R"] @ _rz(-self.hub["euler"][2])[:, 1]  # G-y = R Rz(−φ) e_y
-        return self.hub["pos"] - (b + CONTACT_OFFSET) * gy
+        return self.hub["pos"] - b * gy - np.array([0.0, 0.0, self.settings.sphere_radius])
 
     # --- stepping -------------------------------------------------------------------------------
     def step_to(self, t_end: float, shape) -> None:
-        """Step until ``t_end`` (s, rounded to whole steps), commanding b(t), ḃ, b̈ = shape(t)."""
+        """Step until ``t_end`` (s, rounded to whole steps), commanding b(t), ḃ, b̈ = shape(t).
+
+        ``shape`` is called once, with the array of the steps' end times (a callback for
+        scalars only is called per step)."""
         if not math.isfinite(t_end):
             raise ValueError(f"t_end = {t_end!r} is not finite")
         n_steps = round((t_end - self.t) / self.dt)
         if n_steps < 0:
             raise ValueError(f"t_end = {t_end} s lies before the ring's time t = {self.t} s")
-        for _ in range(n_steps):
-            self._step(shape)
+        if n_steps == 0:
+            return
+        times = (self._step_count + 1 + np.arange(n_steps)) * self.dt
+        try:
+            b, db, ddb = (np.broadcast_to(np.asarray(v, dtype=float), times.shape) for v in shape(times))
+        except TypeError:
+            b, db, ddb = np.array([[float(v) for v in shape(float(t))] for t in times]).T
+        check_shape(b, self.perimeter, what="commanded b")
+        a, dadb = (np.array(v).ravel() for v in self.model.mapped("semi_axis_a", n_steps)(
+            b[None, :], np.full((1, n_steps), self.perimeter)))
+        for k in range(n_steps):
+            self._step(float(a[k]), float(b[k]), float(dadb[k] * db[k]), float(db[k]), float(ddb[k]))
 
-    def _step(self, shape):
+    def _step(self, a, b, da, db, ddb):
+        """One step to the shape (a, b, ȧ, ḃ, b̈) at its end."""
         p, cid, cfg, dt = self.p, self.cid, self.settings, self.dt
-        t_next = (self._step_count + 1) * dt
-        b, db, ddb = (float(v) for v in shape(t_next))
-        a, da = self._shape_at(b, db)
+        if self.paper:
+            self._apply_contact_law()
         # where the hub's spin will have carried every element at the end of the step
         phi_next = self.hub["euler"][2] + self.hub["rates"][2] * dt
         dphi = self.hub["rates"][2]
@@ -321,29 +335,97 @@ class DiscreteRing:
         self.t = self._step_count * dt
         self._shape = (a, b, da, db, ddb)
         self._read_hub()
-        self._accumulate_contacts()
-        self._accumulate_tracking(a, b)
+        if not self.paper:
+            self._accumulate(*self._solver_contacts())
 
-    def _accumulate_contacts(self):
+    def _window(self):
+        """Element indices of the contact window's slots, as the generated step orders them:
+        slot j holds the element at G-angle −π/2 + δ + jΔβ (cobra_derivation.discrete)."""
+        step = 2 * math.pi / self.n
+        shift = math.floor((self.hub["euler"][2] + math.pi / 2) / step + 0.5)
+        return [(j - shift) % self.n for j in range(-self.window, self.window + 1)]
+
+    def _contact_buffers(self):
+        """The generated contact step with its arguments and results in numpy arrays (CasADi's
+        buffer interface: no conversion per call).  Arrays are C-ordered point by point, which
+        is CasADi's column-major 3 × P."""
+        S, K = 2 * self.window + 1, len(self.corners) if self.settings.collision_shape == "box" else 1
+        buf, evaluate = self._contact_step.buffer()
+        arrays = {"x": np.zeros(12), "shape": np.zeros(3), "params": self.params.copy(),
+                  "discrete": self.discrete.copy(), "points": np.zeros((S * K, 3)),
+                  "velocities": np.zeros((S * K, 3)), "offsets": np.zeros((S * K, 3)), "dt": np.array([self.dt])}
+        results = {"forces": np.zeros((S * K, 3)), "patch": np.zeros(8)}
+        for i, name in enumerate(arrays):
+            buf.set_arg(i, memoryview(arrays[name]))
+        for i, name in enumerate(results):
+            buf.set_res(i, memoryview(results[name]))
+        self._buffers = (buf, evaluate, arrays, results, S, K)
+
+    def _apply_contact_law(self):
+        """The law's forces on the window's elements for the coming step, from their link states."""
+        p, cid, cfg = self.p, self.cid, self.settings
+        _, evaluate, args, res, S, K = self._buffers
+        idx = self._window()
+        by_body = {}
+        for slot, i in enumerate(idx):
+            by_body.setdefault(i % self.n_bodies, []).append((slot, i // self.n_bodies))
+        pos, vel, omg, rot = np.empty((S, 3)), np.empty((S, 3)), np.empty((S, 3)), np.empty((S, 4))
+        for k, links in by_body.items():
+            states = p.getLinkStates(self.bodies[k], [link for _, link in links], computeLinkVelocity=1,
+                                     physicsClientId=cid)
+            for (slot, _), st in zip(links, states):
+                pos[slot], rot[slot], vel[slot], omg[slot] = st[0], st[1], st[6], st[7]
+        if K > 1:
+            R = np.array([p.getMatrixFromQuaternion(q) for q in rot]).reshape(S, 3, 3)
+            offsets = np.einsum("sij,kj->ski", R, self.corners)  # S × 8 × 3
+        else:
+            offsets = np.broadcast_to(np.array([0.0, 0.0, -cfg.sphere_radius]), (S, 1, 3))
+        args["offsets"][:] = offsets.reshape(S * K, 3)
+        args["points"][:] = (pos[:, None, :] + offsets).reshape(S * K, 3)
+        args["velocities"][:] = (vel[:, None, :] + np.cross(omg[:, None, :], offsets)).reshape(S * K, 3)
+        hub = self.hub
+        args["x"][:3] = hub["euler"]
+        args["x"][3:6], args["x"][6:9], args["x"][9:12] = hub["pos"], hub["vel"], hub["omega"]
+        args["shape"][:] = self._shape[1], self._shape[3], self._shape[4]
+        evaluate()
+        forces, patch = res["forces"], res["patch"]
+        if patch[7] <= 0:
+            raise RuntimeError(
+                f"discrete ring: an element at the edge of the {S}-element contact window touched the plane at "
+                f"t = {self.t:.4f} s; the patch is wider than contact_window() estimated")
+        points = args["points"]
+        for k in np.nonzero(forces[:, 2] > 0)[0]:
+            i = idx[k // K]
+            p.applyExternalForce(self.bodies[i % self.n_bodies], i // self.n_bodies, forces[k].tolist(),
+                                 points[k].tolist(), p.WORLD_FRAME, physicsClientId=cid)
+        self._accumulate(patch[:3].copy(), patch[3:5].copy(), int(patch[5]), float(patch[6]), float(patch[7]))
+
+    def _solver_contacts(self):
+        """PyBullet's own contact points with the plane: force, centre of pressure, count, pivot."""
         p, cid = self.p, self.cid
-        force = np.zeros(3)
-        moment = np.zeros(3)
-        total_n = 0.0
-        touching = 0
+        points, forces = [], []
         for body in self.bodies:
             for c in p.getContactPoints(bodyA=body, bodyB=self.plane, physicsClientId=cid):
-                fn = c[9]
-                if fn <= 0.0:
-                    continue
-                touching += 1
-                f = fn * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
-                force += f
-                moment += fn * np.array(c[6])
-                total_n += fn
+                if c[9] > 0.0:
+                    points.append(c[6])
+                    forces.append(c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13]))
+        if not forces:
+            return np.zeros(3), self._lowest_point()[:2], 0, 0.0, math.nan
+        points, forces = np.array(points), np.array(forces)
+        total = forces.sum(axis=0)
+        cop = (forces[:, 2] @ points[:, :2]) / total[2]
+        arm = points[:, :2] - cop
+        return total, cop, len(forces), float(np.sum(arm[:, 0] * forces[:, 1] - arm[:, 1] * forces[:, 0])), math.nan
+
+    def _accumulate(self, force, cop, touching, pivot, clearance):
+        """One step's contact into the interval's means (the force of the coming step, for the law)."""
         acc = self._acc
         acc["steps"] += 1
         acc["force"] += force
         acc["contacts"] += touching
+        acc["pivot"] += pivot
+        if math.isfinite(clearance):
+            acc["clearance"] = min(acc["clearance"], clearance)
         if touching == 0:
             acc["airborne"] += 1
             if self._airborne_since is None:
@@ -352,22 +434,25 @@ class DiscreteRing:
                 self._first_lift_off = self._airborne_since
         else:
             self._airborne_since = None
-            acc["cop"] += moment
-            acc["cop_weight"] += total_n
+            acc["cop"] += force[2] * np.asarray(cop)
+            acc["cop_weight"] += force[2]
 
-    def _accumulate_tracking(self, a, b):
+    def _tracking_error(self):
+        """Worst |q_i − r_i| (m) of the actuators now (at every measure(): querying all joints
+        every step would cost more than the contact law)."""
         p, cid = self.p, self.cid
+        a, b = self._shape[:2]
         r = ellipse_radius(self.beta + self.hub["euler"][2], a, b)[0]
         worst = 0.0
         for body, idx, joints in zip(self.bodies, self.groups, self.joint_indices):
             q = np.array([s[0] for s in p.getJointStates(body, joints, physicsClientId=cid)])
             worst = max(worst, float(np.max(np.abs(q - r[idx]))))
-        self._acc["tracking"] = max(self._acc["tracking"], worst)
         self.max_tracking_error = max(self.max_tracking_error, worst)
+        return worst
 
     def _reset_accumulators(self):
-        self._acc = {"steps": 0, "force": np.zeros(3), "contacts": 0, "airborne": 0, "cop": np.zeros(3),
-                     "cop_weight": 0.0, "tracking": 0.0}
+        self._acc = {"steps": 0, "force": np.zeros(3), "contacts": 0, "airborne": 0, "cop": np.zeros(2),
+                     "cop_weight": 0.0, "pivot": 0.0, "clearance": math.inf}
 
     @property
     def lift_off_time(self):
@@ -397,12 +482,13 @@ class DiscreteRing:
         return pos, vel, omg
 
     def measure(self) -> dict:
-        """The trajectory.csv columns (plus contacts, tracking_error_mm, lift_off) now.
+        """The trajectory.csv columns (plus EXTRA_COLUMNS) now.
 
-        Contact force, contact point, contacts, tracking error and lift-off describe the steps
-        since the previous measure() (mean force, mean number of touching elements, worst
-        radial error, fraction of steps with no element touching); shape columns are the
-        commanded ellipse.  Calling measure() starts a new averaging interval.
+        Contact force, contact point, contacts, pivot torque, window clearance and lift-off
+        describe the steps since the previous measure() (mean force, mean number of touching
+        elements, mean pivot torque, smallest clearance of the window's edge elements, fraction
+        of steps with no element touching); the tracking error is the worst actuator's now;
+        shape columns are the commanded ellipse.  Calling measure() starts a new interval.
         """
         theta, psi, phi = self.hub["euler"]
         dtheta, dpsi, dphi = self.hub["rates"]
@@ -413,8 +499,7 @@ class DiscreteRing:
         com = (me * pos.sum(axis=0) + mh * self.hub["pos"]) / self.mass
         vcom = (me * vel.sum(axis=0) + mh * self.hub["vel"]) / self.mass
         travel = -np.array([math.cos(psi), math.sin(psi), 0.0])
-        G = _rz(psi) @ _rx(theta)
-        local = (pos - com) @ G  # element positions in G
+        local = (pos - com) @ gimbal(theta, psi)  # element positions in G
         I1 = me * float(np.sum(local[:, 1] ** 2 + local[:, 2] ** 2))
         I2 = me * float(np.sum(local[:, 0] ** 2 + local[:, 2] ** 2))
         I3 = me * float(np.sum(local[:, 0] ** 2 + local[:, 1] ** 2))
@@ -425,8 +510,9 @@ class DiscreteRing:
             force = acc["force"] / acc["steps"]
             contacts = acc["contacts"] / acc["steps"]
             lift = acc["airborne"] / acc["steps"]
+            pivot = acc["pivot"] / acc["steps"]
         else:  # no step since the last measure (t = 0): the last step's values, none before the first
-            force, contacts, lift = np.full(3, np.nan), np.nan, np.nan
+            force, contacts, lift, pivot = np.full(3, np.nan), np.nan, np.nan, np.nan
         if acc["cop_weight"] > 0:
             cop = acc["cop"] / acc["cop_weight"]
         else:
@@ -445,7 +531,8 @@ class DiscreteRing:
             "theta": theta, "psi": psi, "phi": phi, "dtheta": dtheta, "dpsi": dpsi, "dphi": dphi,
             "pc_x": pc[0], "pc_y": pc[1], "da": da, "db": db, "ddb": ddb, "I1": I1, "I2": I2, "I3": I3,
             "kinetic_energy": kinetic, "potential_energy": -self.mass * float(self.gravity @ com),
-            "contacts": contacts, "tracking_error_mm": 1000.0 * acc["tracking"], "lift_off": lift,
+            "contacts": contacts, "tracking_error_mm": 1000.0 * self._tracking_error(), "lift_off": lift,
+            "pivot_torque": pivot, "window_clearance_mm": 1000.0 * acc["clearance"] if math.isfinite(acc["clearance"]) else np.nan,
         }
         self._reset_accumulators()
         return {k: float(v) for k, v in out.items()}
@@ -490,27 +577,41 @@ class DiscreteRing:
 
 
 def scenario_shape(scenario: Scenario):
-    """shape(t) -> (b, ḃ, b̈) of the scenario's input, for DiscreteRing.step_to."""
-    f = load_model().function("shape_signal")
+    """shape(t) -> (b, ḃ, b̈) of the scenario's input at a time or an array of times, for step_to."""
+    from cobra_casadi.scenario import shape_signal
+
     signal = scenario.signal_vector()
 
     def shape(t):
-        b, db, ddb = f(t, signal)
-        return float(b), float(db), float(ddb)
+        b, db, ddb = shape_signal(t, signal)
+        return (b, db, ddb) if np.ndim(t) else (float(b[0]), float(db[0]), float(ddb[0]))
 
     return shape
 
 
-def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None) -> Trajectory:
-    """Run ``scenario`` on the discrete ring; outputs on the scenario's output grid.
+def make_ring(scenario: Scenario, b_range=None):
+    """The discrete ring of the scenario's engine: DiscreteRing (PyBullet) or TwinRing."""
+    if scenario.discrete.engine == "twin":
+        from .twin import TwinRing
 
-    ``on_sample(ring)`` (optional) is called at every output time (e.g. to render frames).
-    The contact columns of the t = 0 row repeat the first interval's (nothing touches before a
-    step).  ``contact_loss_time`` is the start of the first time span of at least
+        return TwinRing(scenario, b_range)
+    return DiscreteRing(scenario, b_range)
+
+
+def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None) -> Trajectory:
+    """Run ``scenario`` on the discrete ring of its engine; outputs on the scenario's output grid.
+
+    ``on_sample(ring)`` (optional, PyBullet only) is called at every output time (e.g. to render
+    frames).  The contact columns of the t = 0 row repeat the first interval's (nothing touches
+    before a step).  ``contact_loss_time`` is the start of the first time span of at least
     [discrete] lift_off_duration with no element touching the plane (ballistic flight).
     """
     from tqdm import tqdm
 
+    if scenario.discrete.engine == "twin":
+        from .twin import simulate_twin
+
+        return simulate_twin(scenario, progress=progress)
     times = scenario.output_times()
     shape = scenario_shape(scenario)
     rows = []
@@ -530,17 +631,20 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
                 bar.set_postfix_str(f"real-time factor {ring.t / wall:.3f}", refresh=False)
         bar.close()
         wall = time.perf_counter() - wall0
-        for key in ("normal_force", "friction_x", "friction_y", "friction_ratio", "contacts", "lift_off"):
+        for key in ("normal_force", "friction_x", "friction_y", "friction_ratio", "contacts", "lift_off",
+                    "pivot_torque", "window_clearance_mm"):
             if len(rows) > 1:
                 rows[0][key] = rows[1][key]
         columns = {name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)}
+        cfg = ring.settings
         stats = {
-            "engine": "pybullet", "elements": ring.n, "bodies": ring.n_bodies, "time_step_s": ring.dt,
-            "solver_iterations": ring.settings.solver_iterations, "collision_shape": ring.settings.collision_shape,
+            "engine": "pybullet", "contact": cfg.contact, "window": getattr(ring, "window", None),
+            "critical_velocity": cfg.critical_velocity, "elements": ring.n, "bodies": ring.n_bodies, "time_step_s": ring.dt,
+            "solver_iterations": cfg.iterations, "collision_shape": cfg.collision_shape,
             "steps": ring._step_count, "wall_time_s": wall, "wall_per_sim_s": wall / max(ring.t, 1e-12),
             "max_tracking_error_mm": 1000.0 * ring.max_tracking_error,
             "max_weld_error_mm": 1000.0 * ring.max_weld_error,
-            "links_per_body": ring.settings.links_per_body, "friction_anchor": ring.settings.friction_anchor,
+            "links_per_body": ring.settings.body_size, "friction_anchor": ring.settings.friction_anchor,
         }
         lift = ring.lift_off_time
     return Trajectory(scenario=scenario, columns=columns, model="discrete", contact_loss_time=lift, stats=stats)

@@ -1,5 +1,6 @@
-"""The PyBullet discrete ring (issue 4): geometry, initial state, shape tracking, rolling physics,
-lift-off, the step-by-step API used by the MPC, and `cobra simulate --model discrete`.
+"""The PyBullet discrete ring (issues 4 and 12): geometry, the common start, shape tracking,
+rolling physics on the paper's law, agreement with the engine-free twin, lift-off, PyBullet's own
+contact kept for comparison, box corners, the step-by-step API used by the MPC, the CLI.
 
 Rolling tests use the full 150-element ring for one simulated second: with 24 elements the 1 cm
 spheres sit 6.7 cm apart and the outer surface is a 24-lobed wheel that hops (measured: 36 % below
@@ -17,8 +18,8 @@ from cobra_casadi.model import REPO, load_model
 from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import GRAVITY, Scenario
 from cobra_casadi.simulate import CSV_COLUMNS
-from cobra_sim.ring import (CONTACT_OFFSET, EXTRA_COLUMNS, INITIAL_PENETRATION, DiscreteRing, _rx, _rz,
-                            ellipse_radius, euler_rates, euler_zxz, scenario_shape, simulate_discrete)
+from cobra_sim.contact import EXTRA_COLUMNS, ellipse_radius, gimbal, ring_start
+from cobra_sim.ring import DiscreteRing, euler_rates, euler_zxz, scenario_shape, simulate_discrete
 from cobra_sim.settings import DiscreteSettings
 
 SLOPE = math.radians(15.0)
@@ -29,15 +30,20 @@ def paper(**updates) -> Scenario:
 
 
 def circle_straight(**updates) -> Scenario:
-    base = {"initial.heading_rate": 0.0, "run.duration": 1.0, "run.output_dt": 0.02,
-            "discrete.elements": 150, "discrete.time_step": 0.001}
+    base = {"initial.heading_rate": 0.0, "run.duration": 1.0, "run.output_dt": 0.02, "discrete.elements": 150}
     return Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates({**base, **updates})
+
+
+def spin(phi):
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 # --- settings and geometry (no PyBullet) -------------------------------------------------------
 @pytest.mark.parametrize("field, value, words", [
-    ("elements", 25, "even"), ("elements", 2, "[4, 1200]"), ("time_step", 0.0, "(0, 0.01]"),
-    ("collision_shape", "cube", "sphere, box"), ("friction", 20.0, "(0, 10]"), ("position_gain", 1.5, "(0, 1]"),
+    ("elements", 25, "even"), ("elements", 2, "[4, 1200]"), ("elements", 16, ">= 18 with contact = 'paper'"),
+    ("time_step", 0.0, "(0, 0.01]"),
+    ("collision_shape", "cube", "sphere, box"), ("friction", 200.0, "(0, 100]"), ("position_gain", 1.5, "(0, 1]"),
     ("drop_height", -1.0, "[0, 100]"), ("links_per_body", 121, "[1, 120]"), ("links_per_body", 0, "[1, 120]"),
     ("friction_anchor", 1, "true or false"),
 ])
@@ -66,31 +72,40 @@ def test_zxz_euler_angles_and_rates_round_trip():
     rng = np.random.default_rng(4)
     for _ in range(20):
         psi, theta, phi = rng.uniform(-3, 3), rng.uniform(0.2, 2.9), rng.uniform(-3, 3)
-        R = _rz(psi) @ _rx(theta) @ _rz(phi)
+        R = gimbal(theta, psi) @ spin(phi)
         assert np.allclose(euler_zxz(R), (psi, theta, phi))
         dpsi, dtheta, dphi = rng.normal(size=3)
-        n, gz = _rz(psi)[:, 0], (_rz(psi) @ _rx(theta))[:, 2]
+        n, gz = gimbal(theta, psi)[:, 0], gimbal(theta, psi)[:, 2]
         omega = dpsi * np.array([0, 0, 1.0]) + dtheta * n + dphi * gz
         assert np.allclose(euler_rates(omega, psi, theta), (dpsi, dtheta, dphi))
 
 
 # --- the ring ----------------------------------------------------------------------------------
-def test_initial_state_is_the_scenarios_rolling_without_slip():
+def test_initial_state_is_the_common_start_rolling_without_slip():
+    """The hub starts in the twin's state (RingStart): angles and rates of the scenario, the
+    lattice phase, the springs' height; the lowest sphere's material point at rest."""
     sc = paper(**{"discrete.elements": 24})
+    start = ring_start(sc)
     with DiscreteRing(sc) as ring:
         assert ring.t == 0.0
         x = ring.estimated_state()
         assert x.shape == (8,)
         x0 = sc.initial_state()
-        assert np.allclose(x[:6], x0[:6], atol=1e-9)
+        assert np.allclose(x[[0, 1, 3, 4, 5]], x0[[0, 1, 3, 4, 5]], atol=1e-9)
+        assert x[2] == pytest.approx(start.phi, abs=1e-12) and abs(start.phi) <= math.pi / 24
         assert np.allclose(x[6:], [0.0, 0.0], atol=1e-9)
         m = ring.measure()
-        b = sc.input.b0
-        rc = b + CONTACT_OFFSET  # the elements touch with their outer face
-        assert m["com_z"] == pytest.approx(rc - INITIAL_PENETRATION, abs=1e-6)
+        assert m["com_z"] == pytest.approx(start.com[2], abs=1e-9)
+        rc = sc.input.b0 + sc.discrete.sphere_radius  # the elements touch with their sphere's bottom
         assert m["speed"] == pytest.approx(sc.initial.spin_rate * rc, rel=1e-6)  # v = ω r_c: no slip
         assert m["heading_rate"] == pytest.approx(math.pi / 6) and m["heading_deg"] == pytest.approx(0.0, abs=1e-9)
         assert set(CSV_COLUMNS) | set(EXTRA_COLUMNS) <= set(m)
+        # the lowest element's link: its sphere's bottom point is at rest (ḃ(0) = 8e-9 m/s here)
+        i = int(np.argmin(np.sin(ring.beta + start.phi)))
+        body, link = ring.bodies[i % ring.n_bodies], i // ring.n_bodies
+        st = ring.p.getLinkState(body, link, computeLinkVelocity=1, physicsClientId=ring.cid)
+        v = np.array(st[6]) + np.cross(st[7], [0.0, 0.0, -sc.discrete.sphere_radius])
+        assert np.linalg.norm(v) < 1e-8 * sc.initial.spin_rate
 
 
 def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
@@ -116,48 +131,49 @@ def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
         assert b > 0.24  # the shape really changed
 
 
+@pytest.mark.slow
 def test_circle_rolls_straight_down_with_the_no_slip_acceleration():
-    """g sin α / (1 + I3/(m r_c²)) with r_c = r + 1 cm, the radius where the elements touch.
-    A stiff contact (1e6 N/m) keeps the contact patch small; the paper's softer, heavily damped
-    contact rolls 8 % slower (docs/discrete.md)."""
-    sc = circle_straight(**{"discrete.contact_stiffness": 1.0e6})
+    """g sin α / (1 + I3/(m r_c²)) with r_c = r + 1 cm, the radius where the spheres touch, on
+    the paper's law with a stiff contact (1e6 N/m) that keeps the patch small."""
+    sc = circle_straight(**{"discrete.contact_stiffness": 1.0e6, "discrete.contact_damping": 3.0e2})
     traj = simulate_discrete(sc, progress=False)
     t, v = traj.t, traj["speed"]
     keep = t >= 0.2
     accel = np.polyfit(t[keep], v[keep], 1)[0]
     r = sc.input.b0
-    rc = r + CONTACT_OFFSET
+    rc = r + sc.discrete.sphere_radius
     m = sc.ring.mass
     hub = sc.discrete.hub_mass
     I3 = (m - hub) * r ** 2
     ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (m * rc ** 2))
     assert ideal == pytest.approx(1.318, abs=0.002)
-    assert accel == pytest.approx(ideal, rel=0.05)
+    assert accel == pytest.approx(ideal, rel=0.02)
     # rolling without slip: CoM speed = spin rate × contact radius
-    assert np.allclose(v[keep], traj["spin_rate"][keep] * rc, rtol=0.01)
+    assert np.allclose(v[keep], traj["spin_rate"][keep] * rc, rtol=0.02)
     # friction pushes up the slope (−x), no sideways force, heading and tilt stay zero
     assert np.mean(traj["friction_x"][keep]) < -0.3 * m * GRAVITY * math.sin(SLOPE)
     assert np.max(np.abs(traj["heading_deg"])) < 0.1 and np.max(np.abs(traj["tilt_deg"])) < 0.1
     assert traj.contact_loss_time is None
 
 
+@pytest.mark.slow
 def test_normal_force_averages_the_weight_component_while_rolling_straight():
-    """The paper's contact (1e4 N/m, 1e3 N s/m, friction 5)."""
+    """The paper's contact (1e4 N/m, 1e3 N s/m, w 1 mm, friction 5, v_c 1e-3 m/s)."""
     sc = circle_straight()
     traj = simulate_discrete(sc, progress=False)
     keep = traj.t >= 0.2
     weight = sc.ring.mass * GRAVITY * math.cos(SLOPE)
-    assert np.mean(traj["normal_force"][keep]) == pytest.approx(weight, rel=0.02)
+    assert np.mean(traj["normal_force"][keep]) == pytest.approx(weight, rel=0.005)
     assert np.all(traj["contacts"][keep] >= 1.0)
     assert traj.stats["max_tracking_error_mm"] < 1.0
     assert traj.contact_loss_time is None
+    assert np.min(traj["window_clearance_mm"]) > 0
 
 
 def test_a_dropped_ring_is_flagged_as_lifted_off_and_falls_with_gravity():
     sc = paper(**{"discrete.elements": 24, "discrete.drop_height": 0.05, "run.duration": 0.2, "run.output_dt": 0.01})
     traj = simulate_discrete(sc, progress=False)
-    dt = sc.discrete.time_step
-    assert traj.contact_loss_time == pytest.approx(dt)
+    assert traj.contact_loss_time == pytest.approx(0.0)
     airborne = traj.t < 0.08  # 5 cm takes sqrt(2·0.05/(g cos α)) = 0.102 s
     assert np.all(traj["lift_off"][airborne] == 1.0) and np.all(traj["normal_force"][airborne] == 0.0)
     assert np.all(traj["contacts"][airborne] == 0.0)
@@ -175,7 +191,7 @@ def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
     sc = paper(**{"discrete.elements": 24})
     shape = scenario_shape(sc)
     with DiscreteRing(sc) as ring:
-        dt = sc.discrete.time_step
+        dt = sc.discrete.step
         ring.step_to(10.4 * dt, shape)
         assert ring.t == pytest.approx(10 * dt)
         with pytest.raises(ValueError, match="lies before"):
@@ -206,12 +222,45 @@ def test_full_size_paper_run_tracks_the_shape_and_stays_on_the_ground():
     """The paper scenario on the default 150-element ring (what `make validate` runs)."""
     sc = paper()
     traj = simulate_discrete(sc, progress=False)
-    assert traj.stats["elements"] == 150 and traj.stats["bodies"] == 10  # 15 elements per body
+    assert traj.stats["elements"] == 150 and traj.stats["bodies"] == 6  # 25 elements per body
     assert traj.stats["max_tracking_error_mm"] < 1.0
-    assert traj.stats["max_weld_error_mm"] < 0.1  # the ten welded hubs move as one (measured 0.04 mm)
+    assert traj.stats["max_weld_error_mm"] < 0.1  # the welded hubs move as one
     assert traj.contact_loss_time is None
     assert np.min(traj["normal_force"]) > 0
     weight = sc.ring.mass * GRAVITY * math.cos(SLOPE)
     assert np.mean(traj["normal_force"][1:]) == pytest.approx(weight, rel=0.02)
     assert traj["b"].max() == pytest.approx(0.25, abs=1e-3)
     assert traj["com_x"][-1] > 5.0  # rolled down the slope
+
+
+@pytest.mark.slow
+def test_pybullet_on_the_paper_law_agrees_with_the_twin():
+    """The same ring, start and law in two engines: PyBullet's articulated bodies, motors and
+    welds, and the twin's one-body ODE (the first second of the paper run)."""
+    sc = paper(**{"run.duration": 1.0})
+    pybullet = simulate_discrete(sc, progress=False)
+    twin = simulate_discrete(sc.with_updates({"discrete.engine": "twin"}), progress=False)
+    dh = pybullet["heading_deg"] - twin["heading_deg"]
+    assert np.sqrt(np.mean(dh ** 2)) < 0.1 and np.max(np.abs(dh)) < 0.2
+    assert np.sqrt(np.mean((pybullet["tilt_deg"] - twin["tilt_deg"]) ** 2)) < 0.1
+    assert pybullet["speed"][-1] == pytest.approx(twin["speed"][-1], rel=0.01)
+    assert np.mean(pybullet["contacts"]) == pytest.approx(np.mean(twin["contacts"]), rel=0.05)
+    assert np.mean(pybullet["normal_force"]) == pytest.approx(np.mean(twin["normal_force"]), rel=0.005)
+
+
+def test_pybullets_own_contact_stays_for_comparison():
+    sc = paper(**{"discrete.elements": 24, "discrete.contact": "pybullet", "run.duration": 0.1})
+    traj = simulate_discrete(sc, progress=False)
+    assert traj.stats["contact"] == "pybullet" and traj.stats["time_step_s"] == 1e-3
+    assert np.all(traj["contacts"][1:] >= 1) and np.all(np.isnan(traj["window_clearance_mm"]))
+    assert np.mean(traj["normal_force"][1:]) == pytest.approx(6.0 * GRAVITY * math.cos(SLOPE), rel=0.1)
+
+
+def test_box_elements_touch_with_their_corners_on_the_paper_law():
+    sc = paper(**{"discrete.collision_shape": "box", "run.duration": 0.1})
+    traj = simulate_discrete(sc, progress=False)
+    weight = 6.0 * GRAVITY * math.cos(SLOPE)
+    assert traj.stats["window"] == 12
+    assert np.mean(traj["normal_force"][1:]) == pytest.approx(weight, rel=0.05)
+    assert np.min(traj["contacts"][1:]) >= 2  # corners, two per element at least
+    assert traj.contact_loss_time is None

@@ -6,7 +6,9 @@ import pytest
 
 from cobra_casadi.mpc import (Controller, HeadingOCP, parse_reference, reachable_headings,
                               run_closed_loop, z_from_x)
+from cobra_casadi.model import REPO
 from cobra_casadi.mpc_settings import MPCSettings
+from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import Scenario
 
 SCENARIO = "scenarios/paper_no_input.toml"
@@ -385,3 +387,18 @@ def test_readme_mpc_table_is_valid():
     sc = Scenario.from_dict({"name": "readme", "mpc": table})
     assert sc.mpc == MPCSettings(**table)
     assert all(getattr(MPCSettings(), k) == v for k, v in table.items())  # the README states the defaults
+
+
+@pytest.mark.slow
+def test_the_twin_is_a_discrete_plant_too(tmp_path, capsys):
+    """`cobra mpc --plant discrete --engine twin`: the controller steers the engine-free twin."""
+    from cobra_casadi.cli import main as cli_main
+
+    toml = tmp_path / "s.toml"
+    toml.write_text((REPO / "scenarios" / "paper_impulse.toml").read_text() + "\n[mpc]\ncompile = false\nhorizon = 40\n")
+    out = tmp_path / "out"
+    assert cli_main(["mpc", str(toml), "--plant", "discrete", "--engine", "twin", "--reference", "hold",
+                     "--duration", "0.5", "--out", str(out), "--quiet"]) == 0
+    cols = read_csv(out / "trajectory.csv")
+    assert cols["t"][-1] == pytest.approx(0.5) and np.all(cols["contacts"] >= 1)
+    assert np.all(cols["tracking_error_mm"] == 0)  # the twin's radii are exact
