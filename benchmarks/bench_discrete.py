@@ -1,75 +1,153 @@
-"""Cost and time-step convergence of the PyBullet discrete ring (issue 4, ``make bench``).
+"""The discrete ring on the paper's contact law: convergence, agreement and cost (``make bench``).
 
-run() prints
-  * wall seconds per simulated second for N = 50, 100, 150, 300 elements (paper scenario, default
-    [discrete] settings otherwise, a short run after a short warm-up), with the number of welded
-    bodies (links_per_body elements each);
-  * the baseline side by side: N = 150 on two bodies of 75 (the feasibility study's layout, the
-    fewest PyBullet's 128-DoF limit allows) against the default layout;
-  * the heading of the full-size ring (N = 150) over the whole paper scenario at the default step
-    and at half the step, and at twice the solver iterations: the largest and the final
-    difference, against the 0.5° target, and the wall time per simulated second (the 3 s target).
+run() prints, on the paper pair (impulse / no input, 4 s):
+  * the twin's cost (goal <= 0.2 s wall per simulated second) and its tolerance convergence;
+  * the PyBullet ring at its defaults against the twin (goals: heading <= 0.3 deg RMS and
+    <= 0.5 deg max, tilt <= 0.5 deg RMS, speed at 4 s within 1 %), its step against half its
+    step (goals: heading <= 0.1 deg at 4 s, speed <= 0.5 %) and its cost (goal <= 5 s wall per
+    simulated second), beside the baseline: PyBullet's own solver contact (today's ring);
+  * PyBullet's first-order convergence in the step (0.25 / 0.125 / 0.0625 ms against the twin)
+    and its cause, measured in free flight (no contact): the ellipse's spin decays;
+  * the twin's sensitivity table (v_c, w, r_s, N, c, k): heading, tilt, speed at 4 s, mean
+    loaded elements, pivot torque of the patch;
+  * the continuum sequence: N = 150 ... 4800 with k ∝ N³ (r_s = 0, v_c = 1e-4) against the
+    cascade 'angle' model.
 """
 from __future__ import annotations
-
-import time
 
 import numpy as np
 
 from cobra_casadi.model import REPO
 from cobra_casadi.scenario import Scenario
+from cobra_casadi.simulate import simulate
 
-COST_ELEMENTS = (50, 100, 150, 300)
-COST_DURATION = 0.5  # s simulated per cost point
-TARGET_WALL_PER_SIM_S = 3.0
-TARGET_HEADING_DEG = 0.5
+TWIN_GOAL_S = 0.2
+PYBULLET_GOAL_S = 5.0
 
 
-def wall_per_sim_second(scenario: Scenario, duration: float) -> tuple[float, int]:
+def _paper() -> Scenario:
+    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml")
+
+
+def _run(sc: Scenario, **updates):
+    from cobra_sim.ring import simulate_discrete
+
+    return simulate_discrete(sc.with_updates(updates), progress=False)
+
+
+def _diff(a, b) -> dict:
+    dh = a["heading_deg"] - np.interp(a.t, b.t, b["heading_deg"])
+    dt = a["tilt_deg"] - np.interp(a.t, b.t, b["tilt_deg"])
+    return {"rms": float(np.sqrt(np.mean(dh ** 2))), "max": float(np.max(np.abs(dh))), "end": float(dh[-1]),
+            "tilt": float(np.sqrt(np.mean(dt ** 2))), "speed": float(a["speed"][-1] / b["speed"][-1] - 1)}
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "NOT met"
+
+
+def _engines(pair) -> None:
+    print("PyBullet ring (paper's law, defaults) against the twin, and against half its step:")
+    print(f"{'run':<16} {'heading RMS':>11} {'max':>7} {'at 4 s':>8} {'tilt RMS':>9} {'speed':>8}   cost s/sim s")
+    for name, sc in pair.items():
+        twin, pb = _run(sc, **{"discrete.engine": "twin"}), _run(sc)
+        d = _diff(pb, twin)
+        goals = d["rms"] <= 0.3 and d["max"] <= 0.5 and d["tilt"] <= 0.5 and abs(d["speed"]) <= 0.01
+        print(f"{name:<16} {d['rms']:>10.3f}° {d['max']:>6.3f}° {d['end']:>+7.3f}° {d['tilt']:>8.3f}° "
+              f"{100 * d['speed']:>+7.2f}%   PyBullet {pb.stats['wall_per_sim_s']:.2f} (goal <= {PYBULLET_GOAL_S:g}: "
+              f"{_met(pb.stats['wall_per_sim_s'] <= PYBULLET_GOAL_S)}), twin {twin.stats['wall_per_sim_s']:.3f} "
+              f"(goal <= {TWIN_GOAL_S:g}: {_met(twin.stats['wall_per_sim_s'] <= TWIN_GOAL_S)}); agreement goals: {_met(goals)}")
+        if name == "impulse":
+            step = pb.stats["time_step_s"]
+            half = _run(sc, **{"discrete.time_step": step / 2})
+            h = _diff(pb, half)
+            print(f"  step {step * 1e3:.3g} ms vs {step * 500:.4g} ms: heading {abs(h['end']):.3f}° at 4 s "
+                  f"(goal <= 0.1: {_met(abs(h['end']) <= 0.1)}), {h['max']:.3f}° at most; speed "
+                  f"{100 * abs(h['speed']):.2f} % (goal <= 0.5: {_met(abs(h['speed']) <= 0.005)}); half step costs "
+                  f"{half.stats['wall_per_sim_s']:.2f} s/sim s")
+            coarse = _run(sc, **{"discrete.time_step": 2 * step})
+            print("  PyBullet's convergence in the step (against the twin): "
+                  + "; ".join(f"{r.stats['time_step_s'] * 1e3:.4g} ms: heading RMS {_diff(r, twin)['rms']:.3f}°, speed "
+                              f"{100 * _diff(r, twin)['speed']:+.2f} %" for r in (coarse, pb, half)))
+            base = _run(sc, **{"discrete.contact": "pybullet"})
+            b = _diff(base, twin)
+            print(f"  baseline, PyBullet's own contact (1 ms, 60 iterations, anchors): {base.stats['wall_per_sim_s']:.2f} "
+                  f"s/sim s; against the twin heading RMS {b['rms']:.2f}°, {b['end']:+.2f}° at 4 s, speed "
+                  f"{100 * b['speed']:+.1f} % (the answer the converged ring replaces)")
+
+
+def _free_flight() -> None:
+    """The cause of PyBullet's first-order error, without any contact: spin of an ellipse in flight."""
     from cobra_sim.ring import DiscreteRing, scenario_shape
 
-    shape = scenario_shape(scenario)
-    with DiscreteRing(scenario) as ring:
-        ring.step_to(0.05, shape)  # warm-up: contacts established
-        t0, wall0 = ring.t, time.perf_counter()
-        ring.step_to(t0 + duration, shape)
-        return (time.perf_counter() - wall0) / (ring.t - t0), ring.n_bodies
+    base = Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates(
+        {"input.b0": 0.15, "discrete.drop_height": 50.0, "run.duration": 0.5})
+    out = []
+    for step in (2.5e-4, 1.25e-4):
+        sc = base.with_updates({"discrete.time_step": step})
+        shape = scenario_shape(sc)
+        with DiscreteRing(sc) as ring:
+            ring.step_to(0.01, shape)
+            w0 = ring.measure()["spin_rate"]
+            ring.step_to(0.51, shape)
+            out.append(f"{step * 1e3:.3g} ms: {100 * (ring.measure()['spin_rate'] / w0 - 1) / 0.5:+.3f} %/s")
+    print("  free flight (no contact), ellipse b = 0.15 m at 1 rev/s, spin change per second: " + "; ".join(out)
+          + " (the twin conserves H: a circle's spin does not change in either engine)")
+
+
+def _twin_sensitivity(sc: Scenario) -> None:
+    print("Twin sensitivity (paper impulse run, 4 s; the paper's values first):")
+    print(f"{'variant':<24} {'heading':>9} {'tilt':>8} {'speed':>7} {'loaded':>7} {'pivot RMS':>10} {'wall':>7}")
+    cfg = sc.discrete
+    rows = [("paper", {})]
+    rows += [(f"v_c x{f:g}", {"discrete.critical_velocity": cfg.critical_velocity * f}) for f in (0.1, 10)]
+    rows += [(f"w = {w:g}", {"discrete.transition_width": w}) for w in (0.0,)]
+    rows += [(f"r_s = {r * 100:g} cm", {"discrete.sphere_radius": r}) for r in (0.0, 0.005)]
+    rows += [(f"N = {n}", {"discrete.elements": n}) for n in (300, 600)]
+    rows += [("c = 1e2", {"discrete.contact_damping": 1e2}), ("k = 1e5", {"discrete.contact_stiffness": 1e5})]
+    for label, upd in rows:
+        r = _run(sc, **{"discrete.engine": "twin", **upd})
+        print(f"{label:<24} {r['heading_deg'][-1]:>+8.2f}° {r['tilt_deg'][-1]:>+7.2f}° {r['speed'][-1]:>7.3f} "
+              f"{np.mean(r['contacts']):>7.2f} {np.sqrt(np.mean(r['pivot_torque'] ** 2)):>9.3f} {r.stats['wall_per_sim_s']:>6.2f}s")
+    casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
+    print(f"{'cascade angle':<24} {casc['heading_deg'][-1]:>+8.2f}° {casc['tilt_deg'][-1]:>+7.2f}° {casc['speed'][-1]:>7.3f}")
+
+
+def _continuum(sc: Scenario) -> None:
+    from cobra_casadi.validate import continuum_scenario
+
+    casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
+    twin = sc.with_updates({"discrete.engine": "twin"})
+    print("Continuum sequence (k ∝ N³, c ∝ N^1.5, w ∝ N⁻³, r_s = 0, v_c = 1e-4, no hub) against the cascade 'angle' model:")
+    for n in (150, 300, 600, 1200, 2400, 4800):
+        r = simulate_twin_quiet(continuum_scenario(twin, n))
+        dh = r["heading_deg"] - np.interp(r.t, casc.t, casc["heading_deg"])
+        print(f"  N = {n:>4}: heading at 4 s {r['heading_deg'][-1]:+.3f}° (cascade {casc['heading_deg'][-1]:+.3f}°), "
+              f"RMS {np.sqrt(np.mean(dh ** 2)):.3f}°, max over the first second {np.max(np.abs(dh[r.t <= 1.0])):.3f}°, "
+              f"{r.stats['wall_per_sim_s']:.2f} s/sim s")
+
+
+def simulate_twin_quiet(sc: Scenario):
+    from cobra_sim.twin import simulate_twin
+
+    return simulate_twin(sc, progress=False)
 
 
 def run() -> None:
-    from cobra_sim.ring import simulate_discrete
-
-    base = Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml")
-    cfg = base.discrete
-    print(f"discrete ring: {cfg.collision_shape} elements, step {cfg.time_step * 1e3:.3g} ms, "
-          f"{cfg.solver_iterations} solver iterations (paper scenario)")
-    print(f"{'N':>5} {'bodies':>6} {'wall s / sim s':>15}")
-    costs = {}
-    for n in COST_ELEMENTS:
-        cost, bodies = costs[n] = wall_per_sim_second(base.with_updates({"discrete.elements": n}), COST_DURATION)
-        flag = "" if n != 150 else ("  (target <= 3 s: met)" if cost <= TARGET_WALL_PER_SIM_S else "  (target <= 3 s: NOT met)")
-        print(f"{n:>5} {bodies:>6} {cost:>15.2f}{flag}")
-    baseline, _ = wall_per_sim_second(base.with_updates({"discrete.elements": 150, "discrete.links_per_body": 75}), COST_DURATION)
-    default, bodies = costs[150]
-    print(f"N = 150, 2 bodies of 75 (baseline) {baseline:.2f} s vs {bodies} bodies of {cfg.links_per_body} "
-          f"{default:.2f} s wall per simulated second: {baseline / default:.2f}x faster")
-    full = simulate_discrete(base, progress=False)
-    variants = {
-        f"step {cfg.time_step * 500:.3g} ms": base.with_updates({"discrete.time_step": cfg.time_step / 2}),
-        f"{2 * cfg.solver_iterations} iterations": base.with_updates({"discrete.solver_iterations": 2 * cfg.solver_iterations}),
-    }
-    print(f"heading convergence, N = 150, {base.run.duration:g} s, default step {cfg.time_step * 1e3:.3g} ms and "
-          f"{cfg.solver_iterations} iterations: {full.stats['wall_per_sim_s']:.2f} s wall per simulated s, final heading "
-          f"{full['heading_deg'][-1]:+.2f} deg, worst tracking {full.stats['max_tracking_error_mm']:.3f} mm, "
-          f"weld {full.stats['max_weld_error_mm']:.4f} mm")
-    for label, sc in variants.items():
-        other = simulate_discrete(sc, progress=False)
-        dh = np.abs(full["heading_deg"] - np.interp(full.t, other.t, other["heading_deg"]))
-        verdict = "met" if dh.max() <= TARGET_HEADING_DEG else "NOT met"
-        print(f"  vs {label}: max |heading difference| {dh.max():.2f} deg at t = {full.t[int(np.argmax(dh))]:.2f} s, "
-              f"{dh[-1]:.2f} deg at the end (target <= {TARGET_HEADING_DEG} deg: {verdict}); "
-              f"{other.stats['wall_per_sim_s']:.2f} s wall per simulated s, final speed "
-              f"{other['speed'][-1]:.3f} vs {full['speed'][-1]:.3f} m/s")
+    sc = _paper()
+    pair = {"impulse": sc, "no input": sc.with_updates({"input.kind": "constant", "name": "paper_no_input"})}
+    twin = _run(sc, **{"discrete.engine": "twin"})
+    tight = _run(sc, **{"discrete.engine": "twin", "discrete.rtol": 1e-8, "discrete.atol": 1e-10})
+    d = _diff(twin, tight)
+    print(f"twin (paper impulse, 4 s): {twin.stats['wall_per_sim_s']:.3f} s wall per simulated second at rtol "
+          f"{twin.stats['rtol']:g} (goal <= {TWIN_GOAL_S:g}: {_met(twin.stats['wall_per_sim_s'] <= TWIN_GOAL_S)}), "
+          f"{tight.stats['wall_per_sim_s']:.3f} at rtol 1e-8; they differ by {d['max']:.4f}° in heading, "
+          f"{100 * abs(d['speed']):.4f} % in speed; window {2 * twin.stats['window'] + 1} elements, "
+          f"{twin.stats['steps']} CVODES steps")
+    _engines(pair)
+    _free_flight()
+    _twin_sensitivity(sc)
+    _continuum(sc)
 
 
 if __name__ == "__main__":

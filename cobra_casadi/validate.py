@@ -9,10 +9,15 @@ compare(discrete, cascade)          agreement metrics of two trajectories.
 
 The pair is (with input, without input): by default scenarios/paper_impulse.toml and
 scenarios/paper_no_input.toml; a single scenario gets its partner by holding b at b0.  Each runs
-in the cascade model (mass models "arc" and "angle") and on the discrete ring; the input scenario
-runs once more on the ring at half the step (time-step convergence).  The thresholds compare the
-discrete ring with the cascade model of the same mass distribution ("angle": equal lumps at
-equal hub angles, how the ring is built); the "arc" figures are reported beside them.
+in the cascade model (mass models "arc" and "angle") and on both discrete rings on the paper's
+contact law: the PyBullet ring ("discrete", as the outputs have always called it) and its
+engine-free twin ("twin").  The input scenario runs once more on PyBullet at half the step and on
+the twin at tighter tolerances (convergence), on the twin with point contacts (r_s = 0) and in
+the twin's continuum limit (why the rings and the cascade model part), and on PyBullet with box
+elements; a taller shape (b held at TALL_B, the pointed end down) runs on all three models.
+The thresholds compare the rings with the cascade model of the same mass distribution
+("angle": equal lumps at equal hub angles, how the rings are built), and the rings with each
+other; the "arc" figures are reported beside them.
 """
 from __future__ import annotations
 
@@ -36,6 +41,12 @@ REFERENCE_MASS_MODEL = "angle"
 SNAPSHOT_TIMES = (0.0, 1.0, 2.0, 2.5, 3.0, 4.0)
 GIF_DT = 0.1  # s between GIF frames
 FINAL_WINDOW = 1.0  # s: input effects are wobble-averaged over the run's last second
+ENGINES = ("pybullet", "twin")
+#: the model keys of the two rings in runs[role] and in the metric names
+RING_KEYS = {"pybullet": "discrete", "twin": "twin"}
+TALL_B = 0.32  # m: b held here stands the ring on its pointed end (curvature radius 4 cm)
+#: the twin's continuum limit in the report: N up with k ∝ N³, c ∝ N^1.5, w ∝ N⁻³ (docs/twin.md)
+CONTINUUM_ELEMENTS = 1200
 
 
 @dataclass(frozen=True)
@@ -153,36 +164,99 @@ def input_effect(with_input: Trajectory, without: Trajectory) -> dict:
     return out
 
 
-def flat_metrics(runs: dict, half_step: Trajectory) -> dict:
-    """Every metric under a dotted name: with_input.angle.heading_rms_deg, effect.discrete.*, ..."""
+def _difference(a: Trajectory, b: Trajectory) -> dict:
+    """Largest and final |difference| of heading, tilt and the relative speed at the end (a vs b)."""
+    t = a.t[a.t <= b.t[-1] + 1e-9]
+    dh = _on(a, "heading_deg", t) - _on(b, "heading_deg", t)
+    dtilt = _on(a, "tilt_deg", t) - _on(b, "tilt_deg", t)
+    return {"heading_final_deg": float(abs(dh[-1])), "heading_max_deg": float(np.max(np.abs(dh))),
+            "heading_rms_deg": float(np.sqrt(np.mean(dh ** 2))), "tilt_max_deg": float(np.max(np.abs(dtilt))),
+            "tilt_rms_deg": float(np.sqrt(np.mean(dtilt ** 2))),
+            "speed_final_rel": float(abs(_on(a, "speed", t)[-1] / _on(b, "speed", t)[-1] - 1))}
+
+
+def _ring_metrics(prefix: str, traj: Trajectory) -> dict:
+    return {f"{prefix}.max_tracking_error_mm": float(traj.stats["max_tracking_error_mm"]),
+            f"{prefix}.wall_per_sim_s": float(traj.stats["wall_per_sim_s"]),
+            f"{prefix}.lift_off_time_s": traj.contact_loss_time, f"{prefix}.lifted_off": traj.contact_loss_time is not None,
+            f"{prefix}.lift_off_fraction": float(np.nanmean(traj["lift_off"])),
+            f"{prefix}.mean_contacts": float(np.nanmean(traj["contacts"])),
+            f"{prefix}.pivot_torque_rms_Nm": float(np.sqrt(np.nanmean(traj["pivot_torque"] ** 2)))}
+
+
+def flat_metrics(result: dict) -> dict:
+    """Every metric under a dotted name: with_input.angle.heading_rms_deg (PyBullet ring vs
+    cascade), with_input.twin_angle.* (twin vs cascade), with_input.engines.* (PyBullet vs twin),
+    effect.MODEL.*, convergence.* (PyBullet step vs half step), twin_convergence.*, explain.*,
+    box.*, tall.*."""
+    runs = result["runs"]
     m = {}
+    rings = [k for k in ("discrete", "twin") if k in runs["with_input"]]
     for role in ("with_input", "without_input"):
-        d = runs[role]["discrete"]
-        for mm in ("arc", "angle"):
-            for k, v in compare(d, runs[role][mm]).items():
-                m[f"{role}.{mm}.{k}"] = v
-        for model in ("arc", "angle", "discrete"):
+        for ring in rings:
+            for mm in ("arc", "angle"):
+                tag = mm if ring == "discrete" else f"twin_{mm}"
+                for k, v in compare(runs[role][ring], runs[role][mm]).items():
+                    m[f"{role}.{tag}.{k}"] = v
+            m.update(_ring_metrics(f"{role}.{ring}", runs[role][ring]))
+        if len(rings) == 2:
+            for k, v in compare(runs[role]["discrete"], runs[role]["twin"]).items():
+                m[f"{role}.engines.{k}"] = v
+        for model in ("arc", "angle", *rings):
             m[f"{role}.{model}.min_normal_force_N"] = float(np.nanmin(runs[role][model]["normal_force"]))
-        m[f"{role}.discrete.max_tracking_error_mm"] = float(d.stats["max_tracking_error_mm"])
-        m[f"{role}.discrete.wall_per_sim_s"] = float(d.stats["wall_per_sim_s"])
-        m[f"{role}.discrete.lift_off_time_s"] = d.contact_loss_time
-        m[f"{role}.discrete.lifted_off"] = d.contact_loss_time is not None
         m[f"{role}.cascade.contact_loss_time_s"] = runs[role][REFERENCE_MASS_MODEL].contact_loss_time
-    for model in ("arc", "angle", "discrete"):
+    for model in ("arc", "angle", *rings):
         for k, v in input_effect(runs["with_input"][model], runs["without_input"][model]).items():
             m[f"effect.{model}.{k}"] = v
-    for mm in ("arc", "angle"):
+    for ring in rings:
+        for mm in ("arc", "angle"):
+            tag = mm if ring == "discrete" else f"twin_{mm}"
+            for q in ("heading_effect_mean_deg", "tilt_effect_mean_deg", "lateral_effect_final_m"):
+                m[f"effect.sign_agree_{tag}.{q}"] = bool(np.sign(m[f"effect.{ring}.{q}"]) == np.sign(m[f"effect.{mm}.{q}"]))
+    extra = result["extra"]
+    if "half_step" in extra:
+        full = runs["with_input"]["discrete"]
+        for k, v in _difference(full, extra["half_step"]).items():
+            m[f"convergence.{k}"] = v
+        m["convergence.time_step_s"] = float(full.stats["time_step_s"])
+        m["convergence.half_step_wall_per_sim_s"] = float(extra["half_step"].stats["wall_per_sim_s"])
+    if "twin_tight" in extra:
+        for k, v in _difference(runs["with_input"]["twin"], extra["twin_tight"]).items():
+            m[f"twin_convergence.{k}"] = v
+        m["twin_convergence.rtol"] = float(runs["with_input"]["twin"].stats["rtol"])
+    cascade = runs["with_input"][REFERENCE_MASS_MODEL]
+    for name in ("twin_point_contact", "twin_continuum"):
+        if name in extra:
+            for k, v in compare(extra[name], cascade).items():
+                m[f"explain.{name}.{k}"] = v
+            m[f"explain.{name}.final_heading_deg"] = float(extra[name]["heading_deg"][-1])
+    if "twin_continuum_no_input" in extra:
+        for k, v in input_effect(extra["twin_continuum"], extra["twin_continuum_no_input"]).items():
+            m[f"effect.twin_continuum.{k}"] = v
         for q in ("heading_effect_mean_deg", "tilt_effect_mean_deg", "lateral_effect_final_m"):
-            m[f"effect.sign_agree_{mm}.{q}"] = bool(np.sign(m[f"effect.discrete.{q}"]) == np.sign(m[f"effect.{mm}.{q}"]))
-    full = runs["with_input"]["discrete"]
-    t = full.t[full.t <= half_step.t[-1] + 1e-9]
-    dh = _on(full, "heading_deg", t) - _on(half_step, "heading_deg", t)
-    m["convergence.time_step_s"] = float(full.stats["time_step_s"])
-    m["convergence.heading_final_deg"] = float(abs(dh[-1]))
-    m["convergence.heading_max_deg"] = float(np.max(np.abs(dh)))
-    m["convergence.tilt_max_deg"] = float(np.max(np.abs(_on(full, "tilt_deg", t) - _on(half_step, "tilt_deg", t))))
-    m["convergence.speed_final_rel"] = float(abs(_on(full, "speed", t)[-1] / _on(half_step, "speed", t)[-1] - 1))
-    m["convergence.half_step_wall_per_sim_s"] = float(half_step.stats["wall_per_sim_s"])
+            m[f"effect.sign_agree_twin_continuum_angle.{q}"] = bool(
+                np.sign(m[f"effect.twin_continuum.{q}"]) == np.sign(m[f"effect.angle.{q}"]))
+    if "box" in extra:
+        box = extra["box"]
+        m["box.final_heading_deg"] = float(box["heading_deg"][-1])
+        m["box.heading_range_deg"] = float(np.ptp(box["heading_deg"]))
+        m["box.tilt_rms_deg"] = float(np.sqrt(np.mean(box["tilt_deg"] ** 2)))
+        m["box.max_abs_tilt_deg"] = float(np.max(np.abs(box["tilt_deg"])))
+        m["box.lifted_off"] = box.contact_loss_time is not None
+        m["box.wall_per_sim_s"] = float(box.stats["wall_per_sim_s"])
+        for k, v in compare(box, runs["with_input"]["discrete"]).items():
+            m[f"box.vs_sphere_{k}"] = v
+    for key, traj in extra.get("tall", {}).items():
+        m[f"tall.{key}.min_normal_force_N"] = float(np.nanmin(traj["normal_force"]))
+        if key == "cascade":
+            m["tall.cascade.contact_loss_time_s"] = traj.contact_loss_time
+            continue
+        m[f"tall.{key}.lift_off_fraction"] = float(np.nanmean(traj["lift_off"]))
+        m[f"tall.{key}.lift_off_time_s"] = traj.contact_loss_time
+        m[f"tall.{key}.final_heading_deg"] = float(traj["heading_deg"][-1])
+        # over the whole run: a ring that bounces off its pointed end goes on rolling
+        for k, v in _difference(traj, extra["tall"]["cascade"]).items():
+            m[f"tall.{key}.{k}"] = v
     return m
 
 
@@ -219,21 +293,70 @@ class FrameRecorder:
             self.frames[round(k * GIF_DT, 6)] = ring.render(self.width, self.height)
 
 
-def run_validation(paths=None, quiet=False, frames=True) -> dict:
-    """Run the pair in both cascade mass models and on the discrete ring (plus the half step)."""
+def continuum_scenario(scenario: Scenario, elements: int = CONTINUUM_ELEMENTS) -> Scenario:
+    """The twin towards its continuum limit: N elements, k ∝ N³, c ∝ N^1.5, w ∝ N⁻³, point
+    contacts (r_s = 0), v_c = 1e-4 m/s and no hub: the patch shrinks faster than the spacing,
+    so its pivot torque and its rolling resistance vanish (docs/twin.md)."""
+    f = elements / 150
+    cfg = scenario.discrete
+    return scenario.with_updates({
+        "discrete.engine": "twin", "discrete.elements": elements, "discrete.sphere_radius": 0.0,
+        "discrete.contact_stiffness": cfg.contact_stiffness * f ** 3, "discrete.contact_damping": cfg.contact_damping * f ** 1.5,
+        "discrete.transition_width": cfg.transition_width / f ** 3, "discrete.critical_velocity": 1e-4,
+        "discrete.hub_mass": 1e-6, "name": f"{scenario.name}_twin_continuum"})
+
+
+def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dict:
+    """Run the pair in both cascade mass models and on the rings of ``engines``, plus the
+    convergence, explanation, box and tall-shape runs of the input scenario."""
     from cobra_sim.ring import simulate_discrete
 
     pair = dict(zip(("with_input", "without_input"), scenario_pair(paths)))
-    runs, recorders = {}, {}
+    runs, recorders, extra = {}, {}, {}
     for role, sc in pair.items():
         runs[role] = {mm: simulate(sc.with_updates({"ring.mass_model": mm})) for mm in ("arc", "angle")}
-        recorders[role] = FrameRecorder() if frames and role == "with_input" else None
-        runs[role]["discrete"] = simulate_discrete(sc, progress=not quiet, on_sample=recorders[role])
+        recorders[role] = FrameRecorder() if frames and role == "with_input" and "pybullet" in engines else None
+        for engine in engines:
+            ring_sc = sc.with_updates({"discrete.engine": engine})
+            runs[role][RING_KEYS[engine]] = simulate_discrete(
+                ring_sc, progress=not quiet, on_sample=recorders[role] if engine == "pybullet" else None)
     sc = pair["with_input"]
-    half = sc.with_updates({"discrete.time_step": sc.discrete.time_step / 2, "name": f"{sc.name}_half_step"})
-    half_step = simulate_discrete(half, progress=not quiet)
-    return {"pair": pair, "runs": runs, "half_step": half_step, "frames": recorders,
-            "metrics": flat_metrics(runs, half_step)}
+    if "pybullet" in engines:
+        cfg = sc.discrete
+        extra["half_step"] = simulate_discrete(sc.with_updates({
+            "discrete.engine": "pybullet", "discrete.time_step": cfg.step / 2, "name": f"{sc.name}_half_step"}),
+            progress=not quiet)
+        extra["box"] = simulate_discrete(sc.with_updates({
+            "discrete.engine": "pybullet", "discrete.collision_shape": "box", "name": f"{sc.name}_box"}),
+            progress=not quiet)
+    if "twin" in engines:
+        twin = sc.with_updates({"discrete.engine": "twin"})
+        extra["twin_tight"] = simulate_discrete(twin.with_updates({
+            "discrete.rtol": twin.discrete.rtol / 100, "discrete.atol": twin.discrete.atol / 100,
+            "name": f"{sc.name}_twin_tight"}), progress=not quiet)
+        extra["twin_point_contact"] = simulate_discrete(twin.with_updates({
+            "discrete.sphere_radius": 0.0, "name": f"{sc.name}_twin_point_contact"}), progress=not quiet)
+        extra["twin_continuum"] = simulate_discrete(continuum_scenario(twin), progress=not quiet)
+        extra["twin_continuum_no_input"] = simulate_discrete(continuum_scenario(
+            pair["without_input"].with_updates({"discrete.engine": "twin"})), progress=not quiet)
+    tall = pair["without_input"].with_updates({"input.b0": TALL_B, "name": f"{pair['without_input'].name}_tall",
+                                               "run.on_contact_loss": "warn"})
+    extra["tall"] = {"cascade": _quiet_cascade(tall.with_updates({"ring.mass_model": REFERENCE_MASS_MODEL}))}
+    for engine in engines:
+        extra["tall"][RING_KEYS[engine]] = simulate_discrete(tall.with_updates({"discrete.engine": engine}),
+                                                             progress=not quiet)
+    result = {"pair": pair, "runs": runs, "extra": extra, "frames": recorders, "engines": tuple(engines)}
+    result["metrics"] = flat_metrics(result)
+    return result
+
+
+def _quiet_cascade(scenario: Scenario) -> Trajectory:
+    """A cascade run whose contact loss is expected (reported, not warned about)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return simulate(scenario)
 
 
 # --- figures ------------------------------------------------------------------------------------
@@ -320,42 +443,40 @@ def animation_gif(path, cascade: Trajectory, frames: dict) -> Path:
     return Path(path)
 
 
-def convergence_figure(path, full: Trajectory, half: Trajectory, marks=()) -> Path:
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    for traj, label in ((full, f"dt = {full.stats['time_step_s'] * 1e3:.3g} ms"), (half, f"dt = {half.stats['time_step_s'] * 1e3:.3g} ms")):
-        axes[0].plot(traj.t, traj["heading_deg"], label=label)
-        axes[1].plot(traj.t, traj["tilt_deg"], label=label)
-    for ax in axes:
-        for t, label in marks:
-            ax.axvline(t, color="red", ls=":", lw=1.2)
-        finish_axes(ax)
-    axes[0].set(ylabel="heading (deg)", title=f"{full.scenario.name}: discrete ring at the step and at half the step")
-    axes[1].set(xlabel="time t (s)", ylabel="tilt (deg)")
-    return save_figure(fig, path)
+QUANTITIES = {"heading_deg": "heading (deg)", "tilt_deg": "tilt (deg)", "speed": "CoM speed along travel (m/s)",
+              "normal_force": "normal force N (N)", "contacts": "touching elements (mean)",
+              "pivot_torque": "pivot torque of the patch (N m)", "tracking_error_mm": "worst radial error (mm)",
+              "lift_off": "fraction of time without contact"}
 
 
-def contact_figure(path, runs: dict, marks=()) -> Path:
-    """Discrete ring: touching elements and radial tracking error over time."""
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    for role, r in runs.items():
-        d = r["discrete"]
-        axes[0].plot(d.t, d["contacts"], label=d.scenario.name)
-        axes[1].plot(d.t, d["tracking_error_mm"], label=d.scenario.name)
-    for ax in axes:
+def comparison_figure(path, runs, title: str, quantities=("heading_deg", "tilt_deg", "speed"), marks=()) -> Path:
+    """One panel per quantity (QUANTITIES), one line per (label, Trajectory); contact loss marked."""
+    fig, axes = plt.subplots(len(quantities), 1, figsize=(7, 2.3 * len(quantities) + 0.8), sharex=True)
+    for ax, q in zip(np.atleast_1d(axes), quantities):
+        for label, traj in runs:
+            if q in traj.columns:
+                ax.plot(traj.t, traj[q], label=label, lw=1.1)
         for t, label in marks:
             ax.axvline(t, color="red", ls=":", lw=1.2)
+        ax.set(ylabel=QUANTITIES[q])
         finish_axes(ax)
-    axes[0].set(ylabel="touching elements (mean)", title="Discrete ring: contact and actuator tracking")
-    axes[1].set(xlabel="time t (s)", ylabel="worst radial error (mm)")
+    np.atleast_1d(axes)[0].set_title(title, fontsize=10)
+    np.atleast_1d(axes)[-1].set(xlabel="time t (s)")
     return save_figure(fig, path)
 
 
 # --- report -------------------------------------------------------------------------------------
-def check_thresholds(metrics: dict, thresholds: dict) -> list[dict]:
+def check_thresholds(metrics: dict, thresholds: dict, all_engines: bool = True) -> list[dict]:
+    """One row per threshold; a metric of a ring that did not run (``all_engines`` False) is
+    reported as not run and passes, any other missing metric is an error."""
     rows = []
     for th in thresholds.values():
         if th.metric not in metrics:
-            raise ValueError(f"threshold {th.name}: unknown metric {th.metric!r}; metrics: {', '.join(sorted(metrics))}")
+            if all_engines:
+                raise ValueError(f"threshold {th.name}: unknown metric {th.metric!r}; metrics: {', '.join(sorted(metrics))}")
+            rows.append({"threshold": th.name, "metric": th.metric, "value": None, "bound": th.bound_text(),
+                         "pass": True, "not_run": True, "why": th.why})
+            continue
         value = metrics[th.metric]
         rows.append({"threshold": th.name, "metric": th.metric, "value": value, "bound": th.bound_text(),
                      "pass": th.holds(value), "why": th.why})
@@ -381,100 +502,254 @@ FIGURES = (
     ("tilt.png", "Tilt vs time"),
     ("speed.png", "CoM speed along the direction of travel"),
     ("normal_force.png", "Contact normal force"),
-    ("convergence.png", "Time-step convergence of the discrete ring"),
-    ("contact.png", "Discrete ring: touching elements and actuator tracking error"),
+    ("engines.png", "The two rings on the paper's law: PyBullet and the engine-free twin"),
+    ("convergence.png", "Convergence: PyBullet at its step and half of it, the twin at its tolerance and 1/100 of it"),
+    ("explain.png", "Why the rings and the cascade model part: the twin with point contacts and towards its continuum limit"),
+    ("contact.png", "The rings' patch: touching elements, pivot torque, actuator tracking"),
+    ("box.png", "Box elements on the paper's law (their corners) against spheres"),
+    ("tall.png", f"The tall shape (b held at {TALL_B} m, the pointed end down) on all models"),
 )
 
 
-def write_report(path, result: dict, rows: list[dict], marks) -> None:
+def _table(L, header, rows):
+    L += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    L += ["| " + " | ".join(_fmt(v) if not isinstance(v, str) else v for v in row) + " |" for row in rows]
+    L.append("")
+
+
+def _ring_line(traj: Trajectory) -> str:
+    st = traj.stats
+    if st.get("engine") == "twin":
+        return (f"twin: {st['elements']} point masses, contact window {2 * st['window'] + 1} elements, CVODES BDF rtol "
+                f"{st['rtol']:g}, atol {st['atol']:g}, {st['wall_per_sim_s']:.2f} s wall per simulated second")
+    return (f"PyBullet: {st['elements']} {st['collision_shape']} elements on {st['bodies']} welded multibodies, "
+            f"step {st['time_step_s'] * 1e3:.3g} ms, {st['solver_iterations']} solver iterations, contact "
+            f"'{st['contact']}', {st['wall_per_sim_s']:.2f} s wall per simulated second")
+
+
+def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     m = result["metrics"]
-    pair = result["pair"]
-    d = result["runs"]["with_input"]["discrete"]
+    pair, runs = result["pair"], result["runs"]
+    rings = [k for k in ("discrete", "twin") if k in runs["with_input"]]
     failed = [r for r in rows if not r["pass"]]
-    L = [f"# Validation: cascade model vs the discrete ring ({pair['with_input'].name} / {pair['without_input'].name})", ""]
-    L.append(("**All thresholds hold.**" if not failed else
-              f"**{len(failed)} threshold(s) exceeded:** " + ", ".join(f"`{r['threshold']}`" for r in failed)) + "")
-    L += ["", f"Discrete ring: {d.stats['elements']} {d.stats['collision_shape']} elements on {d.stats['bodies']} multibod"
-          f"{'ies welded hub to hub' if d.stats['bodies'] > 1 else 'y'}, step {d.stats['time_step_s'] * 1e3:.3g} ms, {d.stats['solver_iterations']} solver iterations, "
-          f"{d.stats['wall_per_sim_s']:.2f} s wall per simulated second. Thresholds compare it with the cascade model "
-          f"of the same mass distribution (`{REFERENCE_MASS_MODEL}`); the `arc` model (the paper's ROM) is reported beside it. "
-          "How the ring is built: docs/discrete.md; what is measured and why the thresholds have their values: docs/validation.md.", ""]
+    L = [f"# Validation: the cascade model against the discrete ring ({pair['with_input'].name} / "
+         f"{pair['without_input'].name})", ""]
+    L.append("**All thresholds hold.**" if not failed else
+             f"**{len(failed)} threshold(s) exceeded:** " + ", ".join(f"`{r['threshold']}`" for r in failed))
+    law = pair["with_input"].discrete
+    L += ["", "Both rings run the paper's contact law (k = {:g} N/m, c = {:g} N s/m, w = {:g} m, mu = {:g}, v_c = {:g} m/s, "
+          "contact spheres of {:g} m) from the same start.".format(*law.law[:2], law.transition_width, law.friction,
+                                                                  law.critical_velocity, law.sphere_radius), ""]
+    L += [f"* {_ring_line(runs['with_input'][k])}" for k in rings]
+    L += ["", f"Thresholds compare the rings with the cascade model of the same mass distribution "
+          f"(`{REFERENCE_MASS_MODEL}`), and the rings with each other; `arc` (the paper's ROM) is reported beside. "
+          "How the rings are built: docs/discrete.md and docs/twin.md; what is measured and why each bound has its value: "
+          "docs/validation.md.", ""]
     if marks:
         L += ["Contact loss (marked on every time plot): " + "; ".join(f"{label} at t = {t:.3f} s" for t, label in marks), ""]
-    L += ["## Thresholds (validation.toml)", "", "| threshold | metric | value | bound | pass | why |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        L.append(f"| {r['threshold']} | `{r['metric']}` | {_fmt(r['value'])} | {r['bound']} | {'yes' if r['pass'] else '**NO**'} | {r['why']} |")
-    L += ["", "## Agreement (discrete ring minus cascade model, common span before any contact loss)", "",
-          "| run | cascade mass model | heading RMS (deg) | heading max (deg) | heading at end (deg) | tilt RMS (deg) | tilt max (deg) | CoM deviation at end (m) | (rel. to path) | speed RMS (m/s) | speed at end (rel.) |",
-          "|---|---|---|---|---|---|---|---|---|---|---|"]
+    L += ["## Thresholds (validation.toml)", ""]
+    _table(L, ["threshold", "metric", "value", "bound", "pass", "why"],
+           [(r["threshold"], f"`{r['metric']}`", r["value"], r["bound"],
+             "not run" if r.get("not_run") else ("yes" if r["pass"] else "**NO**"), r["why"]) for r in rows])
+    L += ["## What the rings and the cascade model agree on, and where they part", ""]
+    L += [_explanation(m, rings), ""]
+    L += ["## Agreement (ring minus cascade model, common span before any contact loss)", ""]
+    table = []
     for role in ("with_input", "without_input"):
-        for mm in ("angle", "arc"):
-            p = f"{role}.{mm}."
-            L.append(f"| {pair[role].name} | {mm} | " + " | ".join(_fmt(m[p + k]) for k in (
-                "heading_rms_deg", "heading_max_deg", "heading_final_deg", "tilt_rms_deg", "tilt_max_deg",
-                "com_deviation_final_m", "com_deviation_final_rel", "speed_rms_mps", "speed_final_rel")) + " |")
-    L += ["", "## Minimum normal force (N)", "", "| run | cascade arc | cascade angle | discrete |", "|---|---|---|---|"]
-    for role in ("with_input", "without_input"):
-        L.append(f"| {pair[role].name} | " + " | ".join(_fmt(m[f"{role}.{k}.min_normal_force_N"]) for k in ("arc", "angle", "discrete")) + " |")
-    L += ["", f"## What the input changes (with input minus without; mean over the last {FINAL_WINDOW:g} s and at the end)", "",
-          "| model | heading, mean (deg) | heading at end (deg) | tilt, mean (deg) | tilt at end (deg) | lateral CoM at end (m) |",
-          "|---|---|---|---|---|---|"]
-    for model in ("arc", "angle", "discrete"):
-        p = f"effect.{model}."
-        L.append(f"| {model if model == 'discrete' else 'cascade ' + model} | " + " | ".join(_fmt(m[p + k]) for k in (
-            "heading_effect_mean_deg", "heading_effect_final_deg", "tilt_effect_mean_deg", "tilt_effect_final_deg", "lateral_effect_final_m")) + " |")
-    for mm in ("angle", "arc"):
-        p = f"effect.sign_agree_{mm}."
-        L.append(f"\nSigns agree with cascade `{mm}`: heading {_fmt(m[p + 'heading_effect_mean_deg'])}, "
-                 f"tilt {_fmt(m[p + 'tilt_effect_mean_deg'])}, lateral CoM {_fmt(m[p + 'lateral_effect_final_m'])}.")
-    L += ["", "## Time-step convergence of the discrete ring", "",
-          f"Input run at dt = {m['convergence.time_step_s'] * 1e3:.3g} ms against dt = {m['convergence.time_step_s'] * 500:.3g} ms: "
-          f"heading differs by {m['convergence.heading_final_deg']:.3g} deg at the end and {m['convergence.heading_max_deg']:.3g} deg at most; "
-          f"tilt by {m['convergence.tilt_max_deg']:.3g} deg at most; final speed by {100 * m['convergence.speed_final_rel']:.3g} %. "
-          f"The half step costs {m['convergence.half_step_wall_per_sim_s']:.2f} s wall per simulated second.", "",
-          f"Worst actuator tracking error: {max(m['with_input.discrete.max_tracking_error_mm'], m['without_input.discrete.max_tracking_error_mm']):.3g} mm.", ""]
+        for ring in rings:
+            for mm in ("angle", "arc"):
+                p = f"{role}.{mm if ring == 'discrete' else 'twin_' + mm}."
+                table.append((pair[role].name, "PyBullet" if ring == "discrete" else "twin", mm, *(m[p + k] for k in (
+                    "heading_rms_deg", "heading_max_deg", "heading_final_deg", "tilt_rms_deg", "com_deviation_final_rel",
+                    "speed_final_rel"))))
+    _table(L, ["run", "ring", "cascade", "heading RMS (deg)", "heading max (deg)", "heading at end (deg)",
+               "tilt RMS (deg)", "CoM deviation at end / path", "speed at end (rel.)"], table)
+    if len(rings) == 2:
+        L += ["## The two engines (PyBullet minus twin)", ""]
+        _table(L, ["run", "heading RMS (deg)", "heading max (deg)", "tilt RMS (deg)", "speed at end (rel.)"],
+               [(pair[role].name, *(m[f"{role}.engines.{k}"] for k in ("heading_rms_deg", "heading_max_deg",
+                                                                      "tilt_rms_deg", "speed_final_rel")))
+                for role in ("with_input", "without_input")])
+    L += ["## Convergence", ""]
+    if "convergence.heading_max_deg" in m:
+        L.append(f"* PyBullet at {m['convergence.time_step_s'] * 1e3:.3g} ms against half the step: heading "
+                 f"{m['convergence.heading_final_deg']:.3g} deg at the end, {m['convergence.heading_max_deg']:.3g} deg at most; "
+                 f"tilt {m['convergence.tilt_max_deg']:.3g} deg at most; speed at the end {100 * m['convergence.speed_final_rel']:.3g} %. "
+                 f"The half step costs {m['convergence.half_step_wall_per_sim_s']:.2f} s wall per simulated second.")
+    if "twin_convergence.heading_max_deg" in m:
+        L.append(f"* The twin at rtol {m['twin_convergence.rtol']:g} against 1/100 of it: heading "
+                 f"{m['twin_convergence.heading_max_deg']:.2g} deg at most, speed at the end "
+                 f"{100 * m['twin_convergence.speed_final_rel']:.2g} %.")
+    L.append("")
+    L += ["## The rings' patch and the normal force", ""]
+    _table(L, ["run", "model", "min normal force (N)", "mean touching elements", "pivot torque RMS (N m)",
+               "lift-off fraction", "worst tracking (mm)"],
+           [(pair[role].name, k, m[f"{role}.{k}.min_normal_force_N"], m.get(f"{role}.{k}.mean_contacts", "-"),
+             m.get(f"{role}.{k}.pivot_torque_rms_Nm", "-"), m.get(f"{role}.{k}.lift_off_fraction", "-"),
+             m.get(f"{role}.{k}.max_tracking_error_mm", "-"))
+            for role in ("with_input", "without_input") for k in ("arc", "angle", *rings)])
+    L += [f"## What the input changes (with input minus without; mean over the last {FINAL_WINDOW:g} s and at the end)", ""]
+    _table(L, ["model", "heading, mean (deg)", "heading at end (deg)", "tilt, mean (deg)", "lateral CoM at end (m)"],
+           [({"discrete": "PyBullet", "twin": "twin", "twin_continuum": f"twin, continuum limit (N = {CONTINUUM_ELEMENTS})"}.get(
+               k, f"cascade {k}"), *(m[f"effect.{k}.{q}"] for q in (
+               "heading_effect_mean_deg", "heading_effect_final_deg", "tilt_effect_mean_deg", "lateral_effect_final_m")))
+            for k in ("arc", "angle", *rings, *(["twin_continuum"] if "effect.twin_continuum.heading_effect_mean_deg" in m else []))])
+    if "box.final_heading_deg" in m:
+        L += ["## Box elements on the paper's law", "",
+              f"With the paper's bricks (2 cm x P/N x 1 cm, each of their 8 corners a contact point) the PyBullet ring ends at "
+              f"{m['box.final_heading_deg']:+.2f} deg (spheres: {runs['with_input']['discrete']['heading_deg'][-1]:+.2f} deg; "
+              f"cascade angle: {runs['with_input']['angle']['heading_deg'][-1]:+.2f} deg); its heading spans "
+              f"{m['box.heading_range_deg']:.2f} deg over the run and its tilt reaches {m['box.max_abs_tilt_deg']:.1f} deg. "
+              + ("The turn freezes: the 1 cm wide face resists leaning, so the gyroscopic turn never starts."
+                 if m["box.heading_range_deg"] < 3 else
+                 "The turn does not freeze on the paper's law" + (
+                     ": the ring falls. The corners' soft springs (k per corner) give the 1 cm face little roll "
+                     "stiffness, so the ring tips onto the boxes' edges, whose many sticking corners resist the turn "
+                     "that would right it (docs/discrete.md)." if m["box.max_abs_tilt_deg"] > 45 else "."
+                 )), ""]
+    if any(k.startswith("tall.") for k in m):
+        L += [f"## The tall shape (b held at {TALL_B} m, the pointed end down)", ""]
+        rows_t = [("cascade angle", m["tall.cascade.min_normal_force_N"], "-", m.get("tall.cascade.contact_loss_time_s"), "-", "-")]
+        for k in rings:
+            rows_t.append(("PyBullet" if k == "discrete" else "twin", m[f"tall.{k}.min_normal_force_N"],
+                           m[f"tall.{k}.lift_off_fraction"], m[f"tall.{k}.lift_off_time_s"], m[f"tall.{k}.heading_rms_deg"],
+                           m[f"tall.{k}.final_heading_deg"]))
+        _table(L, ["model", "min normal force (N; rings: 10 ms means)", "fraction of time without contact",
+                   "first loss of contact (s)", "heading RMS vs cascade (deg)", "heading at end (deg)"], rows_t)
+        L += ["A ring that leaves the ground is physics, not an error: it is marked in tall.png.", ""]
     L += ["## Figures", ""]
-    for fname, caption in FIGURES:
+    for fname, caption in figures:
         L += [f"### {caption}", "", f"![{caption}]({fname})", ""]
     L += ["Numbers: metrics.csv / metrics.json; time series: <run>/trajectory.csv.", ""]
     Path(path).write_text("\n".join(L))
 
 
+def _explanation(m: dict, rings) -> str:
+    """The comparison in words, every number from this run."""
+    out = []
+    p = "with_input"
+    if "twin" in rings:
+        out.append(
+            f"* **Heading.** The twin ends at {m[p + '.twin_angle.heading_final_deg'] + 0:+.2f} deg from the cascade `angle` model "
+            f"(RMS {m[p + '.twin_angle.heading_rms_deg']:.2f} deg). The rings' contact is a patch of "
+            f"{m[p + '.twin.mean_contacts']:.1f} loaded elements on average whose sticking friction resists the patch's "
+            f"rotation about the normal (pivot torque RMS {m[p + '.twin.pivot_torque_rms_Nm']:.2f} N m); the cascade "
+            "model's point contact has none.")
+        if "explain.twin_point_contact.heading_rms_deg" in m:
+            out.append(
+                f"* With point contacts (r_s = 0, rolling on b like the cascade model) the twin's heading RMS from the cascade "
+                f"is {m['explain.twin_point_contact.heading_rms_deg']:.2f} deg; towards its continuum limit "
+                f"({CONTINUUM_ELEMENTS} elements, k ∝ N³: a patch of one or two elements, no pivot torque) it is "
+                f"{m['explain.twin_continuum.heading_rms_deg']:.2f} deg, and it ends at "
+                f"{m['explain.twin_continuum.final_heading_deg']:+.2f} deg where the cascade model ends at "
+                f"{m['explain.twin_continuum.final_heading_deg'] - m['explain.twin_continuum.heading_final_deg']:+.2f} deg. "
+                "So the cascade model is the rings' limit, and they part by the patch's pivot friction.")
+        out.append(
+            f"* **Speed.** The twin is {100 * m[p + '.twin_angle.speed_final_rel']:+.1f} % from the cascade at the end "
+            f"(point contacts: {100 * m.get('explain.twin_point_contact.speed_final_rel', math.nan):+.1f} %, continuum limit: "
+            f"{100 * m.get('explain.twin_continuum.speed_final_rel', math.nan):+.1f} %): the damped, several-element patch "
+            "resists rolling; without spheres the ring is a polygon whose corners strike the damped contact, the spheres "
+            "round it off.")
+    if "discrete" in rings and "twin" in rings:
+        out.append(
+            f"* **PyBullet against the twin** (same law, same start): heading RMS {m[p + '.engines.heading_rms_deg']:.2f} deg, "
+            f"tilt RMS {m[p + '.engines.tilt_rms_deg']:.2f} deg, speed at the end {100 * m[p + '.engines.speed_final_rel']:+.1f} %. "
+            "PyBullet's semi-implicit Euler loses the ellipse's spin at first order in the step even in free flight "
+            "(docs/discrete.md), so its speed converges to the twin's only as the step goes to zero.")
+    out.append(
+        f"* **The input's effect** on heading (mean over the last second) is {m['effect.angle.heading_effect_mean_deg']:+.2f} deg "
+        f"in the cascade `angle` model" + "".join(
+            f", {m[f'effect.{k}.heading_effect_mean_deg']:+.2f} deg on the {'PyBullet ring' if k == 'discrete' else 'twin'}"
+            for k in rings) + "; the lateral CoM shift at the end: "
+        f"{m['effect.angle.lateral_effect_final_m']:+.3f} m (cascade)" + "".join(
+            f", {m[f'effect.{k}.lateral_effect_final_m']:+.3f} m ({'PyBullet' if k == 'discrete' else 'twin'})" for k in rings) + "."
+        + (f" In the twin's continuum limit it is {m['effect.twin_continuum.heading_effect_mean_deg']:+.2f} deg and "
+           f"{m['effect.twin_continuum.lateral_effect_final_m']:+.3f} m: " + (
+               "the cascade model's sign, so with the paper's patch the input's effect changes sign."
+               if m["effect.sign_agree_twin_continuum_angle.lateral_effect_final_m"] else
+               "the rings' sign.") if "effect.twin_continuum.heading_effect_mean_deg" in m else ""))
+    return "\n".join(out)
+
+
+def _write_run(folder: Path, traj: Trajectory) -> None:
+    from cobra_sim.contact import EXTRA_COLUMNS
+
+    folder.mkdir(parents=True, exist_ok=True)
+    write_csv(folder / "trajectory.csv", traj.columns, list(CSV_COLUMNS) + list(EXTRA_COLUMNS))
+    write_json(folder / "summary.json", traj.summary())
+
+
 def main_validate(args) -> int:
-    """``cobra validate [SCENARIOS] --out DIR [--thresholds FILE] [--quiet]``."""
+    """``cobra validate [SCENARIOS] --out DIR [--thresholds FILE] [--engine E] [--quiet]``."""
+    import sys
 
     quiet = bool(getattr(args, "quiet", False))
     thresholds = load_thresholds(getattr(args, "thresholds", None))
+    engine = getattr(args, "engine", None)
+    engines = ENGINES if engine is None else (engine,)
     wall = time.perf_counter()
-    result = run_validation(getattr(args, "scenarios", None), quiet=quiet)
-    rows = check_thresholds(result["metrics"], thresholds)
-    runs, pair = result["runs"], result["pair"]
+    result = run_validation(getattr(args, "scenarios", None), quiet=quiet, engines=engines)
+    rows = check_thresholds(result["metrics"], thresholds, all_engines=engine is None)
+    runs, pair, extra = result["runs"], result["pair"], result["extra"]
+    names = {"discrete": "PyBullet", "twin": "twin"}
     marks = []
     for role in ("with_input", "without_input"):
         for model, traj in runs[role].items():
             if traj.contact_loss_time is not None:
-                kind = "lift-off" if model == "discrete" else "N < 0"
+                kind = "N < 0" if model in ("arc", "angle") else "lift-off"
                 marks.append((traj.contact_loss_time, f"{kind}: {pair[role].name} ({model})"))
     with atomic_output(args.out) as tmp:
         labelled = []
         for role in ("with_input", "without_input"):
-            for model in ("angle", "arc", "discrete"):
-                traj = runs[role][model]
-                name = f"{pair[role].name}_{'discrete' if model == 'discrete' else 'cascade_' + model}"
-                folder = tmp / name
-                folder.mkdir()
-                write_csv(folder / "trajectory.csv", traj.columns, list(CSV_COLUMNS) + ["contacts", "tracking_error_mm", "lift_off"])
-                write_json(folder / "summary.json", traj.summary())
-                labelled.append((f"{pair[role].name}, {'discrete' if model == 'discrete' else 'cascade ' + model}", traj.columns))
+            for model, traj in runs[role].items():
+                ring = model in names
+                _write_run(tmp / f"{pair[role].name}_{model if ring else 'cascade_' + model}", traj)
+                labelled.append((f"{pair[role].name}, {names[model] if ring else 'cascade ' + model}", traj.columns))
+        for key, traj in extra.items():
+            if key != "tall":
+                _write_run(tmp / traj.scenario.name, traj)
+        for key, traj in extra["tall"].items():
+            _write_run(tmp / f"{traj.scenario.name}_{key}", traj)
         plot_runs(labelled, tmp, marks=marks)
-        half = result["half_step"]
-        convergence_figure(tmp / "convergence.png", runs["with_input"]["discrete"], half, marks)
-        contact_figure(tmp / "contact.png", runs, marks)
-        frames = result["frames"]["with_input"].frames
-        snapshot_figure(tmp / "snapshots.png", runs["with_input"][REFERENCE_MASS_MODEL], frames)
-        animation_gif(tmp / "animation.gif", runs["with_input"][REFERENCE_MASS_MODEL], frames)
+        rings = [k for k in ("discrete", "twin") if k in runs["with_input"]]
+        figures = [f for f in FIGURES if f[0] not in ("snapshots.png", "animation.gif", "engines.png", "convergence.png",
+                                                     "explain.png", "contact.png", "box.png", "tall.png")]
+        w = runs["with_input"]
+        if len(rings) == 2:
+            comparison_figure(tmp / "engines.png", [(f"{pair[r].name}, {names[k]}", runs[r][k]) for r in runs for k in rings],
+                              "The same ring, law and start in PyBullet and in the twin",
+                              ("heading_deg", "tilt_deg", "speed", "normal_force"), marks)
+        conv = []
+        if "half_step" in extra:
+            conv += [(f"PyBullet, {w['discrete'].stats['time_step_s'] * 1e3:.3g} ms", w["discrete"]),
+                     (f"PyBullet, {extra['half_step'].stats['time_step_s'] * 1e3:.3g} ms", extra["half_step"])]
+        if "twin_tight" in extra:
+            conv += [(f"twin, rtol {w['twin'].stats['rtol']:g}", w["twin"]),
+                     (f"twin, rtol {extra['twin_tight'].stats['rtol']:g}", extra["twin_tight"])]
+        comparison_figure(tmp / "convergence.png", conv, f"{pair['with_input'].name}: convergence of the rings", marks=marks)
+        if "twin_continuum" in extra:
+            comparison_figure(tmp / "explain.png", [("cascade angle", w["angle"]), ("twin (paper's contact)", w["twin"]),
+                                                    ("twin, point contacts (r_s = 0)", extra["twin_point_contact"]),
+                                                    (f"twin, continuum limit (N = {CONTINUUM_ELEMENTS}, k ∝ N³)",
+                                                     extra["twin_continuum"])],
+                              f"{pair['with_input'].name}: from the rings to the cascade model", marks=marks)
+        comparison_figure(tmp / "contact.png", [(f"{pair[r].name}, {names[k]}", runs[r][k]) for r in runs for k in rings],
+                          "The rings' contact patch", ("contacts", "pivot_torque", "normal_force", "tracking_error_mm"), marks)
+        if "box" in extra:
+            comparison_figure(tmp / "box.png", [("cascade angle", w["angle"]), ("PyBullet, spheres", w["discrete"]),
+                                                ("PyBullet, boxes (corners)", extra["box"])],
+                              f"{pair['with_input'].name}: box elements on the paper's law", ("heading_deg", "tilt_deg"), marks)
+        tall = extra["tall"]
+        tall_marks = [(t.contact_loss_time, f"contact loss ({k})") for k, t in tall.items() if t.contact_loss_time is not None]
+        comparison_figure(tmp / "tall.png", [("cascade angle" if k == "cascade" else names[k], t) for k, t in tall.items()],
+                          f"b held at {TALL_B} m (the pointed end down)", ("heading_deg", "normal_force", "lift_off"), tall_marks)
+        frames = result["frames"]["with_input"]
+        if frames is not None and frames.frames:
+            snapshot_figure(tmp / "snapshots.png", w[REFERENCE_MASS_MODEL], frames.frames)
+            animation_gif(tmp / "animation.gif", w[REFERENCE_MASS_MODEL], frames.frames)
+        figures = [f for f in FIGURES if (tmp / f[0]).exists()]
         metrics = result["metrics"]
-        write_json(tmp / "metrics.json", {"metrics": metrics, "thresholds": rows,
+        write_json(tmp / "metrics.json", {"metrics": metrics, "thresholds": rows, "engines": list(engines),
                                           "passed": all(r["pass"] for r in rows), "wall_time_s": time.perf_counter() - wall})
         by_metric = {r["metric"]: r for r in rows}
         with open(tmp / "metrics.csv", "w") as fh:
@@ -482,11 +757,9 @@ def main_validate(args) -> int:
             for k, v in metrics.items():
                 r = by_metric.get(k)
                 fh.write(f"{k},{_fmt(v) if not isinstance(v, float) else repr(v)},{r['bound'] if r else ''},{(r['pass'] if r else '')}\n")
-        write_report(tmp / "REPORT.md", result, rows, marks)
+        write_report(tmp / "REPORT.md", result, rows, marks, figures)
     failed = [r for r in rows if not r["pass"]]
     for r in failed:
-        import sys
-
         print(f"cobra validate: threshold {r['threshold']} exceeded: {r['metric']} = {_fmt(r['value'])}, bound {r['bound']}",
               file=sys.stderr)
     print(f"wrote {args.out} ({'all thresholds hold' if not failed else f'{len(failed)} threshold(s) exceeded'}; "

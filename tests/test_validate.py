@@ -1,5 +1,5 @@
 """`cobra validate`: thresholds file, the report and its figures, and a non-zero exit naming the
-breached threshold.  A shortened pair (0.6 s, impulse at 0.3 s, 24 elements) keeps it fast; the
+breached threshold.  A shortened pair (0.6 s, impulse at 0.3 s, 26 elements) keeps it fast; the
 full-size comparison is `make validate`."""
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from cobra_casadi.model import REPO
 from cobra_casadi.validate import DEFAULT_THRESHOLDS, check_thresholds, load_thresholds
 
 FIGURES = ("snapshots.png", "animation.gif", "input.png", "com_path.png", "heading.png", "tilt.png", "speed.png",
-           "normal_force.png", "convergence.png", "contact.png")
+           "normal_force.png", "engines.png", "convergence.png", "explain.png", "contact.png", "box.png", "tall.png")
 
 
 def short_pair(folder):
@@ -21,7 +21,7 @@ def short_pair(folder):
         text = (REPO / "scenarios" / f"{name}.toml").read_text()
         text = text.replace("duration = 4.0", "duration = 0.6").replace("t0 = 2.0", "t0 = 0.3")
         path = folder / f"{name}.toml"
-        path.write_text(text + "\n[discrete]\nelements = 24\n")
+        path.write_text(text + "\n[discrete]\nelements = 26\n")
         paths.append(str(path))
     return paths
 
@@ -82,3 +82,19 @@ def test_validate_rejects_a_pair_in_the_wrong_order(tmp_path):
     pair = short_pair(tmp_path)
     assert cli_main(["validate", pair[1], pair[0], "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert not (tmp_path / "o").exists()
+
+
+def test_validate_on_the_twin_alone_reports_the_pybullet_thresholds_as_not_run(tmp_path):
+    pair = short_pair(tmp_path)
+    out = tmp_path / "out"
+    code = cli_main(["validate", *pair, "--out", str(out), "--engine", "twin", "--quiet"])
+    assert code in (0, 1)
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["engines"] == ["twin"]
+    rows = {r["threshold"]: r for r in data["thresholds"]}
+    assert rows["tracking_with_input"].get("not_run") and rows["tracking_with_input"]["pass"]
+    assert not rows["twin_convergence_heading"].get("not_run")
+    assert "with_input.twin_angle.heading_rms_deg" in data["metrics"]
+    assert not any(k.startswith("with_input.discrete.") for k in data["metrics"])
+    assert (out / "explain.png").exists() and not (out / "engines.png").exists()
+    assert "not run" in (out / "REPORT.md").read_text()
