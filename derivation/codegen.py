@@ -333,6 +333,7 @@ def write_sources(out_dir: Path, funcs=None) -> dict:
         "libraries": libraries,
         "parameters": list(PARAM_NAMES),
         "output_columns": list(OUTPUT_COLUMNS),
+        "twin_output_columns": list(discrete.TWIN_OUTPUT_COLUMNS),
         "functions": {name: {**_signature(f), "doc": doc, "library": library_of(name)} for name, (f, doc) in funcs.items()},
     }
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")

@@ -12,6 +12,7 @@ The equations (docs/twin.md) are generated with the rest of generated/ from
 window chosen by ``cobra_sim.contact.contact_window``.  Contact quantities are reported like the
 PyBullet ring's: the force is the mean over each output interval (from the impulse, a
 quadrature state), the loaded-element count and lift-off come from samples every SAMPLE_DT.
+The output rows are named by the manifest's ``twin_output_columns``.
 """
 from __future__ import annotations
 
@@ -24,13 +25,11 @@ import numpy as np
 from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import Scenario
 from cobra_casadi.simulate import CSV_COLUMNS, SimulationError, Trajectory
-from cobra_derivation.discrete import TWIN_OUTPUT_COLUMNS
 
 from .contact import EXTRA_COLUMNS, contact_window, discrete_vector, ellipse_radius, ring_start
 
 #: s between the samples behind the contact count, lift-off and the window check
 SAMPLE_DT = 5.0e-4
-_ROW = {name: i for i, name in enumerate(TWIN_OUTPUT_COLUMNS)}
 
 
 class WindowTooSmall(RuntimeError):
@@ -103,18 +102,20 @@ class TwinRing:
         self.max_tracking_error = 0.0  # the twin's radii are exact
         self.min_window_clearance = math.inf
         self.steps = 0
-        self._last = self._evaluate(self.x[:, None], np.array([[self.b], [self.db]]))[:, 0]
+        self._last = {k: v[0] for k, v in self._evaluate(self.x[:, None], np.array([[self.b], [self.db]])).items()}
 
     # --- the generated functions ---------------------------------------------------------------
     @property
     def rhs(self):
         return self.model.function(f"twin_rhs_w{self.window}")
 
-    def _evaluate(self, x, shape) -> np.ndarray:
-        """twin_outputs rows (TWIN_OUTPUT_COLUMNS) for states x (12 × n) and shapes (2 × n)."""
+    def _evaluate(self, x, shape) -> dict:
+        """twin_outputs for states x (12 × n) and shapes (2 × n), as arrays named by the manifest's
+        twin_output_columns (the runtime reads the names there, it never imports the derivation)."""
         n = x.shape[1]
         f = self.model.mapped(f"twin_outputs_w{self.window}", n)
-        return np.array(f(x, shape, np.repeat(self.params[:, None], n, 1), np.repeat(self.discrete[:, None], n, 1)))
+        rows = np.array(f(x, shape, np.repeat(self.params[:, None], n, 1), np.repeat(self.discrete[:, None], n, 1)))
+        return dict(zip(self.model.manifest["twin_output_columns"], rows))
 
     def integrator(self, mode: str, samples: int):
         key = (mode, samples)
@@ -159,23 +160,23 @@ class TwinRing:
         """Fold the samples at ``times`` (states x, shapes) of the interval from ``t_start`` and its
         impulse into the accumulators; check the window's edge."""
         rows = self._evaluate(x, shape)
-        self._last = rows[:, -1]
-        clearance = rows[_ROW["patch_edge_clearance"]]
+        self._last = {k: v[-1] for k, v in rows.items()}
+        clearance = rows["patch_edge_clearance"]
         self.min_window_clearance = min(self.min_window_clearance, float(clearance.min()))
         if clearance.min() <= 0:
             k = int(np.argmax(clearance <= 0))
             raise WindowTooSmall(
                 f"twin: an element at the edge of the {2 * self.window + 1}-element contact window touched the "
                 f"plane at t = {times[k]:.4f} s; the patch is wider than contact_window() estimated")
-        contacts = rows[_ROW["patch_contacts"]]
+        contacts = rows["patch_contacts"]
         acc = self._acc
         acc["impulse"] += impulse
         acc["duration"] += float(times[-1] - t_start)
         acc["samples"] += len(times)
         acc["contacts"] += float(contacts.sum())
-        acc["pivot"] += float(rows[_ROW["patch_pivot_torque"]].sum())
-        fz = rows[_ROW["patch_force_z"]]
-        acc["cop"] += np.array([float((fz * rows[_ROW["patch_cop_x"]]).sum()), float((fz * rows[_ROW["patch_cop_y"]]).sum())])
+        acc["pivot"] += float(rows["patch_pivot_torque"].sum())
+        fz = rows["patch_force_z"]
+        acc["cop"] += np.array([float((fz * rows["patch_cop_x"]).sum()), float((fz * rows["patch_cop_y"]).sum())])
         acc["cop_weight"] += float(fz.sum())
         for t, c in zip(times, contacts):
             if c == 0:
@@ -205,16 +206,16 @@ class TwinRing:
         """x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] in the cascade convention; p_c is the lowest
         point of the spheres on the commanded ellipse."""
         r = self._last
-        return np.array([self.x[0], self.x[1], self.x[2], r[_ROW["tilt_rate"]], r[_ROW["heading_rate"]],
-                         r[_ROW["spin_rate"]], r[_ROW["lowest_x"]], r[_ROW["lowest_y"]]])
+        return np.array([self.x[0], self.x[1], self.x[2], r["tilt_rate"], r["heading_rate"],
+                         r["spin_rate"], r["lowest_x"], r["lowest_y"]])
 
     def kinetic_energy(self) -> float:
         """½ m|v|² + ½ ω·H + ½ Σ m_e ṙ_i² (J): the elements slide radially through the ellipse."""
         r = self._last
-        omega = np.array([r[_ROW[k]] for k in ("omega_x", "omega_y", "omega_z")])
+        omega = np.array([r[k] for k in ("omega_x", "omega_y", "omega_z")])
         s = 2 * math.pi * np.arange(self.n) / self.n + self.x[2]
-        _, dr_ds, dr_da, dr_db = ellipse_radius(s, r[_ROW["a"]], self.b)
-        rdot = dr_ds * r[_ROW["spin_rate"]] + dr_da * r[_ROW["da"]] + dr_db * self.db
+        _, dr_ds, dr_da, dr_db = ellipse_radius(s, r["a"], self.b)
+        rdot = dr_ds * r["spin_rate"] + dr_da * r["da"] + dr_db * self.db
         element = (self.scenario.ring.mass - self.settings.hub_mass) / self.n
         v = self.x[6:9]
         return float(0.5 * self.scenario.ring.mass * v @ v + 0.5 * omega @ self.x[9:12] + 0.5 * element * rdot @ rdot)
@@ -230,26 +231,26 @@ class TwinRing:
             force = acc["impulse"] / duration
             contacts, lift, pivot = acc["contacts"] / acc["samples"], acc["airborne"] / acc["samples"], acc["pivot"] / acc["samples"]
         else:  # no step since the last measure (t = 0): the instantaneous patch
-            force = np.array([r[_ROW["patch_force_x"]], r[_ROW["patch_force_y"]], r[_ROW["patch_force_z"]]])
-            contacts, lift, pivot = r[_ROW["patch_contacts"]], float(r[_ROW["patch_contacts"]] == 0), r[_ROW["patch_pivot_torque"]]
-        cop = acc["cop"] / acc["cop_weight"] if acc["cop_weight"] > 0 else np.array([r[_ROW["patch_cop_x"]], r[_ROW["patch_cop_y"]]])
+            force = np.array([r["patch_force_x"], r["patch_force_y"], r["patch_force_z"]])
+            contacts, lift, pivot = r["patch_contacts"], float(r["patch_contacts"] == 0), r["patch_pivot_torque"]
+        cop = acc["cop"] / acc["cop_weight"] if acc["cop_weight"] > 0 else np.array([r["patch_cop_x"], r["patch_cop_y"]])
         normal = float(force[2])
         friction = math.hypot(force[0], force[1])
         gravity = np.array(self.scenario.params()[2] * np.array([math.sin(self.params[3]), 0.0, -math.cos(self.params[3])]))
         com = self.x[3:6]
         out = {
-            "t": self.t, "heading_deg": math.degrees(r[_ROW["heading"]]), "tilt_deg": math.degrees(r[_ROW["tilt"]]),
-            "spin_rate": r[_ROW["spin_rate"]], "heading_rate": r[_ROW["heading_rate"]], "tilt_rate": r[_ROW["tilt_rate"]],
+            "t": self.t, "heading_deg": math.degrees(r["heading"]), "tilt_deg": math.degrees(r["tilt"]),
+            "spin_rate": r["spin_rate"], "heading_rate": r["heading_rate"], "tilt_rate": r["tilt_rate"],
             "com_x": com[0], "com_y": com[1], "com_z": com[2], "contact_x": cop[0], "contact_y": cop[1],
-            "speed": r[_ROW["speed"]], "a": r[_ROW["a"]], "b": self.b, "normal_force": normal,
+            "speed": r["speed"], "a": r["a"], "b": self.b, "normal_force": normal,
             "friction_x": force[0], "friction_y": force[1], "friction_ratio": friction / normal if normal > 0 else np.nan,
-            "theta": self.x[0], "psi": self.x[1], "phi": self.x[2], "dtheta": r[_ROW["tilt_rate"]],
-            "dpsi": r[_ROW["heading_rate"]], "dphi": r[_ROW["spin_rate"]], "pc_x": r[_ROW["lowest_x"]],
-            "pc_y": r[_ROW["lowest_y"]], "da": r[_ROW["da"]], "db": self.db, "ddb": self.ddb,
-            "I1": r[_ROW["I1"]], "I2": r[_ROW["I2"]], "I3": r[_ROW["I3"]], "kinetic_energy": self.kinetic_energy(),
+            "theta": self.x[0], "psi": self.x[1], "phi": self.x[2], "dtheta": r["tilt_rate"],
+            "dpsi": r["heading_rate"], "dphi": r["spin_rate"], "pc_x": r["lowest_x"],
+            "pc_y": r["lowest_y"], "da": r["da"], "db": self.db, "ddb": self.ddb,
+            "I1": r["I1"], "I2": r["I2"], "I3": r["I3"], "kinetic_energy": self.kinetic_energy(),
             "potential_energy": -self.scenario.ring.mass * float(gravity @ com),
             "contacts": contacts, "tracking_error_mm": 0.0, "lift_off": lift, "pivot_torque": pivot,
-            "window_clearance_mm": 1000.0 * float(r[_ROW["patch_edge_clearance"]]),
+            "window_clearance_mm": 1000.0 * float(r["patch_edge_clearance"]),
         }
         self._reset_accumulators()
         return {k: float(v) for k, v in out.items()}
