@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
 OUT ?= out
 
-.PHONY: all derive validate test test-fast bench mpc sweep-demo clean
+.PHONY: all derive validate lint test test-fast bench mpc sweep-demo clean
 
 all: validate
 
@@ -24,6 +24,11 @@ derive: $(STAMP)
 validate: derive
 	$(PY) -m cobra_casadi validate --out $(OUT)/validate
 
+## lint: ruff (lint and format check, lines within 100 characters)
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
 ## test: the whole test suite (slow tests included)
 test: derive
 	$(PY) -m pytest -q
@@ -39,7 +44,7 @@ bench: derive
 
 ## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md
 mpc: derive
-	$(PY) -m cobra_casadi.mpc_demo --out $(OUT)/mpc
+	$(PY) -m cobra_casadi.control.demo --out $(OUT)/mpc
 
 ## sweep-demo: impulse timing x amplitude map -> $(OUT)/sweep
 sweep-demo: derive

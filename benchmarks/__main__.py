@@ -1,4 +1,5 @@
 """`make bench`: every benchmark of the project, printed figure by figure with its baseline."""
+
 import importlib
 import sys
 

@@ -9,6 +9,7 @@
    scipy.integrate.solve_ivp (RK45, same tolerances) on the SymPy-lambdified cascade RHS.
 4. A whole `cobra simulate` process on the paper scenario, figures included.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -29,7 +30,9 @@ HARNESS = r"""
 typedef long long int casadi_int;
 extern int tumbling_rhs(const double** arg, double** res, casadi_int* iw, double* w, int mem);
 extern int tumbling_rhs_work(casadi_int*, casadi_int*, casadi_int*, casadi_int*);
-static double now(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec; }
+static double now(void) {
+  struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t); return t.tv_sec + 1e-9 * t.tv_nsec;
+}
 /* Calls tumbling_rhs n times on inputs that change every call; returns seconds per call. */
 double loop_tumbling_rhs(long n, const double* x0, const double* y, const double* p, double* out) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
@@ -39,7 +42,9 @@ double loop_tumbling_rhs(long n, const double* x0, const double* y, const double
   for (int k = 0; k < 8; k++) x[k] = x0[k];
   arg[0] = x; arg[1] = y; arg[2] = p; res[0] = out;
   double acc = 0, t0 = now();
-  for (long i = 0; i < n; i++) { x[0] = x0[0] + 1e-9 * (double)(i & 1023); tumbling_rhs(arg, res, iw, w, 0); acc += out[3]; }
+  for (long i = 0; i < n; i++) {
+    x[0] = x0[0] + 1e-9 * (double)(i & 1023); tumbling_rhs(arg, res, iw, w, 0); acc += out[3];
+  }
   double dt = (now() - t0) / (double)n;
   out[0] += 0 * acc;
   return dt;
@@ -67,10 +72,15 @@ def bench_derive():
         compile_s = time.perf_counter() - t0
     tm = manifest["_timing"]
     total = tm["derive_s"] + tm["codegen_s"] + compile_s
-    print(f"make derive (clean): derivation {tm['derive_s']:.2f} s, code generation {tm['codegen_s']:.2f} s, "
-          f"compilation {compile_s:.2f} s, total {total:.2f} s (goal < 60 s)")
+    print(
+        f"make derive (clean): derivation {tm['derive_s']:.2f} s, code generation "
+        f"{tm['codegen_s']:.2f} s, "
+        f"compilation {compile_s:.2f} s, total {total:.2f} s (goal < 60 s)"
+    )
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "cobra_derivation"], cwd=REPO, check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "cobra_derivation"], cwd=REPO, check=True, capture_output=True
+    )
     print(f"make derive (nothing changed): {time.perf_counter() - t0:.3f} s (goal < 2 s)")
 
 
@@ -98,8 +108,20 @@ def bench_rhs():
         src.write_text(HARNESS)
         so = Path(d) / "libharness.so"
         library = model.libraries["cobra_model"]
-        subprocess.run(["gcc", "-O2", "-fPIC", "-shared", str(src), str(library), "-o", str(so),
-                        f"-Wl,-rpath,{library.parent}"], check=True)
+        subprocess.run(
+            [
+                "gcc",
+                "-O2",
+                "-fPIC",
+                "-shared",
+                str(src),
+                str(library),
+                "-o",
+                str(so),
+                f"-Wl,-rpath,{library.parent}",
+            ],
+            check=True,
+        )
         lib = ctypes.CDLL(str(so))
         lib.loop_tumbling_rhs.restype = ctypes.c_double
         dp = ctypes.POINTER(ctypes.c_double)
@@ -117,9 +139,15 @@ def bench_rhs():
     cols = [np.full(n, v) for v in np_args]
     np_vec = _median_time(lambda: f_np(*cols), repeat=5) / n
     ok = "meets" if c_loop <= 1e-6 else "MISSES"
-    print(f"tumbling RHS, compiled C, C call in a loop:    {c_loop * 1e9:8.1f} ns per evaluation ({ok} the 1 us goal)")
+    print(
+        f"tumbling RHS, compiled C, C call in a loop:    {c_loop * 1e9:8.1f} ns per evaluation "
+        f"({ok} the 1 us goal)"
+    )
     print(f"tumbling RHS, compiled C, casadi map batch:    {c_map * 1e9:8.1f} ns per evaluation")
-    print(f"tumbling RHS, compiled C, one Python call:     {c_call * 1e9:8.1f} ns per call (Python and DM overhead)")
+    print(
+        f"tumbling RHS, compiled C, one Python call:     {c_call * 1e9:8.1f} ns per call (Python "
+        "and DM overhead)"
+    )
     print(f"tumbling RHS, SymPy lambdified to NumPy, call: {np_call * 1e9:8.1f} ns per call")
     print(f"tumbling RHS, SymPy lambdified, vectorised:    {np_vec * 1e9:8.1f} ns per evaluation")
     print(f"  ratio lambdified call / compiled C call:     {np_call / c_loop:8.0f}x (goal >= 20x)")
@@ -185,26 +213,55 @@ def bench_cvodes():
     rhs = lambdified_cascade(sc.ring.mass_model)
     sig, par = sc.signal_vector(), sc.params()
     t0 = time.perf_counter()
-    sol = solve_ivp(lambda t, x: rhs(t, x, sig, par), (0, sc.run.duration), x0, method="RK45",
-                    rtol=sc.run.rtol, atol=sc.run.atol, t_eval=times)
+    sol = solve_ivp(
+        lambda t, x: rhs(t, x, sig, par),
+        (0, sc.run.duration),
+        x0,
+        method="RK45",
+        rtol=sc.run.rtol,
+        atol=sc.run.atol,
+        t_eval=times,
+    )
     t_ivp = time.perf_counter() - t0
     diff = np.max(np.abs(sol.y[:6, -1] - x_cv[:6, -1]))
     ok = "meets" if t_cv <= 5e-3 else "MISSES"
-    print(f"CVODES, paper scenario 4 s (compiled, in-process): {t_cv * 1e3:7.2f} ms ({ok} the 5 ms goal; "
-          f"{stats['nsteps']} steps, {stats['nfevals']} RHS evaluations)")
+    print(
+        f"CVODES, paper scenario 4 s (compiled, in-process): {t_cv * 1e3:7.2f} ms ({ok} the 5 ms "
+        "goal; "
+        f"{stats['nsteps']} steps, {stats['nfevals']} RHS evaluations)"
+    )
     print(f"simulate() incl. outputs on the 401-point grid:    {t_sim * 1e3:7.2f} ms")
-    print(f"solve_ivp RK45 on the SymPy-lambdified cascade:    {t_ivp * 1e3:7.0f} ms ({sol.nfev} RHS evaluations)")
-    print(f"  ratio solve_ivp / CVODES:                        {t_ivp / t_cv:7.0f}x (goal >= 50x); "
-          f"final states differ by {diff:.1e}")
+    print(
+        f"solve_ivp RK45 on the SymPy-lambdified cascade:    {t_ivp * 1e3:7.0f} ms ({sol.nfev} "
+        "RHS evaluations)"
+    )
+    print(
+        f"  ratio solve_ivp / CVODES:                        {t_ivp / t_cv:7.0f}x (goal >= 50x); "
+        f"final states differ by {diff:.1e}"
+    )
 
 
 def bench_cli():
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "cobra_casadi", "simulate", str(REPO / "scenarios" / "paper_impulse.toml"),
-                        "--out", d], check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "cobra_casadi",
+                "simulate",
+                str(REPO / "scenarios" / "paper_impulse.toml"),
+                "--out",
+                d,
+            ],
+            check=True,
+            capture_output=True,
+        )
         dt = time.perf_counter() - t0
-    print(f"whole `cobra simulate paper_impulse.toml` process, figures included: {dt:.2f} s (goal < 5 s)")
+    print(
+        f"whole `cobra simulate paper_impulse.toml` process, figures included: {dt:.2f} s (goal < "
+        "5 s)"
+    )
 
 
 def run():

@@ -1,7 +1,7 @@
 """Heading NMPC (issue 5): solve time per step, tracking, do-mpc side by side, reachability.
 
 ``run()`` prints, on this machine:
-  1. the default controller (settings in cobra_casadi/mpc_settings.py) on the cascade plant over
+  1. the default controller (settings in cobra_casadi/control/settings.py) on the cascade plant over
      6 s from the paper's initial state for hold, step:+10 and step:-10: RMS heading error after
      2 s against the goals (1.5, 4, 1.5 deg), min normal force vs N_min, solve time median / p90
      / max against 5 ms / 25 ms;
@@ -17,12 +17,12 @@
 
     python -m benchmarks.bench_mpc [--quick]
 """
+
 from __future__ import annotations
 
 import math
 import sys
 import time
-
 import warnings
 
 import numpy as np
@@ -43,19 +43,21 @@ def _scenario():
 
 
 class DoMPCController:
-    """do-mpc with its defaults on our OCP, behind the interface run_closed_loop drives."""
+    """do-mpc with its defaults on our OCP, a controller run_closed_loop drives like its own
+    (reset, call, failures, init, solver_name, compiled)."""
 
-    class _Name:
-        name = "do-mpc"
-        compiled = False
+    solver_name = "do-mpc"
+    compiled = False
 
     def __init__(self, ocp):
         import casadi as ca
         import do_mpc
 
-        from cobra_casadi.mpc import NZ, NU, W_SLACK
+        from cobra_casadi.control import NU, NZ
+        from cobra_casadi.control.settings import W_SLACK
 
-        self.ocp, self.failures, self.solver = ocp, 0, self._Name()
+        self.ocp, self.failures = ocp, 0
+        self.init = {"solve_ms": 0.0, "status": "not started"}
         s = ocp.settings
         model = do_mpc.model.Model("continuous", "SX")
         z = model.set_variable("_x", "z", (NZ, 1))
@@ -69,9 +71,14 @@ class DoMPCController:
         mpc.settings.store_full_solution = False
         mpc.settings.supress_ipopt_output()
         err = z[1] - math.pi - ref
-        lterm = (s.w_heading * err ** 2 + s.w_db * z[6] ** 2 + s.w_tilt_rate * z[2] ** 2 + s.w_ddb * u[0] ** 2
-                 + W_SLACK * (u[1] + u[1] ** 2))
-        mpc.set_objective(lterm=lterm, mterm=(s.w_heading + s.w_terminal) * err ** 2)
+        lterm = (
+            s.w_heading * err**2
+            + s.w_db * z[6] ** 2
+            + s.w_tilt_rate * z[2] ** 2
+            + s.w_ddb * u[0] ** 2
+            + W_SLACK * (u[1] + u[1] ** 2)
+        )
+        mpc.set_objective(lterm=lterm, mterm=(s.w_heading + s.w_terminal) * err**2)
         big = 1e20
         mpc.bounds["lower", "_x", "z"] = np.where(np.isfinite(ocp.z_lb), ocp.z_lb, -big)
         mpc.bounds["upper", "_x", "z"] = np.where(np.isfinite(ocp.z_ub), ocp.z_ub, big)
@@ -83,7 +90,9 @@ class DoMPCController:
         self._ref = lambda t: np.zeros_like(np.asarray(t, dtype=float))
 
         def tvp_fun(t_now):
-            r = np.radians(self._ref(float(np.asarray(t_now).ravel()[0]) + ocp.dt * np.arange(ocp.N + 1)))
+            r = np.radians(
+                self._ref(float(np.asarray(t_now).ravel()[0]) + ocp.dt * np.arange(ocp.N + 1))
+            )
             for k in range(ocp.N + 1):
                 tvp["_tvp", k, "ref"] = r[k]
             return tvp
@@ -100,22 +109,28 @@ class DoMPCController:
         self.mpc.set_initial_guess()
         t = time.perf_counter()
         self.mpc.make_step(np.asarray(z0, dtype=float))  # the cold first solve, before the loop
-        self.init = {"solve_ms": (time.perf_counter() - t) * 1e3,
-                     "status": self.mpc.solver_stats.get("return_status")}
+        self.init = {
+            "solve_ms": (time.perf_counter() - t) * 1e3,
+            "status": self.mpc.solver_stats.get("return_status"),
+        }
         self.mpc.t0 = t0
 
     def __call__(self, z, t, reference):
-        from cobra_casadi.mpc import StepInfo
+        from cobra_casadi.control import StepInfo
 
         self._ref = reference
         self.mpc.t0 = t
         t0 = time.perf_counter()
         try:
             u = np.array(self.mpc.make_step(np.asarray(z, dtype=float))).ravel()
-            status = "ok" if self.mpc.solver_stats.get("success") else str(self.mpc.solver_stats.get("return_status"))
+            status = (
+                "ok"
+                if self.mpc.solver_stats.get("success")
+                else str(self.mpc.solver_stats.get("return_status"))
+            )
         except Exception as exc:  # noqa: BLE001
             u, status = np.zeros(2), f"error:{type(exc).__name__}"
-        u0 = self.ocp.safe_input(z, float(u[0]))
+        u0 = self.ocp.safety.safe_input(z, float(u[0]))
         ms = (time.perf_counter() - t0) * 1e3  # as ours: the solve and the safety filter
         if status != "ok":
             self.failures += 1
@@ -124,42 +139,60 @@ class DoMPCController:
 
 def _line(name, s):
     sm = s["solve_ms"]
-    return (f"  {name:<22} {s['reference']:<9} RMS>2s {s['rms_heading_error_after_2s_deg']:6.2f} deg  "
-            f"RMS>1s {s['rms_heading_error_deg']:6.2f} deg  min N {s['min_normal_force_N']:6.2f} N  "
-            f"solve med {sm['median']:8.2f}  p90 {sm['p90']:8.2f}  max {sm['max']:8.2f} ms  "
-            f"failures {s['solver_failures']}")
+    return (
+        f"  {name:<22} {s['reference']:<9} RMS>2s {s['rms_heading_error_after_2s_deg']:6.2f} deg  "
+        f"RMS>1s {s['rms_heading_error_deg']:6.2f} deg  min N {s['min_normal_force_N']:6.2f} N  "
+        f"solve med {sm['median']:8.2f}  p90 {sm['p90']:8.2f}  max {sm['max']:8.2f} ms  "
+        f"failures {s['solver_failures']}"
+    )
 
 
 def bench_tracking(duration=6.0, references=("hold", "step:+10", "step:-10")):
-    from cobra_casadi.mpc import run_closed_loop
+    from cobra_casadi.control import run_closed_loop
 
     sc = _scenario()
     s = sc.mpc
-    print(f"-- tracking on the cascade plant, {duration:g} s from the paper's initial state "
-          f"(solver {s.solver}, N = {s.horizon}, dt = {s.control_dt} s, rk_steps = {s.rk_steps}, posture {s.posture})")
+    print(
+        f"-- tracking on the cascade plant, {duration:g} s from the paper's initial state "
+        f"(solver {s.solver}, N = {s.horizon}, dt = {s.control_dt} s, rk_steps = {s.rk_steps}, "
+        f"posture {s.posture})"
+    )
     out = {}
     for ref in references:
         r = run_closed_loop(sc, ref, duration=duration, progress=False)
         out[ref] = r.summary
         g = GOALS_RMS.get(ref)
         ok = r.summary["rms_heading_error_after_2s_deg"] <= g if g else None
-        print(_line("ours", r.summary) + (f"  goal <= {g} deg: {'met' if ok else 'NOT met'}" if g else ""))
+        print(
+            _line("ours", r.summary)
+            + (f"  goal <= {g} deg: {'met' if ok else 'NOT met'}" if g else "")
+        )
         v = r.summary["constraint_violations"]
-        print(f"    N_min {r.summary['n_min_N']:.2f} N: samples below {v['normal_force_below_n_min']}; "
-              f"initial solve {r.summary['initial_solve']['solve_ms']:.0f} ms before t = 0")
+        print(
+            f"    N_min {r.summary['n_min_N']:.2f} N: samples below "
+            f"{v['normal_force_below_n_min']}; "
+            f"initial solve {r.summary['initial_solve']['solve_ms']:.0f} ms before t = 0"
+        )
     med = max(o["solve_ms"]["median"] for o in out.values())
     mx = max(o["solve_ms"]["max"] for o in out.values())
-    print(f"  solve time: worst median {med:.2f} ms (goal <= {GOAL_MEDIAN_MS}), worst max {mx:.2f} ms "
-          f"(goal <= {GOAL_MAX_MS}): {'met' if med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS else 'NOT met'}")
+    print(
+        f"  solve time: worst median {med:.2f} ms (goal <= {GOAL_MEDIAN_MS}), worst max {mx:.2f} "
+        "ms "
+        f"(goal <= {GOAL_MAX_MS}): "
+        f"{'met' if med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS else 'NOT met'}"
+    )
     return out
 
 
 def bench_do_mpc(duration=3.0, reference="hold"):
-    from cobra_casadi.mpc import HeadingOCP, run_closed_loop
+    from cobra_casadi.control import HeadingOCP, run_closed_loop
 
     sc = _scenario()
-    print(f"-- do-mpc (defaults) vs ours on the same OCP, {reference}, {duration:g} s, cascade plant, "
-          f"N = {sc.mpc.horizon}, dt = {sc.mpc.control_dt} s")
+    print(
+        f"-- do-mpc (defaults) vs ours on the same OCP, {reference}, {duration:g} s, cascade "
+        "plant, "
+        f"N = {sc.mpc.horizon}, dt = {sc.mpc.control_dt} s"
+    )
     try:
         import do_mpc  # noqa: F401
     except ImportError:
@@ -167,34 +200,45 @@ def bench_do_mpc(duration=3.0, reference="hold"):
         return None
     ours = run_closed_loop(sc, reference, duration=duration, progress=False).summary
     ctrl = DoMPCController(HeadingOCP(sc, sc.mpc))
-    theirs = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
+    theirs = run_closed_loop(
+        sc, reference, duration=duration, progress=False, controller=ctrl
+    ).summary
     print(_line("ours (" + ours["solver"] + ")", ours))
     print(_line("do-mpc", theirs))
     ratio = theirs["solve_ms"]["median"] / ours["solve_ms"]["median"]
     better = ours["rms_heading_error_deg"] <= theirs["rms_heading_error_deg"]
-    print(f"  median solve-time ratio do-mpc / ours = {ratio:.0f}x (goal >= {GOAL_RATIO:g}x); tracking (RMS after "
-          f"1 s) ours {ours['rms_heading_error_deg']:.2f} vs do-mpc {theirs['rms_heading_error_deg']:.2f} deg: "
-          f"{'equal or better' if better else 'worse'}")
+    print(
+        f"  median solve-time ratio do-mpc / ours = {ratio:.0f}x (goal >= {GOAL_RATIO:g}x); "
+        "tracking (RMS after "
+        f"1 s) ours {ours['rms_heading_error_deg']:.2f} vs do-mpc "
+        f"{theirs['rms_heading_error_deg']:.2f} deg: "
+        f"{'equal or better' if better else 'worse'}"
+    )
     return ours, theirs, ratio
 
 
 def bench_reachability(times=(1.0, 2.0, 4.0)):
-    from cobra_casadi.mpc import reachable_headings
+    from cobra_casadi.control import reachable_headings
 
     sc = _scenario()
-    print(f"-- reachable heading from the paper's initial state (|db| <= {sc.mpc.db_max} m/s, "
-          f"|ddb| <= {sc.mpc.ddb_max} m/s^2, N >= (n_min_frac + n_backoff_frac) m g cos(alpha), open-loop IPOPT, local optima)")
+    print(
+        f"-- reachable heading from the paper's initial state (|db| <= {sc.mpc.db_max} m/s, "
+        f"|ddb| <= {sc.mpc.ddb_max} m/s^2, N >= (n_min_frac + n_backoff_frac) m g cos(alpha), "
+        "open-loop IPOPT, local optima)"
+    )
     rows = reachable_headings(sc, times)
     for r in rows:
-        print(f"  t = {r['time_s']:.1f} s: [{r['min_deg']:+7.2f}, {r['max_deg']:+7.2f}] deg "
-              f"({r['min_status']}, {r['max_status']}; {r['min_wall_s'] + r['max_wall_s']:.0f} s)")
+        print(
+            f"  t = {r['time_s']:.1f} s: [{r['min_deg']:+7.2f}, {r['max_deg']:+7.2f}] deg "
+            f"({r['min_status']}, {r['max_status']}; {r['min_wall_s'] + r['max_wall_s']:.0f} s)"
+        )
     return rows
 
 
 def bench_whole_run(duration=6.0, reference="step:+10"):
     import dataclasses
 
-    from cobra_casadi.mpc import Controller, HeadingOCP, NLPSolver, StepInfo, run_closed_loop
+    from cobra_casadi.control import Controller, HeadingOCP, NLPSolver, StepInfo, run_closed_loop
 
     class WholeRunOptimum(Controller):
         """The whole run as one OCP (horizon = duration), solved to convergence by IPOPT in
@@ -203,25 +247,36 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
         def __call__(self, z, t, reference):
             U = self.ocp.split(self.w)[1]  # the plan of t = 0: never shifted
             k = min(int(round(t / self.ocp.dt)), len(U) - 1)
-            return self.ocp.safe_input(z, float(U[k, 0])), StepInfo("ok", 0.0, False, float("nan"), float("nan"))
+            return self.ocp.safety.safe_input(z, float(U[k, 0])), StepInfo(
+                "ok", 0.0, False, float("nan"), float("nan")
+            )
 
     sc = _scenario()
     n = int(round(duration / sc.mpc.control_dt))
     ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n))
     g = GOALS_RMS.get(reference)
-    print(f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT, perfect model and "
-          f"future), inputs applied open loop to the cascade plant:")
+    print(
+        f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT, perfect "
+        "model and "
+        f"future), inputs applied open loop to the cascade plant:"
+    )
     out = {}
     # the controller's cost (heading error from t = 0), and the metric itself (from t = 2 s):
     # the second is the best any controller can reach on "RMS after 2 s" (up to local optima)
     for label, track_from in (("controller's cost", 0.0), ("cost = the metric", 2.0)):
         ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000, track_from_s=track_from))
-        r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl).summary
+        r = run_closed_loop(
+            sc, reference, duration=duration, progress=False, controller=ctrl
+        ).summary
         out[label] = r
-        print(f"  {label:<18} RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= {g} deg), "
-              f"min N {r['min_normal_force_N']:.2f} N, samples below N_min "
-              f"{r['constraint_violations']['normal_force_below_n_min']} (IPOPT {ctrl.init['status']}, "
-              f"{ctrl.init['solve_ms'] / 1e3:.0f} s)")
+        print(
+            f"  {label:<18} RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= "
+            f"{g} deg), "
+            f"min N {r['min_normal_force_N']:.2f} N, samples below N_min "
+            f"{r['constraint_violations']['normal_force_below_n_min']} (IPOPT "
+            f"{ctrl.init['status']}, "
+            f"{ctrl.init['solve_ms'] / 1e3:.0f} s)"
+        )
     return out
 
 

@@ -1,12 +1,15 @@
 """The ``cobra`` command line (also ``python -m cobra_casadi``).
 
-  cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|discrete] [--engine pybullet|twin]
+  cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|discrete]
+                 [--engine pybullet|twin]
   cobra validate [SCENARIOS ...] --out DIR [--engine pybullet|twin]
-  cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR [--engine pybullet|twin]
+  cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR
+            [--engine pybullet|twin]
   cobra sweep SWEEP.toml --out DIR
 
 Errors print one line ``cobra: error: ...`` and exit with status 2, leaving no output files.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,10 +24,11 @@ class CommandError(Exception):
 
 
 def _simulate(args) -> int:
+    from .figures.runs import plot_runs
     from .output import atomic_output, write_csv, write_json
-    from .plots import plot_runs
     from .scenario import Scenario
-    from .simulate import CSV_COLUMNS, SimulationError, simulate
+    from .simulate import simulate
+    from .trajectory import CSV_COLUMNS, SimulationError
 
     scenarios = [with_engine(Scenario.from_toml(p), args.engine) for p in args.scenarios]
     names = [s.name for s in scenarios]
@@ -43,13 +47,22 @@ def _simulate(args) -> int:
             raise CommandError(str(exc)) from None
         runs.append(traj)
         s = traj.summary()
-        msg = (f"{sc.name} ({traj.model}, {sc.ring.mass_model}): heading {s['final_heading_deg']:+.2f} deg, "
-               f"tilt {s['final_tilt_deg']:+.2f} deg at t = {s['duration']:.3g} s; min normal force "
-               f"{s['min_normal_force_N']:.2f} N at {s['min_normal_force_time_s']:.3g} s")
+        msg = (
+            f"{sc.name} ({traj.model}, {sc.ring.mass_model}): heading "
+            f"{s['final_heading_deg']:+.2f} deg, "
+            f"tilt {s['final_tilt_deg']:+.2f} deg at t = {s['duration']:.3g} s; min normal force "
+            f"{s['min_normal_force_N']:.2f} N at {s['min_normal_force_time_s']:.3g} s"
+        )
         print(msg)
         if traj.contact_loss_time is not None:
-            print(f"{sc.name}: contact lost (normal force <= 0) at t = {traj.contact_loss_time:.4f} s"
-                  + (" - run stopped there" if sc.run.on_contact_loss == "stop" else " - continued (warn)"))
+            print(
+                f"{sc.name}: contact lost (normal force <= 0) at t = {traj.contact_loss_time:.4f} s"
+                + (
+                    " - run stopped there"
+                    if sc.run.on_contact_loss == "stop"
+                    else " - continued (warn)"
+                )
+            )
     from cobra_sim.contact import EXTRA_COLUMNS as extra
 
     with atomic_output(args.out) as tmp:
@@ -58,7 +71,11 @@ def _simulate(args) -> int:
             folder.mkdir(parents=True, exist_ok=True)
             write_csv(folder / "trajectory.csv", traj.columns, list(CSV_COLUMNS) + list(extra))
             write_json(folder / "summary.json", traj.summary())
-        marks = [(t.contact_loss_time, f"contact loss {t.scenario.name}") for t in runs if t.contact_loss_time is not None]
+        marks = [
+            (t.contact_loss_time, f"contact loss {t.scenario.name}")
+            for t in runs
+            if t.contact_loss_time is not None
+        ]
         plot_runs([(f"{t.scenario.name} ({t.model})", t.columns) for t in runs], tmp, marks=marks)
     print(f"wrote {args.out}")
     return 0
@@ -70,8 +87,12 @@ def with_engine(scenario, engine):
 
 
 def _add_engine(parser, what):
-    parser.add_argument("--engine", choices=("pybullet", "twin"), default=None,
-                        help=f"{what} (default: the scenario's [discrete] engine)")
+    parser.add_argument(
+        "--engine",
+        choices=("pybullet", "twin"),
+        default=None,
+        help=f"{what} (default: the scenario's [discrete] engine)",
+    )
 
 
 def _validate(args) -> int:
@@ -81,7 +102,7 @@ def _validate(args) -> int:
 
 
 def _mpc(args) -> int:
-    from .mpc import main_mpc
+    from .control import main_mpc
 
     return main_mpc(args)
 
@@ -93,20 +114,32 @@ def _sweep(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="cobra", description="COBRA tumbling-ring model: simulate, validate, control, sweep.")
+    ap = argparse.ArgumentParser(
+        prog="cobra", description="COBRA tumbling-ring model: simulate, validate, control, sweep."
+    )
     sub = ap.add_subparsers(dest="command", required=True)
-    sp = sub.add_parser("simulate", help="integrate scenarios (cascade model with CVODES, or the discrete ring)")
-    sp.add_argument("scenarios", nargs="+", type=Path, help="scenario TOML files (several: overlaid figures)")
+    sp = sub.add_parser(
+        "simulate", help="integrate scenarios (cascade model with CVODES, or the discrete ring)"
+    )
+    sp.add_argument(
+        "scenarios", nargs="+", type=Path, help="scenario TOML files (several: overlaid figures)"
+    )
     sp.add_argument("--out", required=True, type=Path, help="output folder")
     sp.add_argument("--model", choices=("cascade", "discrete"), default="cascade")
     _add_engine(sp, "the discrete ring's engine: PyBullet or the engine-free twin")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_simulate)
 
-    vp = sub.add_parser("validate", help="the paper's comparison: cascade model vs the discrete ring")
-    vp.add_argument("scenarios", nargs="*", type=Path, help="scenario pair (default: the paper's two)")
+    vp = sub.add_parser(
+        "validate", help="the paper's comparison: cascade model vs the discrete ring"
+    )
+    vp.add_argument(
+        "scenarios", nargs="*", type=Path, help="scenario pair (default: the paper's two)"
+    )
     vp.add_argument("--out", required=True, type=Path)
-    vp.add_argument("--thresholds", type=Path, default=None, help="validation.toml (default: the repo's)")
+    vp.add_argument(
+        "--thresholds", type=Path, default=None, help="validation.toml (default: the repo's)"
+    )
     vp.add_argument("--quiet", action="store_true")
     _add_engine(vp, "run only this engine's ring (default: both, PyBullet and the twin)")
     vp.set_defaults(func=_validate)
@@ -114,7 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     mp = sub.add_parser("mpc", help="closed-loop heading control")
     mp.add_argument("scenario", type=Path)
     mp.add_argument("--plant", choices=("cascade", "discrete"), default="cascade")
-    mp.add_argument("--reference", default="hold", help="hold | step:+10 | step:-10 | CSV of (t, heading_deg)")
+    mp.add_argument(
+        "--reference", default="hold", help="hold | step:+10 | step:-10 | CSV of (t, heading_deg)"
+    )
     mp.add_argument("--solver", default=None, help="override [mpc] solver")
     mp.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
     mp.add_argument("--out", required=True, type=Path)
@@ -125,8 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
     wp = sub.add_parser("sweep", help="parameter sweeps of the input's heading effect")
     wp.add_argument("sweep", type=Path)
     wp.add_argument("--out", required=True, type=Path)
-    wp.add_argument("--dask", default=None, help="tcp://host:port of a dask.distributed scheduler, or 'local'")
-    wp.add_argument("--workers", type=int, default=None, help="local processes (default: every core)")
+    wp.add_argument(
+        "--dask", default=None, help="tcp://host:port of a dask.distributed scheduler, or 'local'"
+    )
+    wp.add_argument(
+        "--workers", type=int, default=None, help="local processes (default: every core)"
+    )
     wp.add_argument("--resume", action="store_true", help="skip points already in DIR")
     wp.add_argument("--yes", action="store_true", help="allow more points than max_points")
     wp.add_argument("--quiet", action="store_true")

@@ -11,14 +11,14 @@ check_shape(), check_physical()   the input checks every entry point runs first.
 
 generated/ must match derivation/: a manifest whose source hash differs is refused with an
 error that says to run ``make derive``; missing libraries are compiled from the committed C
-(cobra_derivation.build_info.compile_libraries: in parallel, under a temporary name, renamed
+(cobra_build.compile_libraries: in parallel, under a temporary name, renamed
 into place).
 """
+
 from __future__ import annotations
 
 import json
 import math
-import os
 import threading
 import warnings
 from dataclasses import dataclass, field
@@ -27,18 +27,18 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from cobra_derivation.build_info import FEASIBLE_FRACTION, BuildLock, compile_libraries, source_hash
-
-REPO = Path(__file__).resolve().parent.parent
-MASS_MODELS = ("arc", "angle")
+from cobra_build import (
+    FEASIBLE_FRACTION,
+    MASS_MODELS,
+    BuildLock,
+    compile_libraries,
+    generated_dir,
+    source_hash,
+)
 
 
 class ModelOutOfDate(RuntimeError):
     """generated/ does not match derivation/ (or is missing)."""
-
-
-def generated_dir() -> Path:
-    return Path(os.environ.get("COBRA_GENERATED_DIR", REPO / "generated"))
 
 
 def shape_band(perimeter: float) -> tuple[float, float]:
@@ -72,7 +72,8 @@ def check_shape(b, perimeter: float, what: str = "b") -> None:
     if bad.size:
         raise ValueError(
             f"{what} = {bad[0]:.6g} m is outside the feasible band [{lo:.6g}, {hi:.6g}] m "
-            f"({FEASIBLE_FRACTION[0]:.0%}..{FEASIBLE_FRACTION[1]:.0%} of P/4 = {perimeter / 4:.6g} m "
+            f"({FEASIBLE_FRACTION[0]:.0%}..{FEASIBLE_FRACTION[1]:.0%} of P/4 = "
+            f"{perimeter / 4:.6g} m "
             f"for perimeter {perimeter:.6g} m; the ellipse degenerates at 0 and P/4)"
         )
 
@@ -132,15 +133,22 @@ class Model:
         a, dadb = self.function("semi_axis_a")(b, perimeter)
         return float(a), float(dadb)
 
-    def posture(self, b: float, db: float, mass: float, perimeter: float, mass_model: str = "arc") -> dict:
-        """Posture outputs: a (m), da (m/s), inertia [I1, I2, I3] (kg m²), inertia_rate (kg m²/s)."""
+    def posture(
+        self, b: float, db: float, mass: float, perimeter: float, mass_model: str = "arc"
+    ) -> dict:
+        """Posture outputs: a (m), da (m/s), inertia [I1, I2, I3] (kg m²), inertia_rate (kg
+        m²/s)."""
         _check_mass_model(mass_model)
         check_physical(mass, perimeter)
         check_shape(b, perimeter)
         check_finite("db", db)
         out = self.function(f"posture_{mass_model}")(b, db, mass, perimeter)
-        return {"a": float(out[0]), "da": float(out[1]),
-                "inertia": np.array(out[2]).ravel(), "inertia_rate": np.array(out[3]).ravel()}
+        return {
+            "a": float(out[0]),
+            "da": float(out[1]),
+            "inertia": np.array(out[2]).ravel(),
+            "inertia_rate": np.array(out[3]).ravel(),
+        }
 
     def perimeter(self, a: float, b: float) -> float:
         """P(a, b) (m) of the ellipse with semi-axes a, b (m)."""
@@ -166,14 +174,18 @@ class Model:
         check_shape(b, params[1])
         check_finite("x", x)
         check_finite("shape rates", [db, ddb])
-        vals = np.array(self.function(f"cascade_outputs_{mass_model}")(x, [b, db, ddb], params)).ravel()
+        vals = np.array(
+            self.function(f"cascade_outputs_{mass_model}")(x, [b, db, ddb], params)
+        ).ravel()
         return dict(zip(self.output_columns, vals))
 
 
 def check_params(params) -> None:
     """params = [mass (kg), perimeter (m), gravity (m/s²), slope (rad)]."""
     if len(params) != 4:
-        raise ValueError(f"params must be [mass, perimeter, gravity, slope], got {len(params)} values")
+        raise ValueError(
+            f"params must be [mass, perimeter, gravity, slope], got {len(params)} values"
+        )
     check_physical(params[0], params[1])
     check_finite("gravity", params[2])
     check_finite("slope", params[3])
@@ -203,8 +215,10 @@ def _compile_missing(gen: Path, manifest: dict) -> dict | None:
         if not _WARNED:
             warnings.warn(
                 f"cobra_casadi: could not compile the C of {gen} ({exc}); "
-                "using the serialized SX functions (slower). Install a C compiler and run `make derive`.",
-                RuntimeWarning, stacklevel=3,
+                "using the serialized SX functions (slower). Install a C compiler and run `make "
+                "derive`.",
+                RuntimeWarning,
+                stacklevel=3,
             )
             _WARNED = True
         return None
@@ -222,19 +236,29 @@ def load_model(directory: Path | None = None, *, compiled: bool = True) -> Model
         try:
             manifest = json.loads((gen / "manifest.json").read_text())
         except (OSError, ValueError) as exc:
-            raise ModelOutOfDate(f"no usable {gen / 'manifest.json'} ({exc}): run `make derive`") from exc
+            raise ModelOutOfDate(
+                f"no usable {gen / 'manifest.json'} ({exc}): run `make derive`"
+            ) from exc
         expected = source_hash()
         if manifest.get("source_hash") != expected:
             raise ModelOutOfDate(
-                f"{gen} was generated from other derivation sources (manifest {manifest.get('source_hash', '?')[:12]}, "
+                f"{gen} was generated from other derivation sources (manifest "
+                f"{manifest.get('source_hash', '?')[:12]}, "
                 f"derivation/ {expected[:12]}): run `make derive`"
             )
         for lib in manifest.get("libraries", {}).values():
             c_path = gen / lib["c_source"]
-            if not c_path.exists() or hashlib.sha256(c_path.read_bytes()).hexdigest() != lib["c_sha256"]:
-                raise ModelOutOfDate(f"{c_path} is missing or differs from its manifest: run `make derive`")
+            if (
+                not c_path.exists()
+                or hashlib.sha256(c_path.read_bytes()).hexdigest() != lib["c_sha256"]
+            ):
+                raise ModelOutOfDate(
+                    f"{c_path} is missing or differs from its manifest: run `make derive`"
+                )
         serialized = json.loads((gen / "functions.json").read_text())
         libs = _compile_missing(gen, manifest) if compiled else None
-        model = Model(manifest=manifest, compiled=libs is not None, libraries=libs, _serialized=serialized)
+        model = Model(
+            manifest=manifest, compiled=libs is not None, libraries=libs, _serialized=serialized
+        )
         _CACHE[key] = model
         return model

@@ -1,9 +1,11 @@
 """Writing results: atomic output folders, trajectory.csv and summary.json.
 
-Public entry points: atomic_output(out_dir), write_csv(path, columns, order), write_json(path, obj).
+Public entry points: atomic_output(out_dir), write_atomic(path, write), write_csv(path, columns,
+order), write_json(path, obj), read_csv(path).
 Everything a command writes goes to a temporary folder beside ``out_dir`` first and is moved
 into place only when the whole command succeeded, so a failed run leaves no partial files.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -36,6 +38,19 @@ def atomic_output(out_dir):
                 os.replace(item, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_atomic(path: Path, write) -> None:
+    """``write(tmp)`` to a temporary file beside ``path``, then rename it into place: a reader
+    sees the old file or the whole new one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def write_csv(path, columns: dict, order) -> None:

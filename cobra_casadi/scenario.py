@@ -10,6 +10,7 @@ shape_signal(t, signal)                                              b, ḃ, b̈
 Schema (lengths m, angles degrees, rates rad/s); missing keys take the paper scenario's
 values below, unknown keys are errors that list the valid keys.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -18,12 +19,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cobra_build import MASS_MODELS
+
+from .discrete_settings import DiscreteSettings
 from .model import check_shape, shape_band
 from .settings import from_table, read_toml, to_table
 
 GRAVITY = 9.81  # m/s²
 INPUT_KINDS = ("constant", "impulse", "step")
-MASS_MODELS = ("arc", "angle")
 
 
 @dataclass(frozen=True)
@@ -86,20 +89,22 @@ class Run:
     on_contact_loss: str = "stop"
 
 
-def _discrete_cls():
-    from cobra_sim.settings import DiscreteSettings
-
-    return DiscreteSettings
-
-
 def _mpc_cls():
-    from .mpc_settings import MPCSettings
+    # lazily: the control package imports the scenario
+    from .control.settings import MPCSettings
 
     return MPCSettings
 
 
-_TABLES = {"ring": Ring, "slope": Slope, "initial": Initial, "input": Input, "run": Run}
-_LAZY_TABLES = {"discrete": _discrete_cls, "mpc": _mpc_cls}
+_TABLES = {
+    "ring": Ring,
+    "slope": Slope,
+    "initial": Initial,
+    "input": Input,
+    "run": Run,
+    "discrete": DiscreteSettings,
+}
+_LAZY_TABLES = {"mpc": _mpc_cls}
 
 
 @dataclass(frozen=True)
@@ -118,7 +123,7 @@ class Scenario:
 
     def __post_init__(self):
         if self.discrete is None:
-            object.__setattr__(self, "discrete", _discrete_cls()())
+            object.__setattr__(self, "discrete", DiscreteSettings())
         if self.mpc is None:
             object.__setattr__(self, "mpc", _mpc_cls()())
         self.validate()
@@ -131,7 +136,10 @@ class Scenario:
         valid = {"name", *_TABLES, *_LAZY_TABLES}
         unknown = sorted(set(data) - valid)
         if unknown:
-            raise ValueError(f"{where}: unknown key(s) {', '.join(unknown)}; valid keys: {', '.join(sorted(valid))}")
+            raise ValueError(
+                f"{where}: unknown key(s) {', '.join(unknown)}; valid keys: "
+                f"{', '.join(sorted(valid))}"
+            )
         name = data.get("name", "scenario")
         if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
             raise ValueError(f"{where}: name = {name!r} must be a non-empty string without slashes")
@@ -162,7 +170,9 @@ class Scenario:
                 continue
             table, _, leaf = key.partition(".")
             if table not in data or not isinstance(data[table], dict) or leaf not in data[table]:
-                raise ValueError(f"unknown scenario field {key!r}; valid fields: {', '.join(field_names())}")
+                raise ValueError(
+                    f"unknown scenario field {key!r}; valid fields: {', '.join(field_names())}"
+                )
             data[table][leaf] = value
         return Scenario.from_dict(data)
 
@@ -178,14 +188,23 @@ class Scenario:
             raise ValueError(f"slope.angle_deg = {s.angle_deg} is outside (-90, 90) degrees")
         if not -90 < i.tilt_deg < 90:
             raise ValueError(f"initial.tilt_deg = {i.tilt_deg} is outside (-90, 90) degrees")
-        for where, v in (("run.duration", run.duration), ("run.output_dt", run.output_dt),
-                         ("run.rtol", run.rtol), ("run.atol", run.atol)):
+        for where, v in (
+            ("run.duration", run.duration),
+            ("run.output_dt", run.output_dt),
+            ("run.rtol", run.rtol),
+            ("run.atol", run.atol),
+        ):
             if not v > 0:
                 raise ValueError(f"{where} = {v} must be > 0")
         if run.output_dt > run.duration:
-            raise ValueError(f"run.output_dt = {run.output_dt} s exceeds run.duration = {run.duration} s")
+            raise ValueError(
+                f"run.output_dt = {run.output_dt} s exceeds run.duration = {run.duration} s"
+            )
         if run.duration / run.output_dt > 10_000_000:
-            raise ValueError(f"run.duration / run.output_dt = {run.duration / run.output_dt:.3g} output points exceeds 1e7")
+            raise ValueError(
+                f"run.duration / run.output_dt = {run.duration / run.output_dt:.3g} output points "
+                "exceeds 1e7"
+            )
         if run.on_contact_loss not in ("stop", "warn"):
             raise ValueError(f"run.on_contact_loss = {run.on_contact_loss!r}; valid: stop, warn")
         if u.kind not in INPUT_KINDS:
@@ -231,8 +250,18 @@ class Scenario:
     def initial_state(self) -> np.ndarray:
         """x₀ = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy]: θ = π/2 + tilt, ψ = π + heading (rad)."""
         i = self.initial
-        return np.array([math.pi / 2 + math.radians(i.tilt_deg), math.pi + math.radians(i.heading_deg), 0.0,
-                         i.tilt_rate, i.heading_rate, i.spin_rate, 0.0, 0.0])
+        return np.array(
+            [
+                math.pi / 2 + math.radians(i.tilt_deg),
+                math.pi + math.radians(i.heading_deg),
+                0.0,
+                i.tilt_rate,
+                i.heading_rate,
+                i.spin_rate,
+                0.0,
+                0.0,
+            ]
+        )
 
     def output_times(self) -> np.ndarray:
         n = int(math.floor(self.run.duration / self.run.output_dt + 1e-9))

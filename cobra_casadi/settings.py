@@ -5,6 +5,7 @@
 message lists the valid ones), wrong types and non-finite numbers.  Every settings table of a
 scenario ([ring], [run], [discrete], [mpc], ...) goes through it.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -62,7 +63,10 @@ def from_table(cls, table, where: str):
     hints, fields = _schema(cls)
     unknown = sorted(set(table) - fields)
     if unknown:
-        raise ValueError(f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: {', '.join(sorted(fields))}")
+        raise ValueError(
+            f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: "
+            f"{', '.join(sorted(fields))}"
+        )
     kwargs = {k: coerce(v, hints[k], f"{where}.{k}") for k, v in table.items()}
     return cls(**kwargs)
 

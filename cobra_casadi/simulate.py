@@ -3,91 +3,22 @@
 Public entry points
 -------------------
 simulate(scenario) -> Trajectory     the CVODES run of one scenario (compiled model).
-Trajectory                           arrays named as trajectory.csv's columns, plus summary().
-CSV_COLUMNS                          the column order of trajectory.csv.
 integrate_grid(scenario)             the bare CVODES states on the output grid (sweeps).
 output_matrix(x, t, scenario)        cascade_outputs of states x (8×n) at times t, as a matrix.
 evaluate_outputs(x, t, scenario)     the same as CSV-named columns (shared with MPC/discrete).
-SimulationError                      CVODES failed: carries the time reached and the message.
 """
+
 from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from .model import load_model
 from .scenario import Scenario
-
-#: trajectory.csv: the required columns first, then the raw state, then extras.
-CSV_COLUMNS = (
-    "t", "heading_deg", "tilt_deg", "spin_rate", "heading_rate", "tilt_rate",
-    "com_x", "com_y", "com_z", "contact_x", "contact_y", "speed", "a", "b",
-    "normal_force", "friction_x", "friction_y", "friction_ratio",
-    "theta", "psi", "phi", "dtheta", "dpsi", "dphi", "pc_x", "pc_y",
-    "da", "db", "ddb", "I1", "I2", "I3", "kinetic_energy", "potential_energy",
-)
-UNITS = {
-    "t": "s", "heading_deg": "deg", "tilt_deg": "deg", "spin_rate": "rad/s", "heading_rate": "rad/s",
-    "tilt_rate": "rad/s", "com_x": "m", "com_y": "m", "com_z": "m", "contact_x": "m", "contact_y": "m",
-    "speed": "m/s", "a": "m", "b": "m", "normal_force": "N", "friction_x": "N", "friction_y": "N",
-    "friction_ratio": "1", "da": "m/s", "db": "m/s", "ddb": "m/s^2", "I1": "kg m^2", "I2": "kg m^2",
-    "I3": "kg m^2", "kinetic_energy": "J", "potential_energy": "J",
-}
-STATE_NAMES = ("theta", "psi", "phi", "dtheta", "dpsi", "dphi", "pc_x", "pc_y")
-
-
-class SimulationError(RuntimeError):
-    """CVODES failed; ``time_reached`` (s) is the last output time it got to."""
-
-    def __init__(self, message: str, time_reached: float):
-        super().__init__(message)
-        self.time_reached = time_reached
-
-
-@dataclass
-class Trajectory:
-    """A run: ``columns`` maps every CSV column name to an array over the output times."""
-
-    scenario: Scenario
-    columns: dict
-    model: str = "cascade"
-    contact_loss_time: float | None = None
-    stats: dict = field(default_factory=dict)
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.columns[name]
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.columns["t"]
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def summary(self) -> dict:
-        c = self.columns
-        k_min = int(np.argmin(c["normal_force"]))
-        path = np.hypot(np.diff(c["com_x"]), np.diff(c["com_y"])).sum()
-        out = {
-            "scenario": self.scenario.name,
-            "model": self.model,
-            "mass_model": self.scenario.ring.mass_model,
-            "duration": float(c["t"][-1]),
-            "final_heading_deg": float(c["heading_deg"][-1]),
-            "final_tilt_deg": float(c["tilt_deg"][-1]),
-            "heading_change_deg": float(c["heading_deg"][-1] - c["heading_deg"][0]),
-            "distance_travelled_m": float(path),
-            "min_normal_force_N": float(c["normal_force"][k_min]),
-            "min_normal_force_time_s": float(c["t"][k_min]),
-            "max_friction_ratio": float(np.nanmax(c["friction_ratio"])),
-            "contact_loss_time_s": self.contact_loss_time,
-            "solver": self.stats,
-        }
-        return out
+from .trajectory import CSV_COLUMNS, STATE_NAMES, SimulationError, Trajectory
 
 
 def _params(scenario: Scenario):
@@ -103,8 +34,17 @@ def output_matrix(x: np.ndarray, t: np.ndarray, scenario: Scenario, shape=None) 
     n = x.shape[1]
     if shape is None:
         sig = np.tile(np.array(scenario.signal_vector())[:, None], n)
-        shape = np.vstack([np.array(v) for v in load_model().mapped("shape_signal", n)(np.asarray(t, dtype=float)[None, :], sig)])
-    out = load_model().mapped(f"cascade_outputs_{scenario.ring.mass_model}", n)(x, shape, np.tile(_params(scenario)[:, None], n))
+        shape = np.vstack(
+            [
+                np.array(v)
+                for v in load_model().mapped("shape_signal", n)(
+                    np.asarray(t, dtype=float)[None, :], sig
+                )
+            ]
+        )
+    out = load_model().mapped(f"cascade_outputs_{scenario.ring.mass_model}", n)(
+        x, shape, np.tile(_params(scenario)[:, None], n)
+    )
     return np.vstack([np.array(out), np.asarray(shape)[2:3]])  # the last row is b-ddot
 
 
@@ -143,10 +83,17 @@ def integrator(mass_model: str, times: tuple | None, rtol: float, atol: float) -
     """
     key = (mass_model, times, rtol, atol)
     if key not in _INTEGRATORS:
-        opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
-                "max_num_steps": 200000, "disable_internal_warnings": True}
+        opts = {
+            "abstol": atol,
+            "reltol": rtol,
+            "linear_multistep_method": "adams",
+            "max_num_steps": 200000,
+            "disable_internal_warnings": True,
+        }
         t0, tout = (0.0, [1.0]) if times is None else (times[0], list(times[1:]))
-        _INTEGRATORS[key] = ca.integrator(f"cobra_{mass_model}", "cvodes", _dae(mass_model, times is None), t0, tout, opts)
+        _INTEGRATORS[key] = ca.integrator(
+            f"cobra_{mass_model}", "cvodes", _dae(mass_model, times is None), t0, tout, opts
+        )
     return _INTEGRATORS[key]
 
 
@@ -172,7 +119,8 @@ def _advance(scenario: Scenario, t_start: float, t_end: float, x: np.ndarray) ->
 
 
 def _failure_point(scenario: Scenario, times: np.ndarray):
-    """Re-integrate output step by step to find where CVODES fails; returns (states, time, message)."""
+    """Re-integrate output step by step to find where CVODES fails; returns (states, time,
+    message)."""
     xs = [scenario.initial_state()]
     for k in range(1, len(times)):
         try:
@@ -230,11 +178,16 @@ def simulate(scenario: Scenario) -> Trajectory:
         cols = {k: np.append(v[keep], at_loss[k]) for k, v in cols.items()}
         failure = None  # whatever CVODES did after contact was lost is outside the model
     elif loss_time is not None:
-        warnings.warn(f"{scenario.name}: normal force crosses zero at t = {loss_time:.4f} s; "
-                      "the cascade model is not valid after it", RuntimeWarning, stacklevel=2)
+        warnings.warn(
+            f"{scenario.name}: normal force crosses zero at t = {loss_time:.4f} s; "
+            "the cascade model is not valid after it",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     if failure is not None:
         raise SimulationError(
-            f"{scenario.name}: CVODES failed after t = {failure[0]:.6g} s of {scenario.run.duration} s: {failure[1]}",
+            f"{scenario.name}: CVODES failed after t = {failure[0]:.6g} s of "
+            f"{scenario.run.duration} s: {failure[1]}",
             failure[0],
         )
     solver = {

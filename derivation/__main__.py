@@ -3,6 +3,7 @@
 Does nothing (in well under a second) when generated/ already matches the derivation sources
 and its library is compiled; otherwise derives, generates C, compiles and writes the manifest.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -11,9 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from .build_info import BuildLock, compile_libraries, source_hash
-
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "generated"
+from cobra_build import BuildLock, compile_libraries, generated_dir, source_hash
 
 
 def sources_current(out: Path):
@@ -31,20 +30,31 @@ def sources_current(out: Path):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cobra_derivation", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default: generated/)")
+    ap = argparse.ArgumentParser(
+        prog="python -m cobra_derivation", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument(
+        "--out", type=Path, default=generated_dir(), help="output folder (default: generated/)"
+    )
     ap.add_argument("--force", action="store_true", help="rebuild even when up to date")
     ap.add_argument("--no-compile", action="store_true", help="write sources only, do not compile")
     args = ap.parse_args(argv)
     manifest = None if args.force else sources_current(args.out)
     if manifest is not None:
-        missing = [lib["library"] for lib in manifest["libraries"].values() if not (args.out / lib["library"]).exists()]
+        missing = [
+            lib["library"]
+            for lib in manifest["libraries"].values()
+            if not (args.out / lib["library"]).exists()
+        ]
         if missing and not args.no_compile:
             # A fresh checkout: the committed C matches the derivation; only compile it.
             t0 = time.perf_counter()
             with BuildLock(args.out):
                 compile_libraries(args.out, manifest)
-            print(f"derive: sources up to date; compiled {', '.join(missing)} in {time.perf_counter() - t0:.1f} s")
+            print(
+                f"derive: sources up to date; compiled {', '.join(missing)} in "
+                f"{time.perf_counter() - t0:.1f} s"
+            )
             return 0
         print(f"derive: {args.out} is up to date (source hash {source_hash()[:12]})")
         return 0
@@ -53,9 +63,11 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     manifest = generate(args.out, compile_c=not args.no_compile)
     tm = manifest["_timing"]
-    print(f"derive: {len(manifest['functions'])} functions -> {args.out}  "
-          f"(derivation {tm['derive_s']:.1f} s, code generation {tm['codegen_s']:.1f} s, "
-          f"compilation {tm['compile_s']:.1f} s, total {time.perf_counter() - t0:.1f} s)")
+    print(
+        f"derive: {len(manifest['functions'])} functions -> {args.out}  "
+        f"(derivation {tm['derive_s']:.1f} s, code generation {tm['codegen_s']:.1f} s, "
+        f"compilation {tm['compile_s']:.1f} s, total {time.perf_counter() - t0:.1f} s)"
+    )
     return 0
 
 

@@ -4,13 +4,14 @@ Public entry points
 -------------------
 build_functions()   every model Function (casadi.Function, SX) with its docstring.
 generate(out_dir)   write generated/: C sources and headers (two libraries, see
-                    build_info.library_of), serialized SX functions, manifest.json; compile the
+                    cobra_build.library_of), serialized SX functions, manifest.json; compile the
                     shared libraries.  Atomic and locked.
 source_hash()       hash of the derivation sources and settings (what the manifest records).
 
 Canonical parameter vector of every Function that needs one:
 ``params = [mass (kg), perimeter (m), gravity (m/s²), slope (rad)]``.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -25,24 +26,60 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from cobra_build import (
+    LIBRARY_STEMS,
+    MASS_MODELS,
+    SETTINGS,
+    BuildLock,
+    compile_libraries,
+    library_name,
+    library_of,
+    source_hash,
+)
+
 from . import discrete, posture, signal, tumbling
-from .build_info import LIBRARY_STEMS, SETTINGS, BuildLock, compile_libraries, library_name, library_of, source_hash
 
 NEWTON_STEPS = SETTINGS["newton_steps"]
-MASS_MODELS = ("arc", "angle")
 PARAM_NAMES = ("mass", "perimeter", "gravity", "slope")
 
 #: Columns of ``cascade_outputs_*`` (SI units: rad, rad/s, m, m/s, N, J).
 OUTPUT_COLUMNS = (
-    "heading", "tilt", "spin_rate", "heading_rate", "tilt_rate",
-    "com_x", "com_y", "com_z", "contact_x", "contact_y", "speed",
-    "a", "b", "normal_force", "friction_x", "friction_y", "friction_ratio",
-    "da", "db", "I1", "I2", "I3", "kinetic_energy", "potential_energy",
+    "heading",
+    "tilt",
+    "spin_rate",
+    "heading_rate",
+    "tilt_rate",
+    "com_x",
+    "com_y",
+    "com_z",
+    "contact_x",
+    "contact_y",
+    "speed",
+    "a",
+    "b",
+    "normal_force",
+    "friction_x",
+    "friction_y",
+    "friction_ratio",
+    "da",
+    "db",
+    "I1",
+    "I2",
+    "I3",
+    "kinetic_energy",
+    "potential_energy",
 )
 
 _CASADI_NS = {
-    "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "sqrt": ca.sqrt,
-    "log": ca.log, "Abs": ca.fabs, "pi": np.pi, "atan2": ca.atan2,
+    "sin": ca.sin,
+    "cos": ca.cos,
+    "tan": ca.tan,
+    "exp": ca.exp,
+    "sqrt": ca.sqrt,
+    "log": ca.log,
+    "Abs": ca.fabs,
+    "pi": np.pi,
+    "atan2": ca.atan2,
 }
 
 
@@ -57,8 +94,9 @@ def _fn(name, inputs, outputs, doc):
     # Common subexpressions are merged jointly across outputs: SX does not do it by itself,
     # and the composites repeat the perimeter's AGM several times.
     outs = ca.cse([v for _, v, _ in outputs])
-    f = ca.Function(name, [v for _, v, _ in inputs], outs,
-                    [n for n, _, _ in inputs], [n for n, _, _ in outputs])
+    f = ca.Function(
+        name, [v for _, v, _ in inputs], outs, [n for n, _, _ in inputs], [n for n, _, _ in outputs]
+    )
     lines = [doc.strip(), "", "Inputs:"]
     lines += [f"  {i}. {n} [{v.size1()}x{v.size2()}]: {d}" for i, (n, v, d) in enumerate(inputs)]
     lines += ["Outputs:"]
@@ -67,8 +105,10 @@ def _fn(name, inputs, outputs, doc):
 
 
 PARAMS_DOC = "[mass (kg), perimeter (m), gravity (m/s^2), slope (rad)]"
-STATE_DOC = ("x = [theta (rad, pi/2 upright), psi (rad), phi (rad), dtheta, dpsi, dphi (rad/s), "
-             "pc_x, pc_y (m, contact point in the plane frame)]")
+STATE_DOC = (
+    "x = [theta (rad, pi/2 upright), psi (rad), phi (rad), dtheta, dpsi, dphi (rad/s), "
+    "pc_x, pc_y (m, contact point in the plane frame)]"
+)
 POSTURE_Y_DOC = "y = [I1, I2, I3 (kg m^2), dI1, dI2, dI3 (kg m^2/s), b (m), db (m/s)]"
 
 
@@ -84,9 +124,17 @@ def build_functions():
     P_a_fwd = ca.jtimes(P, a_sx, ca.SX(1))  # forward mode: all a Newton step needs
     funcs["perimeter"] = _fn(
         "perimeter",
-        [("a", a_sx, "semi-axis along the line of nodes (m)"), ("b", b_sx, "semi-axis through the contact (m)")],
-        [("perimeter", P, "P(a, b) (m)"), ("dperimeter_da", P_a, "dP/da (1)"), ("dperimeter_db", P_b, "dP/db (1)")],
-        "Perimeter of the ellipse, P = int_0^2pi sqrt(a^2 sin^2 s + b^2 cos^2 s) ds (Gauss-Kummer/AGM).",
+        [
+            ("a", a_sx, "semi-axis along the line of nodes (m)"),
+            ("b", b_sx, "semi-axis through the contact (m)"),
+        ],
+        [
+            ("perimeter", P, "P(a, b) (m)"),
+            ("dperimeter_da", P_a, "dP/da (1)"),
+            ("dperimeter_db", P_b, "dP/db (1)"),
+        ],
+        "Perimeter of the ellipse, P = int_0^2pi sqrt(a^2 sin^2 s + b^2 cos^2 s) ds "
+        "(Gauss-Kummer/AGM).",
     )
     perim = ca.Function("P", [a_sx, b_sx], [P, P_a, P_b])
     perim_a = ca.Function("P_a", [a_sx, b_sx], [P, P_a_fwd])
@@ -101,7 +149,11 @@ def build_functions():
     u = ca.fmax(a_guess, 1e-3 * b_sx) ** 2
     # Early steps only need a coarse perimeter (Newton corrects its own errors): the first
     # half use a shorter AGM, the last steps the full one.
-    (P_coarse,) = sx_of([posture.perimeter_expression(iterations=SETTINGS["coarse_agm_iterations"])], [posture.a, posture.b], [a_sx, b_sx])
+    (P_coarse,) = sx_of(
+        [posture.perimeter_expression(iterations=SETTINGS["coarse_agm_iterations"])],
+        [posture.a, posture.b],
+        [a_sx, b_sx],
+    )
     perim_coarse = ca.Function("Pc", [a_sx, b_sx], [P_coarse, ca.jtimes(P_coarse, a_sx, ca.SX(1))])
     for step in range(NEWTON_STEPS):
         f_step = perim_coarse if step < NEWTON_STEPS // 2 else perim_a
@@ -112,8 +164,14 @@ def build_functions():
     da_db = -Pb_s / Pa_s
     funcs["semi_axis_a"] = _fn(
         "semi_axis_a",
-        [("b", b_sx, "semi-axis through the contact (m)"), ("perimeter", P0, "fixed perimeter P0 (m)")],
-        [("a", a_of_b, "a = A(b) with P(A(b), b) = P0 (m)"), ("da_db", da_db, "A'(b) = -P_b/P_a (1)")],
+        [
+            ("b", b_sx, "semi-axis through the contact (m)"),
+            ("perimeter", P0, "fixed perimeter P0 (m)"),
+        ],
+        [
+            ("a", a_of_b, "a = A(b) with P(A(b), b) = P0 (m)"),
+            ("da_db", da_db, "A'(b) = -P_b/P_a (1)"),
+        ],
         "Semi-axis a = A(b) of the fixed-perimeter ellipse (Newton on a^2 from Ramanujan's guess).",
     )
     semi_axis = ca.Function("A", [b_sx, P0], [a_of_b, da_db])
@@ -125,8 +183,13 @@ def build_functions():
     for model in MASS_MODELS:
         I_exprs = posture.inertia_expressions(model, Ps, Pas, Pbs)
         Pv, Pav, Pbv = perim(a_sx, b_sx)
-        I_ab = ca.vertcat(*sx_of(I_exprs, [posture.a, posture.b, posture.mass, Ps, Pas, Pbs],
-                                 [a_sx, b_sx, m_sx, Pv, Pav, Pbv]))
+        I_ab = ca.vertcat(
+            *sx_of(
+                I_exprs,
+                [posture.a, posture.b, posture.mass, Ps, Pas, Pbs],
+                [a_sx, b_sx, m_sx, Pv, Pav, Pbv],
+            )
+        )
         # Chain rule through a = A(b): dI/dt = (dI/da A'(b) + dI/db) db.
         a_val, dadb = semi_axis(b_sx, P0)
         # One forward sweep along the shape velocity (ȧ, ḃ) = (A'(b), 1)·ḃ.
@@ -137,17 +200,30 @@ def build_functions():
         name = f"posture_{model}"
         funcs[f"inertia_{model}"] = _fn(
             f"inertia_{model}",
-            [("a", a_sx, "semi-axis (m)"), ("b", b_sx, "semi-axis (m)"), ("mass", m_sx, "ring mass (kg)")],
+            [
+                ("a", a_sx, "semi-axis (m)"),
+                ("b", b_sx, "semi-axis (m)"),
+                ("mass", m_sx, "ring mass (kg)"),
+            ],
             [("inertia", I_ab, "[I1, I2, I3] about G-x (line of nodes), G-y, G-z (kg m^2)")],
             f"Inertia of an ellipse (a, b) of any perimeter, mass model '{model}'.",
         )
         funcs[name] = _fn(
             name,
-            [("b", b_sx, "semi-axis through the contact (m)"), ("db", db_sx, "its rate (m/s)"),
-             ("mass", m_sx, "ring mass (kg)"), ("perimeter", P0, "fixed perimeter (m)")],
-            [("a", a_val, "semi-axis along the line of nodes (m)"), ("da", dadb * db_sx, "its rate (m/s)"),
-             ("inertia", I_b, "[I1, I2, I3] (kg m^2)"), ("inertia_rate", dI_b, "their rates (kg m^2/s)")],
-            f"Posture subsystem output y = h(xi) for mass model '{model}', shape driven by b alone.",
+            [
+                ("b", b_sx, "semi-axis through the contact (m)"),
+                ("db", db_sx, "its rate (m/s)"),
+                ("mass", m_sx, "ring mass (kg)"),
+                ("perimeter", P0, "fixed perimeter (m)"),
+            ],
+            [
+                ("a", a_val, "semi-axis along the line of nodes (m)"),
+                ("da", dadb * db_sx, "its rate (m/s)"),
+                ("inertia", I_b, "[I1, I2, I3] (kg m^2)"),
+                ("inertia_rate", dI_b, "their rates (kg m^2/s)"),
+            ],
+            f"Posture subsystem output y = h(xi) for mass model '{model}', "
+            "shape driven by b alone.",
         )
         posture_fns[model] = funcs[name][0]
 
@@ -160,7 +236,10 @@ def build_functions():
     B_sx = ca.reshape(ca.vertcat(*sx_of(list(B.T), syms, vals)), 6, 2)
     funcs["posture_matrices"] = _fn(
         "posture_matrices",
-        [("xi", xi_sx, "[x, y, r (m), sigma (rad), a, b (m)] of one lump"), ("u", u_sx, "[da, db] (m/s)")],
+        [
+            ("xi", xi_sx, "[x, y, r (m), sigma (rad), a, b (m)] of one lump"),
+            ("u", u_sx, "[da, db] (m/s)"),
+        ],
         [("E", E_sx, "E(xi) (6x6)"), ("B", B_sx, "B(xi) (6x2)")],
         "Six-state posture model E(xi) dxi/dt = B(xi) u.",
     )
@@ -170,7 +249,11 @@ def build_functions():
     x_sx, y_sx, par_sx = ca.SX.sym("x", 8), ca.SX.sym("y", 8), ca.SX.sym("params", 4)
     ddb_sx = ca.SX.sym("ddb")
     base_syms = list(tm.x) + list(tm.y) + list(tm.params)
-    base_vals = [x_sx[i] for i in range(8)] + [y_sx[i] for i in range(8)] + [par_sx[0], par_sx[2], par_sx[3]]
+    base_vals = (
+        [x_sx[i] for i in range(8)]
+        + [y_sx[i] for i in range(8)]
+        + [par_sx[0], par_sx[2], par_sx[3]]
+    )
     M_sx = ca.reshape(ca.vertcat(*sx_of(list(tm.mass_matrix.T), base_syms, base_vals)), 8, 8)
     N_sx = ca.vertcat(*sx_of(list(tm.forcing), base_syms, base_vals))
     qdd = ca.vertcat(*sx_of(list(tm.accelerations), base_syms, base_vals))
@@ -192,9 +275,19 @@ def build_functions():
     F_sx = ca.vertcat(*sx_of(list(tm.contact_force), syms_f, vals_f))
     funcs["contact_force"] = _fn(
         "contact_force",
-        [("x", x_sx, STATE_DOC), ("y", y_sx, POSTURE_Y_DOC), ("ddb", ddb_sx, "d2b/dt2 (m/s^2)"),
-         ("params", par_sx, PARAMS_DOC)],
-        [("force", F_sx, "contact force on the ring in the plane frame [Fx, Fy (friction), Fz (normal)] (N)")],
+        [
+            ("x", x_sx, STATE_DOC),
+            ("y", y_sx, POSTURE_Y_DOC),
+            ("ddb", ddb_sx, "d2b/dt2 (m/s^2)"),
+            ("params", par_sx, PARAMS_DOC),
+        ],
+        [
+            (
+                "force",
+                F_sx,
+                "contact force on the ring in the plane frame [Fx, Fy (friction), Fz (normal)] (N)",
+            )
+        ],
         "Contact force F = m (a_cm - g), with the accelerations of the tumbling dynamics.",
     )
     pos_sx = ca.vertcat(*sx_of(list(tm.com_position), base_syms, base_vals))
@@ -202,15 +295,24 @@ def build_functions():
     funcs["center_of_mass"] = _fn(
         "center_of_mass",
         [("x", x_sx, STATE_DOC), ("y", y_sx, POSTURE_Y_DOC), ("params", par_sx, PARAMS_DOC)],
-        [("position", pos_sx, "CoM in the plane frame (m)"), ("velocity", vel_sx, "CoM velocity (m/s)")],
+        [
+            ("position", pos_sx, "CoM in the plane frame (m)"),
+            ("velocity", vel_sx, "CoM velocity (m/s)"),
+        ],
         "Centre of mass p = p_c + b e2 and its velocity under rolling without slip.",
     )
     ke_sx, pe_sx = sx_of([tm.kinetic_energy, tm.potential_energy], base_syms, base_vals)
     funcs["energy"] = _fn(
         "energy",
         [("x", x_sx, STATE_DOC), ("y", y_sx, POSTURE_Y_DOC), ("params", par_sx, PARAMS_DOC)],
-        [("kinetic", ke_sx, "1/2 m |v|^2 + 1/2 w^T I w (J); excludes radial sliding of the lumps"),
-         ("potential", pe_sx, "-m g . p_cm (J), zero at the plane origin")],
+        [
+            (
+                "kinetic",
+                ke_sx,
+                "1/2 m |v|^2 + 1/2 w^T I w (J); excludes radial sliding of the lumps",
+            ),
+            ("potential", pe_sx, "-m g . p_cm (J), zero at the plane origin"),
+        ],
         "Energy of the ring; conserved for a rigid circular ring.",
     )
 
@@ -220,9 +322,19 @@ def build_functions():
     bsig = sx_of(sig_exprs, [t_s, *sig_syms], [t_sx, *[sig_sx[i] for i in range(sig_sx.numel())]])
     funcs["shape_signal"] = _fn(
         "shape_signal",
-        [("t", t_sx, "time (s)"),
-         ("signal", sig_sx, "[b0 (m), impulse_amplitude (m), step_amplitude (m), t0 (s), sharpness (1/s)]")],
-        [("b", bsig[0], "b(t) (m)"), ("db", bsig[1], "db/dt (m/s)"), ("ddb", bsig[2], "d2b/dt2 (m/s^2)")],
+        [
+            ("t", t_sx, "time (s)"),
+            (
+                "signal",
+                sig_sx,
+                "[b0 (m), impulse_amplitude (m), step_amplitude (m), t0 (s), sharpness (1/s)]",
+            ),
+        ],
+        [
+            ("b", bsig[0], "b(t) (m)"),
+            ("db", bsig[1], "db/dt (m/s)"),
+            ("ddb", bsig[2], "d2b/dt2 (m/s^2)"),
+        ],
         "Scenario input b(t) = b0 + impulse 4 s(1-s) + step s, s = 1/(1+exp(-sharpness (t - t0))).",
     )
     shape_fn = funcs["shape_signal"][0]
@@ -244,7 +356,11 @@ def build_functions():
         y_c, _, _, _ = cascade_y(shape_sx[0], shape_sx[1])
         funcs[f"cascade_rhs_{model}"] = _fn(
             f"cascade_rhs_{model}",
-            [("x", x_sx, STATE_DOC), ("shape", shape_sx, "[b (m), db (m/s)]"), ("params", par_sx, PARAMS_DOC)],
+            [
+                ("x", x_sx, STATE_DOC),
+                ("shape", shape_sx, "[b (m), db (m/s)]"),
+                ("params", par_sx, PARAMS_DOC),
+            ],
             [("xdot", tumbling_fn(x_sx, y_c, par_sx), "dx/dt")],
             f"Cascade right-hand side (posture '{model}' into tumbling) for a given b, db.",
         )
@@ -252,10 +368,15 @@ def build_functions():
         y_t, _, _, _ = cascade_y(b_t, db_t)
         funcs[f"cascade_ode_{model}"] = _fn(
             f"cascade_ode_{model}",
-            [("t", t_sx, "time (s)"), ("x", x_sx, STATE_DOC),
-             ("signal", sig_sx, "shape_signal parameters"), ("params", par_sx, PARAMS_DOC)],
+            [
+                ("t", t_sx, "time (s)"),
+                ("x", x_sx, STATE_DOC),
+                ("signal", sig_sx, "shape_signal parameters"),
+                ("params", par_sx, PARAMS_DOC),
+            ],
             [("xdot", tumbling_fn(x_sx, y_t, par_sx), "dx/dt")],
-            f"Cascade ODE with the scenario input b(t) (mass model '{model}'): what CVODES integrates.",
+            f"Cascade ODE with the scenario input b(t) (mass model '{model}'): what CVODES "
+            "integrates.",
         )
         bo, dbo, ddbo = shape3_sx[0], shape3_sx[1], shape3_sx[2]
         y_o, a_o, da_o, I_o = cascade_y(bo, dbo)
@@ -266,22 +387,51 @@ def build_functions():
         travel = ca.vertcat(-ca.cos(psi), -ca.sin(psi), 0)
         friction = ca.sqrt(F[0] ** 2 + F[1] ** 2)
         outs = ca.vertcat(
-            psi - np.pi, x_sx[0] - np.pi / 2, x_sx[5], x_sx[4], x_sx[3],
-            pos, x_sx[6], x_sx[7], ca.dot(vel, travel),
-            a_o, bo, F[2], F[0], F[1], friction / F[2],
-            da_o, dbo, I_o, ke, pe,
+            psi - np.pi,
+            x_sx[0] - np.pi / 2,
+            x_sx[5],
+            x_sx[4],
+            x_sx[3],
+            pos,
+            x_sx[6],
+            x_sx[7],
+            ca.dot(vel, travel),
+            a_o,
+            bo,
+            F[2],
+            F[0],
+            F[1],
+            friction / F[2],
+            da_o,
+            dbo,
+            I_o,
+            ke,
+            pe,
         )
         funcs[f"cascade_outputs_{model}"] = _fn(
             f"cascade_outputs_{model}",
-            [("x", x_sx, STATE_DOC), ("shape", shape3_sx, "[b (m), db (m/s), ddb (m/s^2)]"),
-             ("params", par_sx, PARAMS_DOC)],
-            [("outputs", outs, "[" + ", ".join(OUTPUT_COLUMNS) + "] in SI units (rad, rad/s, m, m/s, N, J)")],
+            [
+                ("x", x_sx, STATE_DOC),
+                ("shape", shape3_sx, "[b (m), db (m/s), ddb (m/s^2)]"),
+                ("params", par_sx, PARAMS_DOC),
+            ],
+            [
+                (
+                    "outputs",
+                    outs,
+                    "[" + ", ".join(OUTPUT_COLUMNS) + "] in SI units (rad, rad/s, m, m/s, N, J)",
+                )
+            ],
             f"User-facing outputs of the cascade model (mass model '{model}'): heading = psi - pi "
             "(0 = down the slope), tilt = theta - pi/2 (positive: CoM left of the contact).",
         )
 
     # --- the discrete ring: contact law, twin, PyBullet contact step --------------------------
-    funcs.update(discrete.build_functions(semi_axis, SETTINGS["contact_windows"], SETTINGS["pybullet_windows"], _fn))
+    funcs.update(
+        discrete.build_functions(
+            semi_axis, SETTINGS["contact_windows"], SETTINGS["pybullet_windows"], _fn
+        )
+    )
     return funcs
 
 
@@ -293,8 +443,11 @@ def _signature(f):
 
 
 #: Functions that CVODES differentiates through casadi.external get their Jacobian compiled too.
-WITH_JACOBIAN = (tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS) + ("tumbling_rhs",)
-                 + tuple(f"twin_rhs_w{w}" for w in SETTINGS["contact_windows"]))
+WITH_JACOBIAN = (
+    tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS)
+    + ("tumbling_rhs",)
+    + tuple(f"twin_rhs_w{w}" for w in SETTINGS["contact_windows"])
+)
 
 
 def write_sources(out_dir: Path, funcs=None) -> dict:
@@ -316,12 +469,20 @@ def write_sources(out_dir: Path, funcs=None) -> dict:
         c_path = out_dir / f"{stem}.c"
         header = ["/* cobra-casadi generated model: DO NOT EDIT, run `make derive`.", " *"]
         for name, (_f, doc) in mine.items():
-            header += [f" * {name}"] + [f" *   {line}" if line else " *" for line in doc.splitlines()] + [" *"]
+            header += (
+                [f" * {name}"]
+                + [f" *   {line}" if line else " *" for line in doc.splitlines()]
+                + [" *"]
+            )
         header += [" */", ""]
         c_path.write_text("\n".join(header) + c_path.read_text())
         c_hash = hashlib.sha256(c_path.read_bytes()).hexdigest()
         combined.update(c_hash.encode())
-        libraries[stem] = {"c_source": c_path.name, "c_sha256": c_hash, "library": library_name(stem, c_hash)}
+        libraries[stem] = {
+            "c_source": c_path.name,
+            "c_sha256": c_hash,
+            "library": library_name(stem, c_hash),
+        }
     serialized = {name: f.serialize() for name, (f, _doc) in funcs.items()}
     (out_dir / "functions.json").write_text(json.dumps(serialized, indent=0, sort_keys=True) + "\n")
     manifest = {
@@ -334,7 +495,10 @@ def write_sources(out_dir: Path, funcs=None) -> dict:
         "parameters": list(PARAM_NAMES),
         "output_columns": list(OUTPUT_COLUMNS),
         "twin_output_columns": list(discrete.TWIN_OUTPUT_COLUMNS),
-        "functions": {name: {**_signature(f), "doc": doc, "library": library_of(name)} for name, (f, doc) in funcs.items()},
+        "functions": {
+            name: {**_signature(f), "doc": doc, "library": library_of(name)}
+            for name, (f, doc) in funcs.items()
+        },
     }
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     manifest["_timing"] = {"derive_s": t_derive, "codegen_s": time.perf_counter() - t0}

@@ -23,6 +23,7 @@ is always at G-angle −π/2, whatever the tilt.  So the contact sum runs over a
 slot takes its neighbour's element; the sum is unchanged as long as the edge slots carry no
 force, which the runtime checks (``edge_clearance``).  N is a parameter, not a constant.
 """
+
 from __future__ import annotations
 
 import casadi as ca
@@ -33,21 +34,77 @@ from .posture import radius_on_ellipse
 
 #: [contact_stiffness (N/m), contact_damping (N s/m), transition_width (m), friction (1),
 #: critical_velocity (m/s)]
-LAW_NAMES = ("contact_stiffness", "contact_damping", "transition_width", "friction", "critical_velocity")
+LAW_NAMES = (
+    "contact_stiffness",
+    "contact_damping",
+    "transition_width",
+    "friction",
+    "critical_velocity",
+)
 #: The discrete parameter vector of the twin and the contact step.
 DISCRETE_NAMES = ("elements", "sphere_radius", "hub_mass", *LAW_NAMES)
-TWIN_STATE_NAMES = ("theta", "psi", "phi", "com_x", "com_y", "com_z", "vcom_x", "vcom_y", "vcom_z",
-                    "H_x", "H_y", "H_z")
+TWIN_STATE_NAMES = (
+    "theta",
+    "psi",
+    "phi",
+    "com_x",
+    "com_y",
+    "com_z",
+    "vcom_x",
+    "vcom_y",
+    "vcom_z",
+    "H_x",
+    "H_y",
+    "H_z",
+)
 #: Rows of twin_outputs_w<W> (SI units).
 TWIN_OUTPUT_COLUMNS = (
-    "heading", "tilt", "spin_rate", "heading_rate", "tilt_rate", "com_x", "com_y", "com_z", "speed",
-    "a", "b", "da", "db", "I1", "I2", "I3", "omega_x", "omega_y", "omega_z",
-    "lowest_x", "lowest_y", *(f"patch_{k}" for k in ("force_x", "force_y", "force_z", "cop_x", "cop_y",
-                                                     "contacts", "pivot_torque", "edge_clearance")),
+    "heading",
+    "tilt",
+    "spin_rate",
+    "heading_rate",
+    "tilt_rate",
+    "com_x",
+    "com_y",
+    "com_z",
+    "speed",
+    "a",
+    "b",
+    "da",
+    "db",
+    "I1",
+    "I2",
+    "I3",
+    "omega_x",
+    "omega_y",
+    "omega_z",
+    "lowest_x",
+    "lowest_y",
+    *(
+        f"patch_{k}"
+        for k in (
+            "force_x",
+            "force_y",
+            "force_z",
+            "cop_x",
+            "cop_y",
+            "contacts",
+            "pivot_torque",
+            "edge_clearance",
+        )
+    ),
 )
 #: Rows of the patch summary shared by the twin and the PyBullet ring.
-PATCH_NAMES = ("force_x", "force_y", "force_z", "cop_x", "cop_y", "contacts", "pivot_torque",
-               "edge_clearance")
+PATCH_NAMES = (
+    "force_x",
+    "force_y",
+    "force_z",
+    "cop_x",
+    "cop_y",
+    "contacts",
+    "pivot_torque",
+    "edge_clearance",
+)
 _TINY = 1e-300  # keeps a zero transition width, or a zero base of a power, finite
 
 
@@ -96,8 +153,12 @@ def lattice_inertia(a, b, phi, n, mass):
     sum_r2 = n * a * b * (1 - Q * Q) / den
     sum_cos2 = n * a * b * (q + (q_lo + q_hi) * rot_re)
     sum_sin2 = n * a * b * (q_lo - q_hi) * rot_im
-    return (lump * 0.5 * (sum_r2 - sum_cos2), lump * 0.5 * (sum_r2 + sum_cos2),
-            -lump * 0.5 * sum_sin2, lump * sum_r2)
+    return (
+        lump * 0.5 * (sum_r2 - sum_cos2),
+        lump * 0.5 * (sum_r2 + sum_cos2),
+        -lump * 0.5 * sum_sin2,
+        lump * sum_r2,
+    )
 
 
 def _radius_functions():
@@ -113,8 +174,11 @@ def _radius_functions():
 
 def _gimbal(theta, psi):
     cp, sp_, ct, st = ca.cos(psi), ca.sin(psi), ca.cos(theta), ca.sin(theta)
-    return ca.vertcat(ca.horzcat(cp, -sp_ * ct, sp_ * st), ca.horzcat(sp_, cp * ct, -cp * st),
-                      ca.horzcat(0, st, ct))
+    return ca.vertcat(
+        ca.horzcat(cp, -sp_ * ct, sp_ * st),
+        ca.horzcat(sp_, cp * ct, -cp * st),
+        ca.horzcat(0, st, ct),
+    )
 
 
 class _Ring:
@@ -135,13 +199,17 @@ class _Ring:
         self.da = dadb * db
         G = self.G = _gimbal(theta, psi)
         Ixx, Iyy, Ixy, Izz = lattice_inertia(self.a, b, phi, self.n, mass - hub)
-        self.inertia_G = ca.vertcat(ca.horzcat(Ixx, Ixy, 0), ca.horzcat(Ixy, Iyy, 0), ca.horzcat(0, 0, Izz))
+        self.inertia_G = ca.vertcat(
+            ca.horzcat(Ixx, Ixy, 0), ca.horzcat(Ixy, Iyy, 0), ca.horzcat(0, 0, Izz)
+        )
         if omega_state:
             wG = ca.mtimes(G.T, H)
         else:
             HG = ca.mtimes(G.T, H)
             det = Ixx * Iyy - Ixy * Ixy
-            wG = ca.vertcat((Iyy * HG[0] - Ixy * HG[1]) / det, (Ixx * HG[1] - Ixy * HG[0]) / det, HG[2] / Izz)
+            wG = ca.vertcat(
+                (Iyy * HG[0] - Ixy * HG[1]) / det, (Ixx * HG[1] - Ixy * HG[0]) / det, HG[2] / Izz
+            )
         self.omega = ca.mtimes(G, wG)
         # ω_G = (θ̇, ψ̇ sin θ, ψ̇ cos θ + φ̇) for R = Rz(ψ) Rx(θ) Rz(φ)
         self.dtheta = wG[0]
@@ -163,7 +231,9 @@ class _Ring:
         return self.p + arm, self.v + ca.cross(self.omega, arm) + rdot * e
 
     def xdot(self, force, torque):
-        return ca.vertcat(self.dtheta, self.dpsi, self.dphi, self.v, self.gravity + force / self.mass, torque)
+        return ca.vertcat(
+            self.dtheta, self.dpsi, self.dphi, self.v, self.gravity + force / self.mass, torque
+        )
 
     def lowest_point(self):
         return self.p - self.b * self.G[:, 1] + self.offset
@@ -182,19 +252,27 @@ def _patch(points, forces, edge_points, fallback):
     fn = total[2]
     loaded = fn > 0
     weight = ca.if_else(loaded, fn, 1)
-    cop_x = ca.if_else(loaded, sum(f[2] * p[0] for p, f in zip(points, forces)) / weight, fallback[0])
-    cop_y = ca.if_else(loaded, sum(f[2] * p[1] for p, f in zip(points, forces)) / weight, fallback[1])
+    cop_x = ca.if_else(
+        loaded, sum(f[2] * p[0] for p, f in zip(points, forces)) / weight, fallback[0]
+    )
+    cop_y = ca.if_else(
+        loaded, sum(f[2] * p[1] for p, f in zip(points, forces)) / weight, fallback[1]
+    )
     contacts = sum(f[2] > 0 for f in forces)
     pivot = sum((p[0] - cop_x) * f[1] - (p[1] - cop_y) * f[0] for p, f in zip(points, forces))
     edge = ca.mmin(ca.vertcat(*[p[2] for p in edge_points]))
     return ca.vertcat(total, cop_x, cop_y, contacts, pivot, edge)
 
 
-STATE_DOC = ("x = [theta, psi, phi (rad, z-x-z Euler angles of the hub), com (m, plane frame C), "
-             "vcom (m/s), H (kg m^2/s, angular momentum about the CoM, in C)]")
+STATE_DOC = (
+    "x = [theta, psi, phi (rad, z-x-z Euler angles of the hub), com (m, plane frame C), "
+    "vcom (m/s), H (kg m^2/s, angular momentum about the CoM, in C)]"
+)
 PARAMS_DOC = "[mass (kg), perimeter (m), gravity (m/s^2), slope (rad)]"
-DISCRETE_DOC = ("[elements N (even), sphere_radius (m), hub_mass (kg, a point at the CoM), contact_stiffness "
-                "(N/m), contact_damping (N s/m), transition_width (m), friction (1), critical_velocity (m/s)]")
+DISCRETE_DOC = (
+    "[elements N (even), sphere_radius (m), hub_mass (kg, a point at the CoM), contact_stiffness "
+    "(N/m), contact_damping (N s/m), transition_width (m), friction (1), critical_velocity (m/s)]"
+)
 
 
 def build_functions(semi_axis, windows, pybullet_windows, fn):
@@ -207,25 +285,48 @@ def build_functions(semi_axis, windows, pybullet_windows, fn):
     d, ddot, vt, law = ca.SX.sym("d"), ca.SX.sym("ddot"), ca.SX.sym("v_t", 2), ca.SX.sym("law", 5)
     out["contact_law"] = fn(
         "contact_law",
-        [("d", d, "penetration (m, > 0 into the plane)"), ("ddot", ddot, "its rate (m/s)"),
-         ("v_t", vt, "tangential velocity of the material point in contact (m/s)"),
-         ("law", law, "[" + ", ".join(LAW_NAMES) + "] (N/m, N s/m, m, 1, m/s)")],
-        [("force", ca.vertcat(*contact_law(d, ddot, vt[0], vt[1], law)), "[fx, fy (friction), fn] on the element (N)")],
+        [
+            ("d", d, "penetration (m, > 0 into the plane)"),
+            ("ddot", ddot, "its rate (m/s)"),
+            ("v_t", vt, "tangential velocity of the material point in contact (m/s)"),
+            ("law", law, "[" + ", ".join(LAW_NAMES) + "] (N/m, N s/m, m, 1, m/s)"),
+        ],
+        [
+            (
+                "force",
+                ca.vertcat(*contact_law(d, ddot, vt[0], vt[1], law)),
+                "[fx, fy (friction), fn] on the element (N)",
+            )
+        ],
         "The paper's contact law (Simscape Spatial Contact Force, smooth stick-slip friction).",
     )
     a, b, phi, n, m = (ca.SX.sym(k) for k in ("a", "b", "phi", "n", "mass"))
     out["lattice_inertia"] = fn(
         "lattice_inertia",
-        [("a", a, "semi-axis along G-x (m)"), ("b", b, "semi-axis along G-y (m)"),
-         ("phi", phi, "spin angle of the lattice (rad)"), ("n", n, "number of lumps (even)"),
-         ("mass", m, "their total mass (kg)")],
-        [("inertia", ca.vertcat(*lattice_inertia(a, b, phi, n, m)), "[Ixx, Iyy, Ixy, Izz] in G (kg m^2)")],
+        [
+            ("a", a, "semi-axis along G-x (m)"),
+            ("b", b, "semi-axis along G-y (m)"),
+            ("phi", phi, "spin angle of the lattice (rad)"),
+            ("n", n, "number of lumps (even)"),
+            ("mass", m, "their total mass (kg)"),
+        ],
+        [
+            (
+                "inertia",
+                ca.vertcat(*lattice_inertia(a, b, phi, n, m)),
+                "[Ixx, Iyy, Ixy, Izz] in G (kg m^2)",
+            )
+        ],
         "Inertia of n equal lumps at G-angles phi + 2 pi i / n on the ellipse (exact, any even n).",
     )
     x, shape, shape3 = ca.SX.sym("x", 12), ca.SX.sym("shape", 2), ca.SX.sym("shape", 3)
     params, disc = ca.SX.sym("params", 4), ca.SX.sym("discrete", 8)
-    common = [("x", x, STATE_DOC), ("shape", shape, "[b (m), db (m/s)]"), ("params", params, PARAMS_DOC),
-              ("discrete", disc, DISCRETE_DOC)]
+    common = [
+        ("x", x, STATE_DOC),
+        ("shape", shape, "[b (m), db (m/s)]"),
+        ("params", params, PARAMS_DOC),
+        ("discrete", disc, DISCRETE_DOC),
+    ]
     for W in windows:
         ring = _Ring(x, shape[0], shape[1], params, disc, semi_axis, radius)
         slots = [ring.slot(j) for j in range(-W, W + 1)]
@@ -234,25 +335,55 @@ def build_functions(semi_axis, windows, pybullet_windows, fn):
         total = sum(forces, ca.SX.zeros(3))
         torque = sum((ca.cross(p - ring.p, f) for p, f in zip(points, forces)), ca.SX.zeros(3))
         out[f"twin_rhs_w{W}"] = fn(
-            f"twin_rhs_w{W}", common, [("xdot", ring.xdot(total, torque), "dx/dt")],
-            f"Twin right-hand side: the ring as one body, contact law on the {2 * W + 1} elements nearest the "
+            f"twin_rhs_w{W}",
+            common,
+            [("xdot", ring.xdot(total, torque), "dx/dt")],
+            f"Twin right-hand side: the ring as one body, contact law on the {2 * W + 1} elements "
+            "nearest the "
             "lowest point.",
         )
         lowest = ring.lowest_point()
         patch = _patch(points, forces, [points[0], points[-1]], lowest)
         travel = ca.vertcat(-ca.cos(x[1]), -ca.sin(x[1]), 0)
         rows = ca.vertcat(
-            x[1] - np.pi, x[0] - np.pi / 2, ring.dphi, ring.dpsi, ring.dtheta, ring.p, ca.dot(ring.v, travel),
-            ring.a, shape[0], ring.da, shape[1], ring.inertia_G[0, 0], ring.inertia_G[1, 1], ring.inertia_G[2, 2],
-            ring.omega, lowest[0], lowest[1], patch,
+            x[1] - np.pi,
+            x[0] - np.pi / 2,
+            ring.dphi,
+            ring.dpsi,
+            ring.dtheta,
+            ring.p,
+            ca.dot(ring.v, travel),
+            ring.a,
+            shape[0],
+            ring.da,
+            shape[1],
+            ring.inertia_G[0, 0],
+            ring.inertia_G[1, 1],
+            ring.inertia_G[2, 2],
+            ring.omega,
+            lowest[0],
+            lowest[1],
+            patch,
         )
         out[f"twin_outputs_w{W}"] = fn(
-            f"twin_outputs_w{W}", common,
-            [("outputs", rows, "[" + ", ".join(TWIN_OUTPUT_COLUMNS) + "] (SI units: rad, rad/s, m, m/s, kg m^2, N, N m)")],
-            "Twin outputs: angles and rates, CoM, shape, inertia in G, the lowest point of the spheres, the patch.",
+            f"twin_outputs_w{W}",
+            common,
+            [
+                (
+                    "outputs",
+                    rows,
+                    "["
+                    + ", ".join(TWIN_OUTPUT_COLUMNS)
+                    + "] (SI units: rad, rad/s, m, m/s, kg m^2, N, N m)",
+                )
+            ],
+            "Twin outputs: angles and rates, CoM, shape, inertia in G, the lowest point of the "
+            "spheres, the patch.",
         )
         if W in windows[:pybullet_windows]:
-            out[f"ring_contact_step_w{W}"] = fn(*_contact_step(W, 1, x, shape3, params, disc, semi_axis, radius))
+            out[f"ring_contact_step_w{W}"] = fn(
+                *_contact_step(W, 1, x, shape3, params, disc, semi_axis, radius)
+            )
     box = _contact_step(windows[1], 8, x, shape3, params, disc, semi_axis, radius)
     out[box[0]] = fn(*box)
     return out
@@ -298,7 +429,11 @@ def _contact_step(W, K, x, shape3, params, disc, semi_axis, radius):
         f = _element_force(p, v, law)
         f0.append(f)
         J.append(ca.jacobian(f, v))
-        a_free.append(centre_acc[k // K] + ca.cross(omega_dot, o) + ca.cross(ring.omega, ca.cross(ring.omega, o)))
+        a_free.append(
+            centre_acc[k // K]
+            + ca.cross(omega_dot, o)
+            + ca.cross(ring.omega, ca.cross(ring.omega, o))
+        )
         arms.append(p - ring.p)
     M = ca.diagcat(ring.mass * ca.SX.eye(3), inertia)
     g = [f0[k] + dt * ca.mtimes(J[k], a_free[k]) for k in range(P)]
@@ -306,7 +441,9 @@ def _contact_step(W, K, x, shape3, params, disc, semi_axis, radius):
     for k in range(P):
         Bk = ca.horzcat(ca.SX.eye(3), -ca.skew(arms[k]))
         BtJB += ca.mtimes([Bk.T, J[k], Bk])
-    wrench = ca.vertcat(sum(g, ca.SX.zeros(3)), sum((ca.cross(arms[k], g[k]) for k in range(P)), ca.SX.zeros(3)))
+    wrench = ca.vertcat(
+        sum(g, ca.SX.zeros(3)), sum((ca.cross(arms[k], g[k]) for k in range(P)), ca.SX.zeros(3))
+    )
     y = ca.solve(M - dt * BtJB, wrench)
     forces = []
     mu = law[3]
@@ -318,19 +455,32 @@ def _contact_step(W, K, x, shape3, params, disc, semi_axis, radius):
         forces.append(ca.vertcat(cap * f[0], cap * f[1], fn_))
     cols = [points[:, k] for k in range(P)]
     patch = _patch(cols, forces, cols[:K] + cols[-K:], ring.lowest_point())
-    what = "lowest points of the window spheres" if K == 1 else f"the {K} corners of each window box"
+    what = (
+        "lowest points of the window spheres" if K == 1 else f"the {K} corners of each window box"
+    )
     name = f"ring_contact_step_w{W}" if K == 1 else f"ring_contact_step_box{K}_w{W}"
     return (
         name,
-        [("x", x, "[theta, psi, phi (rad), com (m), vcom (m/s), omega (rad/s, in C)] of the PyBullet hub"),
-         ("shape", shape3, "[b (m), db (m/s), ddb (m/s^2)] commanded"), ("params", params, PARAMS_DOC),
-         ("discrete", disc, DISCRETE_DOC),
-         ("points", points, f"{what}, measured (m, C), {K} per slot, slot order"),
-         ("velocities", velocities, "velocities of their material points, measured (m/s)"),
-         ("offsets", offsets, "each point minus its element's centre (m, C)"),
-         ("dt", dt, "the step (s)")],
-        [("forces", ca.horzcat(*forces), "force at each point (N)"),
-         ("patch", patch, "[" + ", ".join(PATCH_NAMES) + "] of those forces (N, m, 1, N m, m)")],
-        f"Contact forces of one PyBullet step over {S} elements: the paper's law, linearly implicit with the "
+        [
+            (
+                "x",
+                x,
+                "[theta, psi, phi (rad), com (m), vcom (m/s), omega (rad/s, in C)] of the "
+                "PyBullet hub",
+            ),
+            ("shape", shape3, "[b (m), db (m/s), ddb (m/s^2)] commanded"),
+            ("params", params, PARAMS_DOC),
+            ("discrete", disc, DISCRETE_DOC),
+            ("points", points, f"{what}, measured (m, C), {K} per slot, slot order"),
+            ("velocities", velocities, "velocities of their material points, measured (m/s)"),
+            ("offsets", offsets, "each point minus its element's centre (m, C)"),
+            ("dt", dt, "the step (s)"),
+        ],
+        [
+            ("forces", ca.horzcat(*forces), "force at each point (N)"),
+            ("patch", patch, "[" + ", ".join(PATCH_NAMES) + "] of those forces (N, m, 1, N m, m)"),
+        ],
+        f"Contact forces of one PyBullet step over {S} elements: the paper's law, linearly "
+        "implicit with the "
         "rigid ring's mobility.",
     )

@@ -12,11 +12,12 @@ Every length is in m, mass in kg, inertia in kg·m².  The ellipse lies in the g
 semi-axis ``a`` along G-x (the line of nodes), ``b`` along G-y (towards the contact point,
 which sits at G-(0, −b, 0)).
 """
+
 from __future__ import annotations
 
 import sympy as sp
 
-from .build_info import SETTINGS
+from cobra_build import SETTINGS
 
 #: Iterations of the arithmetic–geometric mean in P(a, b); each one squares the error.
 AGM_ITERATIONS = SETTINGS["agm_iterations"]
@@ -91,7 +92,8 @@ def perimeter_expression(a_=a, b_=b, iterations=AGM_ITERATIONS):
 
 
 def check_arc_identity():
-    """Verify with SymPy: sin²s Δ − (Δ + a ∂Δ/∂a)/3 = −⅓ d/ds[sin s cos s Δ], Δ = √(a²sin²s + b²cos²s).
+    """Verify with SymPy: sin²s Δ − (Δ + a ∂Δ/∂a)/3 = −⅓ d/ds[sin s cos s Δ],
+    Δ = √(a²sin²s + b²cos²s).
 
     Integrated over a period, the right side vanishes, so
     ∫ sin²s Δ ds = (P + a ∂P/∂a)/3 and ∫ cos²s Δ ds = (P + b ∂P/∂b)/3.
@@ -106,15 +108,20 @@ def check_arc_identity():
 
 
 def _angle_model_integrals():
-    """∫₀^{2π} r² sin²σ dσ and ∫₀^{2π} r² cos²σ dσ, by SymPy, through t = tan σ (twice the half turn)."""
+    """∫₀^{2π} r² sin²σ dσ and ∫₀^{2π} r² cos²σ dσ, by SymPy, through t = tan σ (twice the half
+    turn)."""
     t = sp.symbols("t", real=True)
     sigma = sp.atan(t)
     r2_dsig = a**2 * b**2 / (b**2 + a**2 * t**2)  # r(σ)² dσ/dt
     assert sp.simplify(radius_on_ellipse(sigma) ** 2 * sigma.diff(t) - r2_dsig) == 0
     sin2, cos2 = t**2 / (1 + t**2), 1 / (1 + t**2)
-    s2 = 2 * sp.integrate(a**2 * b**2 * t**2 / ((b**2 + a**2 * t**2) * (1 + t**2)), (t, -sp.oo, sp.oo))
+    s2 = 2 * sp.integrate(
+        a**2 * b**2 * t**2 / ((b**2 + a**2 * t**2) * (1 + t**2)), (t, -sp.oo, sp.oo)
+    )
     c2 = 2 * sp.integrate(a**2 * b**2 / ((b**2 + a**2 * t**2) * (1 + t**2)), (t, -sp.oo, sp.oo))
-    assert sp.simplify(r2_dsig * sin2 - a**2 * b**2 * t**2 / ((b**2 + a**2 * t**2) * (1 + t**2))) == 0
+    assert (
+        sp.simplify(r2_dsig * sin2 - a**2 * b**2 * t**2 / ((b**2 + a**2 * t**2) * (1 + t**2))) == 0
+    )
     assert sp.simplify(r2_dsig * cos2 - a**2 * b**2 / ((b**2 + a**2 * t**2) * (1 + t**2))) == 0
     return sp.simplify(s2), sp.simplify(c2)
 

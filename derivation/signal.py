@@ -4,6 +4,7 @@ b(t) = b₀ + impulse·4σ(1 − σ) + step·σ,  σ = 1 / (1 + exp(−sharpness
 ``impulse`` is the paper's b′ (the peak rise above b₀), ``step`` the final rise of a step;
 a constant input has both zero.
 """
+
 from __future__ import annotations
 
 import sympy as sp

@@ -3,7 +3,8 @@
 Public entry point: ``derive_tumbling()`` returns a ``TumblingModel`` of SymPy expressions.
 
 Method (see docs/model.md): vectors are written in components of the gimbal frame
-G = R_z(ψ) R_x(θ) (heading and tilt, no spin), in which the inertia is diagonal, I = diag(I₁, I₂, I₃).
+G = R_z(ψ) R_x(θ) (heading and tilt, no spin), in which the inertia is diagonal, I = diag(I₁, I₂,
+I₃).
 1. Kinematics: ω = Ω_G + φ̇ e₃ with Ω_G = (θ̇, ψ̇ sin θ, ψ̇ cos θ); CoM p = p_c + b e₂.
 2. Rolling: the material point at the contact, r_c = −b e₂, moves radially at ḃ relative to
    the body (∂r/∂σ = ∂r/∂a = 0 there, ∂r/∂b = 1), and has zero velocity (no slip).  Solving
@@ -18,6 +19,7 @@ is a direct statement of the momentum balance; with Kane's method it would have 
 re-expressed as generalised inertia forces, and the contact force (an output here) would be
 a non-contributing force that needs a second pass to recover.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -39,18 +41,18 @@ PARAMETER_NAMES = ("mass", "gravity", "slope")
 class TumblingModel:
     """SymPy expressions of the tumbling model (all in the plane frame C unless said)."""
 
-    x: sp.Matrix            # state symbols (8)
-    y: sp.Matrix            # posture outputs (8)
-    ddb: sp.Symbol          # b̈ (m/s²)
-    params: sp.Matrix       # [m, g, α]
-    qdd: sp.Matrix          # symbols of (θ̈, ψ̈, φ̈)
+    x: sp.Matrix  # state symbols (8)
+    y: sp.Matrix  # posture outputs (8)
+    ddb: sp.Symbol  # b̈ (m/s²)
+    params: sp.Matrix  # [m, g, α]
+    qdd: sp.Matrix  # symbols of (θ̈, ψ̈, φ̈)
     mass_matrix: sp.Matrix  # M (8×8) of M ẋ = N
-    forcing: sp.Matrix      # N (8)
+    forcing: sp.Matrix  # N (8)
     accelerations: sp.Matrix  # (θ̈, ψ̈, φ̈) = M₃⁻¹ N₃ (M₃ is triangular: solved exactly)
     contact_force: sp.Matrix  # F on the ring in C (3), in terms of x, y, b̈ and qdd
-    com_position: sp.Matrix   # CoM in C (3)
-    com_velocity: sp.Matrix   # CoM velocity in C (3)
-    kinetic_energy: sp.Expr   # ½ m|v|² + ½ ωᵀ I ω
+    com_position: sp.Matrix  # CoM in C (3)
+    com_velocity: sp.Matrix  # CoM velocity in C (3)
+    kinetic_energy: sp.Expr  # ½ m|v|² + ½ ωᵀ I ω
     potential_energy: sp.Expr  # −m g·p_cm, zero at the plane's origin
 
 
@@ -119,7 +121,9 @@ def derive_tumbling() -> TumblingModel:
 
     def plain(expr):
         expr = expr.subs(subs)
-        return expr.subs({th: x[0], ps: x[1], ph: x[2], b: y[6], I[0]: y[0], I[1]: y[1], I[2]: y[2]})
+        return expr.subs(
+            {th: x[0], ps: x[1], ph: x[2], b: y[6], I[0]: y[0], I[1]: y[1], I[2]: y[2]}
+        )
 
     balance = plain(balance).expand()
     M3 = balance.jacobian(qdd).applyfunc(sp.simplify)
@@ -133,9 +137,11 @@ def derive_tumbling() -> TumblingModel:
     M[3:6, 3:6] = M3
     N = sp.Matrix([x[3], x[4], x[5], *N3, *plain(pc_rate)])
 
-    F_C = (R * F_G)
+    F_C = R * F_G
     F_C = plain(F_C)
-    p_cm = sp.Matrix([sp.Symbol("pc_x", real=True), sp.Symbol("pc_y", real=True), 0]) + plain(b * R * e2)
+    p_cm = sp.Matrix([sp.Symbol("pc_x", real=True), sp.Symbol("pc_y", real=True), 0]) + plain(
+        b * R * e2
+    )
     v_cm = plain(R * v_G)
     omega_plain = plain(omega)
     kinetic = sp.Rational(1, 2) * m * (v_cm.T * v_cm)[0] + sp.Rational(1, 2) * sum(
@@ -144,8 +150,17 @@ def derive_tumbling() -> TumblingModel:
     g_C = sp.Matrix([g * sp.sin(alpha), 0, -g * sp.cos(alpha)])
     potential = -m * (g_C.T * p_cm)[0]
     return TumblingModel(
-        x=x, y=y, ddb=ddb, params=sp.Matrix([m, g, alpha]), qdd=qdd,
-        mass_matrix=M, forcing=N, accelerations=accelerations, contact_force=F_C,
-        com_position=p_cm, com_velocity=v_cm,
-        kinetic_energy=kinetic, potential_energy=potential,
+        x=x,
+        y=y,
+        ddb=ddb,
+        params=sp.Matrix([m, g, alpha]),
+        qdd=qdd,
+        mass_matrix=M,
+        forcing=N,
+        accelerations=accelerations,
+        contact_force=F_C,
+        com_position=p_cm,
+        com_velocity=v_cm,
+        kinetic_energy=kinetic,
+        potential_energy=potential,
     )

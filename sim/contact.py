@@ -4,7 +4,6 @@ Public entry points
 -------------------
 discrete_vector(scenario)       the generated Functions' ``discrete`` argument (DISCRETE_NAMES).
 contact_law(d, ddot, v_t, law)  the law (the generated ``contact_law``) on arrays of elements.
-ellipse_radius(s, a, b)         r(s) on the ellipse and its partials ∂r/∂s, ∂r/∂a, ∂r/∂b.
 lattice_inertia(a, b, phi, n, mass)   [Ixx, Iyy, Ixy, Izz] in G of n equal lumps (generated).
 contact_window(scenario, b_range)     the window W (2W + 1 elements around the lowest point).
 EXTRA_COLUMNS                         what both rings add to trajectory.csv.
@@ -13,6 +12,7 @@ RingStart, ring_start(scenario)       the common initial state of both rings.
 The law itself is defined once, in ``cobra_derivation.discrete.contact_law``, and compiled
 with the rest of generated/: the twin integrates it, the PyBullet ring calls it every step.
 """
+
 from __future__ import annotations
 
 import math
@@ -20,9 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cobra_build import SETTINGS
+from cobra_casadi.geometry import ellipse_radius, gimbal
 from cobra_casadi.model import load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_derivation.build_info import SETTINGS
 
 WINDOWS = tuple(SETTINGS["contact_windows"])
 #: the windows with a generated PyBullet contact step
@@ -51,31 +52,18 @@ def contact_law(d, ddot, v_t, law) -> np.ndarray:
     n = d.size
     v_t = np.asarray(v_t, dtype=float).reshape(n, 2)
     f = load_model().mapped("contact_law", n)
-    out = f(d[None, :], np.asarray(ddot, dtype=float).reshape(1, n), v_t.T, np.repeat(np.asarray(law, float)[:, None], n, 1))
+    out = f(
+        d[None, :],
+        np.asarray(ddot, dtype=float).reshape(1, n),
+        v_t.T,
+        np.repeat(np.asarray(law, float)[:, None], n, 1),
+    )
     return np.array(out).T
-
-
-def ellipse_radius(s, a, b):
-    """r(s) = ab/√(b²cos²s + a²sin²s) and its partials ∂r/∂s, ∂r/∂a, ∂r/∂b."""
-    c, sn = np.cos(s), np.sin(s)
-    d = b * b * c * c + a * a * sn * sn
-    d32 = d * np.sqrt(d)
-    r = a * b / np.sqrt(d)
-    dr_ds = -a * b * (a * a - b * b) * sn * c / d32
-    dr_da = b ** 3 * c * c / d32
-    dr_db = a ** 3 * sn * sn / d32
-    return r, dr_ds, dr_da, dr_db
 
 
 def lattice_inertia(a: float, b: float, phi: float, n: int, mass: float) -> np.ndarray:
     """[Ixx, Iyy, Ixy, Izz] (kg m²) in G of n lumps of total ``mass`` at G-angles φ + 2πi/n."""
     return np.array(load_model().function("lattice_inertia")(a, b, phi, n, mass)).ravel()
-
-
-def gimbal(theta: float, psi: float) -> np.ndarray:
-    """G = Rz(ψ) Rx(θ): columns G_x (line of nodes), G_y (towards the CoM from the contact), G_z."""
-    cp, sp, ct, st = math.cos(psi), math.sin(psi), math.cos(theta), math.sin(theta)
-    return np.array([[cp, -sp * ct, sp * st], [sp, cp * ct, -cp * st], [0.0, st, ct]])
 
 
 def _inertia_G(v) -> np.ndarray:
@@ -90,7 +78,9 @@ def lattice_phase(n: int) -> float:
     return phi + step if phi <= -step / 2 + 1e-15 else phi
 
 
-def _sphere_heights(com_z: float, theta: float, psi: float, phi: float, a: float, b: float, n: int, rs: float):
+def _sphere_heights(
+    com_z: float, theta: float, psi: float, phi: float, a: float, b: float, n: int, rs: float
+):
     s = 2 * math.pi * np.arange(n) / n + phi
     r = ellipse_radius(s, a, b)[0]
     G = gimbal(theta, psi)
@@ -128,7 +118,9 @@ def spring_sink(scenario: Scenario, b: float, theta: float | None = None) -> flo
     return 0.5 * (lo + hi)
 
 
-def contact_window(scenario: Scenario, b_range: tuple[float, float] | None = None, windows=WINDOWS) -> int:
+def contact_window(
+    scenario: Scenario, b_range: tuple[float, float] | None = None, windows=WINDOWS
+) -> int:
     """The smallest generated window W whose 2W + 1 elements reach every element the ellipse
     lifts less than WINDOW_SINKS static sinks (+ w) above its lowest point at WINDOW_TILT_DEG of
     tilt, for the flattest shape in ``b_range`` (default: the scenario's input).  The runtime
@@ -156,21 +148,23 @@ class RingStart:
     theta: float
     psi: float
     phi: float
-    com: np.ndarray        # m, plane frame C
-    velocity: np.ndarray   # m/s
-    omega: np.ndarray      # rad/s, in C
-    momentum: np.ndarray   # H about the CoM (kg m²/s), in C
+    com: np.ndarray  # m, plane frame C
+    velocity: np.ndarray  # m/s
+    omega: np.ndarray  # rad/s, in C
+    momentum: np.ndarray  # H about the CoM (kg m²/s), in C
     a: float
     b: float
     da: float
     db: float
     ddb: float
-    sink: float            # m, penetration of the lowest sphere
+    sink: float  # m, penetration of the lowest sphere
 
     @property
     def twin_state(self) -> np.ndarray:
         """x = [θ, ψ, φ, p, v, H] (TWIN_STATE_NAMES)."""
-        return np.concatenate([[self.theta, self.psi, self.phi], self.com, self.velocity, self.momentum])
+        return np.concatenate(
+            [[self.theta, self.psi, self.phi], self.com, self.velocity, self.momentum]
+        )
 
 
 def ring_start(scenario: Scenario) -> RingStart:
@@ -185,11 +179,28 @@ def ring_start(scenario: Scenario) -> RingStart:
     phi = lattice_phase(cfg.elements)
     G = gimbal(theta, psi)
     omega = dpsi * np.array([0.0, 0.0, 1.0]) + dtheta * G[:, 0] + dphi * G[:, 2]
-    inertia = G @ _inertia_G(lattice_inertia(a, b, phi, cfg.elements, scenario.ring.mass - cfg.hub_mass)) @ G.T
+    inertia = (
+        G
+        @ _inertia_G(lattice_inertia(a, b, phi, cfg.elements, scenario.ring.mass - cfg.hub_mass))
+        @ G.T
+    )
     # the lowest sphere's point: −b G_y − r_s e_z from the CoM; at rest, its element moving out at ḃ
     arm = -b * G[:, 1] - np.array([0.0, 0.0, cfg.sphere_radius])
     velocity = -np.cross(omega, arm) + db * G[:, 1]
     sink = -cfg.drop_height if cfg.drop_height > 0 else spring_sink(scenario, b)
     com = np.array([pcx, pcy, -sink]) - arm
-    return RingStart(theta=theta, psi=psi, phi=phi, com=com, velocity=velocity, omega=omega,
-                     momentum=inertia @ omega, a=a, b=b, da=dadb * db, db=db, ddb=ddb, sink=sink)
+    return RingStart(
+        theta=theta,
+        psi=psi,
+        phi=phi,
+        com=com,
+        velocity=velocity,
+        omega=omega,
+        momentum=inertia @ omega,
+        a=a,
+        b=b,
+        da=dadb * db,
+        db=db,
+        ddb=ddb,
+        sink=sink,
+    )

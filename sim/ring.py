@@ -5,11 +5,15 @@ Public entry points
 DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant):
     .t                                 simulated time (s)
     .step_to(t_end, shape)             step until t_end; shape(t) -> (b, ḃ, b̈) in m, m/s, m/s²
-    .estimated_state()                 x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] from the hub and the lowest point
+    .estimated_state()                 x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] from the hub and the
+                                       lowest point
     .measure()                         the trajectory.csv columns now (contact quantities averaged
-                                       over the steps since the last measure(); NaN before the first step)
-    .lift_off_time, .max_tracking_error  first sustained loss of contact (s or None), worst radial error (m)
-    .max_weld_error                    worst distance of a sub-hub from the first hub at the measure() times (m)
+                                       over the steps since the last measure(); NaN before the
+                                       first step)
+    .lift_off_time                     first sustained loss of contact (s or None)
+    .max_tracking_error                worst radial error of the actuators (m)
+    .max_weld_error                    worst distance of a sub-hub from the first hub at the
+                                       measure() times (m)
     .render(width, height)             an RGB image (TinyRenderer)
     .close()                           (also a context manager)
 scenario_shape(scenario)               shape(t) of the scenario's input, for step_to.
@@ -19,17 +23,19 @@ make_ring(scenario, b_range=None)      the ring object of the scenario's engine.
 
 How it is built (docs/discrete.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
 joint from a light hub.  A PyBullet multibody holds at most 128 degrees of freedom, so the
-elements are dealt round-robin onto ⌈N/links_per_body⌉ bodies whose hubs are welded together.  The plane
-frame C of the cascade model is PyBullet's world frame: the plane is flat (z = 0) and gravity is
-tilted, g = 9.81 (sin α, 0, −cos α).  The hub frame is the body frame B of the cascade model
-(ring in its x-y plane), so the z-x-z Euler angles of the hub are θ, ψ, φ directly and element i
-sits at the gimbal-frame angle s_i = β_i + φ, where it must be at r(s_i) = ab/√(b²cos²s_i + a²sin²s_i).
+elements are dealt round-robin onto ⌈N/links_per_body⌉ bodies whose hubs are welded together.
+The plane frame C of the cascade model is PyBullet's world frame: the plane is flat (z = 0) and
+gravity is tilted, g = 9.81 (sin α, 0, −cos α).  The hub frame is the body frame B of the cascade
+model (ring in its x-y plane), so the z-x-z Euler angles of the hub are θ, ψ, φ directly and
+element i sits at the gimbal-frame angle s_i = β_i + φ, where it must be at
+r(s_i) = ab/√(b²cos²s_i + a²sin²s_i).
 
 Contact (``[discrete] contact``): "paper" turns the ring–plane collisions off and applies, every
 step, the paper's law to the elements of the contact window (cobra_sim.contact), computed by the
 generated ``ring_contact_step_w<W>`` from the link states (linearly implicit in the friction,
 see its docstring); "pybullet" is PyBullet's own solver contact (k, c as ERP/CFM).
 """
+
 from __future__ import annotations
 
 import math
@@ -37,13 +43,30 @@ import time
 
 import numpy as np
 
+from cobra_casadi.geometry import (
+    ellipse_radius,
+    euler_rates,
+    euler_zxz,
+    gimbal,
+    quat_from_matrix,
+    spin,
+    unwrap,
+)
 from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_casadi.simulate import CSV_COLUMNS, Trajectory
+from cobra_casadi.trajectory import CSV_COLUMNS, Trajectory
 
-from .contact import EXTRA_COLUMNS, PYBULLET_WINDOWS, WINDOWS, contact_window, discrete_vector, ellipse_radius, gimbal, ring_start
+from .contact import (
+    EXTRA_COLUMNS,
+    PYBULLET_WINDOWS,
+    WINDOWS,
+    contact_window,
+    discrete_vector,
+    ring_start,
+)
 
-#: the paper's element: 2 cm radial × P/N tangential × 1 cm thick (the box's inertia for both shapes)
+#: the paper's element: 2 cm radial × P/N tangential × 1 cm thick (the box's inertia for both
+#: shapes)
 ELEMENT_RADIAL = 0.02
 ELEMENT_THICKNESS = 0.01
 #: PyBullet's own contact starts the lowest sphere this far in, so the first step has a contact
@@ -56,51 +79,6 @@ def _pybullet():
     import pybullet
 
     return pybullet
-
-
-# --- geometry -----------------------------------------------------------------------------------
-def _rz(q):
-    c, s = math.cos(q), math.sin(q)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def euler_zxz(R):
-    """(ψ, θ, φ) of R = Rz(ψ) Rx(θ) Rz(φ), θ in [0, π], angles in (−π, π]."""
-    theta = math.acos(max(-1.0, min(1.0, R[2, 2])))
-    psi = math.atan2(R[0, 2], -R[1, 2])
-    phi = math.atan2(R[2, 0], R[2, 1])
-    return psi, theta, phi
-
-
-def euler_rates(omega, psi, theta):
-    """(ψ̇, θ̇, φ̇) from the world angular velocity: ω = ψ̇ e_z + θ̇ n + φ̇ G_z."""
-    n = np.array([math.cos(psi), math.sin(psi), 0.0])
-    gz = np.array([math.sin(psi) * math.sin(theta), -math.cos(psi) * math.sin(theta), math.cos(theta)])
-    s2 = math.sin(theta) ** 2
-    wz, wg = omega[2], float(omega @ gz)
-    return (wz - math.cos(theta) * wg) / s2, float(omega @ n), (wg - math.cos(theta) * wz) / s2
-
-
-def _quat_from_matrix(R):
-    """PyBullet quaternion (x, y, z, w) of a rotation matrix."""
-    tr = np.trace(R)
-    if tr > 0:
-        s = 2.0 * math.sqrt(tr + 1.0)
-        return ((R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s)
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = 2.0 * math.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k])
-    q = [0.0, 0.0, 0.0, 0.0]
-    q[i] = 0.25 * s
-    q[j] = (R[j, i] + R[i, j]) / s
-    q[k] = (R[k, i] + R[i, k]) / s
-    q[3] = (R[k, j] - R[j, k]) / s
-    return tuple(q)
-
-
-def _unwrap(angle: float, previous: float) -> float:
-    """angle + 2πk closest to previous."""
-    return angle + 2 * math.pi * round((previous - angle) / (2 * math.pi))
 
 
 class DiscreteRing:
@@ -122,7 +100,9 @@ class DiscreteRing:
         self.model = load_model()
         ring = scenario.ring
         if not cfg.hub_mass < ring.mass:
-            raise ValueError(f"discrete.hub_mass = {cfg.hub_mass} kg must be below ring.mass = {ring.mass} kg")
+            raise ValueError(
+                f"discrete.hub_mass = {cfg.hub_mass} kg must be below ring.mass = {ring.mass} kg"
+            )
         self.mass = ring.mass
         self.perimeter = ring.perimeter
         self.n = cfg.elements
@@ -132,8 +112,11 @@ class DiscreteRing:
         self.discrete = np.array(discrete_vector(scenario))
         if self.paper:
             # the box's corners: one generated window; spheres: the smallest that covers the patch
-            self.window = (WINDOWS[1] if cfg.collision_shape == "box"
-                           else contact_window(scenario, b_range, windows=PYBULLET_WINDOWS))
+            self.window = (
+                WINDOWS[1]
+                if cfg.collision_shape == "box"
+                else contact_window(scenario, b_range, windows=PYBULLET_WINDOWS)
+            )
             kind = "box8_" if cfg.collision_shape == "box" else ""
             self._contact_step = self.model.function(f"ring_contact_step_{kind}w{self.window}")
         self.alpha = math.radians(scenario.slope.angle_deg)
@@ -158,12 +141,22 @@ class DiscreteRing:
     def _build(self):
         p, cfg, cid = self.p, self.settings, self.cid
         p.setGravity(*self.gravity, physicsClientId=cid)
-        p.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=cfg.iterations,
-                                    numSubSteps=0, enableConeFriction=1, deterministicOverlappingPairs=1,
-                                    physicsClientId=cid)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt,
+            numSolverIterations=cfg.iterations,
+            numSubSteps=0,
+            enableConeFriction=1,
+            deterministicOverlappingPairs=1,
+            physicsClientId=cid,
+        )
         plane_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
-        plane_vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[500, 500, 0.001], rgbaColor=[0.82, 0.85, 0.8, 1],
-                                        visualFramePosition=[0, 0, -0.001], physicsClientId=cid)
+        plane_vis = p.createVisualShape(
+            p.GEOM_BOX,
+            halfExtents=[500, 500, 0.001],
+            rgbaColor=[0.82, 0.85, 0.8, 1],
+            visualFramePosition=[0, 0, -0.001],
+            physicsClientId=cid,
+        )
         self.plane = p.createMultiBody(0, plane_col, plane_vis, physicsClientId=cid)
         # friction multiplies across the pair: the plane carries 1, the elements the coefficient;
         # stiffness and damping on the elements only (they would combine in series / add).
@@ -173,58 +166,115 @@ class DiscreteRing:
         tangential = self.perimeter / self.n
         half = np.array([ELEMENT_RADIAL / 2, tangential / 2, ELEMENT_THICKNESS / 2])
         # the box's corners in the element frame (x radial, y tangential, z along the ring normal)
-        self.corners = half * np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+        self.corners = half * np.array(
+            [[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float
+        )
         rs = max(cfg.sphere_radius, 1e-3)  # a visible marker also for r_s = 0
         if cfg.collision_shape == "box":
             col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid)
+            vis = p.createVisualShape(
+                p.GEOM_BOX,
+                halfExtents=half.tolist(),
+                rgbaColor=[0.15, 0.35, 0.8, 1],
+                physicsClientId=cid,
+            )
         else:
             col = p.createCollisionShape(p.GEOM_SPHERE, radius=rs, physicsClientId=cid)
-            vis = p.createVisualShape(p.GEOM_SPHERE, radius=rs, rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid)
+            vis = p.createVisualShape(
+                p.GEOM_SPHERE, radius=rs, rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid
+            )
         if self.paper:
             col = -1  # the law replaces PyBullet's contact: no collision shapes at all
-        mark = p.createVisualShape(p.GEOM_SPHERE, radius=rs, rgbaColor=[0.9, 0.5, 0.1, 1], physicsClientId=cid)
-        hub_vis = p.createVisualShape(p.GEOM_SPHERE, radius=0.02, rgbaColor=[0.3, 0.3, 0.3, 1], physicsClientId=cid)
+        mark = p.createVisualShape(
+            p.GEOM_SPHERE, radius=rs, rgbaColor=[0.9, 0.5, 0.1, 1], physicsClientId=cid
+        )
+        hub_vis = p.createVisualShape(
+            p.GEOM_SPHERE, radius=0.02, rgbaColor=[0.3, 0.3, 0.3, 1], physicsClientId=cid
+        )
         # the same brick inertia for both collision shapes: only the contact geometry differs
         me = self.element_mass
         lx, ly, lz = ELEMENT_RADIAL, tangential, ELEMENT_THICKNESS
-        self.element_inertia = np.array([me / 12 * (ly ** 2 + lz ** 2), me / 12 * (lx ** 2 + lz ** 2), me / 12 * (lx ** 2 + ly ** 2)])
+        self.element_inertia = np.array(
+            [me / 12 * (ly**2 + lz**2), me / 12 * (lx**2 + lz**2), me / 12 * (lx**2 + ly**2)]
+        )
         hub_mass = cfg.hub_mass / self.n_bodies
         self.bodies = []
         for k, idx in enumerate(self.groups):
             m = len(idx)
             body = p.createMultiBody(
-                baseMass=hub_mass, baseCollisionShapeIndex=-1, baseVisualShapeIndex=hub_vis if k == 0 else -1,
+                baseMass=hub_mass,
+                baseCollisionShapeIndex=-1,
+                baseVisualShapeIndex=hub_vis if k == 0 else -1,
                 basePosition=[0, 0, 1.0],
-                linkMasses=[me] * m, linkCollisionShapeIndices=[col] * m,
+                linkMasses=[me] * m,
+                linkCollisionShapeIndices=[col] * m,
                 linkVisualShapeIndices=[mark if i % max(1, self.n // 8) == 0 else vis for i in idx],
                 linkPositions=[[0, 0, 0]] * m,
-                linkOrientations=[p.getQuaternionFromEuler([0, 0, float(self.beta[i])]) for i in idx],
-                linkInertialFramePositions=[[0, 0, 0]] * m, linkInertialFrameOrientations=[[0, 0, 0, 1]] * m,
-                linkParentIndices=[0] * m, linkJointTypes=[p.JOINT_PRISMATIC] * m, linkJointAxis=[[1, 0, 0]] * m,
-                physicsClientId=cid)
+                linkOrientations=[
+                    p.getQuaternionFromEuler([0, 0, float(self.beta[i])]) for i in idx
+                ],
+                linkInertialFramePositions=[[0, 0, 0]] * m,
+                linkInertialFrameOrientations=[[0, 0, 0, 1]] * m,
+                linkParentIndices=[0] * m,
+                linkJointTypes=[p.JOINT_PRISMATIC] * m,
+                linkJointAxis=[[1, 0, 0]] * m,
+                physicsClientId=cid,
+            )
             if p.getNumJoints(body, physicsClientId=cid) != m:
-                raise RuntimeError(f"PyBullet kept {p.getNumJoints(body, physicsClientId=cid)} of {m} links")
-            p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0,
-                             localInertiaDiagonal=[cfg.hub_inertia / self.n_bodies] * 3, physicsClientId=cid)
+                raise RuntimeError(
+                    f"PyBullet kept {p.getNumJoints(body, physicsClientId=cid)} of {m} links"
+                )
+            p.changeDynamics(
+                body,
+                -1,
+                linearDamping=0.0,
+                angularDamping=0.0,
+                localInertiaDiagonal=[cfg.hub_inertia / self.n_bodies] * 3,
+                physicsClientId=cid,
+            )
             p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=cid)
             for j in range(m):
                 if self.paper:
-                    p.changeDynamics(body, j, jointDamping=0.0, linearDamping=0.0, angularDamping=0.0,
-                                     localInertiaDiagonal=list(self.element_inertia), physicsClientId=cid)
+                    p.changeDynamics(
+                        body,
+                        j,
+                        jointDamping=0.0,
+                        linearDamping=0.0,
+                        angularDamping=0.0,
+                        localInertiaDiagonal=list(self.element_inertia),
+                        physicsClientId=cid,
+                    )
                 else:
-                    p.changeDynamics(body, j, lateralFriction=cfg.friction, restitution=0.0,
-                                     contactStiffness=cfg.contact_stiffness, contactDamping=cfg.contact_damping,
-                                     jointDamping=0.0, linearDamping=0.0, angularDamping=0.0,
-                                     localInertiaDiagonal=list(self.element_inertia),
-                                     frictionAnchor=int(cfg.friction_anchor), physicsClientId=cid)
+                    p.changeDynamics(
+                        body,
+                        j,
+                        lateralFriction=cfg.friction,
+                        restitution=0.0,
+                        contactStiffness=cfg.contact_stiffness,
+                        contactDamping=cfg.contact_damping,
+                        jointDamping=0.0,
+                        linearDamping=0.0,
+                        angularDamping=0.0,
+                        localInertiaDiagonal=list(self.element_inertia),
+                        frictionAnchor=int(cfg.friction_anchor),
+                        physicsClientId=cid,
+                    )
                     p.setCollisionFilterGroupMask(body, j, 2, 1, physicsClientId=cid)
                 # no joint motor until the first step commands one
                 p.setJointMotorControl2(body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
             self.bodies.append(body)
         for body in self.bodies[1:]:
-            weld = p.createConstraint(self.bodies[0], -1, body, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], [0, 0, 0],
-                                      physicsClientId=cid)
+            weld = p.createConstraint(
+                self.bodies[0],
+                -1,
+                body,
+                -1,
+                p.JOINT_FIXED,
+                [0, 0, 0],
+                [0, 0, 0],
+                [0, 0, 0],
+                physicsClientId=cid,
+            )
             p.changeConstraint(weld, maxForce=WELD_MAX_FORCE, erp=WELD_ERP, physicsClientId=cid)
         self.joint_indices = [list(range(len(idx))) for idx in self.groups]
 
@@ -239,7 +289,7 @@ class DiscreteRing:
             # PyBullet's contact: the lowest sphere INITIAL_PENETRATION in, not at the law's sink
             com = com + np.array([0.0, 0.0, start.sink - INITIAL_PENETRATION])
         G = gimbal(theta, psi)
-        quat = _quat_from_matrix(G @ _rz(phi))
+        quat = quat_from_matrix(G @ spin(phi))
         dphi = sc.initial_state()[5]
         r, dr_ds, dr_da, dr_db = ellipse_radius(self.beta + phi, a, b)
         rdot = dr_ds * dphi + dr_da * da + dr_db * db
@@ -267,13 +317,19 @@ class DiscreteRing:
         pos, quat = p.getBasePositionAndOrientation(body, physicsClientId=cid)
         v, w = p.getBaseVelocity(body, physicsClientId=cid)
         R = np.array(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        psi, theta, phi = euler_zxz(R)
-        psi, phi = _unwrap(psi, self._psi_prev), _unwrap(phi, self._phi_prev)
+        theta, psi, phi = euler_zxz(R)
+        psi, phi = unwrap(psi, self._psi_prev), unwrap(phi, self._phi_prev)
         self._psi_prev, self._phi_prev = psi, phi
         w = np.array(w)
-        dpsi, dtheta, dphi = euler_rates(w, psi, theta)
-        self.hub = {"pos": np.array(pos), "vel": np.array(v), "omega": w, "R": R,
-                    "euler": (theta, psi, phi), "rates": (dtheta, dpsi, dphi)}
+        dtheta, dpsi, dphi = euler_rates(w, theta, psi)
+        self.hub = {
+            "pos": np.array(pos),
+            "vel": np.array(v),
+            "omega": w,
+            "R": R,
+            "euler": (theta, psi, phi),
+            "rates": (dtheta, dpsi, dphi),
+        }
 
     def estimated_state(self) -> np.ndarray:
         """x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] in the cascade convention, from the hub's pose and
@@ -285,7 +341,7 @@ class DiscreteRing:
 
     def _lowest_point(self):
         b = self._shape[1]
-        gy = self.hub["R"] @ _rz(-self.hub["euler"][2])[:, 1]  # G-y = R Rz(−φ) e_y
+        gy = self.hub["R"] @ spin(-self.hub["euler"][2])[:, 1]  # G-y = R Rz(−φ) e_y
         return self.hub["pos"] - b * gy - np.array([0.0, 0.0, self.settings.sphere_radius])
 
     # --- stepping -------------------------------------------------------------------------------
@@ -303,14 +359,22 @@ class DiscreteRing:
             return
         times = (self._step_count + 1 + np.arange(n_steps)) * self.dt
         try:
-            b, db, ddb = (np.broadcast_to(np.asarray(v, dtype=float), times.shape) for v in shape(times))
+            b, db, ddb = (
+                np.broadcast_to(np.asarray(v, dtype=float), times.shape) for v in shape(times)
+            )
         except TypeError:
             b, db, ddb = np.array([[float(v) for v in shape(float(t))] for t in times]).T
         check_shape(b, self.perimeter, what="commanded b")
-        a, dadb = (np.array(v).ravel() for v in self.model.mapped("semi_axis_a", n_steps)(
-            b[None, :], np.full((1, n_steps), self.perimeter)))
+        a, dadb = (
+            np.array(v).ravel()
+            for v in self.model.mapped("semi_axis_a", n_steps)(
+                b[None, :], np.full((1, n_steps), self.perimeter)
+            )
+        )
         for k in range(n_steps):
-            self._step(float(a[k]), float(b[k]), float(dadb[k] * db[k]), float(db[k]), float(ddb[k]))
+            self._step(
+                float(a[k]), float(b[k]), float(dadb[k] * db[k]), float(db[k]), float(ddb[k])
+            )
 
     def _step(self, a, b, da, db, ddb):
         """One step to the shape (a, b, ȧ, ḃ, b̈) at its end."""
@@ -322,14 +386,22 @@ class DiscreteRing:
         dphi = self.hub["rates"][2]
         r, dr_ds, dr_da, dr_db = ellipse_radius(self.beta + phi_next, a, b)
         rdot = dr_ds * dphi + dr_da * da + dr_db * db
-        # POSITION_CONTROL ends the step at target + target_velocity·dt (gains 1): command r(t+dt) − ṙ dt
+        # POSITION_CONTROL ends the step at target + target_velocity·dt (gains 1): command r(t+dt)
+        # − ṙ dt
         target = r - rdot * dt
         for body, idx, joints in zip(self.bodies, self.groups, self.joint_indices):
             m = len(idx)
-            p.setJointMotorControlArray(body, joints, p.POSITION_CONTROL, targetPositions=target[idx].tolist(),
-                                        targetVelocities=rdot[idx].tolist(), forces=[cfg.max_force] * m,
-                                        positionGains=[cfg.position_gain] * m, velocityGains=[cfg.velocity_gain] * m,
-                                        physicsClientId=cid)
+            p.setJointMotorControlArray(
+                body,
+                joints,
+                p.POSITION_CONTROL,
+                targetPositions=target[idx].tolist(),
+                targetVelocities=rdot[idx].tolist(),
+                forces=[cfg.max_force] * m,
+                positionGains=[cfg.position_gain] * m,
+                velocityGains=[cfg.velocity_gain] * m,
+                physicsClientId=cid,
+            )
         p.stepSimulation(physicsClientId=cid)
         self._step_count += 1
         self.t = self._step_count * dt
@@ -349,11 +421,21 @@ class DiscreteRing:
         """The generated contact step with its arguments and results in numpy arrays (CasADi's
         buffer interface: no conversion per call).  Arrays are C-ordered point by point, which
         is CasADi's column-major 3 × P."""
-        S, K = 2 * self.window + 1, len(self.corners) if self.settings.collision_shape == "box" else 1
+        S, K = (
+            2 * self.window + 1,
+            len(self.corners) if self.settings.collision_shape == "box" else 1,
+        )
         buf, evaluate = self._contact_step.buffer()
-        arrays = {"x": np.zeros(12), "shape": np.zeros(3), "params": self.params.copy(),
-                  "discrete": self.discrete.copy(), "points": np.zeros((S * K, 3)),
-                  "velocities": np.zeros((S * K, 3)), "offsets": np.zeros((S * K, 3)), "dt": np.array([self.dt])}
+        arrays = {
+            "x": np.zeros(12),
+            "shape": np.zeros(3),
+            "params": self.params.copy(),
+            "discrete": self.discrete.copy(),
+            "points": np.zeros((S * K, 3)),
+            "velocities": np.zeros((S * K, 3)),
+            "offsets": np.zeros((S * K, 3)),
+            "dt": np.array([self.dt]),
+        }
         results = {"forces": np.zeros((S * K, 3)), "patch": np.zeros(8)}
         for i, name in enumerate(arrays):
             buf.set_arg(i, memoryview(arrays[name]))
@@ -371,8 +453,12 @@ class DiscreteRing:
             by_body.setdefault(i % self.n_bodies, []).append((slot, i // self.n_bodies))
         pos, vel, omg, rot = np.empty((S, 3)), np.empty((S, 3)), np.empty((S, 3)), np.empty((S, 4))
         for k, links in by_body.items():
-            states = p.getLinkStates(self.bodies[k], [link for _, link in links], computeLinkVelocity=1,
-                                     physicsClientId=cid)
+            states = p.getLinkStates(
+                self.bodies[k],
+                [link for _, link in links],
+                computeLinkVelocity=1,
+                physicsClientId=cid,
+            )
             for (slot, _), st in zip(links, states):
                 pos[slot], rot[slot], vel[slot], omg[slot] = st[0], st[1], st[6], st[7]
         if K > 1:
@@ -382,7 +468,9 @@ class DiscreteRing:
             offsets = np.broadcast_to(np.array([0.0, 0.0, -cfg.sphere_radius]), (S, 1, 3))
         args["offsets"][:] = offsets.reshape(S * K, 3)
         args["points"][:] = (pos[:, None, :] + offsets).reshape(S * K, 3)
-        args["velocities"][:] = (vel[:, None, :] + np.cross(omg[:, None, :], offsets)).reshape(S * K, 3)
+        args["velocities"][:] = (vel[:, None, :] + np.cross(omg[:, None, :], offsets)).reshape(
+            S * K, 3
+        )
         hub = self.hub
         args["x"][:3] = hub["euler"]
         args["x"][3:6], args["x"][6:9], args["x"][9:12] = hub["pos"], hub["vel"], hub["omega"]
@@ -391,14 +479,24 @@ class DiscreteRing:
         forces, patch = res["forces"], res["patch"]
         if patch[7] <= 0:
             raise RuntimeError(
-                f"discrete ring: an element at the edge of the {S}-element contact window touched the plane at "
-                f"t = {self.t:.4f} s; the patch is wider than contact_window() estimated")
+                f"discrete ring: an element at the edge of the {S}-element contact window touched "
+                "the plane at "
+                f"t = {self.t:.4f} s; the patch is wider than contact_window() estimated"
+            )
         points = args["points"]
         for k in np.nonzero(forces[:, 2] > 0)[0]:
             i = idx[k // K]
-            p.applyExternalForce(self.bodies[i % self.n_bodies], i // self.n_bodies, forces[k].tolist(),
-                                 points[k].tolist(), p.WORLD_FRAME, physicsClientId=cid)
-        self._accumulate(patch[:3].copy(), patch[3:5].copy(), int(patch[5]), float(patch[6]), float(patch[7]))
+            p.applyExternalForce(
+                self.bodies[i % self.n_bodies],
+                i // self.n_bodies,
+                forces[k].tolist(),
+                points[k].tolist(),
+                p.WORLD_FRAME,
+                physicsClientId=cid,
+            )
+        self._accumulate(
+            patch[:3].copy(), patch[3:5].copy(), int(patch[5]), float(patch[6]), float(patch[7])
+        )
 
     def _solver_contacts(self):
         """PyBullet's own contact points with the plane: force, centre of pressure, count, pivot."""
@@ -408,17 +506,26 @@ class DiscreteRing:
             for c in p.getContactPoints(bodyA=body, bodyB=self.plane, physicsClientId=cid):
                 if c[9] > 0.0:
                     points.append(c[6])
-                    forces.append(c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13]))
+                    forces.append(
+                        c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
+                    )
         if not forces:
             return np.zeros(3), self._lowest_point()[:2], 0, 0.0, math.nan
         points, forces = np.array(points), np.array(forces)
         total = forces.sum(axis=0)
         cop = (forces[:, 2] @ points[:, :2]) / total[2]
         arm = points[:, :2] - cop
-        return total, cop, len(forces), float(np.sum(arm[:, 0] * forces[:, 1] - arm[:, 1] * forces[:, 0])), math.nan
+        return (
+            total,
+            cop,
+            len(forces),
+            float(np.sum(arm[:, 0] * forces[:, 1] - arm[:, 1] * forces[:, 0])),
+            math.nan,
+        )
 
     def _accumulate(self, force, cop, touching, pivot, clearance):
-        """One step's contact into the interval's means (the force of the coming step, for the law)."""
+        """One step's contact into the interval's means (the force of the coming step, for the
+        law)."""
         acc = self._acc
         acc["steps"] += 1
         acc["force"] += force
@@ -430,7 +537,10 @@ class DiscreteRing:
             acc["airborne"] += 1
             if self._airborne_since is None:
                 self._airborne_since = self.t
-            if self._first_lift_off is None and self.t - self._airborne_since >= self._lift_off_span:
+            if (
+                self._first_lift_off is None
+                and self.t - self._airborne_since >= self._lift_off_span
+            ):
                 self._first_lift_off = self._airborne_since
         else:
             self._airborne_since = None
@@ -451,8 +561,16 @@ class DiscreteRing:
         return worst
 
     def _reset_accumulators(self):
-        self._acc = {"steps": 0, "force": np.zeros(3), "contacts": 0, "airborne": 0, "cop": np.zeros(2),
-                     "cop_weight": 0.0, "pivot": 0.0, "clearance": math.inf}
+        self._acc = {
+            "steps": 0,
+            "force": np.zeros(3),
+            "contacts": 0,
+            "airborne": 0,
+            "cop": np.zeros(2),
+            "cop_weight": 0.0,
+            "pivot": 0.0,
+            "clearance": math.inf,
+        }
 
     @property
     def lift_off_time(self):
@@ -466,16 +584,21 @@ class DiscreteRing:
         p, cid = self.p, self.cid
         for body in self.bodies[1:]:
             pos = np.array(p.getBasePositionAndOrientation(body, physicsClientId=cid)[0])
-            self.max_weld_error = max(self.max_weld_error, float(np.linalg.norm(pos - self.hub["pos"])))
+            self.max_weld_error = max(
+                self.max_weld_error, float(np.linalg.norm(pos - self.hub["pos"]))
+            )
 
     def _links(self):
-        """Positions, velocities (world) and angular velocities of every element, in element order."""
+        """Positions, velocities (world) and angular velocities of every element, in element
+        order."""
         p, cid = self.p, self.cid
         pos = np.zeros((self.n, 3))
         vel = np.zeros((self.n, 3))
         omg = np.zeros((self.n, 3))
         for body, idx, joints in zip(self.bodies, self.groups, self.joint_indices):
-            states = p.getLinkStates(body, joints, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid)
+            states = p.getLinkStates(
+                body, joints, computeLinkVelocity=1, computeForwardKinematics=1, physicsClientId=cid
+            )
             pos[idx] = [s[0] for s in states]
             vel[idx] = [s[6] for s in states]
             omg[idx] = [s[7] for s in states]
@@ -503,15 +626,20 @@ class DiscreteRing:
         I1 = me * float(np.sum(local[:, 1] ** 2 + local[:, 2] ** 2))
         I2 = me * float(np.sum(local[:, 0] ** 2 + local[:, 2] ** 2))
         I3 = me * float(np.sum(local[:, 0] ** 2 + local[:, 1] ** 2))
-        kinetic = 0.5 * me * float(np.sum(vel ** 2)) + 0.5 * mh * float(self.hub["vel"] @ self.hub["vel"])
-        kinetic += 0.5 * float(np.sum(omg ** 2 * self.element_inertia.mean()))  # own spin of the small elements
+        kinetic = 0.5 * me * float(np.sum(vel**2)) + 0.5 * mh * float(
+            self.hub["vel"] @ self.hub["vel"]
+        )
+        kinetic += 0.5 * float(
+            np.sum(omg**2 * self.element_inertia.mean())
+        )  # own spin of the small elements
         acc = self._acc
         if acc["steps"]:
             force = acc["force"] / acc["steps"]
             contacts = acc["contacts"] / acc["steps"]
             lift = acc["airborne"] / acc["steps"]
             pivot = acc["pivot"] / acc["steps"]
-        else:  # no step since the last measure (t = 0): the last step's values, none before the first
+        else:  # no step since the last measure (t = 0): the last step's values, none before
+            # the first
             force, contacts, lift, pivot = np.full(3, np.nan), np.nan, np.nan, np.nan
         if acc["cop_weight"] > 0:
             cop = acc["cop"] / acc["cop_weight"]
@@ -522,17 +650,46 @@ class DiscreteRing:
         friction = math.hypot(force[0], force[1])
         out = {
             "t": self.t,
-            "heading_deg": math.degrees(psi - math.pi), "tilt_deg": math.degrees(theta - math.pi / 2),
-            "spin_rate": dphi, "heading_rate": dpsi, "tilt_rate": dtheta,
-            "com_x": com[0], "com_y": com[1], "com_z": com[2],
-            "contact_x": cop[0], "contact_y": cop[1], "speed": float(vcom @ travel),
-            "a": a, "b": b, "normal_force": normal, "friction_x": force[0], "friction_y": force[1],
+            "heading_deg": math.degrees(psi - math.pi),
+            "tilt_deg": math.degrees(theta - math.pi / 2),
+            "spin_rate": dphi,
+            "heading_rate": dpsi,
+            "tilt_rate": dtheta,
+            "com_x": com[0],
+            "com_y": com[1],
+            "com_z": com[2],
+            "contact_x": cop[0],
+            "contact_y": cop[1],
+            "speed": float(vcom @ travel),
+            "a": a,
+            "b": b,
+            "normal_force": normal,
+            "friction_x": force[0],
+            "friction_y": force[1],
             "friction_ratio": friction / normal if normal > 0 else np.nan,
-            "theta": theta, "psi": psi, "phi": phi, "dtheta": dtheta, "dpsi": dpsi, "dphi": dphi,
-            "pc_x": pc[0], "pc_y": pc[1], "da": da, "db": db, "ddb": ddb, "I1": I1, "I2": I2, "I3": I3,
-            "kinetic_energy": kinetic, "potential_energy": -self.mass * float(self.gravity @ com),
-            "contacts": contacts, "tracking_error_mm": 1000.0 * self._tracking_error(), "lift_off": lift,
-            "pivot_torque": pivot, "window_clearance_mm": 1000.0 * acc["clearance"] if math.isfinite(acc["clearance"]) else np.nan,
+            "theta": theta,
+            "psi": psi,
+            "phi": phi,
+            "dtheta": dtheta,
+            "dpsi": dpsi,
+            "dphi": dphi,
+            "pc_x": pc[0],
+            "pc_y": pc[1],
+            "da": da,
+            "db": db,
+            "ddb": ddb,
+            "I1": I1,
+            "I2": I2,
+            "I3": I3,
+            "kinetic_energy": kinetic,
+            "potential_energy": -self.mass * float(self.gravity @ com),
+            "contacts": contacts,
+            "tracking_error_mm": 1000.0 * self._tracking_error(),
+            "lift_off": lift,
+            "pivot_torque": pivot,
+            "window_clearance_mm": 1000.0 * acc["clearance"]
+            if math.isfinite(acc["clearance"])
+            else np.nan,
         }
         self._reset_accumulators()
         return {k: float(v) for k, v in out.items()}
@@ -550,8 +707,9 @@ class DiscreteRing:
         eye = target - 0.9 * distance * travel + 0.45 * distance * side + 0.35 * distance * up
         view = p.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist(), physicsClientId=cid)
         proj = p.computeProjectionMatrixFOV(50, width / height, 0.05, 50, physicsClientId=cid)
-        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER, shadow=0,
-                               physicsClientId=cid)
+        img = p.getCameraImage(
+            width, height, view, proj, renderer=p.ER_TINY_RENDERER, shadow=0, physicsClientId=cid
+        )
         rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
         return rgba[:, :, :3].copy()
 
@@ -616,9 +774,14 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
     shape = scenario_shape(scenario)
     rows = []
     wall0 = time.perf_counter()
-    bar = tqdm(total=float(times[-1]), unit="s", disable=not progress, leave=False,
-               desc=f"{scenario.name} (discrete)",
-               bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall{postfix}")
+    bar = tqdm(
+        total=float(times[-1]),
+        unit="s",
+        disable=not progress,
+        leave=False,
+        desc=f"{scenario.name} (discrete)",
+        bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall{postfix}",
+    )
     with DiscreteRing(scenario) as ring:
         for k, t in enumerate(times):
             ring.step_to(t, shape)
@@ -631,20 +794,41 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
                 bar.set_postfix_str(f"real-time factor {ring.t / wall:.3f}", refresh=False)
         bar.close()
         wall = time.perf_counter() - wall0
-        for key in ("normal_force", "friction_x", "friction_y", "friction_ratio", "contacts", "lift_off",
-                    "pivot_torque", "window_clearance_mm"):
+        for key in (
+            "normal_force",
+            "friction_x",
+            "friction_y",
+            "friction_ratio",
+            "contacts",
+            "lift_off",
+            "pivot_torque",
+            "window_clearance_mm",
+        ):
             if len(rows) > 1:
                 rows[0][key] = rows[1][key]
-        columns = {name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)}
+        columns = {
+            name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)
+        }
         cfg = ring.settings
         stats = {
-            "engine": "pybullet", "contact": cfg.contact, "window": getattr(ring, "window", None),
-            "critical_velocity": cfg.critical_velocity, "elements": ring.n, "bodies": ring.n_bodies, "time_step_s": ring.dt,
-            "solver_iterations": cfg.iterations, "collision_shape": cfg.collision_shape,
-            "steps": ring._step_count, "wall_time_s": wall, "wall_per_sim_s": wall / max(ring.t, 1e-12),
+            "engine": "pybullet",
+            "contact": cfg.contact,
+            "window": getattr(ring, "window", None),
+            "critical_velocity": cfg.critical_velocity,
+            "elements": ring.n,
+            "bodies": ring.n_bodies,
+            "time_step_s": ring.dt,
+            "solver_iterations": cfg.iterations,
+            "collision_shape": cfg.collision_shape,
+            "steps": ring._step_count,
+            "wall_time_s": wall,
+            "wall_per_sim_s": wall / max(ring.t, 1e-12),
             "max_tracking_error_mm": 1000.0 * ring.max_tracking_error,
             "max_weld_error_mm": 1000.0 * ring.max_weld_error,
-            "links_per_body": ring.settings.body_size, "friction_anchor": ring.settings.friction_anchor,
+            "links_per_body": ring.settings.body_size,
+            "friction_anchor": ring.settings.friction_anchor,
         }
         lift = ring.lift_off_time
-    return Trajectory(scenario=scenario, columns=columns, model="discrete", contact_loss_time=lift, stats=stats)
+    return Trajectory(
+        scenario=scenario, columns=columns, model="discrete", contact_loss_time=lift, stats=stats
+    )

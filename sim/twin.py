@@ -14,6 +14,7 @@ PyBullet ring's: the force is the mean over each output interval (from the impul
 quadrature state), the loaded-element count and lift-off come from samples every SAMPLE_DT.
 The output rows are named by the manifest's ``twin_output_columns``.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,11 +23,12 @@ import time
 import casadi as ca
 import numpy as np
 
+from cobra_casadi.geometry import ellipse_radius
 from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import Scenario
-from cobra_casadi.simulate import CSV_COLUMNS, SimulationError, Trajectory
+from cobra_casadi.trajectory import CSV_COLUMNS, SimulationError, Trajectory
 
-from .contact import EXTRA_COLUMNS, contact_window, discrete_vector, ellipse_radius, ring_start
+from .contact import EXTRA_COLUMNS, contact_window, discrete_vector, ring_start
 
 #: s between the samples behind the contact count, lift-off and the window check
 SAMPLE_DT = 5.0e-4
@@ -59,9 +61,16 @@ def _integrator(name, rhs, mode, grid, rtol, atol):
     force = params[0] * (xdot[6:9] - gravity)  # the contact force, from m v̇ = m g + F
     ode = h * ca.vertcat(xdot, *extra, force)
     p = ca.vertcat(p_head, params, disc, t0, h)
-    opts = {"abstol": atol, "reltol": rtol, "linear_multistep_method": "bdf", "max_num_steps": 10 ** 8,
-            "disable_internal_warnings": True}
-    return ca.integrator(name, "cvodes", {"t": s, "x": X, "p": p, "ode": ode}, 0.0, list(grid), opts)
+    opts = {
+        "abstol": atol,
+        "reltol": rtol,
+        "linear_multistep_method": "bdf",
+        "max_num_steps": 10**8,
+        "disable_internal_warnings": True,
+    }
+    return ca.integrator(
+        name, "cvodes", {"t": s, "x": X, "p": p, "ode": ode}, 0.0, list(grid), opts
+    )
 
 
 class TwinRing:
@@ -83,7 +92,10 @@ class TwinRing:
             scenario = scenario.with_updates({"discrete.engine": "twin"})
             cfg = scenario.discrete
         if not cfg.hub_mass < scenario.ring.mass:
-            raise ValueError(f"discrete.hub_mass = {cfg.hub_mass} kg must be below ring.mass = {scenario.ring.mass} kg")
+            raise ValueError(
+                f"discrete.hub_mass = {cfg.hub_mass} kg must be below ring.mass = "
+                f"{scenario.ring.mass} kg"
+            )
         self.scenario, self.settings = scenario, cfg
         self.n = cfg.elements
         self.window = contact_window(scenario, b_range)
@@ -102,7 +114,10 @@ class TwinRing:
         self.max_tracking_error = 0.0  # the twin's radii are exact
         self.min_window_clearance = math.inf
         self.steps = 0
-        self._last = {k: v[0] for k, v in self._evaluate(self.x[:, None], np.array([[self.b], [self.db]])).items()}
+        self._last = {
+            k: v[0]
+            for k, v in self._evaluate(self.x[:, None], np.array([[self.b], [self.db]])).items()
+        }
 
     # --- the generated functions ---------------------------------------------------------------
     @property
@@ -114,15 +129,28 @@ class TwinRing:
         twin_output_columns (the runtime reads the names there, it never imports the derivation)."""
         n = x.shape[1]
         f = self.model.mapped(f"twin_outputs_w{self.window}", n)
-        rows = np.array(f(x, shape, np.repeat(self.params[:, None], n, 1), np.repeat(self.discrete[:, None], n, 1)))
+        rows = np.array(
+            f(
+                x,
+                shape,
+                np.repeat(self.params[:, None], n, 1),
+                np.repeat(self.discrete[:, None], n, 1),
+            )
+        )
         return dict(zip(self.model.manifest["twin_output_columns"], rows))
 
     def integrator(self, mode: str, samples: int):
         key = (mode, samples)
         if key not in self._integrators:
             grid = np.arange(1, samples + 1) / samples
-            self._integrators[key] = _integrator(f"twin_{mode}_{samples}", self.rhs, mode, grid,
-                                                 self.settings.rtol, self.settings.atol)
+            self._integrators[key] = _integrator(
+                f"twin_{mode}_{samples}",
+                self.rhs,
+                mode,
+                grid,
+                self.settings.rtol,
+                self.settings.atol,
+            )
         return self._integrators[key]
 
     # --- stepping ------------------------------------------------------------------------------
@@ -136,7 +164,11 @@ class TwinRing:
         if span <= 1e-12:
             return
         ddb = [float(shape(self.t + f * span)[2]) for f in (0.0, 0.5, 1.0)]
-        pieces = 1 if max(ddb) - min(ddb) <= 1e-12 * max(1.0, abs(ddb[1])) else max(1, math.ceil(span / 1e-3))
+        pieces = (
+            1
+            if max(ddb) - min(ddb) <= 1e-12 * max(1.0, abs(ddb[1]))
+            else max(1, math.ceil(span / 1e-3))
+        )
         for k in range(pieces):
             t0, t1 = self.t, self.t + span / pieces if k < pieces - 1 else t_end
             b, db, _ = (float(v) for v in shape(t0))
@@ -149,8 +181,11 @@ class TwinRing:
             try:
                 xs = np.array(F(x0=X0, p=p)["xf"])
             except RuntimeError as exc:
-                raise SimulationError(f"twin: CVODES failed after t = {t0:.6g} s: {str(exc).strip().splitlines()[-1]}",
-                                      t0) from None
+                raise SimulationError(
+                    f"twin: CVODES failed after t = {t0:.6g} s: "
+                    f"{str(exc).strip().splitlines()[-1]}",
+                    t0,
+                ) from None
             times = t0 + (t1 - t0) * np.arange(1, samples + 1) / samples
             self._absorb(t0, times, xs[:12], xs[12:14], xs[14:17, -1])
             self.b, self.db, self.ddb = float(xs[12, -1]), float(xs[13, -1]), ddb_mid
@@ -166,8 +201,10 @@ class TwinRing:
         if clearance.min() <= 0:
             k = int(np.argmax(clearance <= 0))
             raise WindowTooSmall(
-                f"twin: an element at the edge of the {2 * self.window + 1}-element contact window touched the "
-                f"plane at t = {times[k]:.4f} s; the patch is wider than contact_window() estimated")
+                f"twin: an element at the edge of the {2 * self.window + 1}-element contact "
+                "window touched the "
+                f"plane at t = {times[k]:.4f} s; the patch is wider than contact_window() estimated"
+            )
         contacts = rows["patch_contacts"]
         acc = self._acc
         acc["impulse"] += impulse
@@ -176,14 +213,19 @@ class TwinRing:
         acc["contacts"] += float(contacts.sum())
         acc["pivot"] += float(rows["patch_pivot_torque"].sum())
         fz = rows["patch_force_z"]
-        acc["cop"] += np.array([float((fz * rows["patch_cop_x"]).sum()), float((fz * rows["patch_cop_y"]).sum())])
+        acc["cop"] += np.array(
+            [float((fz * rows["patch_cop_x"]).sum()), float((fz * rows["patch_cop_y"]).sum())]
+        )
         acc["cop_weight"] += float(fz.sum())
         for t, c in zip(times, contacts):
             if c == 0:
                 acc["airborne"] += 1
                 if self._airborne_since is None:
                     self._airborne_since = float(t)
-                if self._first_lift_off is None and t - self._airborne_since >= self._lift_off_span():
+                if (
+                    self._first_lift_off is None
+                    and t - self._airborne_since >= self._lift_off_span()
+                ):
                     self._first_lift_off = self._airborne_since
             else:
                 self._airborne_since = None
@@ -193,12 +235,21 @@ class TwinRing:
         return max(0.0, self.settings.lift_off_duration - 1.5 * SAMPLE_DT)
 
     def _reset_accumulators(self):
-        self._acc = {"impulse": np.zeros(3), "duration": 0.0, "samples": 0, "contacts": 0.0, "pivot": 0.0,
-                     "airborne": 0, "cop": np.zeros(2), "cop_weight": 0.0}
+        self._acc = {
+            "impulse": np.zeros(3),
+            "duration": 0.0,
+            "samples": 0,
+            "contacts": 0.0,
+            "pivot": 0.0,
+            "airborne": 0,
+            "cop": np.zeros(2),
+            "cop_weight": 0.0,
+        }
 
     @property
     def lift_off_time(self):
-        """Start (s) of the first span of at least lift_off_duration with no element touching, or None."""
+        """Start (s) of the first span of at least lift_off_duration with no element touching, or
+        None."""
         return self._first_lift_off
 
     # --- measurement ---------------------------------------------------------------------------
@@ -206,8 +257,18 @@ class TwinRing:
         """x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] in the cascade convention; p_c is the lowest
         point of the spheres on the commanded ellipse."""
         r = self._last
-        return np.array([self.x[0], self.x[1], self.x[2], r["tilt_rate"], r["heading_rate"],
-                         r["spin_rate"], r["lowest_x"], r["lowest_y"]])
+        return np.array(
+            [
+                self.x[0],
+                self.x[1],
+                self.x[2],
+                r["tilt_rate"],
+                r["heading_rate"],
+                r["spin_rate"],
+                r["lowest_x"],
+                r["lowest_y"],
+            ]
+        )
 
     def kinetic_energy(self) -> float:
         """½ m|v|² + ½ ω·H + ½ Σ m_e ṙ_i² (J): the elements slide radially through the ellipse."""
@@ -218,7 +279,11 @@ class TwinRing:
         rdot = dr_ds * r["spin_rate"] + dr_da * r["da"] + dr_db * self.db
         element = (self.scenario.ring.mass - self.settings.hub_mass) / self.n
         v = self.x[6:9]
-        return float(0.5 * self.scenario.ring.mass * v @ v + 0.5 * omega @ self.x[9:12] + 0.5 * element * rdot @ rdot)
+        return float(
+            0.5 * self.scenario.ring.mass * v @ v
+            + 0.5 * omega @ self.x[9:12]
+            + 0.5 * element * rdot @ rdot
+        )
 
     def measure(self) -> dict:
         """The trajectory.csv columns (plus EXTRA_COLUMNS) now.  Contact force, centre of
@@ -229,27 +294,69 @@ class TwinRing:
         if acc["samples"]:
             duration = max(acc["duration"], 1e-15)
             force = acc["impulse"] / duration
-            contacts, lift, pivot = acc["contacts"] / acc["samples"], acc["airborne"] / acc["samples"], acc["pivot"] / acc["samples"]
+            contacts, lift, pivot = (
+                acc["contacts"] / acc["samples"],
+                acc["airborne"] / acc["samples"],
+                acc["pivot"] / acc["samples"],
+            )
         else:  # no step since the last measure (t = 0): the instantaneous patch
             force = np.array([r["patch_force_x"], r["patch_force_y"], r["patch_force_z"]])
-            contacts, lift, pivot = r["patch_contacts"], float(r["patch_contacts"] == 0), r["patch_pivot_torque"]
-        cop = acc["cop"] / acc["cop_weight"] if acc["cop_weight"] > 0 else np.array([r["patch_cop_x"], r["patch_cop_y"]])
+            contacts, lift, pivot = (
+                r["patch_contacts"],
+                float(r["patch_contacts"] == 0),
+                r["patch_pivot_torque"],
+            )
+        cop = (
+            acc["cop"] / acc["cop_weight"]
+            if acc["cop_weight"] > 0
+            else np.array([r["patch_cop_x"], r["patch_cop_y"]])
+        )
         normal = float(force[2])
         friction = math.hypot(force[0], force[1])
-        gravity = np.array(self.scenario.params()[2] * np.array([math.sin(self.params[3]), 0.0, -math.cos(self.params[3])]))
+        gravity = np.array(
+            self.scenario.params()[2]
+            * np.array([math.sin(self.params[3]), 0.0, -math.cos(self.params[3])])
+        )
         com = self.x[3:6]
         out = {
-            "t": self.t, "heading_deg": math.degrees(r["heading"]), "tilt_deg": math.degrees(r["tilt"]),
-            "spin_rate": r["spin_rate"], "heading_rate": r["heading_rate"], "tilt_rate": r["tilt_rate"],
-            "com_x": com[0], "com_y": com[1], "com_z": com[2], "contact_x": cop[0], "contact_y": cop[1],
-            "speed": r["speed"], "a": r["a"], "b": self.b, "normal_force": normal,
-            "friction_x": force[0], "friction_y": force[1], "friction_ratio": friction / normal if normal > 0 else np.nan,
-            "theta": self.x[0], "psi": self.x[1], "phi": self.x[2], "dtheta": r["tilt_rate"],
-            "dpsi": r["heading_rate"], "dphi": r["spin_rate"], "pc_x": r["lowest_x"],
-            "pc_y": r["lowest_y"], "da": r["da"], "db": self.db, "ddb": self.ddb,
-            "I1": r["I1"], "I2": r["I2"], "I3": r["I3"], "kinetic_energy": self.kinetic_energy(),
+            "t": self.t,
+            "heading_deg": math.degrees(r["heading"]),
+            "tilt_deg": math.degrees(r["tilt"]),
+            "spin_rate": r["spin_rate"],
+            "heading_rate": r["heading_rate"],
+            "tilt_rate": r["tilt_rate"],
+            "com_x": com[0],
+            "com_y": com[1],
+            "com_z": com[2],
+            "contact_x": cop[0],
+            "contact_y": cop[1],
+            "speed": r["speed"],
+            "a": r["a"],
+            "b": self.b,
+            "normal_force": normal,
+            "friction_x": force[0],
+            "friction_y": force[1],
+            "friction_ratio": friction / normal if normal > 0 else np.nan,
+            "theta": self.x[0],
+            "psi": self.x[1],
+            "phi": self.x[2],
+            "dtheta": r["tilt_rate"],
+            "dpsi": r["heading_rate"],
+            "dphi": r["spin_rate"],
+            "pc_x": r["lowest_x"],
+            "pc_y": r["lowest_y"],
+            "da": r["da"],
+            "db": self.db,
+            "ddb": self.ddb,
+            "I1": r["I1"],
+            "I2": r["I2"],
+            "I3": r["I3"],
+            "kinetic_energy": self.kinetic_energy(),
             "potential_energy": -self.scenario.ring.mass * float(gravity @ com),
-            "contacts": contacts, "tracking_error_mm": 0.0, "lift_off": lift, "pivot_torque": pivot,
+            "contacts": contacts,
+            "tracking_error_mm": 0.0,
+            "lift_off": lift,
+            "pivot_torque": pivot,
             "window_clearance_mm": 1000.0 * float(r["patch_edge_clearance"]),
         }
         self._reset_accumulators()
@@ -276,12 +383,17 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
     wall0 = time.perf_counter()
     rows = [ring.measure()]
     sig = np.array(scenario.signal_vector())
-    bar = tqdm(total=float(times[-1]), unit="s", disable=not progress, leave=False, desc=f"{scenario.name} (twin)",
-               bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall")
+    bar = tqdm(
+        total=float(times[-1]),
+        unit="s",
+        disable=not progress,
+        leave=False,
+        desc=f"{scenario.name} (twin)",
+        bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall",
+    )
     # one CVODES call per output interval keeps the samples of each interval together; the
     # integrator is not restarted between them (one call per piece of at most a second)
     per_out = max(1, round((times[1] - times[0]) / SAMPLE_DT)) if len(times) > 1 else 1
-    shape_fn = ring.model.function("shape_signal")
     chunk = max(1, int(round(1.0 / (times[1] - times[0])))) if len(times) > 1 else 1
     k = 0
     stats = {"steps": 0, "rhs_evaluations": 0, "jacobian_evaluations": 0}
@@ -295,39 +407,80 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
         try:
             xs = np.array(F(x0=X0, p=p)["xf"])
         except RuntimeError as exc:
-            raise SimulationError(f"{scenario.name} (twin): CVODES failed after t = {t0:.6g} s: "
-                                  f"{str(exc).strip().splitlines()[-1]}", t0) from None
+            raise SimulationError(
+                f"{scenario.name} (twin): CVODES failed after t = {t0:.6g} s: "
+                f"{str(exc).strip().splitlines()[-1]}",
+                t0,
+            ) from None
         st = F.stats()
         stats["steps"] += int(st.get("nsteps", 0))
         stats["rhs_evaluations"] += int(st.get("nfevals", 0))
         stats["jacobian_evaluations"] += int(st.get("nlinsetups", 0))
         sample_t = t0 + (t1 - t0) * np.arange(1, n_out * per_out + 1) / (n_out * per_out)
-        b, db, ddb = (np.array(v).ravel() for v in ring.model.mapped("shape_signal", sample_t.size)(
-            sample_t[None, :], np.repeat(sig[:, None], sample_t.size, 1)))
+        b, db, ddb = (
+            np.array(v).ravel()
+            for v in ring.model.mapped("shape_signal", sample_t.size)(
+                sample_t[None, :], np.repeat(sig[:, None], sample_t.size, 1)
+            )
+        )
         impulse_prev = np.zeros(3)
         for j in range(n_out):
             sl = slice(j * per_out, (j + 1) * per_out)
             impulse = xs[12:15, sl.stop - 1]
-            ring._absorb(ring.t, sample_t[sl], xs[:12, sl], np.vstack([b[sl], db[sl]]), impulse - impulse_prev)
+            ring._absorb(
+                ring.t,
+                sample_t[sl],
+                xs[:12, sl],
+                np.vstack([b[sl], db[sl]]),
+                impulse - impulse_prev,
+            )
             impulse_prev = impulse
             ring.x, ring.t = xs[:12, sl.stop - 1].copy(), float(sample_t[sl.stop - 1])
-            ring.b, ring.db, ring.ddb = float(b[sl.stop - 1]), float(db[sl.stop - 1]), float(ddb[sl.stop - 1])
+            ring.b, ring.db, ring.ddb = (
+                float(b[sl.stop - 1]),
+                float(db[sl.stop - 1]),
+                float(ddb[sl.stop - 1]),
+            )
             rows.append(ring.measure())
         bar.update(t1 - t0)
         k = k_end
     bar.close()
     wall = time.perf_counter() - wall0
-    for key in ("normal_force", "friction_x", "friction_y", "friction_ratio", "contacts", "lift_off", "pivot_torque"):
+    for key in (
+        "normal_force",
+        "friction_x",
+        "friction_y",
+        "friction_ratio",
+        "contacts",
+        "lift_off",
+        "pivot_torque",
+    ):
         if len(rows) > 1:
             rows[0][key] = rows[1][key]
     columns = {name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)}
     cfg = ring.settings
-    stats.update({
-        "engine": "twin", "integrator": "cvodes (bdf)", "elements": ring.n, "window": ring.window,
-        "rtol": cfg.rtol, "atol": cfg.atol, "sample_dt_s": SAMPLE_DT, "wall_time_s": wall,
-        "wall_per_sim_s": wall / max(ring.t, 1e-12), "max_tracking_error_mm": 0.0,
-        "min_window_clearance_mm": 1000.0 * ring.min_window_clearance, "contact": "paper",
-        "collision_shape": "sphere", "critical_velocity": cfg.critical_velocity,
-    })
-    return Trajectory(scenario=scenario, columns=columns, model="discrete", contact_loss_time=ring.lift_off_time,
-                      stats=stats)
+    stats.update(
+        {
+            "engine": "twin",
+            "integrator": "cvodes (bdf)",
+            "elements": ring.n,
+            "window": ring.window,
+            "rtol": cfg.rtol,
+            "atol": cfg.atol,
+            "sample_dt_s": SAMPLE_DT,
+            "wall_time_s": wall,
+            "wall_per_sim_s": wall / max(ring.t, 1e-12),
+            "max_tracking_error_mm": 0.0,
+            "min_window_clearance_mm": 1000.0 * ring.min_window_clearance,
+            "contact": "paper",
+            "collision_shape": "sphere",
+            "critical_velocity": cfg.critical_velocity,
+        }
+    )
+    return Trajectory(
+        scenario=scenario,
+        columns=columns,
+        model="discrete",
+        contact_loss_time=ring.lift_off_time,
+        stats=stats,
+    )

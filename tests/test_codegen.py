@@ -1,4 +1,6 @@
-"""Code generation: the committed generated/ is current, stale builds are refused, fallback works."""
+"""Code generation: the committed generated/ is current, stale builds are refused, fallback
+works."""
+
 import json
 import shutil
 import subprocess
@@ -10,9 +12,9 @@ import numpy as np
 import pytest
 
 import cobra_casadi.model as model_mod
+from cobra_build import source_hash
 from cobra_casadi.model import ModelOutOfDate, load_model
 from cobra_derivation import codegen
-from cobra_derivation.build_info import source_hash
 
 REPO = Path(__file__).resolve().parent.parent
 GEN = REPO / "generated"
@@ -24,7 +26,10 @@ def test_committed_generated_code_is_up_to_date(tmp_path):
     assert committed["source_hash"] == source_hash() == manifest["source_hash"]
     for stem in ("cobra_model", "cobra_discrete", "cobra_twin"):
         assert (tmp_path / f"{stem}.c").read_text() == (GEN / f"{stem}.c").read_text()
-    assert committed["c_sha256"] == manifest["c_sha256"] and committed["libraries"] == manifest["libraries"]
+    assert (
+        committed["c_sha256"] == manifest["c_sha256"]
+        and committed["libraries"] == manifest["libraries"]
+    )
     assert (tmp_path / "functions.json").read_text() == (GEN / "functions.json").read_text()
 
 
@@ -81,8 +86,10 @@ def test_missing_library_is_compiled_from_the_committed_c(tmp_path):
     assert m.compiled and all(p.exists() and p.parent == dst for p in m.libraries.values())
     ref = load_model()
     args = ([1.5, 3.0, 0.1, 0.2, 0.5, 6.0, 0, 0], [0.2, 0.1], [6, 1.6, 9.81, 0.26])
-    np.testing.assert_array_equal(np.array(m.function("cascade_rhs_arc")(*args)),
-                                  np.array(ref.function("cascade_rhs_arc")(*args)))
+    np.testing.assert_array_equal(
+        np.array(m.function("cascade_rhs_arc")(*args)),
+        np.array(ref.function("cascade_rhs_arc")(*args)),
+    )
 
 
 def test_without_a_compiler_it_falls_back_to_sx_with_one_warning(tmp_path, monkeypatch):
@@ -98,12 +105,17 @@ def test_without_a_compiler_it_falls_back_to_sx_with_one_warning(tmp_path, monke
     assert not m.compiled
     ref = load_model()
     args = ([1.5, 3.0, 0.1, 0.2, 0.5, 6.0, 0, 0], [0.2, 0.1], [6, 1.6, 9.81, 0.26])
-    np.testing.assert_allclose(np.array(m.function("cascade_rhs_arc")(*args)),
-                               np.array(ref.function("cascade_rhs_arc")(*args)), rtol=1e-13)
+    np.testing.assert_allclose(
+        np.array(m.function("cascade_rhs_arc")(*args)),
+        np.array(ref.function("cascade_rhs_arc")(*args)),
+        rtol=1e-13,
+    )
 
 
 def test_derive_is_a_no_op_when_nothing_changed():
-    out = subprocess.run([sys.executable, "-m", "cobra_derivation"], capture_output=True, text=True, cwd=REPO)
+    out = subprocess.run(
+        [sys.executable, "-m", "cobra_derivation"], capture_output=True, text=True, cwd=REPO
+    )
     assert out.returncode == 0 and "up to date" in out.stdout
 
 
@@ -116,13 +128,18 @@ def test_two_concurrent_builds_leave_a_consistent_folder(tmp_path):
     for lib in json.loads((GEN / "manifest.json").read_text())["libraries"].values():
         shutil.copy(GEN / lib["library"], dst / lib["library"])
     cmd = [sys.executable, "-m", "cobra_derivation", "--out", str(dst), "--force"]
-    procs = [subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(2)]
+    procs = [
+        subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        for _ in range(2)
+    ]
     for p in procs:
         _, err = p.communicate(timeout=600)
         assert p.returncode == 0, err.decode()
     names = sorted(p.name for p in dst.iterdir())
     assert not [n for n in names if n.startswith(".build-")]
-    assert len([n for n in names if n.endswith(".so")]) == 3  # one per library: the second build reused them
+    assert (
+        len([n for n in names if n.endswith(".so")]) == 3
+    )  # one per library: the second build reused them
     m = load_model(dst)
     assert m.compiled
     for stem in ("cobra_model", "cobra_discrete", "cobra_twin"):

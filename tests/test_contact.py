@@ -1,5 +1,6 @@
 """The paper's contact law and what both discrete rings share (issue 12): the law against its
 closed form, the lattice inertia against the explicit sum, the common start."""
+
 from __future__ import annotations
 
 import math
@@ -7,11 +8,19 @@ import math
 import numpy as np
 import pytest
 
-from cobra_casadi.model import REPO, load_model
+from cobra_build import REPO
+from cobra_casadi.discrete_settings import DiscreteSettings
+from cobra_casadi.geometry import ellipse_radius, gimbal
+from cobra_casadi.model import load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_sim.contact import (contact_law, contact_window, ellipse_radius, gimbal, lattice_inertia,
-                               lattice_phase, ring_start, spring_sink)
-from cobra_sim.settings import DiscreteSettings
+from cobra_sim.contact import (
+    contact_law,
+    contact_window,
+    lattice_inertia,
+    lattice_phase,
+    ring_start,
+    spring_sink,
+)
 
 PAPER_LAW = (1.0e4, 1.0e3, 1.0e-3, 5.0, 1.0e-3)
 
@@ -43,7 +52,9 @@ def test_compiled_law_matches_the_issues_formula_on_random_states(rng):
     # the compiled library and the serialized SX are the same function
     sx = load_model(compiled=False).function("contact_law")
     k = 17
-    assert np.allclose(np.array(sx(d[k], ddot[k], vt[k], PAPER_LAW)).ravel(), got[k], rtol=0, atol=1e-12)
+    assert np.allclose(
+        np.array(sx(d[k], ddot[k], vt[k], PAPER_LAW)).ravel(), got[k], rtol=0, atol=1e-12
+    )
 
 
 def test_law_limits_no_adhesion_smoothing_and_stick_slip():
@@ -52,18 +63,26 @@ def test_law_limits_no_adhesion_smoothing_and_stick_slip():
     assert np.all(contact_law([-1e-3, 0.0], [1.0, 1.0], [[1, 0], [1, 0]], PAPER_LAW) == 0)
     assert contact_law([2e-3], [-1.0], [[0, 0]], PAPER_LAW)[0, 2] == 0.0
     # full spring beyond the transition width, s = 1/2 at its middle (3/4 - 2/8)
-    assert contact_law([3e-3], [0.0], [[0, 0]], PAPER_LAW)[0, 2] == pytest.approx(k * 3e-3, rel=1e-14)
-    assert contact_law([w / 2], [0.0], [[0, 0]], PAPER_LAW)[0, 2] == pytest.approx(0.5 * k * w / 2, rel=1e-14)
+    assert contact_law([3e-3], [0.0], [[0, 0]], PAPER_LAW)[0, 2] == pytest.approx(
+        k * 3e-3, rel=1e-14
+    )
+    assert contact_law([w / 2], [0.0], [[0, 0]], PAPER_LAW)[0, 2] == pytest.approx(
+        0.5 * k * w / 2, rel=1e-14
+    )
     # w = 0: a step to the full spring-damper
     step = (k, c, 0.0, mu, vc)
-    assert contact_law([1e-9], [0.01], [[0, 0]], step)[0, 2] == pytest.approx(k * 1e-9 + c * 0.01, rel=1e-14)
+    assert contact_law([1e-9], [0.01], [[0, 0]], step)[0, 2] == pytest.approx(
+        k * 1e-9 + c * 0.01, rel=1e-14
+    )
     # friction: viscous below v_c (linear in v_t), Coulomb above, always against the slip
     fn = k * 3e-3
     slow = contact_law([3e-3], [0.0], [[0.3 * vc, -0.4 * vc]], PAPER_LAW)[0]
     assert slow[:2] == pytest.approx(-mu * fn * np.array([0.3, -0.4]), rel=1e-13)
     fast = contact_law([3e-3], [0.0], [[3.0, 4.0]], PAPER_LAW)[0]
     assert fast[:2] == pytest.approx(-mu * fn * np.array([0.6, 0.8]), rel=1e-13)
-    assert contact_law([3e-3], [0.0], [[0.0, 0.0]], PAPER_LAW)[0, :2] == pytest.approx([0.0, 0.0], abs=0)
+    assert contact_law([3e-3], [0.0], [[0.0, 0.0]], PAPER_LAW)[0, :2] == pytest.approx(
+        [0.0, 0.0], abs=0
+    )
 
 
 def test_lattice_inertia_is_the_explicit_sum_for_every_even_n(rng):
@@ -86,7 +105,9 @@ def test_lattice_inertia_tends_to_the_angle_mass_model_and_is_exact_for_a_circle
     model = load_model()
     a, b = 0.35, 0.15
     angle = np.array(model.function("inertia_angle")(a, b, 6.0)).ravel()
-    assert angle[:2] == pytest.approx([6.0 * a * b * b / (a + b), 6.0 * a * a * b / (a + b)], rel=1e-12)
+    assert angle[:2] == pytest.approx(
+        [6.0 * a * b * b / (a + b), 6.0 * a * a * b / (a + b)], rel=1e-12
+    )
     errors = []
     for n in (6, 12, 24, 48):
         got = lattice_inertia(a, b, 0.1, n, 6.0)
@@ -94,7 +115,9 @@ def test_lattice_inertia_tends_to_the_angle_mass_model_and_is_exact_for_a_circle
     assert all(e2 < e1 / 10 for e1, e2 in zip(errors, errors[1:]))  # geometric: aliasing of q^(n/2)
     assert lattice_inertia(a, b, 0.1, 150, 6.0)[[0, 1, 3]] == pytest.approx(angle, rel=1e-13)
     r = 0.25
-    assert lattice_inertia(r, r, 0.3, 8, 6.0) == pytest.approx([6 * r * r / 2, 6 * r * r / 2, 0.0, 6 * r * r], abs=1e-15)
+    assert lattice_inertia(r, r, 0.3, 8, 6.0) == pytest.approx(
+        [6 * r * r / 2, 6 * r * r / 2, 0.0, 6 * r * r], abs=1e-15
+    )
 
 
 @pytest.mark.parametrize("n", [4, 24, 150, 152, 600])
@@ -119,8 +142,12 @@ def test_the_springs_alone_carry_the_weight_at_the_start():
     r = ellipse_radius(s, start.a, start.b)[0]
     G = gimbal(start.theta, start.psi)
     z = start.com[2] + r * (np.cos(s) * G[2, 0] + np.sin(s) * G[2, 1]) - cfg.sphere_radius
-    spring = contact_law(-z, np.zeros(cfg.elements), np.zeros((cfg.elements, 2)),
-                         [cfg.contact_stiffness, 0.0, cfg.transition_width, cfg.friction, cfg.critical_velocity])
+    spring = contact_law(
+        -z,
+        np.zeros(cfg.elements),
+        np.zeros((cfg.elements, 2)),
+        [cfg.contact_stiffness, 0.0, cfg.transition_width, cfg.friction, cfg.critical_velocity],
+    )
     weight = sc.ring.mass * GRAVITY * math.cos(math.radians(sc.slope.angle_deg))
     assert spring[:, 2].sum() == pytest.approx(weight, rel=1e-9)
     assert np.min(z) == pytest.approx(-start.sink, abs=1e-15)
@@ -129,7 +156,14 @@ def test_the_springs_alone_carry_the_weight_at_the_start():
 
 @pytest.mark.parametrize("tilt", [0.0, 12.0])
 def test_the_start_rolls_without_slip_on_the_lowest_sphere(tilt):
-    sc = paper(**{"initial.tilt_deg": tilt, "initial.tilt_rate": 0.4, "input.kind": "step", "input.t0": 0.0})
+    sc = paper(
+        **{
+            "initial.tilt_deg": tilt,
+            "initial.tilt_rate": 0.4,
+            "input.kind": "step",
+            "input.t0": 0.0,
+        }
+    )
     start = ring_start(sc)
     G = gimbal(start.theta, start.psi)
     arm = -start.b * G[:, 1] - np.array([0.0, 0.0, sc.discrete.sphere_radius])
@@ -138,8 +172,14 @@ def test_the_start_rolls_without_slip_on_the_lowest_sphere(tilt):
     assert start.db > 0.1  # the step's steepest rate
     assert np.linalg.norm(v) < 1e-14
     assert start.momentum == pytest.approx(
-        G @ np.diag(np.array(lattice_inertia(start.a, start.b, start.phi, 150, 6.0 - 0.01))[[0, 1, 3]]) @ G.T @ start.omega,
-        rel=1e-12)
+        G
+        @ np.diag(
+            np.array(lattice_inertia(start.a, start.b, start.phi, 150, 6.0 - 0.01))[[0, 1, 3]]
+        )
+        @ G.T
+        @ start.omega,
+        rel=1e-12,
+    )
 
 
 def test_the_window_grows_with_elements_and_flatter_shapes():
@@ -148,12 +188,20 @@ def test_the_window_grows_with_elements_and_flatter_shapes():
     assert contact_window(paper(), b_range=(0.05, 0.3)) >= w150
 
 
-@pytest.mark.parametrize("field, value, words", [
-    ("engine", "bullet", "pybullet, twin"), ("contact", "simscape", "paper, pybullet"),
-    ("sphere_radius", 0.1, "[0, 0.05]"), ("transition_width", -1e-3, "[0, 0.1]"),
-    ("critical_velocity", 0.0, "(0, 10]"), ("friction", 0.0, "(0, 100]"), ("elements", 1202, "[4, 1200]"),
-    ("rtol", 0.1, "(0, 0.01]"), ("solver_iterations", 0, "[1, 1000]"),
-])
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("engine", "bullet", "pybullet, twin"),
+        ("contact", "simscape", "paper, pybullet"),
+        ("sphere_radius", 0.1, "[0, 0.05]"),
+        ("transition_width", -1e-3, "[0, 0.1]"),
+        ("critical_velocity", 0.0, "(0, 10]"),
+        ("friction", 0.0, "(0, 100]"),
+        ("elements", 1202, "[4, 1200]"),
+        ("rtol", 0.1, "(0, 0.01]"),
+        ("solver_iterations", 0, "[1, 1000]"),
+    ],
+)
 def test_new_settings_reject_out_of_range_values_naming_the_bound(field, value, words):
     with pytest.raises(ValueError) as err:
         DiscreteSettings(**{field: value})
@@ -166,6 +214,8 @@ def test_engine_specific_bounds():
         DiscreteSettings(engine="twin", contact="pybullet")
     with pytest.raises(ValueError, match="'sphere' on the twin"):
         DiscreteSettings(engine="twin", collision_shape="box")
-    with pytest.raises(ValueError, match=r"friction = 20.0 must lie in \(0, 10\] with contact = 'pybullet'"):
+    with pytest.raises(
+        ValueError, match=r"friction = 20.0 must lie in \(0, 10\] with contact = 'pybullet'"
+    ):
         DiscreteSettings(contact="pybullet", friction=20.0)
     assert DiscreteSettings().step == 1.25e-4 and DiscreteSettings(contact="pybullet").step == 1e-3

@@ -6,6 +6,7 @@ Rolling tests use the full 150-element ring for one simulated second: with 24 el
 spheres sit 6.7 cm apart and the outer surface is a 24-lobed wheel that hops (measured: 36 % below
 the no-slip acceleration), so it cannot test rolling.  The other tests use 24 elements.
 """
+
 from __future__ import annotations
 
 import math
@@ -13,14 +14,16 @@ import math
 import numpy as np
 import pytest
 
+from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.model import REPO, load_model
+from cobra_casadi.discrete_settings import DiscreteSettings
+from cobra_casadi.geometry import ellipse_radius, euler_rates, euler_zxz, gimbal, spin
+from cobra_casadi.model import load_model
 from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_casadi.simulate import CSV_COLUMNS
-from cobra_sim.contact import EXTRA_COLUMNS, ellipse_radius, gimbal, ring_start
-from cobra_sim.ring import DiscreteRing, euler_rates, euler_zxz, scenario_shape, simulate_discrete
-from cobra_sim.settings import DiscreteSettings
+from cobra_casadi.trajectory import CSV_COLUMNS
+from cobra_sim.contact import EXTRA_COLUMNS, ring_start
+from cobra_sim.ring import DiscreteRing, scenario_shape, simulate_discrete
 
 SLOPE = math.radians(15.0)
 
@@ -30,23 +33,32 @@ def paper(**updates) -> Scenario:
 
 
 def circle_straight(**updates) -> Scenario:
-    base = {"initial.heading_rate": 0.0, "run.duration": 1.0, "run.output_dt": 0.02, "discrete.elements": 150}
+    base = {
+        "initial.heading_rate": 0.0,
+        "run.duration": 1.0,
+        "run.output_dt": 0.02,
+        "discrete.elements": 150,
+    }
     return Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates({**base, **updates})
 
 
-def spin(phi):
-    c, s = math.cos(phi), math.sin(phi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 # --- settings and geometry (no PyBullet) -------------------------------------------------------
-@pytest.mark.parametrize("field, value, words", [
-    ("elements", 25, "even"), ("elements", 2, "[4, 1200]"), ("elements", 16, ">= 18 with contact = 'paper'"),
-    ("time_step", 0.0, "(0, 0.01]"),
-    ("collision_shape", "cube", "sphere, box"), ("friction", 200.0, "(0, 100]"), ("position_gain", 1.5, "(0, 1]"),
-    ("drop_height", -1.0, "[0, 100]"), ("links_per_body", 121, "[1, 120]"), ("links_per_body", 0, "[1, 120]"),
-    ("friction_anchor", 1, "true or false"),
-])
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("elements", 25, "even"),
+        ("elements", 2, "[4, 1200]"),
+        ("elements", 16, ">= 18 with contact = 'paper'"),
+        ("time_step", 0.0, "(0, 0.01]"),
+        ("collision_shape", "cube", "sphere, box"),
+        ("friction", 200.0, "(0, 100]"),
+        ("position_gain", 1.5, "(0, 1]"),
+        ("drop_height", -1.0, "[0, 100]"),
+        ("links_per_body", 121, "[1, 120]"),
+        ("links_per_body", 0, "[1, 120]"),
+        ("friction_anchor", 1, "true or false"),
+    ],
+)
 def test_settings_reject_out_of_range_values_naming_the_bound(field, value, words):
     with pytest.raises(ValueError) as err:
         DiscreteSettings(**{field: value})
@@ -61,11 +73,25 @@ def test_scenario_rejects_unknown_discrete_key_listing_valid_ones():
 def test_ellipse_radius_and_its_partials():
     a, b, s, h = 0.35, 0.15, np.linspace(0, 2 * np.pi, 13), 1e-6
     r, dr_ds, dr_da, dr_db = ellipse_radius(s, a, b)
-    assert np.allclose(r * np.cos(s), r * np.cos(s)) and np.allclose((r * np.cos(s) / a) ** 2 + (r * np.sin(s) / b) ** 2, 1)
-    assert ellipse_radius(0.0, a, b)[0] == pytest.approx(a) and ellipse_radius(-np.pi / 2, a, b)[0] == pytest.approx(b)
-    assert np.allclose(dr_ds, (ellipse_radius(s + h, a, b)[0] - ellipse_radius(s - h, a, b)[0]) / (2 * h), atol=1e-6)
-    assert np.allclose(dr_da, (ellipse_radius(s, a + h, b)[0] - ellipse_radius(s, a - h, b)[0]) / (2 * h), atol=1e-6)
-    assert np.allclose(dr_db, (ellipse_radius(s, a, b + h)[0] - ellipse_radius(s, a, b - h)[0]) / (2 * h), atol=1e-6)
+    assert np.allclose((r * np.cos(s) / a) ** 2 + (r * np.sin(s) / b) ** 2, 1)  # on the ellipse
+    assert ellipse_radius(0.0, a, b)[0] == pytest.approx(a) and ellipse_radius(-np.pi / 2, a, b)[
+        0
+    ] == pytest.approx(b)
+    assert np.allclose(
+        dr_ds,
+        (ellipse_radius(s + h, a, b)[0] - ellipse_radius(s - h, a, b)[0]) / (2 * h),
+        atol=1e-6,
+    )
+    assert np.allclose(
+        dr_da,
+        (ellipse_radius(s, a + h, b)[0] - ellipse_radius(s, a - h, b)[0]) / (2 * h),
+        atol=1e-6,
+    )
+    assert np.allclose(
+        dr_db,
+        (ellipse_radius(s, a, b + h)[0] - ellipse_radius(s, a, b - h)[0]) / (2 * h),
+        atol=1e-6,
+    )
 
 
 def test_zxz_euler_angles_and_rates_round_trip():
@@ -73,11 +99,11 @@ def test_zxz_euler_angles_and_rates_round_trip():
     for _ in range(20):
         psi, theta, phi = rng.uniform(-3, 3), rng.uniform(0.2, 2.9), rng.uniform(-3, 3)
         R = gimbal(theta, psi) @ spin(phi)
-        assert np.allclose(euler_zxz(R), (psi, theta, phi))
+        assert np.allclose(euler_zxz(R), (theta, psi, phi))
         dpsi, dtheta, dphi = rng.normal(size=3)
         n, gz = gimbal(theta, psi)[:, 0], gimbal(theta, psi)[:, 2]
         omega = dpsi * np.array([0, 0, 1.0]) + dtheta * n + dphi * gz
-        assert np.allclose(euler_rates(omega, psi, theta), (dpsi, dtheta, dphi))
+        assert np.allclose(euler_rates(omega, theta, psi), (dtheta, dpsi, dphi))
 
 
 # --- the ring ----------------------------------------------------------------------------------
@@ -96,9 +122,15 @@ def test_initial_state_is_the_common_start_rolling_without_slip():
         assert np.allclose(x[6:], [0.0, 0.0], atol=1e-9)
         m = ring.measure()
         assert m["com_z"] == pytest.approx(start.com[2], abs=1e-9)
-        rc = sc.input.b0 + sc.discrete.sphere_radius  # the elements touch with their sphere's bottom
-        assert m["speed"] == pytest.approx(sc.initial.spin_rate * rc, rel=1e-6)  # v = ω r_c: no slip
-        assert m["heading_rate"] == pytest.approx(math.pi / 6) and m["heading_deg"] == pytest.approx(0.0, abs=1e-9)
+        rc = (
+            sc.input.b0 + sc.discrete.sphere_radius
+        )  # the elements touch with their sphere's bottom
+        assert m["speed"] == pytest.approx(
+            sc.initial.spin_rate * rc, rel=1e-6
+        )  # v = ω r_c: no slip
+        assert m["heading_rate"] == pytest.approx(math.pi / 6) and m[
+            "heading_deg"
+        ] == pytest.approx(0.0, abs=1e-9)
         assert set(CSV_COLUMNS) | set(EXTRA_COLUMNS) <= set(m)
         # the lowest element's link: its sphere's bottom point is at rest (ḃ(0) = 8e-9 m/s here)
         i = int(np.argmin(np.sin(ring.beta + start.phi)))
@@ -111,7 +143,9 @@ def test_initial_state_is_the_common_start_rolling_without_slip():
 def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
     """b rises from 0.15 to 0.25 m within 0.3 s: tracking stays under 1 mm and the element
     positions give the inertia of the 'angle' mass model and the semi-axis b through the contact."""
-    sc = paper(**{"discrete.elements": 24, "input.kind": "step", "input.t0": 0.15, "input.sharpness": 30.0})
+    sc = paper(
+        **{"discrete.elements": 24, "input.kind": "step", "input.t0": 0.15, "input.sharpness": 30.0}
+    )
     shape = scenario_shape(sc)
     model = load_model()
     with DiscreteRing(sc) as ring:
@@ -121,7 +155,9 @@ def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
             assert m["tracking_error_mm"] < 1.0
             b, db, _ = shape(t)
             assert m["b"] == pytest.approx(b)
-            a, _, inertia, _ = model.function("posture_angle")(b, db, ring.element_mass * 24, sc.ring.perimeter)
+            a, _, inertia, _ = model.function("posture_angle")(
+                b, db, ring.element_mass * 24, sc.ring.perimeter
+            )
             assert m["a"] == pytest.approx(float(a))
             inertia = np.array(inertia).ravel()
             # element lumps in G: I1 about the line of nodes (from b), I2 in-plane (from a)
@@ -144,8 +180,8 @@ def test_circle_rolls_straight_down_with_the_no_slip_acceleration():
     rc = r + sc.discrete.sphere_radius
     m = sc.ring.mass
     hub = sc.discrete.hub_mass
-    I3 = (m - hub) * r ** 2
-    ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (m * rc ** 2))
+    I3 = (m - hub) * r**2
+    ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (m * rc**2))
     assert ideal == pytest.approx(1.318, abs=0.002)
     assert accel == pytest.approx(ideal, rel=0.02)
     # rolling without slip: CoM speed = spin rate × contact radius
@@ -171,11 +207,20 @@ def test_normal_force_averages_the_weight_component_while_rolling_straight():
 
 
 def test_a_dropped_ring_is_flagged_as_lifted_off_and_falls_with_gravity():
-    sc = paper(**{"discrete.elements": 24, "discrete.drop_height": 0.05, "run.duration": 0.2, "run.output_dt": 0.01})
+    sc = paper(
+        **{
+            "discrete.elements": 24,
+            "discrete.drop_height": 0.05,
+            "run.duration": 0.2,
+            "run.output_dt": 0.01,
+        }
+    )
     traj = simulate_discrete(sc, progress=False)
     assert traj.contact_loss_time == pytest.approx(0.0)
     airborne = traj.t < 0.08  # 5 cm takes sqrt(2·0.05/(g cos α)) = 0.102 s
-    assert np.all(traj["lift_off"][airborne] == 1.0) and np.all(traj["normal_force"][airborne] == 0.0)
+    assert np.all(traj["lift_off"][airborne] == 1.0) and np.all(
+        traj["normal_force"][airborne] == 0.0
+    )
     assert np.all(traj["contacts"][airborne] == 0.0)
     # free fall: CoM = CoM₀ + v₀ t + ½ g t², g tilted by the slope
     g = GRAVITY * np.array([math.sin(SLOPE), 0.0, -math.cos(SLOPE)])
@@ -204,16 +249,40 @@ def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
 
 def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):
     sc_path = tmp_path / "short.toml"
-    text = (REPO / "scenarios" / "paper_impulse.toml").read_text().replace("duration = 4.0", "duration = 0.1")
+    text = (
+        (REPO / "scenarios" / "paper_impulse.toml")
+        .read_text()
+        .replace("duration = 4.0", "duration = 0.1")
+    )
     sc_path.write_text(text + "\n[discrete]\nelements = 24\n")
-    assert cli_main(["simulate", str(sc_path), "--model", "discrete", "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert (
+        cli_main(
+            [
+                "simulate",
+                str(sc_path),
+                "--model",
+                "discrete",
+                "--out",
+                str(tmp_path / "out"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     cols = read_csv(tmp_path / "out" / "trajectory.csv")
     assert list(cols)[: len(CSV_COLUMNS)] == list(CSV_COLUMNS)
     for extra in EXTRA_COLUMNS:
         assert extra in cols
     assert len(cols["t"]) == 11 and cols["t"][-1] == pytest.approx(0.1)
     assert np.all(cols["tracking_error_mm"] < 1.0)
-    for png in ("heading.png", "tilt.png", "speed.png", "normal_force.png", "com_path.png", "input.png"):
+    for png in (
+        "heading.png",
+        "tilt.png",
+        "speed.png",
+        "normal_force.png",
+        "com_path.png",
+        "input.png",
+    ):
         assert (tmp_path / "out" / png).stat().st_size > 1000
 
 
@@ -241,11 +310,13 @@ def test_pybullet_on_the_paper_law_agrees_with_the_twin():
     pybullet = simulate_discrete(sc, progress=False)
     twin = simulate_discrete(sc.with_updates({"discrete.engine": "twin"}), progress=False)
     dh = pybullet["heading_deg"] - twin["heading_deg"]
-    assert np.sqrt(np.mean(dh ** 2)) < 0.1 and np.max(np.abs(dh)) < 0.2
+    assert np.sqrt(np.mean(dh**2)) < 0.1 and np.max(np.abs(dh)) < 0.2
     assert np.sqrt(np.mean((pybullet["tilt_deg"] - twin["tilt_deg"]) ** 2)) < 0.1
     assert pybullet["speed"][-1] == pytest.approx(twin["speed"][-1], rel=0.01)
     assert np.mean(pybullet["contacts"]) == pytest.approx(np.mean(twin["contacts"]), rel=0.05)
-    assert np.mean(pybullet["normal_force"]) == pytest.approx(np.mean(twin["normal_force"]), rel=0.005)
+    assert np.mean(pybullet["normal_force"]) == pytest.approx(
+        np.mean(twin["normal_force"]), rel=0.005
+    )
 
 
 def test_pybullets_own_contact_stays_for_comparison():
@@ -253,7 +324,9 @@ def test_pybullets_own_contact_stays_for_comparison():
     traj = simulate_discrete(sc, progress=False)
     assert traj.stats["contact"] == "pybullet" and traj.stats["time_step_s"] == 1e-3
     assert np.all(traj["contacts"][1:] >= 1) and np.all(np.isnan(traj["window_clearance_mm"]))
-    assert np.mean(traj["normal_force"][1:]) == pytest.approx(6.0 * GRAVITY * math.cos(SLOPE), rel=0.1)
+    assert np.mean(traj["normal_force"][1:]) == pytest.approx(
+        6.0 * GRAVITY * math.cos(SLOPE), rel=0.1
+    )
 
 
 def test_box_elements_touch_with_their_corners_on_the_paper_law():

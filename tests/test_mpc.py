@@ -1,13 +1,22 @@
 """Heading NMPC (issue 5): OCP dynamics = generated Functions, closed loop, robustness, checks."""
+
 import math
 
 import numpy as np
 import pytest
 
-from cobra_casadi.mpc import (Controller, HeadingOCP, parse_reference, reachable_headings,
-                              run_closed_loop, z_from_x)
-from cobra_casadi.model import REPO
-from cobra_casadi.mpc_settings import MPCSettings
+from cobra_build import REPO
+from cobra_casadi.control import (
+    Controller,
+    HeadingOCP,
+    MPCSettings,
+    SolveResult,
+    SolverStatus,
+    parse_reference,
+    reachable_headings,
+    run_closed_loop,
+    z_from_x,
+)
 from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import Scenario
 
@@ -27,8 +36,18 @@ def scenario():
 def _random_points(ocp, rng, n=20):
     lo, hi = ocp.band
     for _ in range(n):
-        x = np.array([math.pi / 2 + rng.uniform(-0.5, 0.5), math.pi + rng.uniform(-1, 1), 0.0,
-                      rng.uniform(-2, 2), rng.uniform(-1, 1), rng.uniform(2, 40), 0.0, 0.0])
+        x = np.array(
+            [
+                math.pi / 2 + rng.uniform(-0.5, 0.5),
+                math.pi + rng.uniform(-1, 1),
+                0.0,
+                rng.uniform(-2, 2),
+                rng.uniform(-1, 1),
+                rng.uniform(2, 40),
+                0.0,
+                0.0,
+            ]
+        )
         b, db, ddb = rng.uniform(lo, hi), rng.uniform(-1, 1), rng.uniform(-30, 30)
         yield x, b, db, ddb
 
@@ -47,13 +66,19 @@ def test_ocp_dynamics_equal_generated_functions(model, scenario, rng, mass_model
         z = z_from_x(x, b, db)
         for ocp, tol in ((exact, 1e-12), (fit, 1e-5)):
             got = np.array(ocp.rhs(z, [ddb, 0.0])).ravel()
-            assert np.allclose(got, want, rtol=tol, atol=tol * np.abs(want).max()), (ocp.settings.posture, got, want)
+            assert np.allclose(got, want, rtol=tol, atol=tol * np.abs(want).max()), (
+                ocp.settings.posture,
+                got,
+                want,
+            )
         o = np.array(outs(x, [b, db, ddb], params)).ravel()
         heading, tilt, normal, ft2 = np.array(exact.outputs(z, [ddb, 0.0])).ravel()
         assert heading == pytest.approx(o[cols.index("heading")], abs=1e-12)
         assert tilt == pytest.approx(o[cols.index("tilt")], abs=1e-12)
         assert normal == pytest.approx(o[cols.index("normal_force")], rel=1e-10, abs=1e-9)
-        assert ft2 == pytest.approx(o[cols.index("friction_x")] ** 2 + o[cols.index("friction_y")] ** 2, rel=1e-9, abs=1e-9)
+        assert ft2 == pytest.approx(
+            o[cols.index("friction_x")] ** 2 + o[cols.index("friction_y")] ** 2, rel=1e-9, abs=1e-9
+        )
     assert fit.fit.error["inertia_rel"] <= fit.settings.posture_fit_tol
 
 
@@ -66,7 +91,9 @@ def test_rk4_step_matches_cvodes(model, scenario):
     rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
     X = ca.MX.sym("X", 10)
     ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], 2.0)
-    F = ca.integrator("F", "cvodes", {"x": X, "ode": ode}, 0, ocp.dt, {"reltol": 1e-11, "abstol": 1e-12})
+    F = ca.integrator(
+        "F", "cvodes", {"x": X, "ode": ode}, 0, ocp.dt, {"reltol": 1e-11, "abstol": 1e-12}
+    )
     xf = np.array(F(x0=np.concatenate([x0, [0.15, 0.1]]))["xf"]).ravel()
     z1 = np.array(ocp.step(z_from_x(x0, 0.15, 0.1), [2.0, 0.0])).ravel()
     assert np.allclose(z1, z_from_x(xf[:8], xf[8], xf[9]), atol=1e-6)
@@ -87,10 +114,16 @@ def test_normal_force_row_between_nodes_matches_cvodes(model, scenario):
     outs = model.function(f"cascade_outputs_{scenario.ring.mass_model}")
     X = ca.MX.sym("X", 10)
     ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], ddb)
-    F = ca.integrator("F", "cvodes", {"x": X, "ode": ode}, 0, ocp.dt / 2, {"reltol": 1e-11, "abstol": 1e-12})
+    F = ca.integrator(
+        "F", "cvodes", {"x": X, "ode": ode}, 0, ocp.dt / 2, {"reltol": 1e-11, "abstol": 1e-12}
+    )
     xm = np.array(F(x0=np.concatenate([x0, [b0, db0]]))["xf"]).ravel()
-    n_mid = np.array(outs(xm[:8], [xm[8], xm[9], ddb], scenario.params())).ravel()[model.output_columns.index("normal_force")]
-    n_node = np.array(outs(x0, [b0, db0, ddb], scenario.params())).ravel()[model.output_columns.index("normal_force")]
+    n_mid = np.array(outs(xm[:8], [xm[8], xm[9], ddb], scenario.params())).ravel()[
+        model.output_columns.index("normal_force")
+    ]
+    n_node = np.array(outs(x0, [b0, db0, ddb], scenario.params())).ravel()[
+        model.output_columns.index("normal_force")
+    ]
     rows = np.array(ocp.path(z_from_x(x0, b0, db0), [ddb, 0.0])).ravel()
     assert rows[0] * mass * gravity + ocp.n_min_ocp == pytest.approx(n_node, rel=1e-9)
     assert rows[1] * mass * gravity + ocp.n_min_ocp == pytest.approx(n_mid, rel=1e-4)
@@ -108,32 +141,35 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
     dt, amax = ocp.dt, ocp.settings.ddb_max
     z = z_from_x(scenario.initial_state(), hi - 0.002, 0.15)
     gentle = -2.0  # b would rise 5.6 mm above b_hi
-    u = ocp.shape_safe(z, gentle)
+    u = ocp.safety.shape_safe(z, gentle)
     assert u < gentle - 1.0
     tau = np.linspace(0, dt, 2001)
-    b_t = z[5] + z[6] * tau + 0.5 * u * tau ** 2
+    b_t = z[5] + z[6] * tau + 0.5 * u * tau**2
     assert b_t.max() <= hi + 1e-9
     b_end, db_end = b_t[-1], z[6] + u * dt
     assert b_end + max(db_end, 0) ** 2 / (2 * amax) <= hi + 1e-9
-    assert ocp.shape_safe(z, u - 0.5) == u - 0.5  # passes: unchanged
+    assert ocp.safety.shape_safe(z, u - 0.5) == u - 0.5  # passes: unchanged
     rows_gentle = np.array(ocp.path(z, [gentle, 0.0])).ravel()
     assert rows_gentle[-4:].min() < -1e-3  # the OCP sees the violation
     # a state whose braking reach is already outside the band: the least violating input
-    assert ocp.shape_safe(z_from_x(scenario.initial_state(), hi, 1.0), 0.0) == -amax
+    assert ocp.safety.shape_safe(z_from_x(scenario.initial_state(), hi, 1.0), 0.0) == -amax
     # sufficiency of the rows: 2000 random (b, ḃ, b̈) near the band's edges
     checked = 0
     for _ in range(2000):
         b, db, ddb = rng.uniform(lo, hi), rng.uniform(-1, 1), rng.uniform(-amax, amax)
         z = z_from_x(scenario.initial_state(), b, db)
         rows = np.array(ocp.path(z, [ddb, 0.0])).ravel()[-4:]
-        b_t = b + db * tau + 0.5 * ddb * tau ** 2
+        b_t = b + db * tau + 0.5 * ddb * tau**2
         if rows.min() >= 0 and lo <= b_t[-1] <= hi:
             checked += 1
             assert lo - 1e-12 <= b_t.min() and b_t.max() <= hi + 1e-12
             # and the filter passes it unchanged where the next node's rows and |ḃ| bound hold too
             z_next = z_from_x(scenario.initial_state(), b_t[-1], db + ddb * dt)
-            if abs(z_next[6]) <= ocp.settings.db_max and np.array(ocp.path(z_next, [0.0, 0.0])).ravel()[[-4, -2]].min() >= 0:
-                assert ocp.shape_excess(z, [ddb])[0] <= 1e-9
+            if (
+                abs(z_next[6]) <= ocp.settings.db_max
+                and np.array(ocp.path(z_next, [0.0, 0.0])).ravel()[[-4, -2]].min() >= 0
+            ):
+                assert ocp.safety.shape_excess(z, [ddb])[0] <= 1e-9
     assert checked > 500
 
 
@@ -152,21 +188,35 @@ def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
     X, U = ca.MX.sym("X", 10), ca.MX.sym("u")
     ode = ca.vertcat(rhs(X[:8], X[8:], ca.DM(scenario.params())), X[9], U)
     grid = list(np.linspace(0, ocp.dt, 51)[1:])
-    F = ca.integrator("F", "cvodes", {"x": X, "p": U, "ode": ode}, 0, grid, {"reltol": 1e-10, "abstol": 1e-12})
+    F = ca.integrator(
+        "F", "cvodes", {"x": X, "p": U, "ode": ode}, 0, grid, {"reltol": 1e-10, "abstol": 1e-12}
+    )
 
     def plant_forces(u):
-        xs = np.hstack([np.concatenate([x0, [b0, db0]])[:, None], np.array(F(x0=np.concatenate([x0, [b0, db0]]), p=u)["xf"])])
-        o = np.array([np.array(outs(xs[:8, j], [xs[8, j], xs[9, j], u], scenario.params())).ravel() for j in range(xs.shape[1])])
+        xs = np.hstack(
+            [
+                np.concatenate([x0, [b0, db0]])[:, None],
+                np.array(F(x0=np.concatenate([x0, [b0, db0]]), p=u)["xf"]),
+            ]
+        )
+        o = np.array(
+            [
+                np.array(outs(xs[:8, j], [xs[8, j], xs[9, j], u], scenario.params())).ravel()
+                for j in range(xs.shape[1])
+            ]
+        )
         return o[:, cols.index("normal_force")], o[:, cols.index("friction_ratio")]
 
     bad = -30.0
     n_bad, _ = plant_forces(bad)
     assert n_bad.min() < ocp.n_min - 10  # the plan's input would drop N far below N_min
-    u = ocp.safe_input(z, bad)
+    u = ocp.safety.safe_input(z, bad)
     normal, ratio = plant_forces(u)
     assert normal.min() >= ocp.n_min - 1e-3 and ratio.max() <= ocp.settings.friction_mu + 1e-6
-    assert ocp.force_margin(z, [u - 0.05]).min() < 0  # the closest such input (toward the plan's)
-    assert ocp.safe_input(z, 5.0) == 5.0  # passes: unchanged
+    assert (
+        ocp.safety.force_margin(z, [u - 0.05]).min() < 0
+    )  # the closest such input (toward the plan's)
+    assert ocp.safety.safe_input(z, 5.0) == 5.0  # passes: unchanged
 
 
 def test_reference_governor_clips_to_the_heading_window(scenario):
@@ -178,7 +228,9 @@ def test_reference_governor_clips_to_the_heading_window(scenario):
     heading = math.degrees(z[1] - math.pi)
     p = ctl.params(z, 0.0, parse_reference("step:+90@0.5"))
     assert ctl.governed and np.degrees(p[7:]).max() == pytest.approx(heading + 20.0)
-    assert ctl.ref_end == pytest.approx(math.radians(90.0))  # unreachability is judged on the real one
+    assert ctl.ref_end == pytest.approx(
+        math.radians(90.0)
+    )  # unreachability is judged on the real one
     p = ctl.params(z, 0.0, parse_reference("step:+10@0.5"))
     assert not ctl.governed and np.degrees(p[7:]).max() == pytest.approx(10.0)
     off = Controller(HeadingOCP(scenario, MPCSettings(ref_window_deg=0.0, **SHORT)), "ipopt")
@@ -215,7 +267,16 @@ def test_hold_reduces_heading_error(hold_runs):
     rms_ctrl = controlled.summary["rms_heading_error_deg"]
     assert rms_ctrl < 0.8 * rms_free, (rms_ctrl, rms_free)
     c = controlled.columns
-    for name in ("heading_ref_deg", "u", "solve_ms", "solver_status", "heading_deg", "normal_force", "b", "a"):
+    for name in (
+        "heading_ref_deg",
+        "u",
+        "solve_ms",
+        "solver_status",
+        "heading_deg",
+        "normal_force",
+        "b",
+        "a",
+    ):
         assert name in c and len(c[name]) == len(c["t"])
     assert np.all(np.abs(controlled.steps["u"]) <= controlled.settings.ddb_max + 1e-9)
     assert controlled.summary["solve_ms"]["steps"] == 40
@@ -233,11 +294,13 @@ def test_solver_failure_is_survived(scenario):
         if calls["n"] in (5, 6):
             raise RuntimeError("injected solver failure")
         if calls["n"] == 9:
-            return w, "injected:nan", {}
+            return SolveResult(w, SolverStatus.FAILED, "injected:nan")
         return real(w, p)
 
     ctrl.solver.solve = flaky
-    res = run_closed_loop(scenario, "hold", settings=s, duration=0.8, progress=False, controller=ctrl)
+    res = run_closed_loop(
+        scenario, "hold", settings=s, duration=0.8, progress=False, controller=ctrl
+    )
     st = res.summary
     assert st["solver_failures"] >= 3
     assert st["solver_status_counts"].get("error:RuntimeError") == 2
@@ -245,19 +308,22 @@ def test_solver_failure_is_survived(scenario):
     assert np.any(res.steps["status"][9:] == "ok")  # recovered after the injected failures
 
 
-@pytest.mark.parametrize("table, match", [
-    ({"n_min_frac": 1.2}, "m g cos"),
-    ({"n_min_frac": 0.95}, "tightened N_min"),
-    ({"b_min_frac": 0.6, "b_max_frac": 0.4}, "empty b band"),
-    ({"solver": "magic"}, "valid: rti, ipopt, fatrop"),
-    ({"horizon": 1}, "horizon"),
-    ({"db_max": -1.0}, "db_max"),
-    ({"bogus": 1}, "unknown key"),
-    ({"rti_state_damping": -1.0}, "rti_state_damping"),
-    ({"path_checks": 3}, "divide mpc.rk_steps"),
-    ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
-    ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        ({"n_min_frac": 1.2}, "m g cos"),
+        ({"n_min_frac": 0.95}, "tightened N_min"),
+        ({"b_min_frac": 0.6, "b_max_frac": 0.4}, "empty b band"),
+        ({"solver": "magic"}, "valid: rti, ipopt, fatrop"),
+        ({"horizon": 1}, "horizon"),
+        ({"db_max": -1.0}, "db_max"),
+        ({"bogus": 1}, "unknown key"),
+        ({"rti_state_damping": -1.0}, "rti_state_damping"),
+        ({"path_checks": 3}, "divide mpc.rk_steps"),
+        ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
+        ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),
+    ],
+)
 def test_infeasible_settings_are_rejected(table, match):
     data = {"name": "x", "mpc": table}
     with pytest.raises(ValueError, match=match):
@@ -290,7 +356,7 @@ def test_references(tmp_path):
 def test_compiled_functions_are_cached(tmp_path):
     import casadi as ca
 
-    from cobra_casadi.mpc import compile_function
+    from cobra_casadi.control.compile import compile_function
 
     x = ca.SX.sym("x", 2)
     f = ca.Function("cobra_test_f", [x], [ca.sin(x[0]) * x[1]])
@@ -311,11 +377,31 @@ def test_cli_writes_outputs(tmp_path):
     toml = tmp_path / "sc.toml"
     toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\ncompile = false\n")
     out = tmp_path / "run"
-    rc = main(["mpc", str(toml), "--plant", "cascade", "--reference", "step:-10@0.2", "--duration", "0.5",
-               "--out", str(out), "--quiet"])
+    rc = main(
+        [
+            "mpc",
+            str(toml),
+            "--plant",
+            "cascade",
+            "--reference",
+            "step:-10@0.2",
+            "--duration",
+            "0.5",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert rc == 0
-    for name in ("trajectory.csv", "summary.json", "heading.png", "tilt.png", "shape.png", "normal_force.png",
-                 "solve_time.png"):
+    for name in (
+        "trajectory.csv",
+        "summary.json",
+        "heading.png",
+        "tilt.png",
+        "shape.png",
+        "normal_force.png",
+        "solve_time.png",
+    ):
         assert (out / name).exists(), name
     assert main(["mpc", SCENARIO, "--reference", "step:x", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
@@ -326,20 +412,49 @@ def test_demo_writes_the_report(tmp_path):
     """``make mpc``'s module end to end on a short run: REPORT.md with both tables and figures."""
     from pathlib import Path
 
-    from cobra_casadi.mpc_demo import main
+    from cobra_casadi.control.demo import main
 
     toml = tmp_path / "sc.toml"
     toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\ncompile = false\n")
     out = tmp_path / "demo"
-    rc = main(["--out", str(out), "--scenario", str(toml), "--duration", "0.5", "--plants", "cascade",
-               "--references", "hold", "--unreachable", "step:+90@0.2", "--no-reach", "--quiet"])
+    rc = main(
+        [
+            "--out",
+            str(out),
+            "--scenario",
+            str(toml),
+            "--duration",
+            "0.5",
+            "--plants",
+            "cascade",
+            "--references",
+            "hold",
+            "--unreachable",
+            "step:+90@0.2",
+            "--no-reach",
+            "--quiet",
+        ]
+    )
     assert rc == 0
     report = (out / "REPORT.md").read_text()
     assert "| cascade | arc | hold |" in report and "| step:+90@0.2 |" in report
     assert (out / "cascade_stepplus90_at_0.2" / "heading.png").exists()
     assert main(["--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
     assert not (tmp_path / "bad").exists()
-    assert main(["--out", str(tmp_path / "bad"), "--references", "", "--unreachable", "step:+90@x", "--quiet"]) == 2
+    assert (
+        main(
+            [
+                "--out",
+                str(tmp_path / "bad"),
+                "--references",
+                "",
+                "--unreachable",
+                "step:+90@x",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
     assert not (tmp_path / "bad").exists()
 
 
@@ -347,8 +462,9 @@ def test_demo_writes_the_report(tmp_path):
 def test_discrete_plant_loop_runs(scenario):
     pytest.importorskip("pybullet")
     sc = scenario.with_updates({"discrete.elements": 24, "discrete.time_step": 1 / 1000})
-    res = run_closed_loop(sc, "hold", plant="discrete", settings=MPCSettings(**SHORT), duration=1.0,
-                          progress=False)
+    res = run_closed_loop(
+        sc, "hold", plant="discrete", settings=MPCSettings(**SHORT), duration=1.0, progress=False
+    )
     c = res.columns
     assert c["t"][-1] == pytest.approx(1.0)
     assert "lift_off" in c and "contacts" in c
@@ -367,7 +483,9 @@ def test_reachability_brackets_the_uncontrolled_heading(scenario):
 
 @pytest.mark.slow
 def test_unreachable_reference_is_reported(scenario):
-    res = run_closed_loop(scenario, "step:+90@1", settings=MPCSettings(**SHORT), duration=2.0, progress=False)
+    res = run_closed_loop(
+        scenario, "step:+90@1", settings=MPCSettings(**SHORT), duration=2.0, progress=False
+    )
     s = res.summary
     assert s["reference_unreachable"] is True
     assert s["governed_steps"] == 40
@@ -386,7 +504,9 @@ def test_readme_mpc_table_is_valid():
     table = tomllib.loads(block)["mpc"]
     sc = Scenario.from_dict({"name": "readme", "mpc": table})
     assert sc.mpc == MPCSettings(**table)
-    assert all(getattr(MPCSettings(), k) == v for k, v in table.items())  # the README states the defaults
+    assert all(
+        getattr(MPCSettings(), k) == v for k, v in table.items()
+    )  # the README states the defaults
 
 
 @pytest.mark.slow
@@ -395,10 +515,31 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path, capsys):
     from cobra_casadi.cli import main as cli_main
 
     toml = tmp_path / "s.toml"
-    toml.write_text((REPO / "scenarios" / "paper_impulse.toml").read_text() + "\n[mpc]\ncompile = false\nhorizon = 40\n")
+    toml.write_text(
+        (REPO / "scenarios" / "paper_impulse.toml").read_text()
+        + "\n[mpc]\ncompile = false\nhorizon = 40\n"
+    )
     out = tmp_path / "out"
-    assert cli_main(["mpc", str(toml), "--plant", "discrete", "--engine", "twin", "--reference", "hold",
-                     "--duration", "0.5", "--out", str(out), "--quiet"]) == 0
+    assert (
+        cli_main(
+            [
+                "mpc",
+                str(toml),
+                "--plant",
+                "discrete",
+                "--engine",
+                "twin",
+                "--reference",
+                "hold",
+                "--duration",
+                "0.5",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     cols = read_csv(out / "trajectory.csv")
     assert cols["t"][-1] == pytest.approx(0.5) and np.all(cols["contacts"] >= 1)
     assert np.all(cols["tracking_error_mm"] == 0)  # the twin's radii are exact

@@ -1,19 +1,22 @@
 """CVODES simulation of scenarios: physics checks on trajectories, contact loss, the Python API."""
+
 from pathlib import Path
 
 import numpy as np
 import pytest
+from paper import R_CIRCLE
 
 from cobra_casadi import Scenario, SimulationError, simulate
 from cobra_casadi.scenario import Input, Run, shape_signal
-from conftest import R_CIRCLE
 
 SCEN = Path(__file__).resolve().parent.parent / "scenarios"
 
 
 @pytest.fixture(scope="module")
 def paper_pair():
-    return simulate(Scenario.from_toml(SCEN / "paper_impulse.toml")), simulate(Scenario.from_toml(SCEN / "paper_no_input.toml"))
+    return simulate(Scenario.from_toml(SCEN / "paper_impulse.toml")), simulate(
+        Scenario.from_toml(SCEN / "paper_no_input.toml")
+    )
 
 
 def test_defaults_are_the_paper_scenario():
@@ -31,7 +34,9 @@ def test_runs_agree_until_the_impulse_grows(paper_pair):
     for name in ("dtheta", "dpsi", "dphi"):
         assert np.max(np.abs(imp[name] - base[name])[t <= 0.8]) < 1e-4
     # ... and up to 1 s the whole difference is the linear response to the input.
-    half = simulate(Scenario.from_toml(SCEN / "paper_impulse.toml").with_updates({"input.amplitude": 0.05}))
+    half = simulate(
+        Scenario.from_toml(SCEN / "paper_impulse.toml").with_updates({"input.amplitude": 0.05})
+    )
     early = t <= 1.0
     for name in ("dtheta", "dpsi", "dphi"):
         d_full = np.abs(imp[name] - base[name])[early].max()
@@ -54,7 +59,11 @@ def test_contact_point_advances_at_b_times_spin(paper_pair):
 
 
 def test_circle_trajectory_conserves_energy_and_a_stays_b():
-    tr = simulate(Scenario.from_toml(SCEN / "circle.toml").with_updates({"run.rtol": 1e-11, "run.atol": 1e-12}))
+    tr = simulate(
+        Scenario.from_toml(SCEN / "circle.toml").with_updates(
+            {"run.rtol": 1e-11, "run.atol": 1e-12}
+        )
+    )
     np.testing.assert_allclose(tr["a"], R_CIRCLE, rtol=1e-12)
     e = tr["kinetic_energy"] + tr["potential_energy"]
     assert np.max(np.abs(e - e[0])) / tr["kinetic_energy"][0] < 1e-8
@@ -74,8 +83,11 @@ def test_input_signal_derivatives_are_exact():
 
 def losing_contact():
     """A hard, fast squeeze of b: b-ddot well below -g cos(alpha) pulls the ring off the plane."""
-    return Scenario(name="lift", input=Input(kind="impulse", b0=0.12, amplitude=0.2, t0=1.0, sharpness=25.0),
-                    run=Run(duration=2.0))
+    return Scenario(
+        name="lift",
+        input=Input(kind="impulse", b0=0.12, amplitude=0.2, t0=1.0, sharpness=25.0),
+        run=Run(duration=2.0),
+    )
 
 
 def test_contact_loss_stops_the_run_where_the_normal_force_crosses_zero():
@@ -96,7 +108,9 @@ def test_contact_loss_warn_goes_on():
 
 def test_cvodes_failure_names_the_time_reached_and_the_message():
     sc = Scenario(name="tight").with_updates({"run.rtol": 1e-17, "run.atol": 1e-20})
-    with pytest.raises(SimulationError, match=r"CVODES failed after t = 0 s of 4.0 s: .*CV_TOO_MUCH_ACC") as err:
+    with pytest.raises(
+        SimulationError, match=r"CVODES failed after t = 0 s of 4.0 s: .*CV_TOO_MUCH_ACC"
+    ) as err:
         simulate(sc)
     assert err.value.time_reached == 0.0
 

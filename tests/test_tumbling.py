@@ -1,27 +1,32 @@
 """Tumbling dynamics: closed-form results of the rolling hoop, conservation, and consistency."""
+
 import math
 
 import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
+from paper import MASS, P0, R_CIRCLE, G
 
 from cobra_derivation import tumbling
-from conftest import G, MASS, P0, R_CIRCLE
 
 ALPHA = math.radians(15)
 PARAMS = [MASS, P0, G, ALPHA]
 
 
 def upright(spin, heading_rate=0.0, tilt=0.0, heading=0.0, tilt_rate=0.0):
-    return np.array([math.pi / 2 + tilt, math.pi + heading, 0.0, tilt_rate, heading_rate, spin, 0.0, 0.0])
+    return np.array(
+        [math.pi / 2 + tilt, math.pi + heading, 0.0, tilt_rate, heading_rate, spin, 0.0, 0.0]
+    )
 
 
 def cvodes(model, x0, T, params, b=R_CIRCLE, mass_model="arc", n=201, rtol=1e-12, atol=1e-12):
     f = model.function(f"cascade_rhs_{mass_model}")
     x = ca.MX.sym("x", 8)
     dae = {"x": x, "ode": f(x, ca.DM([b, 0.0]), ca.DM(params))}
-    F = ca.integrator("F", "cvodes", dae, 0, list(np.linspace(0, T, n)[1:]), {"abstol": atol, "reltol": rtol})
+    F = ca.integrator(
+        "F", "cvodes", dae, 0, list(np.linspace(0, T, n)[1:]), {"abstol": atol, "reltol": rtol}
+    )
     return np.linspace(0, T, n), np.hstack([np.array(x0)[:, None], np.array(F(x0=x0)["xf"])])
 
 
@@ -46,7 +51,9 @@ def test_circle_rolls_down_with_the_hoop_acceleration(model):
     expected = G * math.sin(ALPHA) / (1 + I3 / (MASS * R_CIRCLE**2))
     assert R_CIRCLE * xdot[5] == pytest.approx(expected, rel=1e-12)
     assert xdot[3] == pytest.approx(0, abs=1e-12) and xdot[4] == pytest.approx(0, abs=1e-12)
-    assert xdot[6] == pytest.approx(R_CIRCLE * 2.0, rel=1e-12) and xdot[7] == pytest.approx(0, abs=1e-12)
+    assert xdot[6] == pytest.approx(R_CIRCLE * 2.0, rel=1e-12) and xdot[7] == pytest.approx(
+        0, abs=1e-12
+    )
     # An ellipse: the same law with its own I3 and contact radius b.
     b = 0.2
     xdot = model.cascade_rhs(upright(2.0), b, 0.0, PARAMS)
@@ -55,7 +62,8 @@ def test_circle_rolls_down_with_the_hoop_acceleration(model):
 
 
 def test_contact_force_of_the_circle_rolling_straight(model):
-    """Normal force m g cos(alpha); friction holds back m g sin(alpha) I3/(I3 + m r^2) = half of it."""
+    """Normal force m g cos(alpha); friction holds back m g sin(alpha) I3/(I3 + m r^2) = half of
+    it."""
     y = [MASS * R_CIRCLE**2 / 2, MASS * R_CIRCLE**2 / 2, MASS * R_CIRCLE**2, 0, 0, 0, R_CIRCLE, 0]
     F = np.array(model.function("contact_force")(upright(3.0), y, 0.0, PARAMS)).ravel()
     assert F[2] == pytest.approx(MASS * G * math.cos(ALPHA), rel=1e-12)
@@ -117,7 +125,9 @@ def test_steady_turn_of_the_circle_on_flat_ground_is_held(model, tilt_deg):
 def max_growth_rate(model, spin):
     f = model.sx("cascade_rhs_arc")
     x = ca.SX.sym("x", 8)
-    J = ca.Function("J", [x], [ca.jacobian(f(x, ca.DM([R_CIRCLE, 0]), ca.DM([MASS, P0, G, 0.0])), x)])
+    J = ca.Function(
+        "J", [x], [ca.jacobian(f(x, ca.DM([R_CIRCLE, 0]), ca.DM([MASS, P0, G, 0.0])), x)]
+    )
     A = np.array(J(upright(spin)))[:6, :6]  # pc does not feed back
     return np.max(np.linalg.eigvals(A).real)
 
@@ -146,19 +156,35 @@ def test_symbolic_sx_and_compiled_c_agree(model, rng):
     rhs = sp.Matrix([*tm.forcing[0:3], *tm.accelerations, *tm.forcing[6:8]])
     f_np = sp.lambdify(syms, list(rhs), "numpy")
     F_np = sp.lambdify(syms + [tm.ddb] + list(tm.qdd), list(tm.contact_force), "numpy")
-    for name in ("tumbling_rhs", "contact_force", "cascade_rhs_arc", "cascade_outputs_angle", "cascade_ode_arc"):
+    for name in (
+        "tumbling_rhs",
+        "contact_force",
+        "cascade_rhs_arc",
+        "cascade_outputs_angle",
+        "cascade_ode_arc",
+    ):
         f_c, f_sx = model.function(name), model.sx(name)
         for _ in range(20):
             args = [rng.uniform(0.1, 0.3, f_sx.size_in(i)) for i in range(f_sx.n_in())]
             out_c = [np.array(v) for v in f_c(*args)] if f_c.n_out() > 1 else [np.array(f_c(*args))]
-            out_sx = [np.array(v) for v in f_sx(*args)] if f_sx.n_out() > 1 else [np.array(f_sx(*args))]
+            out_sx = (
+                [np.array(v) for v in f_sx(*args)] if f_sx.n_out() > 1 else [np.array(f_sx(*args))]
+            )
             for c, s in zip(out_c, out_sx):
                 np.testing.assert_allclose(c, s, rtol=1e-12, atol=1e-12)
     for _ in range(20):
         x = np.concatenate([[rng.uniform(1.0, 2.0)], rng.normal(size=5), [0.1, 0.2]])
-        y = np.concatenate([rng.uniform(0.1, 0.4, 3), rng.normal(size=3) * 0.1, [rng.uniform(0.1, 0.3), rng.normal()]])
+        y = np.concatenate(
+            [
+                rng.uniform(0.1, 0.4, 3),
+                rng.normal(size=3) * 0.1,
+                [rng.uniform(0.1, 0.3), rng.normal()],
+            ]
+        )
         par = [MASS, P0, G, ALPHA]
         xdot = np.array(model.function("tumbling_rhs")(x, y, par)).ravel()
         np.testing.assert_allclose(xdot, f_np(*x, *y, MASS, G, ALPHA), rtol=1e-12, atol=1e-12)
         F = np.array(model.function("contact_force")(x, y, 0.7, par)).ravel()
-        np.testing.assert_allclose(F, F_np(*x, *y, MASS, G, ALPHA, 0.7, *xdot[3:6]), rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(
+            F, F_np(*x, *y, MASS, G, ALPHA, 0.7, *xdot[3:6]), rtol=1e-11, atol=1e-11
+        )

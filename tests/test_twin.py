@@ -1,5 +1,6 @@
 """The engine-free twin of the discrete ring (issue 12): conservation in free flight, no slip at
 the start, tolerance convergence, the no-slip rolling limit, the continuum limit, the CLI."""
+
 from __future__ import annotations
 
 import math
@@ -7,12 +8,14 @@ import math
 import numpy as np
 import pytest
 
+from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.model import REPO
+from cobra_casadi.geometry import ellipse_radius, gimbal
 from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_casadi.simulate import CSV_COLUMNS, simulate
-from cobra_sim.contact import EXTRA_COLUMNS, ellipse_radius, gimbal
+from cobra_casadi.simulate import simulate
+from cobra_casadi.trajectory import CSV_COLUMNS
+from cobra_sim.contact import EXTRA_COLUMNS
 from cobra_sim.ring import scenario_shape
 from cobra_sim.twin import TwinRing, WindowTooSmall, simulate_twin
 
@@ -21,7 +24,9 @@ SLOPE = math.radians(15.0)
 
 def paper(**updates) -> Scenario:
     base = {"discrete.engine": "twin"}
-    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates({**base, **updates})
+    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(
+        {**base, **updates}
+    )
 
 
 def element_positions(ring: TwinRing) -> np.ndarray:
@@ -61,8 +66,15 @@ def momenta_by_finite_differences(sc: Scenario, times, h=1e-3):
 def test_free_flight_keeps_momentum_and_angular_momentum_while_the_shape_changes():
     """Dropped 1 m, the impulse moved into the flight (b 0.15 -> 0.25 -> 0.15 m in 0.3 s): the
     momentum follows gravity, H stays put, both read off the point masses' own motion."""
-    sc = paper(**{"discrete.drop_height": 1.0, "input.t0": 0.15, "input.sharpness": 40.0,
-                  "discrete.rtol": 1e-10, "discrete.atol": 1e-12})
+    sc = paper(
+        **{
+            "discrete.drop_height": 1.0,
+            "input.t0": 0.15,
+            "input.sharpness": 40.0,
+            "discrete.rtol": 1e-10,
+            "discrete.atol": 1e-12,
+        }
+    )
     g = GRAVITY * np.array([math.sin(SLOPE), 0.0, -math.cos(SLOPE)])
     ring0 = TwinRing(sc)
     H0, v0 = ring0.x[9:12].copy(), ring0.x[6:9].copy()
@@ -76,10 +88,16 @@ def test_free_flight_keeps_momentum_and_angular_momentum_while_the_shape_changes
 
 def test_a_rigid_circle_spinning_in_free_flight_keeps_H_to_the_tolerance():
     sc = Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates(
-        {"discrete.engine": "twin", "discrete.drop_height": 5.0, "initial.tilt_rate": 1.0, "discrete.rtol": 1e-9,
-         "discrete.atol": 1e-11})
+        {
+            "discrete.engine": "twin",
+            "discrete.drop_height": 5.0,
+            "initial.tilt_rate": 1.0,
+            "discrete.rtol": 1e-9,
+            "discrete.atol": 1e-11,
+        }
+    )
     H0 = TwinRing(sc).x[9:12].copy()
-    for (_, H, _) in momenta_by_finite_differences(sc, [0.2, 0.6]):
+    for _, H, _ in momenta_by_finite_differences(sc, [0.2, 0.6]):
         assert np.linalg.norm(H - H0) < 1e-5 * np.linalg.norm(H0)
 
 
@@ -91,8 +109,13 @@ def test_the_lowest_contact_point_does_not_slip_at_the_start():
         shape = scenario_shape(sc)
         ring = TwinRing(sc)
         lowest = int(np.argmin(element_positions(ring)[:, 2]))
-        R0 = gimbal(*ring.x[:2]) @ np.array([[math.cos(ring.x[2]), -math.sin(ring.x[2]), 0],
-                                              [math.sin(ring.x[2]), math.cos(ring.x[2]), 0], [0, 0, 1]])
+        R0 = gimbal(*ring.x[:2]) @ np.array(
+            [
+                [math.cos(ring.x[2]), -math.sin(ring.x[2]), 0],
+                [math.sin(ring.x[2]), math.cos(ring.x[2]), 0],
+                [0, 0, 1],
+            ]
+        )
         in_body = R0.T @ np.array([0.0, 0.0, -sc.discrete.sphere_radius])
         path = []
         h = 2e-6  # the friction builds up from zero slip: the point creeps at mm/s within 0.1 ms
@@ -107,8 +130,10 @@ def test_the_lowest_contact_point_does_not_slip_at_the_start():
 
 @pytest.mark.slow
 def test_heading_at_4_s_moves_less_than_a_hundredth_of_a_degree_from_rtol_1e6_to_1e9():
-    runs = [simulate_twin(paper(**{"discrete.rtol": r, "discrete.atol": a}), progress=False)
-            for r, a in ((1e-6, 1e-8), (1e-9, 1e-11))]
+    runs = [
+        simulate_twin(paper(**{"discrete.rtol": r, "discrete.atol": a}), progress=False)
+        for r, a in ((1e-6, 1e-8), (1e-9, 1e-11))
+    ]
     assert abs(runs[0]["heading_deg"][-1] - runs[1]["heading_deg"][-1]) < 0.01
     assert np.max(np.abs(runs[0]["heading_deg"] - runs[1]["heading_deg"])) < 0.01
     assert runs[0].contact_loss_time is None and runs[0].stats["min_window_clearance_mm"] > 0
@@ -116,23 +141,35 @@ def test_heading_at_4_s_moves_less_than_a_hundredth_of_a_degree_from_rtol_1e6_to
 
 def test_a_stiff_circle_rolls_with_the_no_slip_acceleration_of_its_outer_radius():
     """g sin α / (1 + I3/(m r_c²)), r_c = r + r_s: a stiff contact (small patch), small v_c."""
-    sc = Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates({
-        "discrete.engine": "twin", "initial.heading_rate": 0.0, "run.duration": 1.0, "run.output_dt": 0.02,
-        "discrete.contact_stiffness": 1e6, "discrete.contact_damping": 3e2, "discrete.critical_velocity": 1e-4})
+    sc = Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates(
+        {
+            "discrete.engine": "twin",
+            "initial.heading_rate": 0.0,
+            "run.duration": 1.0,
+            "run.output_dt": 0.02,
+            "discrete.contact_stiffness": 1e6,
+            "discrete.contact_damping": 3e2,
+            "discrete.critical_velocity": 1e-4,
+        }
+    )
     traj = simulate_twin(sc, progress=False)
     keep = traj.t >= 0.2
     accel = np.polyfit(traj.t[keep], traj["speed"][keep], 1)[0]
     r = sc.input.b0
     rc = r + sc.discrete.sphere_radius
-    I3 = (sc.ring.mass - sc.discrete.hub_mass) * r ** 2
-    ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (sc.ring.mass * rc ** 2))
+    I3 = (sc.ring.mass - sc.discrete.hub_mass) * r**2
+    ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (sc.ring.mass * rc**2))
     assert accel == pytest.approx(ideal, rel=0.01)
     # rolling without slip on r_c (measured 2e-4)
     ratio = traj["speed"][keep] / (traj["spin_rate"][keep] * rc)
     assert np.max(np.abs(ratio - 1)) < 1e-3
     assert traj.contact_loss_time is None
-    assert np.max(np.abs(traj["heading_deg"])) < 1e-4 and np.max(np.abs(traj["tilt_deg"])) < 1e-4  # symmetric: no turn
-    assert np.mean(traj["normal_force"][keep]) == pytest.approx(sc.ring.mass * GRAVITY * math.cos(SLOPE), rel=0.002)
+    assert (
+        np.max(np.abs(traj["heading_deg"])) < 1e-4 and np.max(np.abs(traj["tilt_deg"])) < 1e-4
+    )  # symmetric: no turn
+    assert np.mean(traj["normal_force"][keep]) == pytest.approx(
+        sc.ring.mass * GRAVITY * math.cos(SLOPE), rel=0.002
+    )
 
 
 @pytest.mark.slow
@@ -140,15 +177,29 @@ def test_the_continuum_limit_approaches_the_cascade_angle_model():
     """N up with k ∝ N³, c ∝ N^1.5, w ∝ N⁻³ (the patch shrinks faster than the spacing, so it
     keeps one or two elements and its pivot torque vanishes), r_s = 0, v_c = 1e-4, no hub:
     the twin's heading error against the cascade 'angle' model falls with every doubling."""
-    sc = paper(**{"run.duration": 1.0, "discrete.sphere_radius": 0.0, "discrete.critical_velocity": 1e-4,
-                  "discrete.hub_mass": 1e-6})
+    sc = paper(
+        **{
+            "run.duration": 1.0,
+            "discrete.sphere_radius": 0.0,
+            "discrete.critical_velocity": 1e-4,
+            "discrete.hub_mass": 1e-6,
+        }
+    )
     cascade = simulate(sc.with_updates({"ring.mass_model": "angle"}))
     errors = []
     for n in (600, 1200, 2400):
         f = n / 150
-        run = simulate_twin(sc.with_updates({"discrete.elements": n, "discrete.contact_stiffness": 1e4 * f ** 3,
-                                             "discrete.contact_damping": 1e3 * f ** 1.5,
-                                             "discrete.transition_width": 1e-3 / f ** 3}), progress=False)
+        run = simulate_twin(
+            sc.with_updates(
+                {
+                    "discrete.elements": n,
+                    "discrete.contact_stiffness": 1e4 * f**3,
+                    "discrete.contact_damping": 1e3 * f**1.5,
+                    "discrete.transition_width": 1e-3 / f**3,
+                }
+            ),
+            progress=False,
+        )
         errors.append(float(np.max(np.abs(run["heading_deg"] - cascade["heading_deg"]))))
     assert errors[0] > errors[1] > errors[2], errors
     assert errors[2] < 0.5 and errors[2] < errors[0] / 3, errors
@@ -167,24 +218,46 @@ def test_a_window_that_is_too_small_is_an_error_not_a_wrong_answer():
 
 def test_cli_simulates_the_twin_and_writes_its_columns(tmp_path):
     sc_path = tmp_path / "short.toml"
-    text = (REPO / "scenarios" / "paper_impulse.toml").read_text().replace("duration = 4.0", "duration = 0.2")
+    text = (
+        (REPO / "scenarios" / "paper_impulse.toml")
+        .read_text()
+        .replace("duration = 4.0", "duration = 0.2")
+    )
     sc_path.write_text(text)
     out = tmp_path / "out"
-    assert cli_main(["simulate", str(sc_path), "--model", "discrete", "--engine", "twin", "--out", str(out),
-                     "--quiet"]) == 0
+    assert (
+        cli_main(
+            [
+                "simulate",
+                str(sc_path),
+                "--model",
+                "discrete",
+                "--engine",
+                "twin",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     cols = read_csv(out / "trajectory.csv")
     assert list(cols)[: len(CSV_COLUMNS)] == list(CSV_COLUMNS)
     assert set(EXTRA_COLUMNS) <= set(cols)
     assert np.all(cols["contacts"] >= 1) and np.all(cols["lift_off"] == 0)
-    assert np.mean(cols["normal_force"][1:]) == pytest.approx(6.0 * GRAVITY * math.cos(SLOPE), rel=0.01)
+    assert np.mean(cols["normal_force"][1:]) == pytest.approx(
+        6.0 * GRAVITY * math.cos(SLOPE), rel=0.01
+    )
     for png in ("heading.png", "normal_force.png"):
         assert (out / png).stat().st_size > 1000
 
 
 def test_cli_rejects_a_bad_discrete_setting_with_exit_2_and_no_files(tmp_path, capsys):
     sc_path = tmp_path / "bad.toml"
-    sc_path.write_text((REPO / "scenarios" / "paper_impulse.toml").read_text()
-                       + "\n[discrete]\nengine = 'twin'\ncritical_velocity = -1.0\n")
+    sc_path.write_text(
+        (REPO / "scenarios" / "paper_impulse.toml").read_text()
+        + "\n[discrete]\nengine = 'twin'\ncritical_velocity = -1.0\n"
+    )
     out = tmp_path / "out"
     assert cli_main(["simulate", str(sc_path), "--model", "discrete", "--out", str(out)]) == 2
     assert "discrete.critical_velocity = -1.0 m/s must lie in (0, 10]" in capsys.readouterr().err

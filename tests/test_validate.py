@@ -1,18 +1,33 @@
 """`cobra validate`: thresholds file, the report and its figures, and a non-zero exit naming the
 breached threshold.  A shortened pair (0.6 s, impulse at 0.3 s, 26 elements) keeps it fast; the
 full-size comparison is `make validate`."""
+
 from __future__ import annotations
 
 import json
 
 import pytest
 
+from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.model import REPO
 from cobra_casadi.validate import DEFAULT_THRESHOLDS, check_thresholds, load_thresholds
 
-FIGURES = ("snapshots.png", "animation.gif", "input.png", "com_path.png", "heading.png", "tilt.png", "speed.png",
-           "normal_force.png", "engines.png", "convergence.png", "explain.png", "contact.png", "box.png", "tall.png")
+FIGURES = (
+    "snapshots.png",
+    "animation.gif",
+    "input.png",
+    "com_path.png",
+    "heading.png",
+    "tilt.png",
+    "speed.png",
+    "normal_force.png",
+    "engines.png",
+    "convergence.png",
+    "explain.png",
+    "contact.png",
+    "box.png",
+    "tall.png",
+)
 
 
 def short_pair(folder):
@@ -33,13 +48,16 @@ def test_repo_thresholds_parse_and_explain_themselves():
         assert th.why, f"{th.name} needs a why"
 
 
-@pytest.mark.parametrize("text, words", [
-    ("[thresholds.x]\nmetric = 'a'\n", "needs max and/or min, or equals"),
-    ("[thresholds.x]\nmetric = 'a'\nmax = 'big'\n", "must be a finite number"),
-    ("[thresholds.x]\nmetric = 'a'\nmax = 1\nlimit = 2\n", "unknown key(s) limit"),
-    ("[thresholds.x\n", "malformed TOML"),
-    ("title = 'no thresholds'\n", "needs a [thresholds.NAME] table"),
-])
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("[thresholds.x]\nmetric = 'a'\n", "needs max and/or min, or equals"),
+        ("[thresholds.x]\nmetric = 'a'\nmax = 'big'\n", "must be a finite number"),
+        ("[thresholds.x]\nmetric = 'a'\nmax = 1\nlimit = 2\n", "unknown key(s) limit"),
+        ("[thresholds.x\n", "malformed TOML"),
+        ("title = 'no thresholds'\n", "needs a [thresholds.NAME] table"),
+    ],
+)
 def test_bad_thresholds_files_are_rejected(tmp_path, text, words):
     path = tmp_path / "v.toml"
     path.write_text(text)
@@ -52,13 +70,18 @@ def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path
     pair = short_pair(tmp_path)
     strict = tmp_path / "strict.toml"
     strict.write_text(
-        "[thresholds.tracking]\nmetric = 'with_input.discrete.max_tracking_error_mm'\nmax = 1.0\nwhy = 'shape held'\n"
-        "[thresholds.impossible_heading]\nmetric = 'with_input.angle.heading_rms_deg'\nmax = 0.0\nwhy = 'cannot hold'\n")
+        "[thresholds.tracking]\nmetric = 'with_input.discrete.max_tracking_error_mm'\nmax = "
+        "1.0\nwhy = 'shape held'\n"
+        "[thresholds.impossible_heading]\nmetric = 'with_input.angle.heading_rms_deg'\nmax = "
+        "0.0\nwhy = 'cannot hold'\n"
+    )
     out = tmp_path / "out"
     code = cli_main(["validate", *pair, "--out", str(out), "--thresholds", str(strict), "--quiet"])
     assert code == 1
     err = capsys.readouterr().err
-    assert "threshold impossible_heading exceeded" in err and "with_input.angle.heading_rms_deg" in err
+    assert (
+        "threshold impossible_heading exceeded" in err and "with_input.angle.heading_rms_deg" in err
+    )
     assert "tracking" not in err
     for name in FIGURES + ("REPORT.md", "metrics.csv", "metrics.json"):
         assert (out / name).stat().st_size > 200, name
@@ -74,7 +97,11 @@ def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path
     # every threshold of the repo's validation.toml names a metric the run produces
     rows = check_thresholds(metrics, load_thresholds(DEFAULT_THRESHOLDS))
     assert rows and all(r["metric"] in metrics for r in rows)
-    for run in ("paper_impulse_discrete", "paper_no_input_cascade_arc", "paper_impulse_cascade_angle"):
+    for run in (
+        "paper_impulse_discrete",
+        "paper_no_input_cascade_arc",
+        "paper_impulse_cascade_angle",
+    ):
         assert (out / run / "trajectory.csv").exists()
 
 

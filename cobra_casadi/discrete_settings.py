@@ -1,4 +1,7 @@
-"""Settings of the discrete ring: the scenario's [discrete] table (imports neither PyBullet nor CasADi).
+"""Settings of the discrete ring: the scenario's [discrete] table (no PyBullet, no CasADi).
+
+Public entry point: DiscreteSettings (validated on construction), ENGINES, CONTACTS,
+COLLISION_SHAPES, SOLVER_DEFAULTS.  Both rings (cobra_sim.ring, cobra_sim.twin) read it.
 
 One table for both engines, so both rings share one set of defaults: the paper's Simscape ring
 (150 elements, contact spring 1e4 N/m, damper 1e3 N·s/m, transition width 1 mm, friction 5,
@@ -6,19 +9,21 @@ Simscape's critical velocity 1e-3 m/s, 1 cm contact spheres), at the step and to
 measured in docs/discrete.md.  Unknown keys are rejected (the message lists the valid ones);
 out-of-range values raise ValueError naming the value and its bound.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from cobra_derivation.build_info import SETTINGS
+from cobra_build import SETTINGS
 
 ENGINES = ("pybullet", "twin")
 CONTACTS = ("paper", "pybullet")
 COLLISION_SHAPES = ("sphere", "box")
 #: PyBullet multiplies the friction of the two bodies in contact and caps the product at 10.
 MAX_PYBULLET_FRICTION = 10.0
-#: most links of one multibody whose motors PyBullet still honours (128 DoF minus the base's 7, minus a margin)
+#: most links of one multibody whose motors PyBullet still honours (128 DoF minus the base's 7,
+#: minus a margin)
 MAX_LINKS_PER_BODY = 120
 MAX_PYBULLET_ELEMENTS = 1200
 MAX_TWIN_ELEMENTS = 100_000
@@ -120,18 +125,31 @@ class DiscreteSettings:
     @property
     def iterations(self) -> int:
         """PyBullet's solver iterations: solver_iterations, or the contact's default."""
-        return self.solver_iterations if self.solver_iterations is not None else SOLVER_DEFAULTS[self.contact][1]
+        return (
+            self.solver_iterations
+            if self.solver_iterations is not None
+            else SOLVER_DEFAULTS[self.contact][1]
+        )
 
     @property
     def body_size(self) -> int:
         """Elements per multibody: links_per_body, or the contact's default."""
-        return self.links_per_body if self.links_per_body is not None else SOLVER_DEFAULTS[self.contact][2]
+        return (
+            self.links_per_body
+            if self.links_per_body is not None
+            else SOLVER_DEFAULTS[self.contact][2]
+        )
 
     @property
     def law(self) -> list[float]:
         """[contact_stiffness, contact_damping, transition_width, friction, critical_velocity]."""
-        return [self.contact_stiffness, self.contact_damping, self.transition_width, self.friction,
-                self.critical_velocity]
+        return [
+            self.contact_stiffness,
+            self.contact_damping,
+            self.transition_width,
+            self.friction,
+            self.critical_velocity,
+        ]
 
     def __post_init__(self):
         def need(ok: bool, what: str, bound: str):
@@ -141,16 +159,39 @@ class DiscreteSettings:
         need(self.engine in ENGINES, "engine", f"must be one of {', '.join(ENGINES)}")
         need(self.contact in CONTACTS, "contact", f"must be one of {', '.join(CONTACTS)}")
         top = MAX_TWIN_ELEMENTS if self.engine == "twin" else MAX_PYBULLET_ELEMENTS
-        need(isinstance(self.elements, int) and 4 <= self.elements <= top, "elements",
-             f"must be an integer in [4, {top}] on the {self.engine} engine")
+        need(
+            isinstance(self.elements, int) and 4 <= self.elements <= top,
+            "elements",
+            f"must be an integer in [4, {top}] on the {self.engine} engine",
+        )
         need(self.elements % 2 == 0, "elements", "must be even (opposite elements are mirrored)")
-        need(self.contact != "paper" or self.elements >= MIN_LAW_ELEMENTS, "elements",
-             f"must be >= {MIN_LAW_ELEMENTS} with contact = 'paper' (its window holds {MIN_LAW_ELEMENTS - 1} elements)")
-        for name in ("sphere_radius", "contact_stiffness", "contact_damping", "transition_width", "friction",
-                     "critical_velocity", "hub_mass", "drop_height", "lift_off_duration", "max_force",
-                     "hub_inertia", "rtol", "atol"):
-            need(isinstance(getattr(self, name), (int, float)) and math.isfinite(getattr(self, name)), name,
-                 "must be a finite number")
+        need(
+            self.contact != "paper" or self.elements >= MIN_LAW_ELEMENTS,
+            "elements",
+            f"must be >= {MIN_LAW_ELEMENTS} with contact = 'paper' (its window holds "
+            f"{MIN_LAW_ELEMENTS - 1} elements)",
+        )
+        for name in (
+            "sphere_radius",
+            "contact_stiffness",
+            "contact_damping",
+            "transition_width",
+            "friction",
+            "critical_velocity",
+            "hub_mass",
+            "drop_height",
+            "lift_off_duration",
+            "max_force",
+            "hub_inertia",
+            "rtol",
+            "atol",
+        ):
+            need(
+                isinstance(getattr(self, name), (int, float))
+                and math.isfinite(getattr(self, name)),
+                name,
+                "must be a finite number",
+            )
         need(0 <= self.sphere_radius <= 0.05, "sphere_radius", "m must lie in [0, 0.05]")
         need(self.contact_stiffness > 0, "contact_stiffness", "N/m must be > 0")
         need(self.contact_damping >= 0, "contact_damping", "N s/m must be >= 0")
@@ -160,16 +201,34 @@ class DiscreteSettings:
         need(self.hub_mass > 0, "hub_mass", "kg must be > 0")
         need(0 <= self.drop_height <= 100, "drop_height", "m must lie in [0, 100]")
         need(0 <= self.lift_off_duration <= 10, "lift_off_duration", "s must lie in [0, 10]")
-        need(self.time_step is None or (isinstance(self.time_step, (int, float)) and 0 < self.time_step <= 0.01),
-             "time_step", "s must lie in (0, 0.01]")
-        need(self.solver_iterations is None or (isinstance(self.solver_iterations, int)
-                                                and 1 <= self.solver_iterations <= 1000),
-             "solver_iterations", "must lie in [1, 1000]")
-        need(self.links_per_body is None or (isinstance(self.links_per_body, int)
-                                             and 1 <= self.links_per_body <= MAX_LINKS_PER_BODY),
-             "links_per_body", f"must be an integer in [1, {MAX_LINKS_PER_BODY}] (PyBullet ignores motors on links beyond)")
+        need(
+            self.time_step is None
+            or (isinstance(self.time_step, (int, float)) and 0 < self.time_step <= 0.01),
+            "time_step",
+            "s must lie in (0, 0.01]",
+        )
+        need(
+            self.solver_iterations is None
+            or (isinstance(self.solver_iterations, int) and 1 <= self.solver_iterations <= 1000),
+            "solver_iterations",
+            "must lie in [1, 1000]",
+        )
+        need(
+            self.links_per_body is None
+            or (
+                isinstance(self.links_per_body, int)
+                and 1 <= self.links_per_body <= MAX_LINKS_PER_BODY
+            ),
+            "links_per_body",
+            f"must be an integer in [1, {MAX_LINKS_PER_BODY}] (PyBullet ignores motors on links "
+            "beyond)",
+        )
         need(isinstance(self.friction_anchor, bool), "friction_anchor", "must be true or false")
-        need(self.collision_shape in COLLISION_SHAPES, "collision_shape", f"must be one of {', '.join(COLLISION_SHAPES)}")
+        need(
+            self.collision_shape in COLLISION_SHAPES,
+            "collision_shape",
+            f"must be one of {', '.join(COLLISION_SHAPES)}",
+        )
         need(0 < self.position_gain <= 1, "position_gain", "must lie in (0, 1]")
         need(0 < self.velocity_gain <= 1, "velocity_gain", "must lie in (0, 1]")
         need(self.max_force > 0, "max_force", "N must be > 0")
@@ -177,12 +236,32 @@ class DiscreteSettings:
         need(0 < self.rtol <= 1e-2, "rtol", "must lie in (0, 0.01]")
         need(0 < self.atol <= 1e-2, "atol", "must lie in (0, 0.01]")
         if self.engine == "twin":
-            need(self.contact == "paper", "contact", "must be 'paper' on the twin engine (it has no solver contact)")
-            need(self.collision_shape == "sphere", "collision_shape", "must be 'sphere' on the twin engine")
+            need(
+                self.contact == "paper",
+                "contact",
+                "must be 'paper' on the twin engine (it has no solver contact)",
+            )
+            need(
+                self.collision_shape == "sphere",
+                "collision_shape",
+                "must be 'sphere' on the twin engine",
+            )
         if self.contact == "paper" and self.collision_shape == "box":
-            need(self.elements >= MIN_BOX_ELEMENTS, "elements",
-                 f"must be >= {MIN_BOX_ELEMENTS} for box elements on the paper's law (their corners' window)")
+            need(
+                self.elements >= MIN_BOX_ELEMENTS,
+                "elements",
+                f"must be >= {MIN_BOX_ELEMENTS} for box elements on the paper's law (their "
+                "corners' window)",
+            )
         if self.contact == "pybullet":
-            need(0 < self.friction <= MAX_PYBULLET_FRICTION, "friction",
-                 f"must lie in (0, {MAX_PYBULLET_FRICTION:g}] with contact = 'pybullet' (PyBullet caps friction at 10)")
-            need(self.sphere_radius > 0, "sphere_radius", "m must be > 0 with contact = 'pybullet' (a PyBullet sphere)")
+            need(
+                0 < self.friction <= MAX_PYBULLET_FRICTION,
+                "friction",
+                f"must lie in (0, {MAX_PYBULLET_FRICTION:g}] with contact = 'pybullet' (PyBullet "
+                "caps friction at 10)",
+            )
+            need(
+                self.sphere_radius > 0,
+                "sphere_radius",
+                "m must be > 0 with contact = 'pybullet' (a PyBullet sphere)",
+            )

@@ -1,10 +1,21 @@
-"""Light-weight build facts shared by `make derive` and the runtime loader (no SymPy import).
+"""Build facts shared by the derivation (`make derive`) and the runtime: the one module both import.
 
-source_hash() is what generated/manifest.json records: a sha256 of this package's sources and
-SETTINGS.  The runtime refuses a generated/ folder whose manifest names another hash.
-library_of(name) says which C library a generated Function lives in; compile_libraries() builds
-the missing ones in parallel (both `make derive` and the runtime loader use it, under BuildLock).
+The derivation (cobra_derivation: SymPy, code generation) and the runtime (cobra_casadi,
+cobra_sim: numerics) never import each other; what both need lives here, with no SymPy and no
+CasADi import.
+
+Public entry points
+-------------------
+REPO, GENERATED           the repository root and generated/ (COBRA_GENERATED_DIR overrides it).
+SETTINGS                  the derivation's settings (AGM and Newton steps, the contact windows).
+MASS_MODELS, FEASIBLE_FRACTION   the two mass models; the supported band of b (fractions of P/4).
+source_hash()             what generated/manifest.json records: a sha256 of the derivation's
+                          sources, this module and SETTINGS (the runtime refuses another).
+library_of(name), library_name(stem, hash), LIBRARY_STEMS   which C library holds a Function.
+compile_library(c, out, flags), compile_libraries(dir, manifest, reuse)   gcc, atomic, parallel.
+BuildLock(dir)            an exclusive lock on <dir>/.lock around builds and their renames.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -14,15 +25,22 @@ import subprocess
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+REPO = Path(__file__).resolve().parent.parent
+DERIVATION = REPO / "derivation"
+MASS_MODELS = ("arc", "angle")
 #: Iterations of the arithmetic–geometric mean in P(a, b); six reach machine precision for
 #: b/a (or a/b) down to 1e-3.  Newton steps on u = a² for a = A(b): four reach machine
 #: precision on the supported band (tests/test_posture.py).
 #: contact_windows: the discrete ring's contact windows W (2W + 1 elements around the lowest
 #: point), one generated twin each, and a PyBullet contact step for the first
 #: pybullet_windows of them; the runtime picks the smallest that covers the patch (sim/contact.py).
-SETTINGS = {"agm_iterations": 6, "newton_steps": 4, "coarse_agm_iterations": 4, "contact_windows": [8, 12, 24, 48],
-            "pybullet_windows": 3}
+SETTINGS = {
+    "agm_iterations": 6,
+    "newton_steps": 4,
+    "coarse_agm_iterations": 4,
+    "contact_windows": [8, 12, 24, 48],
+    "pybullet_windows": 3,
+}
 #: The generated C is split in three libraries: the cascade model's (small), and the discrete
 #: ring's in two halves of similar size that the two cores compile side by side (the twin's
 #: Jacobians make them 30 times the cascade's C).
@@ -31,9 +49,14 @@ LIBRARY_STEMS = ("cobra_model", "cobra_discrete", "cobra_twin")
 FEASIBLE_FRACTION = (0.01, 0.99)
 
 
+def generated_dir() -> Path:
+    """generated/, or the folder COBRA_GENERATED_DIR names."""
+    return Path(os.environ.get("COBRA_GENERATED_DIR", REPO / "generated"))
+
+
 def source_hash() -> str:
     h = hashlib.sha256()
-    for path in sorted(HERE.glob("*.py")):
+    for path in [*sorted(DERIVATION.glob("*.py")), Path(__file__)]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
     h.update(json.dumps(SETTINGS, sort_keys=True).encode())
@@ -42,8 +65,11 @@ def source_hash() -> str:
 
 def library_of(name: str) -> str:
     """The library stem of generated Function ``name``: the twin's two largest windows go to
-    cobra_twin, the rest of the discrete ring to cobra_discrete, the cascade model to cobra_model."""
-    big = {f"twin_{kind}_w{w}" for kind in ("rhs", "outputs") for w in SETTINGS["contact_windows"][-2:]}
+    cobra_twin, the rest of the discrete ring to cobra_discrete, the cascade model to
+    cobra_model."""
+    big = {
+        f"twin_{kind}_w{w}" for kind in ("rhs", "outputs") for w in SETTINGS["contact_windows"][-2:]
+    }
     if name in big:
         return LIBRARY_STEMS[2]
     return LIBRARY_STEMS[1] if name.startswith(("twin_", "ring_contact_step")) else LIBRARY_STEMS[0]
@@ -54,11 +80,12 @@ def library_name(stem: str, c_hash: str) -> str:
     return f"lib{stem}_{c_hash[:12]}.so"
 
 
-def compile_library(c_path: Path, out_path: Path, cc: str | None = None) -> None:
-    """Compile ``c_path`` into ``out_path`` atomically (temporary name, then rename)."""
-    cc = cc or os.environ.get("CC", "gcc")
+def compile_library(c_path: Path, out_path: Path, flags=("-O3",)) -> None:
+    """Compile ``c_path`` into the shared library ``out_path`` with $CC (gcc) and ``flags``,
+    atomically (temporary name, then rename).  Raises OSError or CalledProcessError."""
+    cc = os.environ.get("CC", "gcc")
     tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
-    cmd = [cc, "-O3", "-fPIC", "-shared", str(c_path), "-o", str(tmp), "-lm"]
+    cmd = [cc, *flags, "-fPIC", "-shared", str(c_path), "-o", str(tmp), "-lm"]
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
         os.replace(tmp, out_path)

@@ -3,45 +3,59 @@
 Public entry point: plot_runs(runs, out_dir, marks=()) where ``runs`` is a list of
 (label, columns) pairs (columns: dict of arrays named as trajectory.csv) and ``marks`` a list of
 (time, label) drawn as vertical lines (e.g. contact loss).  Returns the written paths.
-finish_axes(ax) and save_figure(fig, path) give every figure of the project the same grid,
-legend and file settings.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from . import finish_axes, plt, save_figure
 
 FIGURES = {
-    "heading.png": ("t", "heading_deg", "time t (s)", "heading (deg)", "Heading (0 = straight down the slope)"),
-    "tilt.png": ("t", "tilt_deg", "time t (s)", "tilt (deg)", "Tilt (positive: CoM left of contact)"),
-    "speed.png": ("t", "speed", "time t (s)", "CoM speed along travel (m/s)", "CoM speed along the direction of travel"),
-    "normal_force.png": ("t", "normal_force", "time t (s)", "normal force N (N)", "Contact normal force"),
+    "heading.png": (
+        "t",
+        "heading_deg",
+        "time t (s)",
+        "heading (deg)",
+        "Heading (0 = straight down the slope)",
+    ),
+    "tilt.png": (
+        "t",
+        "tilt_deg",
+        "time t (s)",
+        "tilt (deg)",
+        "Tilt (positive: CoM left of contact)",
+    ),
+    "speed.png": (
+        "t",
+        "speed",
+        "time t (s)",
+        "CoM speed along travel (m/s)",
+        "CoM speed along the direction of travel",
+    ),
+    "normal_force.png": (
+        "t",
+        "normal_force",
+        "time t (s)",
+        "normal force N (N)",
+        "Contact normal force",
+    ),
 }
-
-
-def finish_axes(ax, which: str = "major") -> None:
-    """Light grid (on ``which`` ticks) and a small legend."""
-    ax.grid(alpha=0.3, which=which)
-    ax.legend(fontsize=8)
-
-
-def save_figure(fig, path, dpi: int = 110) -> Path:
-    """Lay out, write as PNG and close ``fig``."""
-    fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return Path(path)
 
 
 def _marks(ax, marks):
     for t, label in marks:
         ax.axvline(t, color="red", ls=":", lw=1.2)
-        ax.annotate(label, (t, 0.98), xycoords=("data", "axes fraction"), rotation=90, va="top", ha="right",
-                    fontsize=7, color="red")
+        ax.annotate(
+            label,
+            (t, 0.98),
+            xycoords=("data", "axes fraction"),
+            rotation=90,
+            va="top",
+            ha="right",
+            fontsize=7,
+            color="red",
+        )
 
 
 def plot_runs(runs, out_dir, marks=(), prefix: str = "") -> list[Path]:
@@ -62,7 +76,11 @@ def plot_runs(runs, out_dir, marks=(), prefix: str = "") -> list[Path]:
     fig, ax = plt.subplots(figsize=(7, 5))
     for label, c in runs:
         ax.plot(c["com_x"], c["com_y"], label=label)
-    ax.set(xlabel="x, down the slope (m)", ylabel="y, across the slope (m)", title="CoM path in the plane")
+    ax.set(
+        xlabel="x, down the slope (m)",
+        ylabel="y, across the slope (m)",
+        title="CoM path in the plane",
+    )
     ax.set_aspect("equal", adjustable="datalim")
     finish_axes(ax)
     paths.append(save_figure(fig, out_dir / f"{prefix}com_path.png"))
@@ -72,7 +90,11 @@ def plot_runs(runs, out_dir, marks=(), prefix: str = "") -> list[Path]:
         ax.plot(c["t"], c["b"], label=f"b, {label}")
         ax.plot(c["t"], c["a"], ls="--", label=f"a, {label}")
     _marks(ax, marks)
-    ax.set(xlabel="time t (s)", ylabel="semi-axis (m)", title="Shape input: b(t) through the contact, a(t) = A(b)")
+    ax.set(
+        xlabel="time t (s)",
+        ylabel="semi-axis (m)",
+        title="Shape input: b(t) through the contact, a(t) = A(b)",
+    )
     finish_axes(ax)
     paths.append(save_figure(fig, out_dir / f"{prefix}input.png"))
     return paths

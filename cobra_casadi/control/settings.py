@@ -1,17 +1,66 @@
-"""Settings of the heading controller: the scenario's [mpc] table.
+"""Settings of the heading controller: the scenario's [mpc] table, and every tuning constant.
+
+Public entry points: MPCSettings (the [mpc] table; ``check(scenario)``), SOLVERS, POSTURES,
+QP_MODES, and the named constants below, each with its reason.
 
 Every field has a default chosen from measurement (docs/mpc.md); a TOML ``[mpc]`` table may set
 any of them, unknown keys are rejected with the list of valid ones.  ``check(scenario)`` rejects
 settings that cannot work for a given ring and slope (an empty b band, N_min at or above
 m g cos α, ...) before anything runs.
 """
+
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 SOLVERS = ("rti", "ipopt", "fatrop")
 POSTURES = ("fit", "exact")
+QP_MODES = ("speed_abs", "speed", "balance", "robust")
+
+#: HPIPM replaces infinite bounds by this; its default 1e8 left the interior point unconverged
+#: after 100 iterations, 1e4 (far beyond any step of the scaled QP) converged in ~10.
+QP_INF = 1e4
+#: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
+W_SLACK = 100.0
+#: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
+#: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
+RATE_BOX = 10.0
+#: and on |φ̇| (rad/s): the spin reaches ~30 rad/s at 6 s, a 5 s plan's end ~70; beyond this
+#: box rollouts and QP steps of a plan gone astray produced 1e59 values and NaN QP data
+SPIN_BOX = 200.0
+#: a hard tilt box, min(HARD_TILT_MAX_DEG, tilt_max_deg + HARD_TILT_MARGIN_DEG), well beyond the
+#: soft bound, keeps iterates away from the Euler singularity of the ring lying flat (θ = 0, π)
+HARD_TILT_MAX_DEG, HARD_TILT_MARGIN_DEG = 80.0, 30.0
+#: iteration limit of the initial (cold) IPOPT solve before the loop starts
+INIT_MAX_ITER = 500
+#: b (m) or ḃ (m/s) beyond their bounds that the shape checks still count as inside (rounding)
+SHAPE_TOL = 1e-9
+#: candidate b̈ values (evenly spaced over ±ddb_max) the shape check tries when the plan's
+#: fails: 0.03 m/s² apart at ddb_max = 30
+SHAPE_GRID = 2001
+#: candidate b̈ values the safety filter tries when the plan's fails its force check, and the
+#: bisection steps from the best of them toward the plan's (to ~0.02 m/s²)
+FORCE_GRID = 61
+FORCE_BISECTIONS = 6
+#: IPOPT's options for the closed loop's NLP solves (ipopt solver, and the cold start of rti):
+#: the warm start needs small bound and multiplier pushes and a small initial barrier (the
+#: default mu_init 0.1 left good guesses for worse minima; docs/mpc.md); [mpc] ipopt_options
+#: overrides or adds entries
+#: the goals' heading-error window: RMS over t >= 2 s (issue 5's goals; rms_from_s is the setting)
+GOAL_RMS_FROM_S = 2.0
+IPOPT_OPTIONS = {
+    "print_level": 0,
+    "sb": "yes",
+    "tol": 1e-6,
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-6,
+    "warm_start_bound_frac": 1e-6,
+    "warm_start_mult_bound_push": 1e-6,
+    "warm_start_slack_bound_push": 1e-6,
+    "warm_start_slack_bound_frac": 1e-6,
+    "mu_init": 1e-3,
+}
 
 
 @dataclass(frozen=True)
@@ -59,7 +108,10 @@ class MPCSettings:
         "fatrop" (full NLP solve exploiting the stage structure).
       max_iter: iteration limit of ipopt / fatrop; time_limit_s: wall-time limit of one solve
         (ipopt, fatrop; 0 = none); a solve beyond either counts as a failure.
-      qp_iter_max: HPIPM iteration limit (rti); qp_mode: HPIPM mode (speed_abs, speed, balance, robust).
+      ipopt_options: IPOPT options passed through on top of IPOPT_OPTIONS (like do-mpc's
+        nlpsol_opts), e.g. {"tol" = 1e-8, "linear_solver" = "ma27"}.
+      qp_iter_max: HPIPM iteration limit (rti); qp_mode: HPIPM mode (speed_abs, speed, balance,
+      robust).
       qp_tol: HPIPM's residual tolerances (stationarity, equality, inequality, complementarity;
         0 = HPIPM's own defaults).
       sqp_iterations: Gauss-Newton SQP iterations per control step (rti; 1 = real-time iteration).
@@ -72,7 +124,8 @@ class MPCSettings:
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
       cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
     Reporting
-      rms_from_s: RMS heading error is taken over t ≥ rms_from_s (s); the goals use 2 s.
+      rms_from_s: RMS heading error is taken over t ≥ rms_from_s (s); the goals use
+        GOAL_RMS_FROM_S (summary.json reports both).
       settle_band_deg: settling time of a step: the error stays within this band afterwards.
       reach_tol_deg: a step is reported unreachable if the plan ends farther than this from it.
     """
@@ -102,6 +155,7 @@ class MPCSettings:
     solver: str = "rti"
     max_iter: int = 100
     time_limit_s: float = 0.0
+    ipopt_options: dict = field(default_factory=dict, hash=False)
     qp_iter_max: int = 50
     qp_mode: str = "speed"
     qp_tol: float = 1e-4
@@ -121,40 +175,86 @@ class MPCSettings:
         """Checks that need no scenario: names, signs, orders."""
         if self.solver not in SOLVERS:
             raise ValueError(f"mpc.solver = {self.solver!r}; valid: {', '.join(SOLVERS)}")
-        if self.qp_mode not in ("speed_abs", "speed", "balance", "robust"):
-            raise ValueError(f"mpc.qp_mode = {self.qp_mode!r}; valid: speed_abs, speed, balance, robust")
+        if self.qp_mode not in QP_MODES:
+            raise ValueError(f"mpc.qp_mode = {self.qp_mode!r}; valid: {', '.join(QP_MODES)}")
+        if not isinstance(self.ipopt_options, dict):
+            raise ValueError(
+                f"mpc.ipopt_options = {self.ipopt_options!r} must be a table of IPOPT options"
+            )
         if self.posture not in POSTURES:
             raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
         if self.mass_model not in ("", "arc", "angle"):
-            raise ValueError(f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle")
-        positive = ("control_dt", "db_max", "ddb_max", "tilt_max_deg", "w_heading", "posture_fit_tol",
-                    "settle_band_deg", "reach_tol_deg")
+            raise ValueError(
+                f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle"
+            )
+        positive = (
+            "control_dt",
+            "db_max",
+            "ddb_max",
+            "tilt_max_deg",
+            "w_heading",
+            "posture_fit_tol",
+            "settle_band_deg",
+            "reach_tol_deg",
+        )
         for name in positive:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
-        for name in ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_damping", "rti_state_damping", "qp_tol", "ref_window_deg", "n_backoff_frac", "time_limit_s", "rms_from_s", "friction_mu"):
+        for name in (
+            "w_terminal",
+            "w_db",
+            "w_ddb",
+            "w_tilt_rate",
+            "rti_damping",
+            "rti_state_damping",
+            "qp_tol",
+            "ref_window_deg",
+            "n_backoff_frac",
+            "time_limit_s",
+            "rms_from_s",
+            "friction_mu",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
-        for name, lo in (("horizon", 2), ("rk_steps", 1), ("force_checks", 0), ("max_iter", 1), ("qp_iter_max", 1), ("sqp_iterations", 1)):
+        for name, lo in (
+            ("horizon", 2),
+            ("rk_steps", 1),
+            ("force_checks", 0),
+            ("max_iter", 1),
+            ("qp_iter_max", 1),
+            ("sqp_iterations", 1),
+        ):
             if getattr(self, name) < lo:
                 raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")
         if self.path_checks < 1 or self.rk_steps % self.path_checks:
-            raise ValueError(f"mpc.path_checks = {self.path_checks} must be >= 1 and divide mpc.rk_steps = {self.rk_steps}")
+            raise ValueError(
+                f"mpc.path_checks = {self.path_checks} must be >= 1 and divide mpc.rk_steps = "
+                f"{self.rk_steps}"
+            )
         if self.friction_mu <= 0:
             raise ValueError(f"mpc.friction_mu = {self.friction_mu} must be > 0")
         if not 0 < self.b_min_frac < 1 or not 0 < self.b_max_frac < 1:
-            raise ValueError(f"mpc.b_min_frac = {self.b_min_frac}, mpc.b_max_frac = {self.b_max_frac}: "
-                             "both must lie in (0, 1) (fractions of P/4)")
+            raise ValueError(
+                f"mpc.b_min_frac = {self.b_min_frac}, mpc.b_max_frac = {self.b_max_frac}: "
+                "both must lie in (0, 1) (fractions of P/4)"
+            )
         if self.b_min_frac >= self.b_max_frac:
-            raise ValueError(f"empty b band: mpc.b_min_frac = {self.b_min_frac} >= mpc.b_max_frac = {self.b_max_frac}")
+            raise ValueError(
+                f"empty b band: mpc.b_min_frac = {self.b_min_frac} >= mpc.b_max_frac = "
+                f"{self.b_max_frac}"
+            )
         if not 0 <= self.n_min_frac < 1:
-            raise ValueError(f"mpc.n_min_frac = {self.n_min_frac}: N_min must lie in [0, 1) x m g cos(alpha); "
-                             "at or above m g cos(alpha) (the mean normal force) no motion keeps it")
+            raise ValueError(
+                f"mpc.n_min_frac = {self.n_min_frac}: N_min must lie in [0, 1) x m g cos(alpha); "
+                "at or above m g cos(alpha) (the mean normal force) no motion keeps it"
+            )
         if self.n_min_frac + self.n_backoff_frac >= 1:
-            raise ValueError(f"mpc.n_min_frac + mpc.n_backoff_frac = {self.n_min_frac + self.n_backoff_frac:g}: "
-                             "the tightened N_min must stay below m g cos(alpha)")
+            raise ValueError(
+                f"mpc.n_min_frac + mpc.n_backoff_frac = {self.n_min_frac + self.n_backoff_frac:g}: "
+                "the tightened N_min must stay below m g cos(alpha)"
+            )
         if self.tilt_max_deg >= 90:
             raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
 
@@ -173,21 +273,30 @@ class MPCSettings:
 
     def check(self, scenario) -> None:
         """Reject settings that cannot work for this scenario, naming the value and the bound."""
-        from .model import shape_band
+        from ..model import shape_band
 
         P = scenario.ring.perimeter
         lo, hi = self.band(P)
         flo, fhi = shape_band(P)
         if lo < flo or hi > fhi:
-            raise ValueError(f"mpc b band [{lo:.4g}, {hi:.4g}] m leaves the model's feasible band "
-                             f"[{flo:.4g}, {fhi:.4g}] m for perimeter {P} m")
+            raise ValueError(
+                f"mpc b band [{lo:.4g}, {hi:.4g}] m leaves the model's feasible band "
+                f"[{flo:.4g}, {fhi:.4g}] m for perimeter {P} m"
+            )
         b0 = scenario.input.b0
         if not lo <= b0 <= hi:
-            raise ValueError(f"input.b0 = {b0} m (the initial shape) is outside the mpc b band [{lo:.4g}, {hi:.4g}] m")
+            raise ValueError(
+                f"input.b0 = {b0} m (the initial shape) is outside the mpc b band [{lo:.4g}, "
+                f"{hi:.4g}] m"
+            )
         m, g, alpha = scenario.params()[0], scenario.params()[2], scenario.params()[3]
         mg = m * g * math.cos(alpha)
         if self.n_min(m, g, alpha) >= mg:
-            raise ValueError(f"N_min = {self.n_min(m, g, alpha):.4g} N is not below m g cos(alpha) = {mg:.4g} N")
+            raise ValueError(
+                f"N_min = {self.n_min(m, g, alpha):.4g} N is not below m g cos(alpha) = {mg:.4g} N"
+            )
         if abs(scenario.initial.tilt_deg) > self.tilt_max_deg:
-            raise ValueError(f"initial.tilt_deg = {scenario.initial.tilt_deg} is outside the mpc tilt bound "
-                             f"+-{self.tilt_max_deg} deg")
+            raise ValueError(
+                f"initial.tilt_deg = {scenario.initial.tilt_deg} is outside the mpc tilt bound "
+                f"+-{self.tilt_max_deg} deg"
+            )

@@ -1,0 +1,62 @@
+"""Closed-loop heading control of the tumbling ring by nonlinear MPC: one module per job.
+
+settings     MPCSettings (the [mpc] table) and every tuning constant, with its reason.
+model        the controller's state z, input u and the prediction model's pieces.
+ocp          HeadingOCP: dynamics, constraints, cost, variable layout, the NLP.
+safety       SafetyFilter: the input actually applied (b band, |ḃ|, N, friction over the interval).
+compile      compile_function: compiled solver functions, cached by hash.
+solvers      the Solver protocol, SolveResult/SolverStatus, RTISolver, NLPSolver, make_solver.
+controller   Controller: receding horizon, warm start, fallback on failure; StepInfo.
+reference    Reference, parse_reference.
+plants       the Plant protocol, CascadePlant, DiscretePlant (PyBullet or the twin), make_plant.
+loop         run_closed_loop -> MPCResult, summarize.
+report       write_outputs, format_summary, main_mpc (``cobra mpc``).
+reach        reachable_headings.
+demo         ``make mpc`` (python -m cobra_casadi.control.demo).
+
+The public names are importable from here: ``from cobra_casadi.control import run_closed_loop``.
+"""
+
+from .controller import Controller, StepInfo
+from .loop import MPCResult, run_closed_loop, summarize
+from .model import NU, NZ, Z_NAMES, z_from_x
+from .ocp import HeadingOCP
+from .plants import CascadePlant, DiscretePlant, Plant, make_plant
+from .reach import reachable_headings
+from .reference import Reference, parse_reference
+from .report import MPC_COLUMNS, format_summary, main_mpc, write_outputs
+from .safety import SafetyFilter
+from .settings import MPCSettings
+from .solvers import NLPSolver, RTISolver, Solver, SolveResult, SolverStatus, make_solver
+
+__all__ = [
+    "MPC_COLUMNS",
+    "NU",
+    "NZ",
+    "Z_NAMES",
+    "CascadePlant",
+    "Controller",
+    "DiscretePlant",
+    "HeadingOCP",
+    "MPCResult",
+    "MPCSettings",
+    "NLPSolver",
+    "Plant",
+    "RTISolver",
+    "Reference",
+    "SafetyFilter",
+    "SolveResult",
+    "Solver",
+    "SolverStatus",
+    "StepInfo",
+    "format_summary",
+    "main_mpc",
+    "make_plant",
+    "make_solver",
+    "parse_reference",
+    "reachable_headings",
+    "run_closed_loop",
+    "summarize",
+    "write_outputs",
+    "z_from_x",
+]

@@ -1,0 +1,165 @@
+"""Receding-horizon control: solve, apply the first input through the safety filter, shift.
+
+Public entry points
+-------------------
+Controller(ocp, solver)   .reset(z0, t0, reference) (the cold solve before the loop),
+                          controller(z, t, reference) -> (b̈, StepInfo); .failures, .init,
+                          .solver_name, .compiled.
+StepInfo                  what one step did (status, solve time, fallback, plan ends, governor).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ocp import HeadingOCP
+from .settings import INIT_MAX_ITER
+from .solvers import NLPSolver, SolveResult, SolverStatus, make_solver
+
+
+@dataclass
+class StepInfo:
+    status: str
+    solve_ms: float
+    fallback: bool
+    predicted_end_deg: float
+    ref_end_deg: float
+    planned_u: float = float("nan")  # the plan's b̈ before the safety filter (m/s²)
+    governed: bool = False  # the reference governor clipped this step's reference
+
+
+class Controller:
+    """Receding-horizon heading control: solve, apply the first input, shift the plan.
+
+    A solver failure, an exception, a NaN or a solve over settings.time_limit_s never stops the
+    loop: the controller applies the next input of the previous plan (shifted, so it is the
+    input that plan had for this step), counts it in ``failures`` and tries again next step.
+    """
+
+    def __init__(self, ocp: HeadingOCP, solver=None):
+        self.ocp = ocp
+        self.solver = (
+            solver
+            if solver is not None and not isinstance(solver, str)
+            else make_solver(ocp, solver)
+        )
+        self.w = None
+        self.failures = 0
+        self.init = {"solve_ms": 0.0, "iterations": 0, "status": "not started"}
+        self.ref_end = math.nan
+        self.governed = False
+
+    @property
+    def solver_name(self) -> str:
+        return self.solver.name
+
+    @property
+    def compiled(self) -> bool:
+        return bool(self.solver.compiled)
+
+    def params(self, z, t: float, reference) -> np.ndarray:
+        """[z, the horizon's reference (rad)], the reference clipped to the current heading
+        ± ref_window_deg (the reference governor; ``governed`` says whether it clipped)."""
+        refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
+        self.ref_end = float(refs[-1])
+        window = math.radians(self.ocp.settings.ref_window_deg)
+        if window > 0:
+            heading = float(z[1]) - math.pi
+            clipped = np.clip(refs, heading - window, heading + window)
+            self.governed = bool(np.any(clipped != refs))
+            refs = clipped
+        else:
+            self.governed = False
+        return np.concatenate([np.asarray(z, dtype=float), refs])
+
+    def reset(self, z0, t0: float = 0.0, reference=None):
+        """Start from a rollout of the model (b̈ = 0) and, given the reference, solve the OCP to
+        convergence before the loop starts (a cold IPOPT solve; for rti too, whose full
+        Gauss-Newton steps diverge from a rollout): a real
+        controller does this while the robot waits.  Sets ``init`` (time, iterations, status)."""
+        self.w = self.ocp.initial_guess(z0)
+        self.failures = 0
+        self.init = {"solve_ms": 0.0, "iterations": 0, "status": "rollout only"}
+        if reference is None:
+            return
+        p = self.params(z0, t0, reference)
+        t = time.perf_counter()
+        if isinstance(self.solver, NLPSolver):
+            init = self.solver
+        else:  # full steps from a rollout diverge: converge with IPOPT once
+            init = NLPSolver(self.ocp, "ipopt", max_iter=INIT_MAX_ITER)
+        result = init.solve(self.w, p)
+        self.init = {
+            "solve_ms": (time.perf_counter() - t) * 1e3,
+            "iterations": result.info.get("iter"),
+            "status": str(result),
+        }
+        if result.ok:
+            self.w = result.iterate
+
+    def _shift(self, w):
+        ocp = self.ocp
+        Z, U = ocp.split(w)
+        zN = Z[-1]
+        # the appended input holds ḃ (b̈ = 0) unless that would take b out of its band
+        u_last = np.array([ocp.safety.shape_safe(zN, 0.0), 0.0])
+        z_new = np.array(ocp.step(zN, u_last)).ravel()
+        if not (
+            np.all(np.isfinite(z_new)) and np.all(z_new >= ocp.z_lb) and np.all(z_new <= ocp.z_ub)
+        ):
+            z_new = zN.copy()
+        U2 = np.vstack([U[1:], u_last])
+        Z2 = np.vstack([Z[1:], z_new])
+        w2 = ocp.join(Z2, U2)
+        if not np.all(np.isfinite(w2)):
+            return None  # reinitialise from a rollout next step
+        return w2
+
+    def __call__(self, z, t: float, reference) -> tuple[float, StepInfo]:
+        ocp = self.ocp
+        if self.w is None:
+            self.w = ocp.initial_guess(z)
+        p = self.params(z, t, reference)
+        guess = self.w
+        t0 = time.perf_counter()
+        try:
+            result = self.solver.solve(guess, p)
+        except Exception as exc:  # noqa: BLE001 - a failed solve must not end the loop
+            result = SolveResult(guess, SolverStatus.ERROR, f"error:{type(exc).__name__}")
+        limit = ocp.settings.time_limit_s
+        if result.ok and limit > 0 and time.perf_counter() - t0 > limit:
+            result = SolveResult(result.iterate, SolverStatus.TIMEOUT, info=result.info)
+        w, status = result.iterate, str(result)
+        fallback = not result.ok
+        plan = guess if fallback else w  # on failure: the shifted previous plan
+        planned_u = float(ocp.split(plan)[1][0, 0])
+        planned_u = planned_u if math.isfinite(planned_u) else 0.0
+        u = ocp.safety.safe_input(z, planned_u)
+        # measurement to applied input: the solve and the safety filter (what follows prepares
+        # the next step, after the input is out)
+        solve_ms = (time.perf_counter() - t0) * 1e3
+        if fallback:
+            self.failures += 1
+            # next step starts from a dynamically consistent plan: the shifted inputs rolled out
+            # from the measured state (a failed QP often comes from a plan gone inconsistent)
+            Ug = ocp.split(guess)[1]
+            rolled = ocp.initial_guess(z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, 1e3)))
+            if np.all(np.isfinite(rolled)):
+                plan = rolled
+        Z = ocp.split(plan)[0]
+        self.solver.shift()
+        self.w = self._shift(w if result.status is SolverStatus.TIMEOUT else plan)
+        info = StepInfo(
+            status,
+            solve_ms,
+            fallback,
+            math.degrees(Z[-1, 1] - math.pi),
+            math.degrees(self.ref_end),
+            planned_u,
+            self.governed,
+        )
+        return u, info

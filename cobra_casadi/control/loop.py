@@ -1,0 +1,264 @@
+"""The closed loop: a controller against a plant, and the run's summary.
+
+Public entry points
+-------------------
+run_closed_loop(scenario, reference, plant, settings, duration, ...) -> MPCResult
+MPCResult     scenario, reference, plant, settings, columns (plant outputs plus heading_ref_deg,
+              u, solve_ms, solver_status, mpc_step), steps (per control step), summary.
+summarize(result, ocp, controller)   tracking errors, constraint violations, solve times.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from ..scenario import Scenario
+from .controller import Controller
+from .model import z_from_x
+from .ocp import HeadingOCP
+from .plants import make_plant
+from .reference import Reference, parse_reference
+from .settings import GOAL_RMS_FROM_S, MPCSettings
+
+
+@dataclass
+class MPCResult:
+    scenario: Scenario
+    reference: Reference
+    plant: str
+    settings: MPCSettings
+    columns: dict
+    steps: dict
+    summary: dict = field(default_factory=dict)
+
+
+def run_closed_loop(
+    scenario: Scenario,
+    reference,
+    plant: str = "cascade",
+    settings: MPCSettings | None = None,
+    duration: float | None = None,
+    progress: bool = True,
+    controller: Controller | None = None,
+    label: str = "",
+) -> MPCResult:
+    """Run the heading controller against ``plant`` ("cascade" or "discrete") for ``duration``
+    (default run.duration) seconds from the scenario's initial state and initial shape b0."""
+    from tqdm import tqdm
+
+    settings = settings if settings is not None else scenario.mpc
+    if plant == "discrete" and not settings.mass_model:
+        # the discrete ring is built of equal lumps at equal hub angles: the "angle" mass model
+        settings = dataclasses.replace(settings, mass_model="angle")
+    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
+    duration = float(scenario.run.duration if duration is None else duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration} s must be > 0")
+    if controller is None:
+        ocp = HeadingOCP(scenario, settings)  # checks the settings against the scenario first
+        controller = Controller(ocp)
+    ocp = controller.ocp
+    dt = ocp.dt
+    n_steps = int(math.ceil(duration / dt - 1e-9))
+    sim = make_plant(plant, scenario, dt, b_range=ocp.settings.band(scenario.ring.perimeter))
+    pieces, steps = (
+        [],
+        {
+            k: []
+            for k in (
+                "t",
+                "u",
+                "planned_u",
+                "solve_ms",
+                "status",
+                "fallback",
+                "predicted_end_deg",
+                "ref_end_deg",
+                "governed",
+            )
+        },
+    )
+    bar = tqdm(
+        total=n_steps * dt,
+        unit="s",
+        disable=not progress,
+        leave=False,
+        desc=label or f"mpc {ref.text} ({plant}, {settings.solver})",
+        bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}",
+    )
+    psi_prev = None
+    u = 0.0
+    plant_failure = None
+    x, b, db = sim.estimated_state()
+    # one BLAS thread: OpenBLAS's idle worker threads spin against the control loop's own thread
+    # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
+    # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
+    blas = threadpool_limits(limits=1)
+    try:
+        controller.reset(z_from_x(x, b, db), 0.0, ref)
+        for k in range(n_steps):
+            t = k * dt
+            x, b, db = sim.estimated_state()
+            if psi_prev is not None:  # the heading never wraps for the controller
+                x[1] += 2 * math.pi * round((psi_prev - x[1]) / (2 * math.pi))
+            psi_prev = x[1]
+            u, info = controller(z_from_x(x, b, db), t, ref)
+            try:
+                cols = sim.step(u, (k + 1) * dt)
+            except RuntimeError as exc:  # the plant itself failed (e.g. CVODES): end the run here
+                plant_failure = {"time_s": t, "message": str(exc).strip().splitlines()[-1][:300]}
+                break
+            n = len(cols["t"])
+            cols.update(
+                {
+                    "heading_ref_deg": ref(cols["t"]),
+                    "u": np.full(n, u),
+                    "solve_ms": np.full(n, info.solve_ms),
+                    "solver_status": np.full(n, 0.0 if not info.fallback else 1.0),
+                    "mpc_step": np.full(n, float(k)),
+                }
+            )
+            pieces.append(cols)
+            for key, val in (
+                ("t", t),
+                ("u", u),
+                ("planned_u", info.planned_u),
+                ("solve_ms", info.solve_ms),
+                ("status", info.status),
+                ("fallback", info.fallback),
+                ("predicted_end_deg", info.predicted_end_deg),
+                ("ref_end_deg", info.ref_end_deg),
+                ("governed", info.governed),
+            ):
+                steps[key].append(val)
+            bar.update(
+                (k + 1) * dt - bar.n
+            )  # no float drift past the total (tqdm would warn and clamp)
+            bar.set_postfix_str(
+                f"solve {info.solve_ms:.1f} ms, failures {controller.failures}", refresh=False
+            )
+        last = sim.measure() if plant_failure is None else None
+        if last is None:
+            pieces.append({k: v[:0] for k, v in pieces[-1].items()} if pieces else {})
+        else:
+            n = len(last["t"])
+            last.update(
+                {
+                    "heading_ref_deg": ref(last["t"]),
+                    "u": np.full(n, u),
+                    "solve_ms": np.full(n, np.nan),
+                    "solver_status": np.full(n, 0.0),
+                    "mpc_step": np.full(n, float(n_steps)),
+                }
+            )
+            pieces.append(last)
+    finally:
+        blas.restore_original_limits()
+        bar.close()
+        sim.close()
+    keys = [k for k in pieces[0] if all(k in p for p in pieces)]
+    columns = {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
+    steps = {k: np.array(v) for k, v in steps.items()}
+    result = MPCResult(scenario, ref, plant, settings, columns, steps)
+    result.summary = summarize(result, ocp, controller)
+    result.summary["plant_failure"] = plant_failure
+    return result
+
+
+def _rms(v):
+    return float(np.sqrt(np.mean(np.square(v)))) if len(v) else float("nan")
+
+
+def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dict:
+    c, s, st = result.columns, result.settings, result.steps
+    t = c["t"]
+    err = c["heading_deg"] - c["heading_ref_deg"]
+    ref = result.reference
+    settle = None
+    if ref.step_time is not None:
+        band = max(s.settle_band_deg, 0.0)
+        after = t >= ref.step_time
+        outside = np.nonzero(after & (np.abs(err) > band))[0]
+        if outside.size == 0:
+            settle = 0.0
+        elif outside[-1] < len(t) - 1:
+            settle = float(t[outside[-1] + 1] - ref.step_time)
+    tol = 1e-6
+    n_min = ocp.n_min
+    b_lo, b_hi = ocp.band
+    viol = {
+        "normal_force_below_n_min": int(np.sum(c["normal_force"] < n_min - tol)),
+        "friction_ratio_above_mu": int(
+            np.sum(np.nan_to_num(c["friction_ratio"]) > s.friction_mu + tol)
+        ),
+        "tilt_beyond_bound": int(np.sum(np.abs(c["tilt_deg"]) > s.tilt_max_deg + tol)),
+        "b_outside_band": int(np.sum((c["b"] < b_lo - tol) | (c["b"] > b_hi + tol))),
+        "db_beyond_bound": int(np.sum(np.abs(c["db"]) > s.db_max + tol)),
+        "ddb_beyond_bound": int(np.sum(np.abs(st["u"]) > s.ddb_max + tol)),
+    }
+    if "lift_off" in c:
+        viol["lift_off_samples"] = int(np.sum(np.nan_to_num(c["lift_off"]) > 0))
+    solve = st["solve_ms"]
+    adjusted = ~st["fallback"].astype(bool) & (np.abs(st["u"] - st["planned_u"]) > 1e-9)
+    statuses, counts = np.unique(st["status"], return_counts=True)
+    miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > s.reach_tol_deg
+    final_err = float(err[-1])
+    last_s = st["t"] >= st["t"][-1] - 1.0
+    unreachable = bool(np.all(miss[last_s]) and abs(final_err) > s.reach_tol_deg)
+    out = {
+        "scenario": result.scenario.name,
+        "plant": result.plant,
+        "plant_mass_model": result.scenario.ring.mass_model,
+        "controller_mass_model": ocp.mass_model,
+        "posture": s.posture,
+        "posture_fit": ocp.fit.error if ocp.fit is not None else None,
+        "reference": ref.text,
+        "solver": controller.solver_name,
+        "compiled": controller.compiled,
+        "control_dt_s": ocp.dt,
+        "horizon": ocp.N,
+        "lookahead_s": ocp.settings.lookahead(),
+        "duration_s": float(t[-1]),
+        "rms_heading_error_deg": _rms(err[t >= s.rms_from_s]),
+        "rms_from_s": s.rms_from_s,
+        "rms_heading_error_after_2s_deg": _rms(err[t >= GOAL_RMS_FROM_S]),
+        "final_heading_error_deg": final_err,
+        "final_heading_deg": float(c["heading_deg"][-1]),
+        "settling_time_s": settle,
+        "settle_band_deg": s.settle_band_deg if ref.step_time is not None else None,
+        "max_abs_tilt_deg": float(np.max(np.abs(c["tilt_deg"]))),
+        "min_normal_force_N": float(np.nanmin(c["normal_force"])),
+        "n_min_N": n_min,
+        "max_friction_ratio": float(np.nanmax(c["friction_ratio"])),
+        "b_range_m": [float(np.min(c["b"])), float(np.max(c["b"]))],
+        "max_abs_db_m_s": float(np.max(np.abs(c["db"]))),
+        "constraint_violations": viol,
+        "solve_ms": {
+            "median": float(np.median(solve)),
+            "p90": float(np.percentile(solve, 90)),
+            "max": float(np.max(solve)),
+            "steps": int(len(solve)),
+        },
+        "solver_failures": int(np.sum(st["fallback"])),
+        # steps whose plan's b̈ the safety filter changed (fallbacks excluded), and by how much
+        "inputs_adjusted": int(np.sum(adjusted)),
+        "max_input_adjustment_m_s2": float(
+            np.max(np.abs(st["u"] - st["planned_u"])[adjusted], initial=0.0)
+        ),
+        "initial_solve": controller.init,
+        "solver_status_counts": {str(k): int(v) for k, v in zip(statuses, counts)},
+        "unreachable_steps": int(np.sum(miss)),
+        # steps whose horizon reference the governor clipped to heading ± ref_window_deg
+        "governed_steps": int(np.sum(st["governed"])),
+        "ref_window_deg": s.ref_window_deg,
+        "reference_unreachable": unreachable,
+        "reach_tol_deg": s.reach_tol_deg,
+    }
+    if "lift_off" in c:
+        out["lift_off"] = bool(viol["lift_off_samples"] > 0)
+    return out

@@ -1,0 +1,260 @@
+"""The heading OCP: the prediction model, constraints, cost and the variable layout.
+
+Public entry point
+------------------
+HeadingOCP(scenario, settings)   .rhs, .step, .step_path, .outputs, .path (CasADi Functions of the
+                                 prediction model), .nlp() (the multiple-shooting NLP),
+                                 .initial_guess(z0, u), .split(w) / .join(Z, U), .lbw / .ubw, and
+                                 .safety (the SafetyFilter behind it, cobra_casadi.control.safety).
+
+State z = [θ, ψ, θ̇, ψ̇, φ̇, b, ḃ] (the tumbling state without φ, p_cx, p_cy, which no
+right-hand side depends on, plus the shape state), input u = [b̈, slack] (b̈ in m/s², held
+constant over each control interval, so b(t) is quadratic and the normal force, which needs b̈,
+is defined everywhere).  Dynamics: the generated ``tumbling_rhs`` fed by the generated posture
+(``exact``) or by a Chebyshev fit of it over the b band (``fit``), integrated by explicit RK4
+(multiple shooting).  Path constraints at every node: b band, |ḃ|, |b̈|, |tilt| as bounds, and
+(soft rows) N ≥ N_min at path_checks points per interval, |F_t|² ≤ μ² N² from the generated
+``contact_force``, b in its band over the interval and its braking reach.  Cost: heading error
+(ψ − π − ref, which cannot wrap) plus small regularisation of ḃ, b̈ and tilt rate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..model import load_model
+from ..scenario import Scenario
+from .model import NU, NZ, X_OF_Z, PostureFit, full_x, rk4
+from .safety import SafetyFilter
+from .settings import (
+    HARD_TILT_MARGIN_DEG,
+    HARD_TILT_MAX_DEG,
+    RATE_BOX,
+    SPIN_BOX,
+    W_SLACK,
+    MPCSettings,
+)
+
+
+class HeadingOCP:
+    """The heading OCP of one scenario (fixed ring, slope) under ``settings``."""
+
+    def __init__(self, scenario: Scenario, settings: MPCSettings | None = None):
+        self.scenario = scenario
+        self.settings = s = settings if settings is not None else scenario.mpc
+        s.check(scenario)
+        self.params = [float(v) for v in scenario.params()]
+        mass, perimeter, gravity, slope = self.params
+        self.mass_model = s.mass_model or scenario.ring.mass_model
+        self.band = s.band(perimeter)
+        self.n_min = s.n_min(mass, gravity, slope)
+        self.dt, self.N = s.control_dt, s.horizon
+        model = load_model()
+        self.tumbling = model.sx("tumbling_rhs")
+        self.contact = model.sx("contact_force")
+        if s.posture == "fit":
+            lo, hi = self.band
+            pad = 0.02 * (hi - lo)
+            self.fit = PostureFit(
+                self.mass_model, mass, perimeter, lo - pad, hi + pad, s.posture_fit_tol
+            )
+            post = self.fit.y
+        else:
+            self.fit = None
+            post_f = model.sx(f"posture_{self.mass_model}")
+
+            def post(b, db):
+                _, _, inertia, rate = post_f(b, db, mass, perimeter)
+                return ca.vertcat(inertia, rate, b, db)
+
+        z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", NU)
+        y = post(z[5], z[6])
+        xdot = self.tumbling(full_x(z), y, self.params)
+        zdot = ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
+        self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
+        ddb, slack = u[0], u[1]
+        force = self.contact(full_x(z), y, ddb, self.params)
+        # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²)
+        self.outputs = ca.Function(
+            "outputs",
+            [z, u],
+            [
+                ca.vertcat(
+                    z[1] - math.pi, z[0] - math.pi / 2, force[2], force[0] ** 2 + force[1] ** 2
+                )
+            ],
+            ["z", "u"],
+            ["out"],
+        )
+        h = self.dt / s.rk_steps
+        zk, inner = z, []
+        for _ in range(s.rk_steps):
+            inner.append(zk)
+            zk = rk4(self.rhs, zk, u, h)
+        self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
+        self.posture = post
+        # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
+        # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
+        # the constraints cannot all hold.  Rows:
+        # - (N − N_min)/mg at path_checks points per interval (N swings with the wobble, ~1.7 ×
+        #   spin: between 50 ms nodes the plant fell 4 N below a node-only bound);
+        # - (μ² N² − |F_t|²)/mg² and 1 ∓ tilt/tilt_max at the node;
+        # - b inside its band over the whole interval: b(t) is quadratic under a constant b̈, so
+        #   it lies within the hull of its Bézier points b, b + ḃ dt/2, b(dt): with the nodes in
+        #   the band (bounds), the middle point's row b + ḃ dt/2 in the band suffices (linear; a
+        #   row at dt/2 instead missed the extremum near the start of an interval, where the
+        #   safety filter then braked hard and the normal force went negative); and the braking
+        #   reach b + ḃ|ḃ|/(2 b̈_max) at the interval's end (a plan may not arrive where braking
+        #   leaves the band).  As fractions of the band.  Soft like the rest: as hard rows the
+        #   linearised reach made late QPs infeasible (HPIPM NaN from t = 4 s on step:+10).
+        mg = mass * gravity
+        th = math.radians(s.tilt_max_deg)
+        tilt = z[0] - math.pi / 2
+        self.n_min_ocp = (s.n_min_frac + s.n_backoff_frac) * mass * gravity * math.cos(slope)
+        every = s.rk_steps // s.path_checks
+        normal = [force[2]] + [
+            self.contact(full_x(zj), post(zj[5], zj[6]), ddb, self.params)[2]
+            for zj in inner[every::every]
+        ]
+        b_lo, b_hi = self.band
+        b, db = z[5], z[6]
+        b_end, db_end = b + db * self.dt + 0.5 * ddb * self.dt**2, db + ddb * self.dt
+        shape = ca.vertcat(b + db * self.dt / 2, b_end + db_end * ca.fabs(db_end) / (2 * s.ddb_max))
+        width = b_hi - b_lo
+        rows = (
+            ca.vertcat(
+                *[(nj - self.n_min_ocp) / mg for nj in normal],
+                (s.friction_mu**2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg**2,
+                1 - tilt / th,
+                1 + tilt / th,
+                (shape - b_lo) / width,
+                (b_hi - shape) / width,
+            )
+            + slack
+        )
+        self.path = ca.Function("path", [z, u], [rows], ["z", "u"], ["h"])
+        # one Function for both, so that the RK stages are built once in the QP data and the NLP
+        self.step_path = ca.Function("step_path", [z, u], [zk, rows], ["z", "u"], ["z_next", "h"])
+        self.n_path = rows.shape[0]
+        # least-squares residual of one stage: r(z, u, ref)ᵀ r is the stage cost
+        ref = ca.SX.sym("ref")
+        self.residual = ca.Function(
+            "residual",
+            [z, u, ref],
+            [
+                ca.vertcat(
+                    math.sqrt(s.w_heading) * (z[1] - math.pi - ref),
+                    math.sqrt(s.w_db) * z[6],
+                    math.sqrt(s.w_tilt_rate) * z[2],
+                    math.sqrt(s.w_ddb) * u[0],
+                    math.sqrt(W_SLACK) * u[1],
+                )
+            ],
+            ["z", "u", "ref"],
+            ["r"],
+        )
+        self.cost_linear = np.array([0.0, W_SLACK])  # the exact-penalty part, linear in the slack
+        self.terminal = ca.Function(
+            "terminal",
+            [z, ref],
+            [math.sqrt(s.w_heading + s.w_terminal) * (z[1] - math.pi - ref)],
+            ["z", "ref"],
+            ["r"],
+        )
+        # a hard tilt box well beyond the soft bound keeps iterates away from the Euler
+        # singularity of the ring lying flat (θ = 0, π)
+        hard = math.radians(min(HARD_TILT_MAX_DEG, s.tilt_max_deg + HARD_TILT_MARGIN_DEG))
+        # and boxes on the tilt and heading rates far beyond anything the ring does (|θ̇| stays
+        # below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured) keep linearised plans sane
+        self.z_lb = np.array(
+            [math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -SPIN_BOX, b_lo, -s.db_max]
+        )
+        self.z_ub = np.array(
+            [math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, SPIN_BOX, b_hi, s.db_max]
+        )
+        self.u_lb, self.u_ub = np.array([-s.ddb_max, 0.0]), np.array([s.ddb_max, np.inf])
+        self._layout()
+        self.safety = SafetyFilter(self)
+
+    # --- variable layout w = [z0, u0, z1, u1, ..., z_{N-1}, u_{N-1}, z_N] ------------------------
+    def _layout(self):
+        N = self.N
+        self.nw = N * (NZ + NU) + NZ
+        self.iz = np.array([k * (NZ + NU) + np.arange(NZ) for k in range(N + 1)])
+        self.iu = np.array([k * (NZ + NU) + NZ + np.arange(NU) for k in range(N)])
+        lbw, ubw = np.empty(self.nw), np.empty(self.nw)
+        for k in range(N + 1):
+            lbw[self.iz[k]], ubw[self.iz[k]] = self.z_lb, self.z_ub
+        for k in range(N):
+            lbw[self.iu[k]], ubw[self.iu[k]] = self.u_lb, self.u_ub
+        self.lbw, self.ubw = lbw, ubw
+
+    def split(self, w):
+        w = np.asarray(w, dtype=float).ravel()
+        return w[self.iz], w[self.iu]
+
+    def join(self, Z, U):
+        w = np.empty(self.nw)
+        w[self.iz.ravel()] = np.asarray(Z).ravel()
+        w[self.iu.ravel()] = np.asarray(U).ravel()
+        return w
+
+    def nlp(self, objective: str = "track", track_from_s: float = 0.0):
+        """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N]; g ordered
+        [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k), path h(z_k, u_k)]; with the
+        equality flags and bounds lbg, ubg.  objective "max"/"min": the final heading instead of
+        tracking (plus the regularisation), for the reachability measurement.  track_from_s:
+        the heading error counts only at nodes from this time on (the benchmark's bound on the
+        "RMS after 2 s" metric; the controller tracks from the start)."""
+        N = self.N
+        w = ca.SX.sym("w", self.nw)
+        p = ca.SX.sym("p", NZ + N + 1)
+        z0, ref = p[:NZ], p[NZ:]
+        Z = [w[self.iz[k]] for k in range(N + 1)]
+        U = [w[self.iu[k]] for k in range(N)]
+        f = 0
+        g, lbg, ubg, eq = [Z[0] - z0], [0.0] * NZ, [0.0] * NZ, [True] * NZ
+        for k in range(N):
+            r = self.residual(Z[k], U[k], ref[k])
+            f += ca.dot(r, r) + ca.dot(self.cost_linear, U[k])
+            zn, hk = self.step_path(Z[k], U[k])
+            g += [Z[k + 1] - zn, hk]
+            lbg += [0.0] * NZ + [0.0] * self.n_path
+            ubg += [0.0] * NZ + [np.inf] * self.n_path
+            eq += [True] * NZ + [False] * self.n_path
+        if objective == "track":
+            rN = self.terminal(Z[N], ref[N])
+            f += ca.dot(rN, rN)
+            f -= sum(
+                self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2
+                for k in range(N)
+                if k * self.dt < track_from_s - 1e-9
+            )
+        else:  # drop the tracking terms, keep the regularisation and the slack penalty
+            f -= sum(self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2 for k in range(N))
+            f += (-1.0 if objective == "max" else 1.0) * (Z[N][1] - math.pi)
+        return {"x": w, "p": p, "f": f, "g": ca.vertcat(*g)}, np.array(lbg), np.array(ubg), eq
+
+    def initial_guess(self, z0, u=None) -> np.ndarray:
+        """A dynamically consistent guess: the model rolled out from z0 under u (default 0).
+        Where the rollout leaves the state boxes (a plan's inputs can tip the open-loop model
+        over), the rest of the guess holds the last state inside them: a gap the next QP closes,
+        instead of a tail of 1e59 values that poison its data."""
+        U = np.zeros((self.N, NU)) if u is None else np.asarray(u, dtype=float).reshape(self.N, NU)
+        Z = [np.asarray(z0, dtype=float)]
+        inside = True
+        for k in range(self.N):
+            U[k, 0] = self.safety.shape_safe(Z[-1], U[k, 0])
+            U[k, 1] = 0.0
+            if inside:
+                z_next = np.array(self.step(Z[-1], U[k])).ravel()
+                inside = bool(
+                    np.all(np.isfinite(z_next))
+                    and np.all(z_next >= self.z_lb)
+                    and np.all(z_next <= self.z_ub)
+                )
+            Z.append(z_next if inside else Z[-1].copy())
+        return self.join(np.array(Z), U)

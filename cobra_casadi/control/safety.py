@@ -1,0 +1,155 @@
+"""The safety filter behind the OCP: the input actually applied.
+
+Public entry point
+------------------
+SafetyFilter(ocp)   .safe_input(z, b̈) (b band, |ḃ|, and N ≥ N_min, |F_t| ≤ μ N at force_checks + 1
+                    points of the interval on the prediction model), .shape_safe(z, b̈),
+                    .shape_excess(z, candidates), .force_margin(z, candidates).
+
+The OCP's rows hold at its nodes and path_checks points per interval; the filter checks the
+b̈ about to be applied over its whole interval and applies the closest one that passes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from .compile import cache_dir, compile_function
+from .model import NZ, full_x, rk4
+from .settings import FORCE_BISECTIONS, FORCE_GRID, SHAPE_GRID, SHAPE_TOL
+
+
+class SafetyFilter:
+    """The checks of one HeadingOCP (its settings, band, N_min and prediction model)."""
+
+    def __init__(self, ocp):
+        self.ocp = ocp
+        self.settings = s = ocp.settings
+        self.band, self.n_min, self.dt = ocp.band, ocp.n_min, ocp.dt
+        # the filter's model: RK4 substeps of dt/force_checks and the contact forces
+        zf, uf = ca.SX.sym("z", NZ), ca.SX.sym("u")
+        self.rk4 = ca.Function(
+            "rk4_check",
+            [zf, uf],
+            [rk4(ocp.rhs, zf, ca.vertcat(uf, 0), self.dt / max(s.force_checks, 1))],
+        )
+        fc = ocp.contact(full_x(zf), ocp.posture(zf[5], zf[6]), uf, ocp.params)
+        self.forces = ca.Function("forces", [zf, uf], [fc[2], ca.sqrt(fc[0] ** 2 + fc[1] ** 2)])
+        # the two sizes the filter uses (one candidate, the grid), built here, not on first use
+        # inside the loop (code generation to hash, dlopen: ~15 ms); other sizes are built per call
+        self._force_functions = (
+            {n: self._force_function(n) for n in (1, FORCE_GRID + 1)} if s.force_checks else {}
+        )
+
+    def shape_safe(self, z, ddb: float) -> float:
+        """The b̈ closest to ``ddb`` (to 0.03 m/s²) with |b̈| ≤ ddb_max that keeps b inside its
+        band over the whole interval (the exact extremum of the quadratic b(t)), |ḃ| ≤ db_max and
+        the braking reach b + ḃ|ḃ|/(2 b̈_max) and the next interval's Bézier middle point inside
+        the band at its end, so that full braking can always keep the band; ``ddb`` itself when
+        it passes.  If none passes, the one that
+        violates least.  The OCP's rows (the Bézier middle point, which implies the band over the
+        interval, the reach, |ḃ| at the nodes) are stricter, so a converged plan passes
+        unchanged."""
+        amax = self.settings.ddb_max
+        if abs(ddb) <= amax and self.shape_excess(z, [ddb])[0] <= SHAPE_TOL:
+            return float(ddb)
+        cand = np.concatenate([[ddb], np.linspace(-amax, amax, SHAPE_GRID)])
+        cand = cand[np.abs(cand) <= amax] if abs(ddb) > amax else cand
+        excess = self.shape_excess(z, cand)
+        ok = excess <= SHAPE_TOL
+        if ok.any():
+            c = cand[ok]
+            return float(c[np.argmin(np.abs(c - ddb))])
+        return float(cand[np.argmin(excess)])
+
+    def shape_excess(self, z, cand) -> np.ndarray:
+        """How far (m or m/s) each b̈ in ``cand`` takes b out of its band over the interval, the
+        braking reach out of it at the end or |ḃ| beyond db_max; 0 where all hold."""
+        s, dt = self.settings, self.dt
+        b, db = float(z[5]), float(z[6])
+        lo, hi = self.band
+        cand = np.asarray(cand, dtype=float)
+        b_end, db_end = b + db * dt + 0.5 * cand * dt**2, db + cand * dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_ext = np.where(cand != 0, -db / cand, -1.0)
+        inside = (t_ext > 0) & (t_ext < dt)
+        b_ext = np.where(inside, b + db * t_ext + 0.5 * cand * t_ext**2, b_end)
+        reach = b_end + db_end * np.abs(db_end) / (2 * s.ddb_max)
+        middle = b_end + db_end * dt / 2  # the next interval's Bézier middle point (an OCP row)
+        b_max = np.maximum.reduce([np.full_like(cand, b), b_end, b_ext, reach, middle])
+        b_min = np.minimum.reduce([np.full_like(cand, b), b_end, b_ext, reach, middle])
+        return np.maximum.reduce(
+            [
+                np.maximum(b_max - hi, 0),
+                np.maximum(lo - b_min, 0),
+                np.maximum(np.abs(db_end) - s.db_max, 0),
+            ]
+        )
+
+    def force_margin(self, z, cand) -> np.ndarray:
+        """For each b̈ in ``cand`` held over the interval from z: the minimum over force_checks + 1
+        evenly spaced points (node to interval end) of N − N_min and of μ N − |F_t|, in N
+        (one row per candidate)."""
+        cand = np.atleast_1d(np.asarray(cand, dtype=float))
+        f = self._force_functions.get(len(cand))
+        if f is None:
+            f = self._force_function(len(cand))
+        return np.array(f(np.asarray(z, dtype=float), cand[None, :])).T
+
+    def _force_function(self, n: int) -> ca.Function:
+        """(z (7), b̈ (1×n)) -> 2×n: the force margins of n candidates, compiled when
+        settings.compile."""
+        s = self.settings
+        z, u = ca.MX.sym("z", NZ), ca.MX.sym("u")
+        zk, n_margin, f_margin = z, [], []
+        for j in range(s.force_checks + 1):
+            if j:
+                zk = self.rk4(zk, u)
+            normal, tangential = self.forces(zk, u)
+            n_margin.append(normal - self.n_min)
+            f_margin.append(s.friction_mu * normal - tangential)
+        one = ca.Function(
+            "one",
+            [z, u],
+            [ca.vertcat(ca.mmin(ca.vertcat(*n_margin)), ca.mmin(ca.vertcat(*f_margin)))],
+        )
+        zs, us = ca.MX.sym("z", NZ), ca.MX.sym("u", 1, n)
+        f = ca.Function(
+            f"cobra_force_check_{n}", [zs, us], [one.map(n, "serial")(ca.repmat(zs, 1, n), us)]
+        )
+        return compile_function(f, cache_dir(s)) if s.compile else f
+
+    def _filter_checks(self, z, cand):
+        """(passes, shape passes, shape excess, min force margin) per candidate b̈."""
+        excess = self.shape_excess(z, cand)
+        margin = self.force_margin(z, cand).min(axis=1)
+        shape_ok = excess <= SHAPE_TOL
+        return shape_ok & (margin >= 0), shape_ok, excess, margin
+
+    def safe_input(self, z, ddb: float) -> float:
+        """The input actually applied: the b̈ closest to ``ddb`` (to ~0.02 m/s²) that passes
+        shape_safe's checks and keeps, on the prediction model over the whole interval
+        (force_checks + 1 points), N ≥ N_min and |F_t| ≤ μ N: a safety filter behind the OCP,
+        whose rows hold at path_checks points per interval only.  ``ddb`` itself when it
+        passes.  If no b̈ passes: the shape-safe one with the largest force margin."""
+        u = self.shape_safe(z, ddb)
+        if self.settings.force_checks == 0 or self.force_margin(z, [u]).min() >= 0:
+            return u
+        amax = self.settings.ddb_max
+        grid = np.concatenate([[u], np.linspace(-amax, amax, FORCE_GRID)])
+        ok, shape_ok, excess, margin = self._filter_checks(z, grid)
+        if not ok.any():
+            pool = shape_ok if shape_ok.any() else excess == excess.min()
+            return float(grid[pool][np.argmax(margin[pool])])
+        good = float(grid[ok][np.argmin(np.abs(grid[ok] - u))])
+        bad = good + math.copysign(min(2 * amax / (FORCE_GRID - 1), abs(u - good)), u - good)
+        for _ in range(FORCE_BISECTIONS):  # toward the plan's b̈, from the grid point next to it
+            mid = 0.5 * (good + bad)
+            if self._filter_checks(z, [mid])[0][0]:
+                good = mid
+            else:
+                bad = mid
+        return good

@@ -1,0 +1,304 @@
+"""The OCP's solvers behind one interface (the Solver protocol).
+
+Public entry points
+-------------------
+Solver                  protocol: .name, .compiled, .solve(w, p) -> SolveResult, .shift().
+SolveResult, SolverStatus   the iterate, a status (OK, FAILED, TIMEOUT, ERROR) and its detail,
+                        and solver information (iterations).
+RTISolver(ocp)          real-time iteration: Gauss-Newton SQP steps, QPs by HPIPM (compiled data).
+NLPSolver(ocp, name)    a full NLP solve per step: IPOPT (warm-started) or fatrop.
+make_solver(ocp, name)  the solver of that name (settings.solver by default).
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import casadi as ca
+import numpy as np
+
+from .compile import cache_dir, compile_function
+from .model import NU, NZ
+from .settings import IPOPT_OPTIONS, QP_INF
+
+if TYPE_CHECKING:
+    from .ocp import HeadingOCP
+
+
+class SolverStatus(enum.Enum):
+    """How a solve ended; the detail (the QP's or the NLP solver's own status) is beside it."""
+
+    OK = "ok"
+    FAILED = "failed"
+    TIMEOUT = "timeout"
+    ERROR = "error"
+
+
+@dataclass
+class SolveResult:
+    """The iterate (the guess itself unless the status is OK), the status and solver info."""
+
+    iterate: np.ndarray
+    status: SolverStatus
+    detail: str = ""
+    info: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.status is SolverStatus.OK
+
+    def __str__(self) -> str:
+        """The status as the outputs write it: ok, timeout, qp:max_iter, ipopt:..., error:Name."""
+        if self.status is SolverStatus.OK or not self.detail:
+            return self.status.value
+        return self.detail
+
+
+@runtime_checkable
+class Solver(Protocol):
+    """What the Controller needs of a solver of the OCP."""
+
+    name: str
+    compiled: bool
+
+    def solve(self, w: np.ndarray, p: np.ndarray) -> SolveResult:
+        """Solve from the guess w for parameters p = [z, the horizon's reference]."""
+
+    def shift(self) -> None:
+        """Shift the solver's own memory (multipliers) one stage, like the primal guess."""
+
+
+class RTISolver:
+    """Real-time iteration: one Gauss-Newton SQP step per control step, the QP solved by HPIPM.
+
+    The QP data (Jacobians of the RK4 steps and constraints, Gauss-Newton Hessian JᵀJ of the
+    least-squares cost, bounds) come from one casadi Function, code-generated and compiled.
+    """
+
+    name = "rti"
+
+    def __init__(self, ocp: HeadingOCP):
+        self.ocp = ocp
+        s, N = ocp.settings, ocp.N
+        zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
+        v = ca.vertcat(zs, us)
+        F, h = ocp.step_path(zs, us)
+        r = ocp.residual(zs, us, rs)
+        Jr = ca.jacobian(r, v)
+        stage = ca.Function(
+            "stage",
+            [zs, us, zn, rs],
+            [
+                zn - F,
+                ca.jacobian(F, v),
+                ca.mtimes(Jr.T, Jr),
+                ca.mtimes(Jr.T, r) + ca.vertcat(ca.DM.zeros(NZ), ocp.cost_linear),
+                h,
+                ca.jacobian(h, v),
+            ],
+        )
+        rN = ocp.terminal(zs, rs)
+        JN = ca.jacobian(rN, zs)
+        term = ca.Function("term", [zs, rs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
+        W, P = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", NZ + N + 1)
+        D, DS = ca.MX.sym("damping"), ca.MX.sym("state_damping")
+        ZU = ca.reshape(W[: N * (NZ + NU)], NZ + NU, N)
+        zN = W[N * (NZ + NU) :]
+        Zk, Uk = ZU[:NZ, :], ZU[NZ:, :]
+        Zk1 = ca.horzcat(Zk[:, 1:], zN)
+        ref = P[NZ:]
+        defect, Jf, Hk, gk, hk, Jh = stage.map(N, "serial")(Zk, Uk, Zk1, ref[:N].T)
+        HN, gN = term(zN, ref[N])
+        nv = NZ + NU
+        # Levenberg-Marquardt damping of the input step (b̈): a trust region for the one
+        # Gauss-Newton step per control step, without changing the OCP's optimum
+        # and (state_damping) of the tumbling states' steps θ, ψ, θ̇, ψ̇, φ̇: a trust region in the
+        # state space against the large linearised excursions a long horizon plans
+        ds = ca.vertcat(1e-9 + DS * ca.DM.ones(5), ca.DM([1e-9] * 2))
+        reg = ca.diag(ca.vertcat(ds, D, ca.DM([1e-9] * (NU - 1))))
+        H = ca.diagcat(*[Hk[:, k * nv : (k + 1) * nv] + reg for k in range(N)], HN + ca.diag(ds))
+        blocks = [
+            ca.vertcat(Jf[:, k * nv : (k + 1) * nv], Jh[:, k * nv : (k + 1) * nv]) for k in range(N)
+        ]
+        nc = NZ + ocp.n_path
+        shift = ca.DM(nc * N, ocp.nw)
+        for k in range(N):
+            for i in range(NZ):
+                shift[k * nc + i, (k + 1) * nv + i] = -1.0
+        A = ca.horzcat(ca.diagcat(*blocks), ca.MX(nc * N, NZ)) + ca.sparsify(shift)
+        g = ca.vertcat(ca.reshape(gk, -1, 1), gN)
+        lba = ca.vertcat(*[ca.vertcat(defect[:, k], -hk[:, k]) for k in range(N)])
+        uba = ca.vertcat(*[ca.vertcat(defect[:, k], ca.DM.inf(ocp.n_path)) for k in range(N)])
+        lbw, ubw = ca.DM(ocp.lbw), ca.DM(ocp.ubw)
+        dz0 = P[:NZ] - W[:NZ]
+        lbx = ca.vertcat(dz0, lbw[NZ:] - W[NZ:])
+        ubx = ca.vertcat(dz0, ubw[NZ:] - W[NZ:])
+        qp_data = ca.Function(
+            "cobra_rti_qp",
+            [W, P, D, DS],
+            [H, g, A, lba, uba, lbx, ubx],
+            ["w", "p", "damping", "state_damping"],
+            ["h", "g", "a", "lba", "uba", "lbx", "ubx"],
+        )
+        t0 = time.perf_counter()
+        self.qp_data = compile_function(qp_data, cache_dir(s)) if s.compile else qp_data
+        self.compiled = self.qp_data is not qp_data
+        self.build_s = time.perf_counter() - t0
+        # HPIPM's own residual tolerances (~1e-8) made 29 of 120 QPs of a step:+10 run stop at the
+        # iteration limit (87-200 iterations needed); at 1e-4 they converge in 13-21 to the same
+        # cost
+        tol = (
+            {}
+            if s.qp_tol <= 0
+            else {k: s.qp_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")}
+        )
+        opts = {
+            "N": N,
+            "nx": [NZ] * (N + 1),
+            "nu": [NU] * N + [0],
+            "ng": [ocp.n_path] * N + [0],
+            "inf": QP_INF,
+            "hpipm": {"iter_max": s.qp_iter_max, "mode": s.qp_mode, **tol},
+            "error_on_fail": False,
+            "print_problem": False,
+        }
+        self.qp = ca.conic("cobra_rti_hpipm", "hpipm", {"h": H.sparsity(), "a": A.sparsity()}, opts)
+        # the same QP in HPIPM's robust mode, tried once when the fast mode fails: late in a run
+        # (spin 50-70 rad/s at the horizon's end) its sensitivities are large and the speed
+        # mode can return NaN where the robust one converges
+        if s.qp_mode != "robust":
+            opts_robust = {**opts, "hpipm": {**opts["hpipm"], "mode": "robust"}}
+            self.qps = [
+                self.qp,
+                ca.conic(
+                    "cobra_rti_hpipm_robust",
+                    "hpipm",
+                    {"h": H.sparsity(), "a": A.sparsity()},
+                    opts_robust,
+                ),
+            ]
+        else:
+            self.qps = [self.qp]
+
+    def iterate(self, w, p, damping=None):
+        """One Gauss-Newton SQP step from w: (w + dw, status text, |dw|∞)."""
+        s = self.ocp.settings
+        damping = s.rti_damping if damping is None else damping
+        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, s.rti_state_damping)
+        for qp in self.qps:
+            sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+            stats = qp.stats()
+            dw = np.array(sol["x"]).ravel()
+            ok = bool(stats.get("success", False)) and np.all(np.isfinite(dw))
+            if ok:
+                break
+        status = (
+            "ok"
+            if ok
+            else f"qp:{HPIPM_STATUS.get(stats.get('return_status'), stats.get('return_status'))}"
+        )
+        return (
+            (np.asarray(w) + dw if ok else np.asarray(w)),
+            status,
+            float(np.max(np.abs(dw))) if ok else np.inf,
+        )
+
+    def solve(self, w, p) -> SolveResult:
+        """sqp_iterations Gauss-Newton steps from w; a failed QP after a successful one ends the
+        iterations and keeps the last successful iterate (status ok)."""
+        s = self.ocp.settings
+        done = 0
+        for _ in range(s.sqp_iterations):
+            w_new, status, _ = self.iterate(w, p)
+            if status != "ok":
+                break
+            w, done = w_new, done + 1
+        if done:
+            return SolveResult(np.asarray(w), SolverStatus.OK, info={"iter": done})
+        return SolveResult(np.asarray(w), SolverStatus.FAILED, status, {"iter": done})
+
+    def shift(self) -> None:
+        """Nothing to shift: a Gauss-Newton step keeps no multipliers between steps."""
+
+
+HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan", 4: "inconsistent"}
+
+
+class NLPSolver:
+    """A full NLP solve per control step: IPOPT (exact Hessian, warm-started from the shifted
+    previous primal and dual solution) or fatrop (structure-exploiting interior point)."""
+
+    def __init__(
+        self, ocp: HeadingOCP, name: str, max_iter: int | None = None, track_from_s: float = 0.0
+    ):
+        self.ocp, self.name = ocp, name
+        s = ocp.settings
+        max_iter = max_iter or s.max_iter
+        nlp, self.lbg, self.ubg, eq = ocp.nlp(track_from_s=track_from_s)
+        if name == "ipopt":
+            ip = {**IPOPT_OPTIONS, "max_iter": max_iter, **s.ipopt_options}
+            if s.time_limit_s > 0:
+                ip["max_wall_time"] = s.time_limit_s
+            opts = {"expand": True, "print_time": False, "ipopt": ip}
+        elif name == "fatrop":
+            opts = {
+                "expand": True,
+                "print_time": False,
+                "structure_detection": "auto",
+                "equality": eq,
+                "fatrop": {"print_level": 0, "max_iter": max_iter, "tolerance": 1e-6},
+            }
+        else:
+            raise ValueError(f"solver = {name!r}; valid: rti, ipopt, fatrop")
+        t0 = time.perf_counter()
+        self.solver = ca.nlpsol(f"cobra_{name}", name, nlp, opts)
+        self.build_s = time.perf_counter() - t0
+        self.lam_g = self.lam_x = None
+        self.compiled = False
+
+    def shift(self) -> None:
+        """Shift the multipliers one stage, like the primal guess."""
+        ocp = self.ocp
+        nc, nv = NZ + ocp.n_path, NZ + NU
+        if self.lam_g is not None:
+            lg = self.lam_g.copy()
+            lg[NZ:-nc] = self.lam_g[NZ + nc :]
+            self.lam_g = lg
+            lx = self.lam_x.copy()
+            lx[:-nv] = self.lam_x[nv:]
+            self.lam_x = lx
+
+    def solve(self, w, p):
+        args = {
+            "x0": w,
+            "p": p,
+            "lbx": self.ocp.lbw,
+            "ubx": self.ocp.ubw,
+            "lbg": self.lbg,
+            "ubg": self.ubg,
+        }
+        if self.lam_g is not None and self.name == "ipopt":
+            args["lam_g0"], args["lam_x0"] = self.lam_g, self.lam_x
+        sol = self.solver(**args)
+        st = self.solver.stats()
+        w_new = np.array(sol["x"]).ravel()
+        ok = bool(st.get("success", False)) and np.all(np.isfinite(w_new))
+        info = {"iter": st.get("iter_count")}
+        if not ok:
+            return SolveResult(
+                np.asarray(w),
+                SolverStatus.FAILED,
+                f"{self.name}:{st.get('return_status', 'failed')}",
+                info,
+            )
+        self.lam_g, self.lam_x = np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel()
+        return SolveResult(w_new, SolverStatus.OK, info=info)
+
+
+def make_solver(ocp, name: str | None = None) -> Solver:
+    """The solver ``name`` (rti, ipopt, fatrop; default: the OCP's settings.solver)."""
+    name = name or ocp.settings.solver
+    return RTISolver(ocp) if name == "rti" else NLPSolver(ocp, name)

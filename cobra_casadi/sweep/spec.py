@@ -1,0 +1,321 @@
+"""What a sweep is: its axes or points over scenario fields, its chunks, its fingerprint.
+
+Public entry points
+-------------------
+load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/sweep.md).
+Sweep.from_dict(data, where, root)   the same from a dict (``root``: folder for a relative base).
+Axis, sweepable_fields(), SWEEPABLE_TABLES, STATUSES
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..scenario import Scenario, field_names
+from ..settings import coerce, read_toml
+
+#: Tables whose fields change a cascade run (discrete/mpc fields do not).
+SWEEPABLE_TABLES = ("ring", "slope", "initial", "input", "run")
+SWEEP_KEYS = ("name", "base", "grid", "points", "times", "chunk_size", "max_points")
+RANGE_KEYS = ("start", "stop", "num", "scale")
+STATUSES = ("ok", "contact_loss", "infeasible", "solver_failed")
+MAX_CHUNK_POINTS = 50
+
+
+def sweepable_fields() -> list[str]:
+    """Dotted scenario fields a sweep may vary (every field of the tables in SWEEPABLE_TABLES)."""
+    return [f for f in field_names() if f.partition(".")[0] in SWEEPABLE_TABLES]
+
+
+def field_type(base: Scenario, name: str):
+    table, _, leaf = name.partition(".")
+    return typing.get_type_hints(type(getattr(base, table)))[leaf]
+
+
+def _base_value(base: Scenario, name: str):
+    table, _, leaf = name.partition(".")
+    return getattr(getattr(base, table), leaf)
+
+
+def _check_field(name: str, where: str) -> None:
+    if name not in sweepable_fields():
+        raise ValueError(
+            f"{where}: unknown field {name!r}; valid fields: {', '.join(sweepable_fields())}"
+        )
+
+
+def _flatten(table: dict, prefix: str = "") -> dict:
+    """{"input": {"t0": v}} and {"input.t0": v} both give {"input.t0": v}; range tables stay
+    whole."""
+    out = {}
+    for key, value in table.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and not (set(value) & set(RANGE_KEYS)):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept field of a grid.
+
+    field: dotted scenario field, e.g. "input.t0".
+    values: its values, in the order given (a range: linearly or geometrically spaced).
+    log: True if the values came from a range with scale = "log" (figures use a log axis).
+    """
+
+    field: str
+    values: tuple
+    log: bool = False
+
+
+def _parse_axis(name: str, spec, base: Scenario, where: str) -> Axis:
+    where = f"{where}: {name}"
+    tp = field_type(base, name)
+    if isinstance(spec, dict):
+        unknown = sorted(set(spec) - set(RANGE_KEYS))
+        if unknown:
+            raise ValueError(
+                f"{where}: unknown range key(s) {', '.join(unknown)}; valid: "
+                f"{', '.join(RANGE_KEYS)}"
+            )
+        missing = [k for k in ("start", "stop", "num") if k not in spec]
+        if missing:
+            raise ValueError(
+                f"{where}: a range needs start, stop and num; missing {', '.join(missing)}"
+            )
+        if tp is not float:
+            raise ValueError(
+                f"{where}: a range needs a numeric field; {name} takes {tp.__name__} values, give "
+                "a list"
+            )
+        start = coerce(spec["start"], float, f"{where}.start")
+        stop = coerce(spec["stop"], float, f"{where}.stop")
+        num = coerce(spec["num"], int, f"{where}.num")
+        scale = spec.get("scale", "linear")
+        if scale not in ("linear", "log"):
+            raise ValueError(f"{where}: scale = {scale!r}; valid: linear, log")
+        if num < 1:
+            raise ValueError(f"{where}: num = {num} gives an empty range; it must be >= 1")
+        if num > 1 and start == stop:
+            raise ValueError(
+                f"{where}: start = stop = {start} with num = {num} gives {num} identical values"
+            )
+        if scale == "log":
+            if not (start > 0 and stop > 0):
+                raise ValueError(
+                    f'{where}: scale = "log" needs start > 0 and stop > 0, got start = {start}, '
+                    f"stop = {stop}"
+                )
+            values = np.geomspace(start, stop, num)
+        else:
+            values = np.linspace(start, stop, num)
+        # 12 significant digits: 1.85, not linspace's 1.8499999999999999
+        return Axis(name, tuple(float(f"{v:.12g}") for v in values), log=scale == "log")
+    if not isinstance(spec, list):
+        raise ValueError(
+            f"{where} = {spec!r} must be a list of values or a range table "
+            f"{{start, stop, num, scale}}"
+        )
+    if not spec:
+        raise ValueError(f"{where}: the list of values is empty")
+    values = tuple(coerce(v, tp, f"{where}[{k}]") for k, v in enumerate(spec))
+    dup = sorted({v for v in values if values.count(v) > 1}, key=str)
+    if dup:
+        raise ValueError(f"{where}: value(s) {', '.join(map(repr, dup))} appear more than once")
+    return Axis(name, values)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed sweep file.
+
+    name: sweep name (figure titles, progress bar); default: the file's stem.
+    base: the scenario every point modifies.
+    fields: the swept dotted fields, in column order.
+    axes: the grid's axes (the grid is their product, the last axis varying fastest), or None
+      when the sweep lists explicit ``points``.
+    explicit: the explicit points (tuples of values in ``fields`` order), or () for a grid.
+    times: fixed times (s), on the base's output grid, at which the effects are also reported.
+    chunk_size: points per chunk, the unit of work, of writing and of ``--resume``.
+    max_points: sweeps with more points need ``--yes``.
+    """
+
+    name: str
+    base: Scenario
+    fields: tuple
+    axes: tuple | None
+    explicit: tuple = ()
+    times: tuple = ()
+    chunk_size: int = 1
+    max_points: int = 10_000
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "sweep", root: Path | None = None) -> "Sweep":
+        unknown = sorted(set(data) - set(SWEEP_KEYS))
+        if unknown:
+            raise ValueError(
+                f"{where}: unknown key(s) {', '.join(unknown)}; valid keys: {', '.join(SWEEP_KEYS)}"
+            )
+        name = data.get("name", "sweep")
+        if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
+            raise ValueError(f"{where}: name = {name!r} must be a non-empty string without slashes")
+        base = data.get("base")
+        if isinstance(base, str):
+            path = Path(base)
+            if not path.is_absolute():
+                path = (root or Path.cwd()) / path
+            base = Scenario.from_toml(path)
+        elif isinstance(base, dict):
+            base = Scenario.from_dict({"name": f"{name}_base", **base}, where=f"{where}: [base]")
+        else:
+            raise ValueError(
+                f'{where}: needs base = "scenario.toml" (a path) or a [base] table of scenario '
+                "tables"
+            )
+        if ("grid" in data) == ("points" in data):
+            raise ValueError(
+                f"{where}: give either a [grid] table or [[points]], not "
+                f"{'both' if 'grid' in data else 'neither'}"
+            )
+        if "grid" in data:
+            if not isinstance(data["grid"], dict) or not data["grid"]:
+                raise ValueError(f"{where}: [grid] must be a table naming at least one field")
+            axes = []
+            for fname, spec in _flatten(data["grid"]).items():
+                _check_field(fname, f"{where}: [grid]")
+                axes.append(_parse_axis(fname, spec, base, f"{where}: [grid]"))
+            fields, explicit, axes = tuple(a.field for a in axes), (), tuple(axes)
+            n = math.prod(len(a.values) for a in axes)
+        else:
+            pts = data["points"]
+            if not isinstance(pts, list) or not pts:
+                raise ValueError(f"{where}: points is empty; give at least one [[points]] table")
+            flat = []
+            for k, p in enumerate(pts):
+                if not isinstance(p, dict) or not p:
+                    raise ValueError(f"{where}: points[{k}] must be a table of field = value")
+                flat.append(_flatten(p))
+            fields = tuple(dict.fromkeys(f for p in flat for f in p))
+            for f in fields:
+                _check_field(f, f"{where}: [[points]]")
+            explicit = tuple(
+                tuple(
+                    coerce(p[f], field_type(base, f), f"{where}: points[{k}].{f}")
+                    if f in p
+                    else _base_value(base, f)
+                    for f in fields
+                )
+                for k, p in enumerate(flat)
+            )
+            axes, n = None, len(explicit)
+        times = data.get("times")
+        if times is None:  # whole seconds inside (0, duration) that lie on the output grid
+            grid = base.output_times()
+            times = [
+                float(s)
+                for s in range(1, math.ceil(base.run.duration))
+                if grid_index(grid, s) is not None
+            ]
+        if not isinstance(times, list):
+            raise ValueError(f"{where}: times = {times!r} must be a list of times (s)")
+        times = tuple(coerce(t, float, f"{where}: times[{k}]") for k, t in enumerate(times))
+        grid = base.output_times()
+        for t in times:
+            if not 0 < t < grid[-1]:
+                raise ValueError(
+                    f"{where}: times: {t} s is outside (0, {grid[-1]:g}) s, the base run's "
+                    "duration "
+                    "(the end is always reported)"
+                )
+            if grid_index(grid, t) is None:
+                raise ValueError(
+                    f"{where}: times: {t} s is not on the output grid (run.output_dt = "
+                    f"{base.run.output_dt} s)"
+                )
+        if len(set(times)) != len(times):
+            raise ValueError(f"{where}: times {list(times)} repeat a value")
+        chunk_size = data.get("chunk_size", min(MAX_CHUNK_POINTS, max(1, math.ceil(n / 64))))
+        chunk_size = coerce(chunk_size, int, f"{where}: chunk_size")
+        max_points = coerce(data.get("max_points", 10_000), int, f"{where}: max_points")
+        for key, v in (("chunk_size", chunk_size), ("max_points", max_points)):
+            if v < 1:
+                raise ValueError(f"{where}: {key} = {v} must be >= 1")
+        return cls(
+            name=name,
+            base=base,
+            fields=fields,
+            axes=axes,
+            explicit=explicit,
+            times=tuple(sorted(times)),
+            chunk_size=chunk_size,
+            max_points=max_points,
+        )
+
+    # --- the points -----------------------------------------------------------------------------
+    @property
+    def n_points(self) -> int:
+        return (
+            math.prod(len(a.values) for a in self.axes)
+            if self.axes is not None
+            else len(self.explicit)
+        )
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_points // self.chunk_size)
+
+    def chunk_points(self, k: int) -> list[tuple]:
+        """The points (tuples of values in ``fields`` order) of chunk ``k``."""
+        lo, hi = k * self.chunk_size, min(self.n_points, (k + 1) * self.chunk_size)
+        if self.axes is None:
+            return list(self.explicit[lo:hi])
+        shape = [len(a.values) for a in self.axes]
+        return [
+            tuple(a.values[j] for a, j in zip(self.axes, np.unravel_index(i, shape)))
+            for i in range(lo, hi)
+        ]
+
+    def spec(self) -> dict:
+        """Everything that decides the results (names aside), as JSON-ready data."""
+        base = self.base.to_dict()
+        base.pop("name")
+        spec = {
+            "base": base,
+            "fields": list(self.fields),
+            "axes": None if self.axes is None else [dataclasses.asdict(a) for a in self.axes],
+            "points": [list(p) for p in self.explicit],
+            "times": list(self.times),
+            "chunk_size": self.chunk_size,
+        }
+        return json.loads(json.dumps(spec, default=list))
+
+    def fingerprint(self) -> str:
+        """Hash of spec() and of the generated model's C source: what --resume must match."""
+        from ..model import load_model
+
+        spec = {**self.spec(), "model": load_model().manifest.get("c_sha256")}
+        return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+
+
+def grid_index(grid: np.ndarray, t: float):
+    """The index of time t (s) on the output grid, or None if t is not one of its points."""
+    k = int(np.searchsorted(grid, t - 1e-9 * max(1.0, abs(t))))
+    return k if k < len(grid) and abs(grid[k] - t) <= 1e-9 * max(1.0, abs(t)) else None
+
+
+def load_sweep(path) -> Sweep:
+    """Read and check a sweep TOML file (a relative ``base`` path is relative to the file)."""
+    path = Path(path)
+    data = read_toml(path, "sweep")
+    return Sweep.from_dict(data, where=str(path), root=path.resolve().parent)

@@ -1,0 +1,83 @@
+"""The layers (issue 13): the runtime never loads SymPy or the derivation, and the core of
+cobra_casadi never imports the discrete ring (cobra_sim), which builds on it."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+
+import pytest
+
+from cobra_build import REPO
+
+#: cobra_casadi's core: what cobra_sim imports; none of it may import cobra_sim back
+CORE = (
+    "model",
+    "scenario",
+    "trajectory",
+    "geometry",
+    "settings",
+    "discrete_settings",
+    "output",
+    "simulate",
+)
+
+
+def imports_of(path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.add(node.module)
+    return out
+
+
+def test_no_runtime_module_imports_sympy_or_the_derivation():
+    runtime = [
+        *(REPO / "cobra_casadi").rglob("*.py"),
+        *(REPO / "sim").glob("*.py"),
+        *(REPO / "cobra_build").glob("*.py"),
+    ]
+    for path in runtime:
+        bad = {m for m in imports_of(path) if m.split(".")[0] in ("sympy", "cobra_derivation")}
+        assert not bad, f"{path.relative_to(REPO)} imports {bad}"
+
+
+def test_the_derivation_imports_no_runtime_and_the_core_no_ring():
+    for path in (REPO / "derivation").glob("*.py"):
+        bad = {m for m in imports_of(path) if m.split(".")[0] in ("cobra_casadi", "cobra_sim")}
+        assert not bad, f"{path.relative_to(REPO)} imports {bad}"
+    for name in CORE:
+        path = REPO / "cobra_casadi" / f"{name}.py"
+        assert "cobra_sim" not in {m.split(".")[0] for m in imports_of(path)}, path
+
+
+@pytest.mark.slow
+def test_a_simulate_a_closed_loop_and_a_validate_run_load_no_sympy(tmp_path):
+    pair = []
+    for name in ("paper_impulse", "paper_no_input"):
+        text = (REPO / "scenarios" / f"{name}.toml").read_text()
+        text = text.replace("duration = 4.0", "duration = 0.3").replace("t0 = 2.0", "t0 = 0.15")
+        (tmp_path / f"{name}.toml").write_text(text)
+        pair.append(str(tmp_path / f"{name}.toml"))
+    code = f"""
+import sys
+from cobra_casadi import Scenario, simulate
+from cobra_casadi.cli import main
+from cobra_casadi.control import MPCSettings, run_closed_loop
+sc = Scenario.from_toml({pair[1]!r})
+simulate(sc)
+settings = MPCSettings(compile=False, horizon=20)
+run_closed_loop(sc, "hold", settings=settings, duration=0.2, progress=False)
+out = {str(tmp_path / "v")!r}
+main(["validate", {pair[0]!r}, {pair[1]!r}, "--engine", "twin", "--out", out, "--quiet"])
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("sympy", "cobra_derivation"))
+print("LOADED", loaded)
+"""
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=600
+    )
+    assert "LOADED []" in out.stdout, out.stdout + out.stderr
