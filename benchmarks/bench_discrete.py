@@ -167,7 +167,7 @@ def _twin_sensitivity(sc: Scenario) -> None:
 
 
 def _continuum(sc: Scenario) -> None:
-    from cobra_casadi.validate import continuum_scenario
+    from cobra_casadi.validation import continuum_scenario
 
     casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
     twin = sc.with_updates({"discrete.engine": "twin"})

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parent.parent
+from cobra_build import REPO
 
 HARNESS = r"""
 #include <time.h>

@@ -27,6 +27,8 @@ import warnings
 
 import numpy as np
 
+from cobra_build import REPO
+
 warnings.filterwarnings("ignore", message="The .* feature", category=UserWarning)
 
 GOALS_RMS = {"hold": 1.5, "step:+10": 4.0, "step:-10": 1.5}
@@ -35,11 +37,10 @@ SCENARIO = "scenarios/paper_no_input.toml"
 
 
 def _scenario():
-    from pathlib import Path
 
     from cobra_casadi.scenario import Scenario
 
-    return Scenario.from_toml(Path(__file__).resolve().parent.parent / SCENARIO)
+    return Scenario.from_toml(REPO / SCENARIO)
 
 
 class DoMPCController:

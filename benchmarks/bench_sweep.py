@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parent.parent
+from cobra_build import REPO
+
 GOAL_RUNS_PER_MIN = 10_000
 GOAL_SPEEDUP = 1.7
 

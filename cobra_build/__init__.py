@@ -55,6 +55,7 @@ def generated_dir() -> Path:
 
 
 def source_hash() -> str:
+    """SHA-256 of the derivation sources, this file and SETTINGS: what generated/ was built from."""
     h = hashlib.sha256()
     for path in [*sorted(DERIVATION.glob("*.py")), Path(__file__)]:
         h.update(path.name.encode())

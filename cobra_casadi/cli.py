@@ -8,6 +8,9 @@
   cobra sweep SWEEP.toml --out DIR
 
 Errors print one line ``cobra: error: ...`` and exit with status 2, leaving no output files.
+
+main(argv) runs it; build_parser() is its parser; with_engine(scenario, engine) applies
+``--engine``; CommandError is a bad-input error found after parsing.
 """
 
 from __future__ import annotations
@@ -96,7 +99,7 @@ def _add_engine(parser, what):
 
 
 def _validate(args) -> int:
-    from .validate import main_validate
+    from .validation import main_validate
 
     return main_validate(args)
 
@@ -114,6 +117,7 @@ def _sweep(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``cobra`` argument parser: one sub-command per verb, each bound to its handler."""
     ap = argparse.ArgumentParser(
         prog="cobra", description="COBRA tumbling-ring model: simulate, validate, control, sweep."
     )
@@ -174,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run the ``cobra`` command line; bad input prints one error line and returns 2."""
     from .model import ModelOutOfDate
 
     args = build_parser().parse_args(argv)

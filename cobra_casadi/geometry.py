@@ -36,6 +36,7 @@ def gimbal(theta: float, psi: float) -> np.ndarray:
 
 
 def spin(q):
+    """The rotation by ``q`` (rad) about the body z axis, Rz(q), as a 3 × 3 array."""
     c, s = math.cos(q), math.sin(q)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 

@@ -7,7 +7,10 @@ Model.function(name)  a ``casadi.Function`` of the derivation (compiled, or SX f
 Model.sx(name)        the same Function as SX (for ``expand=True`` solvers and AD).
 Model.doc(name)       its docstring: order and units of every input and output.
 Model.mapped(name, n) the compiled Function mapped over n columns (cached).
-check_shape(), check_physical()   the input checks every entry point runs first.
+check_shape(), check_physical(), check_params(), check_finite()   the input checks every
+                      entry point runs first.
+shape_band(perimeter)  the supported shape range (b_min, b_max) in m.
+ModelOutOfDate        raised when generated/ does not match derivation/.
 
 generated/ must match derivation/: a manifest whose source hash differs is refused with an
 error that says to run ``make derive``; missing libraries are compiled from the committed C
@@ -47,6 +50,7 @@ def shape_band(perimeter: float) -> tuple[float, float]:
 
 
 def check_finite(name: str, value) -> None:
+    """Raise ValueError naming ``name`` unless every entry of ``value`` is finite."""
     arr = np.asarray(value, dtype=float)
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} = {value!r} is not finite")

@@ -76,6 +76,7 @@ def _clean(obj):
 
 
 def write_json(path, obj) -> None:
+    """Write ``obj`` as indented JSON, NaN and infinities as null, NumPy values as Python ones."""
     Path(path).write_text(json.dumps(_clean(obj), indent=2) + "\n")
 
 

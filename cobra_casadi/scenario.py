@@ -3,6 +3,8 @@
 Public entry points
 -------------------
 Scenario.from_toml(path), Scenario.from_dict(data), Scenario(...)   build and validate.
+Ring, Slope, Initial, Input, Run                                    its tables.
+field_names()                                                       every dotted field name.
 Scenario.with_updates({"input.t0": 2.5, ...})                        a modified copy (sweeps).
 Scenario.signal_vector(), .params(), .initial_state()                what the Functions take.
 shape_signal(t, signal)                                              b, ḃ, b̈ at times t.

@@ -3,7 +3,8 @@
 ``read_toml(path, what)`` parses a TOML file with errors that name it.
 ``from_table(cls, table, where)`` builds a dataclass from a dict, rejecting unknown keys (the
 message lists the valid ones), wrong types and non-finite numbers.  Every settings table of a
-scenario ([ring], [run], [discrete], [mpc], ...) goes through it.
+scenario ([ring], [run], [discrete], [mpc], ...) goes through it.  ``coerce(value, tp, where)``
+is its check of one value; ``to_table(obj)`` is the way back, for writing TOML.
 """
 
 from __future__ import annotations
@@ -90,4 +91,5 @@ def read_toml(path, what: str) -> dict:
 
 
 def to_table(obj) -> dict:
+    """The dataclass ``obj`` as a TOML-ready table of its init fields."""
     return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}

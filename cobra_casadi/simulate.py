@@ -6,6 +6,7 @@ simulate(scenario) -> Trajectory     the CVODES run of one scenario (compiled mo
 integrate_grid(scenario)             the bare CVODES states on the output grid (sweeps).
 output_matrix(x, t, scenario)        cascade_outputs of states x (8×n) at times t, as a matrix.
 evaluate_outputs(x, t, scenario)     the same as CSV-named columns (shared with MPC/discrete).
+integrator(mass_model, times, rtol, atol)   the cached CVODES integrator these build.
 """
 
 from __future__ import annotations

@@ -1,0 +1,1 @@
+"""The SymPy derivation of the cascade model and the discrete ring (run: ``make derive``)."""

@@ -3,10 +3,13 @@
 Public entry points
 -------------------
 build_functions()   every model Function (casadi.Function, SX) with its docstring.
-generate(out_dir)   write generated/: C sources and headers (two libraries, see
+generate(out_dir)   write generated/: C sources and headers (three libraries, see
                     cobra_build.library_of), serialized SX functions, manifest.json; compile the
                     shared libraries.  Atomic and locked.
-source_hash()       hash of the derivation sources and settings (what the manifest records).
+write_sources(out_dir)   the same without compiling.
+sx_of(exprs, symbols, values)   SymPy expressions evaluated as CasADi SX.
+source_hash()       (cobra_build's) hash of the derivation sources and settings, which the
+                    manifest records.
 
 Canonical parameter vector of every Function that needs one:
 ``params = [mass (kg), perimeter (m), gravity (m/s²), slope (rad)]``.

@@ -2,7 +2,8 @@
 
 b(t) = b₀ + impulse·4σ(1 − σ) + step·σ,  σ = 1 / (1 + exp(−sharpness·(t − t₀))).
 ``impulse`` is the paper's b′ (the peak rise above b₀), ``step`` the final rise of a step;
-a constant input has both zero.
+a constant input has both zero.  ``shape_signal()`` returns the symbols and the three
+expressions.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """Tumbling subsystem Σ_tbl by Newton–Euler about the centre of mass, derived with SymPy.
 
-Public entry point: ``derive_tumbling()`` returns a ``TumblingModel`` of SymPy expressions.
+Public entry point: ``derive_tumbling()`` returns a ``TumblingModel`` of SymPy expressions;
+``rot_x(q)`` and ``rot_z(q)`` are the elementary rotations it composes.
 
 Method (see docs/model.md): vectors are written in components of the gimbal frame
 G = R_z(ψ) R_x(θ) (heading and tilt, no spin), in which the inertia is diagonal, I = diag(I₁, I₂,
@@ -57,16 +58,19 @@ class TumblingModel:
 
 
 def rot_x(q):
+    """The rotation by q about x, as a SymPy matrix."""
     c, s = sp.cos(q), sp.sin(q)
     return sp.Matrix([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
 def rot_z(q):
+    """The rotation by q about z, as a SymPy matrix."""
     c, s = sp.cos(q), sp.sin(q)
     return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
 def derive_tumbling() -> TumblingModel:
+    """Derive Σ_tbl (steps 1–4 above): M ẋ = N, the accelerations and the contact force."""
     t = sp.symbols("t")
     th, ps, ph, b = (sp.Function(n)(t) for n in ("theta", "psi", "phi", "b"))
     I = [sp.Function(f"I{k}")(t) for k in (1, 2, 3)]

@@ -8,6 +8,8 @@ lattice_inertia(a, b, phi, n, mass)   [Ixx, Iyy, Ixy, Izz] in G of n equal lumps
 contact_window(scenario, b_range)     the window W (2W + 1 elements around the lowest point).
 EXTRA_COLUMNS                         what both rings add to trajectory.csv.
 RingStart, ring_start(scenario)       the common initial state of both rings.
+lattice_phase(n)                      the φ₀ that puts an element at the lowest point.
+spring_sink(scenario, b, theta)       the lowest sphere's static penetration (m).
 
 The law itself is defined once, in ``cobra_derivation.discrete.contact_law``, and compiled
 with the rest of generated/: the twin integrates it, the PyBullet ring calls it every step.

@@ -6,6 +6,7 @@ TwinRing(scenario, b_range=None)   the twin, stepped by hand (the MPC plant); th
                                    cobra_sim.ring.DiscreteRing: .t, .step_to(t_end, shape),
                                    .estimated_state(), .measure(), .lift_off_time, .close().
 simulate_twin(scenario, progress=True) -> Trajectory   a whole run, in one CVODES call.
+WindowTooSmall                     raised when contact reaches the edge of the window.
 
 The equations (docs/twin.md) are generated with the rest of generated/ from
 ``cobra_derivation.discrete``: ``twin_rhs_w<W>`` and ``twin_outputs_w<W>``, W the contact

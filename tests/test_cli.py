@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
+from cobra_build import REPO
 from cobra_casadi.cli import main
 from cobra_casadi.output import read_csv
 from cobra_casadi.trajectory import CSV_COLUMNS
 
-REPO = Path(__file__).resolve().parent.parent
 SCEN = REPO / "scenarios"
 REQUIRED = [
     "t",

@@ -6,17 +6,15 @@ import shutil
 import subprocess
 import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import cobra_casadi.model as model_mod
-from cobra_build import source_hash
+from cobra_build import REPO, source_hash
 from cobra_casadi.model import ModelOutOfDate, load_model
 from cobra_derivation import codegen
 
-REPO = Path(__file__).resolve().parent.parent
 GEN = REPO / "generated"
 
 

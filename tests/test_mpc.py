@@ -497,9 +497,8 @@ def test_readme_mpc_table_is_valid():
     """The [mpc] example in the README parses into settings equal to the defaults it states."""
     import re
     import tomllib
-    from pathlib import Path
 
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    text = (REPO / "README.md").read_text()
     block = re.search(r"```toml\n(\[mpc\]\n.*?)```", text, re.S).group(1)
     table = tomllib.loads(block)["mpc"]
     sc = Scenario.from_dict({"name": "readme", "mpc": table})

@@ -1,15 +1,14 @@
 """CVODES simulation of scenarios: physics checks on trajectories, contact loss, the Python API."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from paper import R_CIRCLE
 
+from cobra_build import REPO
 from cobra_casadi import Scenario, SimulationError, simulate
 from cobra_casadi.scenario import Input, Run, shape_signal
 
-SCEN = Path(__file__).resolve().parent.parent / "scenarios"
+SCEN = REPO / "scenarios"
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 
+from cobra_build import REPO
 from cobra_casadi import Scenario, simulate
 from cobra_casadi.cli import main
 from cobra_casadi.sweep import (
@@ -26,7 +27,6 @@ from cobra_casadi.sweep import (
     trajectory_metrics,
 )
 
-REPO = Path(__file__).resolve().parent.parent
 PAPER = str(REPO / "scenarios" / "paper_impulse.toml")
 QUIET = dict(progress=False)
 

@@ -10,7 +10,7 @@ import pytest
 
 from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.validate import DEFAULT_THRESHOLDS, check_thresholds, load_thresholds
+from cobra_casadi.validation import DEFAULT_THRESHOLDS, check_thresholds, load_thresholds
 
 FIGURES = (
     "snapshots.png",

@@ -24,6 +24,7 @@ from .settings import MPCSettings
 
 
 def cache_dir(settings: MPCSettings) -> Path:
+    """The folder compiled controller libraries are cached in (created if missing)."""
     d = Path(settings.cache_dir) if settings.cache_dir else Path.home() / ".cache" / "cobra-casadi"
     d.mkdir(parents=True, exist_ok=True)
     return d

@@ -17,12 +17,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .ocp import HeadingOCP
-from .settings import INIT_MAX_ITER
+from .settings import FALLBACK_U_MAX, INIT_MAX_ITER
 from .solvers import NLPSolver, SolveResult, SolverStatus, make_solver
 
 
 @dataclass
 class StepInfo:
+    """What one controller step did.
+
+    ``status`` is the solver's status name, ``solve_ms`` its wall time (ms), ``fallback`` whether
+    the previous plan was used instead, ``predicted_end_deg`` and ``ref_end_deg`` the plan's and
+    the reference's heading at the end of the horizon (deg)."""
+
     status: str
     solve_ms: float
     fallback: bool
@@ -147,7 +153,9 @@ class Controller:
             # next step starts from a dynamically consistent plan: the shifted inputs rolled out
             # from the measured state (a failed QP often comes from a plan gone inconsistent)
             Ug = ocp.split(guess)[1]
-            rolled = ocp.initial_guess(z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, 1e3)))
+            rolled = ocp.initial_guess(
+                z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, FALLBACK_U_MAX))
+            )
             if np.all(np.isfinite(rolled)):
                 plan = rolled
         Z = ocp.split(plan)[0]

@@ -8,6 +8,7 @@ Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's i
 b0 = 0.15 m), each into OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures), then
 runs the unreachable references on the cascade plant (reported as such, every constraint kept?),
 measures the reachable heading range (1, 2, 4 s) and writes OUT/REPORT.md and OUT/summary.json.
+main(argv) runs it; report(...) writes the Markdown.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ def _folder(plant: str, ref: str) -> str:
 
 
 def report(rows, reach, scenario, duration, unreachable=()) -> str:
+    """The demo's Markdown report: settings, reach, one line per run and the unreachable cases."""
     s = scenario.mpc
     lines = [
         "# Closed-loop heading control (NMPC): demo report",
@@ -141,6 +143,7 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
 
 
 def main(argv=None) -> int:
+    """Run the heading-control demo (``make mpc``); returns the exit status."""
     ap = argparse.ArgumentParser(
         prog="python -m cobra_casadi.control.demo", description=__doc__.splitlines()[0]
     )
@@ -198,7 +201,7 @@ def main(argv=None) -> int:
                 report(rows, reach, scenario, args.duration, unreachable)
             )
     except ValueError as exc:
-        print(f"mpc_demo: error: {exc}", file=sys.stderr)
+        print(f"cobra_casadi.control.demo: error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {args.out / 'REPORT.md'}")
     return 0

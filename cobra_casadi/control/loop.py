@@ -28,6 +28,9 @@ from .settings import GOAL_RMS_FROM_S, MPCSettings
 
 @dataclass
 class MPCResult:
+    """One closed-loop run: its inputs, the sampled ``columns`` (plant time series), the
+    per-step controller record ``steps`` and the ``summary`` from :func:`summarize`."""
+
     scenario: Scenario
     reference: Reference
     plant: str
@@ -175,6 +178,8 @@ def _rms(v):
 
 
 def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dict:
+    """The closed-loop figures of merit: RMS heading error (deg), settling time (s), solve-time
+    percentiles (ms), constraint violations, fallbacks and governor activity."""
     c, s, st = result.columns, result.settings, result.steps
     t = c["t"]
     err = c["heading_deg"] - c["heading_ref_deg"]

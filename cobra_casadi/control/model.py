@@ -17,6 +17,7 @@ import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
 from ..model import load_model
+from .settings import POSTURE_FIT_CHECKS, POSTURE_FIT_DEGREES
 
 NZ, NU = 7, 2  # u = [b̈, slack of the path constraints]
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
@@ -54,12 +55,12 @@ class PostureFit:
     ):
         f = load_model().function(f"posture_{mass_model}")
         self.lo, self.hi = lo, hi
-        check_b = np.linspace(lo, hi, 401)
+        check_b = np.linspace(lo, hi, POSTURE_FIT_CHECKS)
         ref = np.array([np.array(f(b, 1.0, mass, perimeter)[2]).ravel() for b in check_b])
         dref = np.array([np.array(f(b, 1.0, mass, perimeter)[3]).ravel() for b in check_b])
         scale, dscale = np.abs(ref).max(), np.abs(dref).max()
         s_check = self._s(check_b)
-        for deg in range(8, 61, 2):
+        for deg in POSTURE_FIT_DEGREES:
             nodes = np.cos(np.pi * (np.arange(deg + 1) + 0.5) / (deg + 1))
             vals = np.array(
                 [np.array(f(b, 0.0, mass, perimeter)[2]).ravel()[:2] for b in self._b(nodes)]

@@ -32,6 +32,7 @@ from .safety import SafetyFilter
 from .settings import (
     HARD_TILT_MARGIN_DEG,
     HARD_TILT_MAX_DEG,
+    POSTURE_FIT_PAD,
     RATE_BOX,
     SPIN_BOX,
     W_SLACK,
@@ -57,7 +58,7 @@ class HeadingOCP:
         self.contact = model.sx("contact_force")
         if s.posture == "fit":
             lo, hi = self.band
-            pad = 0.02 * (hi - lo)
+            pad = POSTURE_FIT_PAD * (hi - lo)
             self.fit = PostureFit(
                 self.mass_model, mass, perimeter, lo - pad, hi + pad, s.posture_fit_tol
             )

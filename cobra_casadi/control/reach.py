@@ -15,7 +15,7 @@ import numpy as np
 from ..scenario import Scenario
 from .model import z_from_x
 from .ocp import HeadingOCP
-from .settings import MPCSettings
+from .settings import REACH_IPOPT_OPTIONS, MPCSettings
 
 
 def reachable_headings(
@@ -46,7 +46,7 @@ def reachable_headings(
                 nlp,
                 {
                     "print_time": False,
-                    "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 1000, "tol": 1e-6},
+                    "ipopt": REACH_IPOPT_OPTIONS,
                 },
             )
             sol = solver(

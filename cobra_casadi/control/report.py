@@ -35,6 +35,7 @@ def write_outputs(result: MPCResult, out_dir) -> None:
 
 
 def format_summary(s: dict) -> str:
+    """One paragraph on a closed-loop run from its summary dict: tracking, solve times, limits."""
     sm = s["solve_ms"]
     settle = "-" if s["settling_time_s"] is None else f"{s['settling_time_s']:.2f} s"
     rms2 = s["rms_heading_error_after_2s_deg"]  # NaN (null in summary.json) for runs under 2 s

@@ -47,6 +47,17 @@ FORCE_BISECTIONS = 6
 #: the warm start needs small bound and multiplier pushes and a small initial barrier (the
 #: default mu_init 0.1 left good guesses for worse minima; docs/mpc.md); [mpc] ipopt_options
 #: overrides or adds entries
+#: IPOPT for the reachability OCPs (cold, open-loop solves of up to 80 intervals: 1000 iterations)
+REACH_IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "max_iter": 1000, "tol": 1e-6}
+#: the posture fit: the band padded by this fraction each side (the OCP keeps b inside the
+#: band, its iterates may step a little out), checked at POSTURE_FIT_CHECKS points, with the
+#: lowest even Chebyshev degree in POSTURE_FIT_DEGREES that reaches posture_fit_tol
+POSTURE_FIT_PAD = 0.02
+POSTURE_FIT_CHECKS = 401
+POSTURE_FIT_DEGREES = range(8, 61, 2)
+#: b̈ (m/s²) beyond which a failed plan's inputs are clipped before they are rolled out again
+#: (the slack's upper bound is infinite)
+FALLBACK_U_MAX = 1e3
 #: the goals' heading-error window: RMS over t >= 2 s (issue 5's goals; rms_from_s is the setting)
 GOAL_RMS_FROM_S = 2.0
 IPOPT_OPTIONS = {

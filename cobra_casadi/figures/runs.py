@@ -59,6 +59,9 @@ def _marks(ax, marks):
 
 
 def plot_runs(runs, out_dir, marks=(), prefix: str = "") -> list[Path]:
+    """Overlay the ``(label, columns)`` pairs ``runs`` on the standard trajectory figures.
+
+    ``marks`` are vertical event lines; returns the written PNG paths in ``out_dir``."""
     out_dir = Path(out_dir)
     paths = []
     for fname, (xk, yk, xl, yl, title) in FIGURES.items():

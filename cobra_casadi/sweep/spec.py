@@ -5,6 +5,8 @@ Public entry points
 load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/sweep.md).
 Sweep.from_dict(data, where, root)   the same from a dict (``root``: folder for a relative base).
 Axis, sweepable_fields(), SWEEPABLE_TABLES, STATUSES
+field_type(base, name)               the Python type of a swept field.
+grid_index(grid, t)                  the index of time t on the output grid (or None).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ def sweepable_fields() -> list[str]:
 
 
 def field_type(base: Scenario, name: str):
+    """The Python type of sweep field ``name`` (``table.leaf``) in the scenario ``base``."""
     table, _, leaf = name.partition(".")
     return typing.get_type_hints(type(getattr(base, table)))[leaf]
 

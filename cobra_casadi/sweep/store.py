@@ -23,6 +23,7 @@ from .worker import columns
 
 
 def schema(sweep: Sweep):
+    """The Arrow schema of a sweep's results: bookkeeping, swept fields, then the metrics."""
     import pyarrow as pa
 
     types = {
@@ -39,6 +40,7 @@ def schema(sweep: Sweep):
 
 
 def task(sweep: Sweep, k: int, fingerprint: str) -> dict:
+    """Everything a worker process needs to run chunk ``k``, as plain data that pickles."""
     from ..model import load_model
 
     return {
@@ -53,10 +55,12 @@ def task(sweep: Sweep, k: int, fingerprint: str) -> dict:
 
 
 def chunk_path(out: Path, k: int) -> Path:
+    """Where chunk ``k`` of the sweep in ``out`` is stored."""
     return out / "chunks" / f"chunk-{k:06d}.parquet"
 
 
 def done_chunks(out: Path, n_chunks: int) -> set:
+    """The chunk indices below ``n_chunks`` already written to ``out``."""
     done = set()
     for p in (out / "chunks").glob("chunk-*.parquet"):
         k = int(p.stem.split("-")[1])
@@ -108,12 +112,15 @@ def create_out(out: Path, sweep: Sweep, fingerprint: str) -> None:
 
 
 def chunk_table(res: dict, schema):
+    """The worker's result columns ``res`` as an Arrow table of ``schema``."""
     import pyarrow as pa
 
     return pa.Table.from_pydict({f.name: res[f.name] for f in schema}, schema=schema)
 
 
 def assemble(out: Path, sweep: Sweep, schema):
+    """Join the chunks in order into results.parquet and results.csv (written atomically);
+    raise RuntimeError if a point is missing or out of order."""
     import pyarrow as pa
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq

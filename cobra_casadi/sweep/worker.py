@@ -5,6 +5,8 @@ Public entry points
 run_chunk(task) -> columns    run one chunk (a plain dict: picklable for processes and Dask).
 point_metrics(scenario, times)   the numbers one run contributes (equal to simulate()'s).
 columns(fields, times)        the results table's columns, in order.
+trajectory_metrics(t, heading, ...)   those numbers from arrays (the grid run or simulate()).
+suffix(t)                     the column-name suffix of output time t (_t2, _t2.5).
 
 Each point is the base scenario with the swept fields replaced; it runs twice: as given and as
 its no-input baseline (the same scenario with ``input.kind = "constant"``; the baseline's

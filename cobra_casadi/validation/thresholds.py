@@ -1,0 +1,142 @@
+"""The thresholds of ``cobra validate``: validation.toml, read and checked.
+
+Public entry points
+-------------------
+Threshold                       one bound on one metric (max, min or equals) and why it has it.
+load_thresholds(path)           validation.toml as {name: Threshold} (errors name the file).
+check_thresholds(metrics, thresholds, all_engines)   one row per threshold.
+DEFAULT_THRESHOLDS              the repository's validation.toml.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+from cobra_build import REPO
+
+DEFAULT_THRESHOLDS = REPO / "validation.toml"
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """``metric`` must satisfy value <= max, value >= min, or value == equals; ``why`` says why."""
+
+    name: str
+    metric: str
+    max: float | None = None
+    min: float | None = None
+    equals: bool | None = None
+    why: str = ""
+
+    def bound_text(self) -> str:
+        if self.equals is not None:
+            return f"== {str(self.equals).lower()}"
+        parts = []
+        if self.min is not None:
+            parts.append(f">= {self.min:g}")
+        if self.max is not None:
+            parts.append(f"<= {self.max:g}")
+        return " and ".join(parts)
+
+    def holds(self, value) -> bool:
+        if value is None or (isinstance(value, float) and not math.isfinite(value)):
+            return False
+        if self.equals is not None:
+            return bool(value) == self.equals
+        if self.max is not None and not value <= self.max:
+            return False
+        if self.min is not None and not value >= self.min:
+            return False
+        return True
+
+
+def load_thresholds(path=None) -> dict:
+    """Read validation.toml: one table per threshold with ``metric``, one of max/min/equals,
+    ``why``."""
+    path = Path(path) if path is not None else DEFAULT_THRESHOLDS
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"cannot read thresholds {path}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: malformed TOML: {exc}") from None
+    table = data.get("thresholds")
+    if not isinstance(table, dict) or not table:
+        raise ValueError(f"{path}: needs a [thresholds.NAME] table per threshold")
+    out = {}
+    for name, spec in table.items():
+        if not isinstance(spec, dict):
+            raise ValueError(f"{path}: thresholds.{name} must be a table")
+        unknown = sorted(set(spec) - {"metric", "max", "min", "equals", "why"})
+        if unknown:
+            raise ValueError(
+                f"{path}: unknown key(s) {', '.join(unknown)} in thresholds.{name}; valid: "
+                "equals, max, metric, min, why"
+            )
+        if not isinstance(spec.get("metric"), str):
+            raise ValueError(f"{path}: thresholds.{name}.metric must name a metric")
+        bounds = [k for k in ("max", "min", "equals") if k in spec]
+        if not bounds or ("equals" in spec and len(bounds) > 1):
+            raise ValueError(f"{path}: thresholds.{name} needs max and/or min, or equals")
+        for k in ("max", "min"):
+            if k in spec and (
+                isinstance(spec[k], bool)
+                or not isinstance(spec[k], (int, float))
+                or not math.isfinite(spec[k])
+            ):
+                raise ValueError(
+                    f"{path}: thresholds.{name}.{k} = {spec[k]!r} must be a finite number"
+                )
+        if "equals" in spec and not isinstance(spec["equals"], bool):
+            raise ValueError(
+                f"{path}: thresholds.{name}.equals = {spec['equals']!r} must be true or false"
+            )
+        out[name] = Threshold(
+            name=name,
+            metric=spec["metric"],
+            max=spec.get("max"),
+            min=spec.get("min"),
+            equals=spec.get("equals"),
+            why=str(spec.get("why", "")),
+        )
+    return out
+
+
+def check_thresholds(metrics: dict, thresholds: dict, all_engines: bool = True) -> list[dict]:
+    """One row per threshold; a metric of a ring that did not run (``all_engines`` False) is
+    reported as not run and passes, any other missing metric is an error."""
+    rows = []
+    for th in thresholds.values():
+        if th.metric not in metrics:
+            if all_engines:
+                raise ValueError(
+                    f"threshold {th.name}: unknown metric {th.metric!r}; metrics: "
+                    f"{', '.join(sorted(metrics))}"
+                )
+            rows.append(
+                {
+                    "threshold": th.name,
+                    "metric": th.metric,
+                    "value": None,
+                    "bound": th.bound_text(),
+                    "pass": True,
+                    "not_run": True,
+                    "why": th.why,
+                }
+            )
+            continue
+        value = metrics[th.metric]
+        rows.append(
+            {
+                "threshold": th.name,
+                "metric": th.metric,
+                "value": value,
+                "bound": th.bound_text(),
+                "pass": th.holds(value),
+                "why": th.why,
+            }
+        )
+    return rows
