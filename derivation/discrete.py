@@ -57,6 +57,17 @@ TWIN_STATE_NAMES = (
     "H_y",
     "H_z",
 )
+#: Rows of the patch summary shared by the twin and the PyBullet ring.
+PATCH_NAMES = (
+    "force_x",
+    "force_y",
+    "force_z",
+    "cop_x",
+    "cop_y",
+    "contacts",
+    "pivot_torque",
+    "edge_clearance",
+)
 #: Rows of twin_outputs_w<W> (SI units).
 TWIN_OUTPUT_COLUMNS = (
     "heading",
@@ -80,30 +91,7 @@ TWIN_OUTPUT_COLUMNS = (
     "omega_z",
     "lowest_x",
     "lowest_y",
-    *(
-        f"patch_{k}"
-        for k in (
-            "force_x",
-            "force_y",
-            "force_z",
-            "cop_x",
-            "cop_y",
-            "contacts",
-            "pivot_torque",
-            "edge_clearance",
-        )
-    ),
-)
-#: Rows of the patch summary shared by the twin and the PyBullet ring.
-PATCH_NAMES = (
-    "force_x",
-    "force_y",
-    "force_z",
-    "cop_x",
-    "cop_y",
-    "contacts",
-    "pivot_torque",
-    "edge_clearance",
+    *(f"patch_{k}" for k in PATCH_NAMES),
 )
 _TINY = 1e-300  # keeps a zero transition width, or a zero base of a power, finite
 

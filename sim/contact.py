@@ -7,6 +7,7 @@ contact_law(d, ddot, v_t, law)  the law (the generated ``contact_law``) on array
 lattice_inertia(a, b, phi, n, mass)   [Ixx, Iyy, Ixy, Izz] in G of n equal lumps (generated).
 contact_window(scenario, b_range)     the window W (2W + 1 elements around the lowest point).
 EXTRA_COLUMNS                         what both rings add to trajectory.csv.
+ring_columns(rows, interval)          a ring run's rows as trajectory.csv columns.
 RingStart, ring_start(scenario)       the common initial state of both rings.
 lattice_phase(n)                      the φ₀ that puts an element at the lowest point.
 spring_sink(scenario, b, theta)       the lowest sphere's static penetration (m).
@@ -26,6 +27,7 @@ from cobra_build import SETTINGS
 from cobra_casadi.geometry import ellipse_radius, gimbal
 from cobra_casadi.model import load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
+from cobra_casadi.trajectory import CSV_COLUMNS
 
 WINDOWS = tuple(SETTINGS["contact_windows"])
 #: the windows with a generated PyBullet contact step
@@ -34,6 +36,28 @@ PYBULLET_WINDOWS = WINDOWS[: SETTINGS["pybullet_windows"]]
 #: fraction of time without contact, mean pivot torque of the patch, smallest clearance of the
 #: contact window's edge elements)
 EXTRA_COLUMNS = ("contacts", "tracking_error_mm", "lift_off", "pivot_torque", "window_clearance_mm")
+#: What a ring reports over the output interval before a sample (means, counts, the lift-off
+#: flag): the first sample has no interval before it and takes the second's.
+INTERVAL_COLUMNS = (
+    "normal_force",
+    "friction_x",
+    "friction_y",
+    "friction_ratio",
+    "contacts",
+    "lift_off",
+    "pivot_torque",
+)
+
+
+def ring_columns(rows: list[dict], interval=INTERVAL_COLUMNS) -> dict:
+    """The trajectory.csv columns (CSV_COLUMNS, EXTRA_COLUMNS) of a ring's sample rows; the
+    first row's ``interval`` quantities are replaced by the second row's."""
+    if len(rows) > 1:
+        for key in interval:
+            rows[0][key] = rows[1][key]
+    return {name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)}
+
+
 #: the window must reach every element that could touch: those the ellipse lifts less than
 #: this many static sinks (plus the transition width) above its lowest point, at this tilt
 WINDOW_SINKS = 3.0

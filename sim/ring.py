@@ -54,14 +54,15 @@ from cobra_casadi.geometry import (
 )
 from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_casadi.trajectory import CSV_COLUMNS, Trajectory
+from cobra_casadi.trajectory import Trajectory
 
 from .contact import (
-    EXTRA_COLUMNS,
+    INTERVAL_COLUMNS,
     PYBULLET_WINDOWS,
     WINDOWS,
     contact_window,
     discrete_vector,
+    ring_columns,
     ring_start,
 )
 
@@ -794,21 +795,8 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
                 bar.set_postfix_str(f"real-time factor {ring.t / wall:.3f}", refresh=False)
         bar.close()
         wall = time.perf_counter() - wall0
-        for key in (
-            "normal_force",
-            "friction_x",
-            "friction_y",
-            "friction_ratio",
-            "contacts",
-            "lift_off",
-            "pivot_torque",
-            "window_clearance_mm",
-        ):
-            if len(rows) > 1:
-                rows[0][key] = rows[1][key]
-        columns = {
-            name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)
-        }
+        # the clearance, too, is a minimum over the steps of the interval
+        columns = ring_columns(rows, (*INTERVAL_COLUMNS, "window_clearance_mm"))
         cfg = ring.settings
         stats = {
             "engine": "pybullet",

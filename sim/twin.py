@@ -27,9 +27,9 @@ import numpy as np
 from cobra_casadi.geometry import ellipse_radius
 from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import Scenario
-from cobra_casadi.trajectory import CSV_COLUMNS, SimulationError, Trajectory
+from cobra_casadi.trajectory import SimulationError, Trajectory
 
-from .contact import EXTRA_COLUMNS, contact_window, discrete_vector, ring_start
+from .contact import contact_window, discrete_vector, ring_columns, ring_start
 
 #: s between the samples behind the contact count, lift-off and the window check
 SAMPLE_DT = 5.0e-4
@@ -447,18 +447,7 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
         k = k_end
     bar.close()
     wall = time.perf_counter() - wall0
-    for key in (
-        "normal_force",
-        "friction_x",
-        "friction_y",
-        "friction_ratio",
-        "contacts",
-        "lift_off",
-        "pivot_torque",
-    ):
-        if len(rows) > 1:
-            rows[0][key] = rows[1][key]
-    columns = {name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)}
+    columns = ring_columns(rows)
     cfg = ring.settings
     stats.update(
         {
