@@ -149,8 +149,7 @@ def main(argv=None) -> int:
             worst = (d, k)
     print(
         f"compared {len(ref.files) - len(missing)} quantities: largest difference {worst[0]:.3g} "
-        f"({worst[1]}); "
-        f"missing now: {missing[:10]}"
+        f"({worst[1]}); missing now: {missing[:10]}"
     )
     return 0 if worst[0] <= 1e-12 and not missing else 1
 

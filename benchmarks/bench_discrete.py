@@ -64,13 +64,11 @@ def _engines(pair) -> None:
         goals = d["rms"] <= 0.3 and d["max"] <= 0.5 and d["tilt"] <= 0.5 and abs(d["speed"]) <= 0.01
         print(
             f"{name:<16} {d['rms']:>10.3f}° {d['max']:>6.3f}° {d['end']:>+7.3f}° "
-            f"{d['tilt']:>8.3f}° "
-            f"{100 * d['speed']:>+7.2f}%   PyBullet {pb.stats['wall_per_sim_s']:.2f} (goal <= "
-            f"{PYBULLET_GOAL_S:g}: "
+            f"{d['tilt']:>8.3f}° {100 * d['speed']:>+7.2f}%   PyBullet "
+            f"{pb.stats['wall_per_sim_s']:.2f} (goal <= {PYBULLET_GOAL_S:g}: "
             f"{_met(pb.stats['wall_per_sim_s'] <= PYBULLET_GOAL_S)}), twin "
-            f"{twin.stats['wall_per_sim_s']:.3f} "
-            f"(goal <= {TWIN_GOAL_S:g}: {_met(twin.stats['wall_per_sim_s'] <= TWIN_GOAL_S)}); "
-            f"agreement goals: {_met(goals)}"
+            f"{twin.stats['wall_per_sim_s']:.3f} (goal <= {TWIN_GOAL_S:g}: "
+            f"{_met(twin.stats['wall_per_sim_s'] <= TWIN_GOAL_S)}); agreement goals: {_met(goals)}"
         )
         if name == "impulse":
             step = pb.stats["time_step_s"]
@@ -78,10 +76,9 @@ def _engines(pair) -> None:
             h = _diff(pb, half)
             print(
                 f"  step {step * 1e3:.3g} ms vs {step * 500:.4g} ms: heading {abs(h['end']):.3f}° "
-                "at 4 s "
-                f"(goal <= 0.1: {_met(abs(h['end']) <= 0.1)}), {h['max']:.3f}° at most; speed "
-                f"{100 * abs(h['speed']):.2f} % (goal <= 0.5: {_met(abs(h['speed']) <= 0.005)}); "
-                "half step costs "
+                f"at 4 s (goal <= 0.1: {_met(abs(h['end']) <= 0.1)}), {h['max']:.3f}° at most; "
+                f"speed {100 * abs(h['speed']):.2f} % (goal <= 0.5: "
+                f"{_met(abs(h['speed']) <= 0.005)}); half step costs "
                 f"{half.stats['wall_per_sim_s']:.2f} s/sim s"
             )
             coarse = _run(sc, **{"discrete.time_step": 2 * step})
@@ -89,8 +86,7 @@ def _engines(pair) -> None:
                 "  PyBullet's convergence in the step (against the twin): "
                 + "; ".join(
                     f"{r.stats['time_step_s'] * 1e3:.4g} ms: heading RMS "
-                    f"{_diff(r, twin)['rms']:.3f}°, speed "
-                    f"{100 * _diff(r, twin)['speed']:+.2f} %"
+                    f"{_diff(r, twin)['rms']:.3f}°, speed {100 * _diff(r, twin)['speed']:+.2f} %"
                     for r in (coarse, pb, half)
                 )
             )
@@ -98,10 +94,9 @@ def _engines(pair) -> None:
             b = _diff(base, twin)
             print(
                 "  baseline, PyBullet's own contact (1 ms, 60 iterations, anchors): "
-                f"{base.stats['wall_per_sim_s']:.2f} "
-                f"s/sim s; against the twin heading RMS {b['rms']:.2f}°, {b['end']:+.2f}° at 4 s, "
-                "speed "
-                f"{100 * b['speed']:+.1f} % (the answer the converged ring replaces)"
+                f"{base.stats['wall_per_sim_s']:.2f} s/sim s; against the twin heading RMS "
+                f"{b['rms']:.2f}°, {b['end']:+.2f}° at 4 s, speed {100 * b['speed']:+.1f} % (the "
+                "answer the converged ring replaces)"
             )
 
 
@@ -155,9 +150,8 @@ def _twin_sensitivity(sc: Scenario) -> None:
         r = _run(sc, **{"discrete.engine": "twin", **upd})
         print(
             f"{label:<24} {r['heading_deg'][-1]:>+8.2f}° {r['tilt_deg'][-1]:>+7.2f}° "
-            f"{r['speed'][-1]:>7.3f} "
-            f"{np.mean(r['contacts']):>7.2f} {np.sqrt(np.mean(r['pivot_torque'] ** 2)):>9.3f} "
-            f"{r.stats['wall_per_sim_s']:>6.2f}s"
+            f"{r['speed'][-1]:>7.3f} {np.mean(r['contacts']):>7.2f} "
+            f"{np.sqrt(np.mean(r['pivot_torque'] ** 2)):>9.3f} {r.stats['wall_per_sim_s']:>6.2f}s"
         )
     casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
     print(
@@ -180,10 +174,9 @@ def _continuum(sc: Scenario) -> None:
         dh = r["heading_deg"] - np.interp(r.t, casc.t, casc["heading_deg"])
         print(
             f"  N = {n:>4}: heading at 4 s {r['heading_deg'][-1]:+.3f}° (cascade "
-            f"{casc['heading_deg'][-1]:+.3f}°), "
-            f"RMS {np.sqrt(np.mean(dh**2)):.3f}°, max over the first second "
-            f"{np.max(np.abs(dh[r.t <= 1.0])):.3f}°, "
-            f"{r.stats['wall_per_sim_s']:.2f} s/sim s"
+            f"{casc['heading_deg'][-1]:+.3f}°), RMS {np.sqrt(np.mean(dh**2)):.3f}°, max over the "
+            f"first second {np.max(np.abs(dh[r.t <= 1.0])):.3f}°, {r.stats['wall_per_sim_s']:.2f} "
+            "s/sim s"
         )
 
 
@@ -204,13 +197,11 @@ def run() -> None:
     d = _diff(twin, tight)
     print(
         f"twin (paper impulse, 4 s): {twin.stats['wall_per_sim_s']:.3f} s wall per simulated "
-        "second at rtol "
-        f"{twin.stats['rtol']:g} (goal <= {TWIN_GOAL_S:g}: "
+        f"second at rtol {twin.stats['rtol']:g} (goal <= {TWIN_GOAL_S:g}: "
         f"{_met(twin.stats['wall_per_sim_s'] <= TWIN_GOAL_S)}), "
         f"{tight.stats['wall_per_sim_s']:.3f} at rtol 1e-8; they differ by {d['max']:.4f}° in "
-        "heading, "
-        f"{100 * abs(d['speed']):.4f} % in speed; window {2 * twin.stats['window'] + 1} elements, "
-        f"{twin.stats['steps']} CVODES steps"
+        f"heading, {100 * abs(d['speed']):.4f} % in speed; window {2 * twin.stats['window'] + 1} "
+        f"elements, {twin.stats['steps']} CVODES steps"
     )
     _engines(pair)
     _free_flight()

@@ -74,8 +74,7 @@ def bench_derive():
     total = tm["derive_s"] + tm["codegen_s"] + compile_s
     print(
         f"make derive (clean): derivation {tm['derive_s']:.2f} s, code generation "
-        f"{tm['codegen_s']:.2f} s, "
-        f"compilation {compile_s:.2f} s, total {total:.2f} s (goal < 60 s)"
+        f"{tm['codegen_s']:.2f} s, compilation {compile_s:.2f} s, total {total:.2f} s (goal < 60 s)"
     )
     t0 = time.perf_counter()
     subprocess.run(
@@ -227,8 +226,7 @@ def bench_cvodes():
     ok = "meets" if t_cv <= 5e-3 else "MISSES"
     print(
         f"CVODES, paper scenario 4 s (compiled, in-process): {t_cv * 1e3:7.2f} ms ({ok} the 5 ms "
-        "goal; "
-        f"{stats['nsteps']} steps, {stats['nfevals']} RHS evaluations)"
+        f"goal; {stats['nsteps']} steps, {stats['nfevals']} RHS evaluations)"
     )
     print(f"simulate() incl. outputs on the 401-point grid:    {t_sim * 1e3:7.2f} ms")
     print(

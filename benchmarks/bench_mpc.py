@@ -178,8 +178,7 @@ def bench_tracking(duration=6.0, references=("hold", "step:+10", "step:-10")):
     mx = max(o["solve_ms"]["max"] for o in out.values())
     print(
         f"  solve time: worst median {med:.2f} ms (goal <= {GOAL_MEDIAN_MS}), worst max {mx:.2f} "
-        "ms "
-        f"(goal <= {GOAL_MAX_MS}): "
+        f"ms (goal <= {GOAL_MAX_MS}): "
         f"{'met' if med <= GOAL_MEDIAN_MS and mx <= GOAL_MAX_MS else 'NOT met'}"
     )
     return out
@@ -191,8 +190,7 @@ def bench_do_mpc(duration=3.0, reference="hold"):
     sc = _scenario()
     print(
         f"-- do-mpc (defaults) vs ours on the same OCP, {reference}, {duration:g} s, cascade "
-        "plant, "
-        f"N = {sc.mpc.horizon}, dt = {sc.mpc.control_dt} s"
+        f"plant, N = {sc.mpc.horizon}, dt = {sc.mpc.control_dt} s"
     )
     try:
         import do_mpc  # noqa: F401
@@ -210,10 +208,8 @@ def bench_do_mpc(duration=3.0, reference="hold"):
     better = ours["rms_heading_error_deg"] <= theirs["rms_heading_error_deg"]
     print(
         f"  median solve-time ratio do-mpc / ours = {ratio:.0f}x (goal >= {GOAL_RATIO:g}x); "
-        "tracking (RMS after "
-        f"1 s) ours {ours['rms_heading_error_deg']:.2f} vs do-mpc "
-        f"{theirs['rms_heading_error_deg']:.2f} deg: "
-        f"{'equal or better' if better else 'worse'}"
+        f"tracking (RMS after 1 s) ours {ours['rms_heading_error_deg']:.2f} vs do-mpc "
+        f"{theirs['rms_heading_error_deg']:.2f} deg: {'equal or better' if better else 'worse'}"
     )
     return ours, theirs, ratio
 
@@ -258,8 +254,7 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
     g = GOALS_RMS.get(reference)
     print(
         f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT, perfect "
-        "model and "
-        f"future), inputs applied open loop to the cascade plant:"
+        "model and future), inputs applied open loop to the cascade plant:"
     )
     out = {}
     # the controller's cost (heading error from t = 0), and the metric itself (from t = 2 s):
@@ -272,11 +267,9 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
         out[label] = r
         print(
             f"  {label:<18} RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= "
-            f"{g} deg), "
-            f"min N {r['min_normal_force_N']:.2f} N, samples below N_min "
+            f"{g} deg), min N {r['min_normal_force_N']:.2f} N, samples below N_min "
             f"{r['constraint_violations']['normal_force_below_n_min']} (IPOPT "
-            f"{ctrl.init['status']}, "
-            f"{ctrl.init['solve_ms'] / 1e3:.0f} s)"
+            f"{ctrl.init['status']}, {ctrl.init['solve_ms'] / 1e3:.0f} s)"
         )
     return out
 

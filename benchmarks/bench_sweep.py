@@ -59,9 +59,8 @@ def run(points: int = 600) -> None:
     cores = len(os.sched_getaffinity(0))
     print(
         f"sweep benchmark: {sweep.n_points} points of the 4 s paper scenario (input.t0 x "
-        "initial.spin_rate), "
-        f"{sweep.n_chunks} chunks of {sweep.chunk_size}; {cores} cores, load average "
-        f"{os.getloadavg()[0]:.2f}"
+        f"initial.spin_rate), {sweep.n_chunks} chunks of {sweep.chunk_size}; {cores} cores, load "
+        f"average {os.getloadavg()[0]:.2f}"
     )
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         res = {}
@@ -104,8 +103,7 @@ def run(points: int = 600) -> None:
         startup = time.perf_counter() - t0
         print(
             f"  dask local overhead vs local: {over:+.2f} s ({100 * over / two.wall_time_s:+.0f} "
-            "%), of which "
-            f"LocalCluster start + stop alone {startup:.2f} s"
+            f"%), of which LocalCluster start + stop alone {startup:.2f} s"
         )
         tables = [r.table.drop_columns(["wall_time_s"]) for r in (one, two, dk)]
         same = all(t.equals(tables[0]) for t in tables[1:])

@@ -76,9 +76,8 @@ def check_shape(b, perimeter: float, what: str = "b") -> None:
     if bad.size:
         raise ValueError(
             f"{what} = {bad[0]:.6g} m is outside the feasible band [{lo:.6g}, {hi:.6g}] m "
-            f"({FEASIBLE_FRACTION[0]:.0%}..{FEASIBLE_FRACTION[1]:.0%} of P/4 = "
-            f"{perimeter / 4:.6g} m "
-            f"for perimeter {perimeter:.6g} m; the ellipse degenerates at 0 and P/4)"
+            f"({FEASIBLE_FRACTION[0]:.0%}..{FEASIBLE_FRACTION[1]:.0%} of P/4 = {perimeter / 4:.6g} "
+            f"m for perimeter {perimeter:.6g} m; the ellipse degenerates at 0 and P/4)"
         )
 
 
@@ -218,9 +217,8 @@ def _compile_missing(gen: Path, manifest: dict) -> dict | None:
     except Exception as exc:  # no compiler, or it failed: fall back, once, loudly
         if not _WARNED:
             warnings.warn(
-                f"cobra_casadi: could not compile the C of {gen} ({exc}); "
-                "using the serialized SX functions (slower). Install a C compiler and run `make "
-                "derive`.",
+                f"cobra_casadi: could not compile the C of {gen} ({exc}); using the serialized SX "
+                "functions (slower). Install a C compiler and run `make derive`.",
                 RuntimeWarning,
                 stacklevel=3,
             )

@@ -327,8 +327,7 @@ def build_functions(semi_axis, windows, pybullet_windows, fn):
             common,
             [("xdot", ring.xdot(total, torque), "dx/dt")],
             f"Twin right-hand side: the ring as one body, contact law on the {2 * W + 1} elements "
-            "nearest the "
-            "lowest point.",
+            "nearest the lowest point.",
         )
         lowest = ring.lowest_point()
         patch = _patch(points, forces, [points[0], points[-1]], lowest)
@@ -469,6 +468,5 @@ def _contact_step(W, K, x, shape3, params, disc, semi_axis, radius):
             ("patch", patch, "[" + ", ".join(PATCH_NAMES) + "] of those forces (N, m, 1, N m, m)"),
         ],
         f"Contact forces of one PyBullet step over {S} elements: the paper's law, linearly "
-        "implicit with the "
-        "rigid ring's mobility.",
+        "implicit with the rigid ring's mobility.",
     )

@@ -71,9 +71,8 @@ def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path
     strict = tmp_path / "strict.toml"
     strict.write_text(
         "[thresholds.tracking]\nmetric = 'with_input.discrete.max_tracking_error_mm'\nmax = "
-        "1.0\nwhy = 'shape held'\n"
-        "[thresholds.impossible_heading]\nmetric = 'with_input.angle.heading_rms_deg'\nmax = "
-        "0.0\nwhy = 'cannot hold'\n"
+        "1.0\nwhy = 'shape held'\n[thresholds.impossible_heading]\nmetric = "
+        "'with_input.angle.heading_rms_deg'\nmax = 0.0\nwhy = 'cannot hold'\n"
     )
     out = tmp_path / "out"
     code = cli_main(["validate", *pair, "--out", str(out), "--thresholds", str(strict), "--quiet"])

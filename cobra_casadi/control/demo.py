@@ -40,21 +40,17 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
         "# Closed-loop heading control (NMPC): demo report",
         "",
         f"Scenario `{scenario.name}` (paper initial state: upright, heading 0, spin 2π rad/s, "
-        "heading rate "
-        f"π/6 rad/s, 15° slope, b0 = {scenario.input.b0} m), {duration:g} s per run.",
+        f"heading rate π/6 rad/s, 15° slope, b0 = {scenario.input.b0} m), {duration:g} s per run.",
         f"Controller: solver `{s.solver}`, horizon N = {s.horizon} intervals ({s.lookahead():g} s "
-        f"look-ahead, control interval {s.control_dt} s), RK4 × {s.rk_steps} per "
-        f"interval, posture `{s.posture}` of the `{s.mass_model or scenario.ring.mass_model}` "
-        "mass model "
-        f"(`angle` on the discrete ring unless set); "
-        f"|ḃ| ≤ {s.db_max} m/s, |b̈| ≤ {s.ddb_max} m/s², N ≥ {s.n_min_frac}·m g cos α "
-        f"(OCP: +{s.n_backoff_frac}), friction ratio ≤ {s.friction_mu}, "
+        f"look-ahead, control interval {s.control_dt} s), RK4 × {s.rk_steps} per interval, posture "
+        f"`{s.posture}` of the `{s.mass_model or scenario.ring.mass_model}` mass model (`angle` on "
+        f"the discrete ring unless set); |ḃ| ≤ {s.db_max} m/s, |b̈| ≤ {s.ddb_max} m/s², N ≥ "
+        f"{s.n_min_frac}·m g cos α (OCP: +{s.n_backoff_frac}), friction ratio ≤ {s.friction_mu}, "
         f"|tilt| ≤ {s.tilt_max_deg}°.",
         "",
-        "| plant | controller model | reference | RMS err after 2 s (deg) | goal | RMS after 1 s "
-        "| final err | settling (s) | "
-        "max abs tilt (deg) | min N (N) | N_min (N) | violating samples | solve median / p90 / "
-        "max (ms) | failures |",
+        "| plant | controller model | reference | RMS err after 2 s (deg) | goal | RMS after 1 s | "
+        "final err | settling (s) | max abs tilt (deg) | min N (N) | N_min (N) | violating samples "
+        "| solve median / p90 / max (ms) | failures |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for plant, ref, summ in rows:
@@ -67,10 +63,9 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
             f"| {plant} | {summ['controller_mass_model']} | {ref} | "
             f"{summ['rms_heading_error_after_2s_deg']:.2f} | {goal} | "
             f"{summ['rms_heading_error_deg']:.2f} | {summ['final_heading_error_deg']:+.2f} | "
-            f"{settle} | "
-            f"{summ['max_abs_tilt_deg']:.1f} | {summ['min_normal_force_N']:.2f} | "
-            f"{summ['n_min_N']:.2f} | {viol} | "
-            f"{sm['median']:.2f} / {sm['p90']:.2f} / {sm['max']:.2f} | {summ['solver_failures']} |"
+            f"{settle} | {summ['max_abs_tilt_deg']:.1f} | {summ['min_normal_force_N']:.2f} | "
+            f"{summ['n_min_N']:.2f} | {viol} | {sm['median']:.2f} / {sm['p90']:.2f} / "
+            f"{sm['max']:.2f} | {summ['solver_failures']} |"
         )
     lines += [
         "",
@@ -84,31 +79,25 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
             "## Unreachable references (cascade plant)",
             "",
             f"The OCP tracks the reference clipped to the heading ± {s.ref_window_deg:g}° "
-            "(`ref_window_deg`); "
-            "every applied b̈ passes the safety filter (b band, |ḃ|, and N ≥ N_min, friction "
-            "ratio ≤ μ "
-            f"at {s.force_checks + 1} points of its interval on the prediction model).",
+            "(`ref_window_deg`); every applied b̈ passes the safety filter (b band, |ḃ|, and N ≥ "
+            f"N_min, friction ratio ≤ μ at {s.force_checks + 1} points of its interval on the "
+            "prediction model).",
             "",
             "| reference | reported unreachable | unreachable steps | governed steps | final "
-            "heading (deg) | "
-            "samples below N_min | friction | tilt | b band | ḃ | b̈ | min N (N) | max friction "
-            "ratio | "
-            "inputs adjusted | solve median / max (ms) | failures |",
+            "heading (deg) | samples below N_min | friction | tilt | b band | ḃ | b̈ | min N (N) | "
+            "max friction ratio | inputs adjusted | solve median / max (ms) | failures |",
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for ref, summ in unreachable:
             v, sm = summ["constraint_violations"], summ["solve_ms"]
             lines.append(
                 f"| {ref} | {'yes' if summ['reference_unreachable'] else 'no'} | "
-                f"{summ['unreachable_steps']} | "
-                f"{summ['governed_steps']} | {summ['final_heading_deg']:+.1f} | "
-                f"{v['normal_force_below_n_min']} | "
+                f"{summ['unreachable_steps']} | {summ['governed_steps']} | "
+                f"{summ['final_heading_deg']:+.1f} | {v['normal_force_below_n_min']} | "
                 f"{v['friction_ratio_above_mu']} | {v['tilt_beyond_bound']} | "
-                f"{v['b_outside_band']} | "
-                f"{v['db_beyond_bound']} | {v['ddb_beyond_bound']} | "
-                f"{summ['min_normal_force_N']:.2f} | "
-                f"{summ['max_friction_ratio']:.2f} | {summ['inputs_adjusted']} | "
-                f"{sm['median']:.2f} / {sm['max']:.2f} | "
+                f"{v['b_outside_band']} | {v['db_beyond_bound']} | {v['ddb_beyond_bound']} | "
+                f"{summ['min_normal_force_N']:.2f} | {summ['max_friction_ratio']:.2f} | "
+                f"{summ['inputs_adjusted']} | {sm['median']:.2f} / {sm['max']:.2f} | "
                 f"{summ['solver_failures']} |"
             )
         lines.append("")
@@ -117,10 +106,8 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
             "## Reachable heading from the paper's initial state",
             "",
             "Open-loop OCPs (IPOPT, perfect model, the controller's constraints, N ≥ N_min plus "
-            "the back-off) "
-            "maximising / minimising the heading at time T; local optima, so the true range is at "
-            "least "
-            "this wide.",
+            "the back-off) maximising / minimising the heading at time T; local optima, so the "
+            "true range is at least this wide.",
             "",
             "| T (s) | min heading (deg) | max heading (deg) |",
             "|---|---|---|",

@@ -52,18 +52,16 @@ def format_summary(s: dict) -> str:
         + f"final error {s['final_heading_error_deg']:+.2f} deg; "
         f"settling {settle}",
         f"  max |tilt| {s['max_abs_tilt_deg']:.1f} deg, min normal force "
-        f"{s['min_normal_force_N']:.2f} N "
-        f"(N_min {s['n_min_N']:.2f} N), constraint-violating samples {viol}, solver failures "
-        f"{s['solver_failures']}",
+        f"{s['min_normal_force_N']:.2f} N (N_min {s['n_min_N']:.2f} N), constraint-violating "
+        f"samples {viol}, solver failures {s['solver_failures']}",
         f"  solve time median {sm['median']:.2f} ms, p90 {sm['p90']:.2f} ms, max {sm['max']:.2f} "
         f"ms over {sm['steps']} steps",
     ]
     if s.get("reference_unreachable"):
         lines.append(
             "  reference unreachable: every plan of the last second ends farther than "
-            f"{s['reach_tol_deg']:g} deg "
-            f"from it (final error {s['final_heading_error_deg']:+.2f} deg); see "
-            "reachable_headings()"
+            f"{s['reach_tol_deg']:g} deg from it (final error {s['final_heading_error_deg']:+.2f} "
+            "deg); see reachable_headings()"
         )
     if s.get("plant_failure"):
         lines.append(

@@ -154,9 +154,8 @@ def main_sweep(args) -> int:
     counts = ", ".join(f"{status.count(s)} {s}" for s in STATUSES if status.count(s))
     print(
         f"{sweep.name}: {sweep.n_points} points ({counts}); this run: {res.points_run} points, "
-        f"{res.runs} CVODES runs "
-        f"in {res.wall_time_s:.1f} s ({res.runs_per_minute:.0f} runs/min); table and figures "
-        f"{res.total_time_s - res.wall_time_s:.1f} s"
+        f"{res.runs} CVODES runs in {res.wall_time_s:.1f} s ({res.runs_per_minute:.0f} runs/min); "
+        f"table and figures {res.total_time_s - res.wall_time_s:.1f} s"
     )
     print(
         f"wrote {Path(args.out) / 'results.parquet'}, results.csv and {len(res.figures)} figure(s)"

@@ -238,8 +238,7 @@ class Sweep:
             if not 0 < t < grid[-1]:
                 raise ValueError(
                     f"{where}: times: {t} s is outside (0, {grid[-1]:g}) s, the base run's "
-                    "duration "
-                    "(the end is always reported)"
+                    "duration (the end is always reported)"
                 )
             if grid_index(grid, t) is None:
                 raise ValueError(

@@ -78,8 +78,7 @@ def check_out(out: Path, sweep: Sweep, fingerprint: str, resume: bool) -> set | 
         if not resume:
             raise ValueError(
                 f"{out} already holds sweep {old.get('name')!r} ({n_old} of {old.get('chunks')} "
-                "chunks done); "
-                "pass --resume to continue it, or choose another --out"
+                "chunks done); pass --resume to continue it, or choose another --out"
             )
         if old.get("fingerprint") != fingerprint:
             why = (

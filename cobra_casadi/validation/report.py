@@ -70,17 +70,15 @@ def _ring_line(traj: Trajectory) -> str:
     st = traj.stats
     if st.get("engine") == "twin":
         return (
-            f"twin: {st['elements']} point masses, contact window {2 * st['window'] + 1} "
-            "elements, CVODES BDF rtol "
-            f"{st['rtol']:g}, atol {st['atol']:g}, {st['wall_per_sim_s']:.2f} s wall per "
-            "simulated second"
+            f"twin: {st['elements']} point masses, contact window {2 * st['window'] + 1} elements, "
+            f"CVODES BDF rtol {st['rtol']:g}, atol {st['atol']:g}, {st['wall_per_sim_s']:.2f} s "
+            "wall per simulated second"
         )
     return (
         f"PyBullet: {st['elements']} {st['collision_shape']} elements on {st['bodies']} welded "
-        "multibodies, "
-        f"step {st['time_step_s'] * 1e3:.3g} ms, {st['solver_iterations']} solver iterations, "
-        "contact "
-        f"'{st['contact']}', {st['wall_per_sim_s']:.2f} s wall per simulated second"
+        f"multibodies, step {st['time_step_s'] * 1e3:.3g} ms, {st['solver_iterations']} solver "
+        f"iterations, contact '{st['contact']}', {st['wall_per_sim_s']:.2f} s wall per simulated "
+        "second"
     )
 
 
@@ -106,8 +104,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     L += [
         "",
         "Both rings run the paper's contact law (k = {:g} N/m, c = {:g} N s/m, w = {:g} m, mu = "
-        "{:g}, v_c = {:g} m/s, "
-        "contact spheres of {:g} m) from the same start.".format(
+        "{:g}, v_c = {:g} m/s, contact spheres of {:g} m) from the same start.".format(
             *law.law[:2],
             law.transition_width,
             law.friction,
@@ -119,12 +116,10 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     L += [f"* {_ring_line(runs['with_input'][k])}" for k in rings]
     L += [
         "",
-        f"Thresholds compare the rings with the cascade model of the same mass distribution "
+        "Thresholds compare the rings with the cascade model of the same mass distribution "
         f"(`{REFERENCE_MASS_MODEL}`), and the rings with each other; `arc` (the paper's ROM) is "
-        "reported beside. "
-        "How the rings are built: docs/discrete.md and docs/twin.md; what is measured and why "
-        "each bound has its value: "
-        "docs/validation.md.",
+        "reported beside. How the rings are built: docs/discrete.md and docs/twin.md; what is "
+        "measured and why each bound has its value: docs/validation.md.",
         "",
     ]
     if marks:
@@ -221,13 +216,11 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     if "convergence.heading_max_deg" in m:
         L.append(
             f"* PyBullet at {m['convergence.time_step_s'] * 1e3:.3g} ms against half the step: "
-            "heading "
-            f"{m['convergence.heading_final_deg']:.3g} deg at the end, "
-            f"{m['convergence.heading_max_deg']:.3g} deg at most; "
-            f"tilt {m['convergence.tilt_max_deg']:.3g} deg at most; speed at the end "
-            f"{100 * m['convergence.speed_final_rel']:.3g} %. "
-            f"The half step costs {m['convergence.half_step_wall_per_sim_s']:.2f} s wall per "
-            "simulated second."
+            f"heading {m['convergence.heading_final_deg']:.3g} deg at the end, "
+            f"{m['convergence.heading_max_deg']:.3g} deg at most; tilt "
+            f"{m['convergence.tilt_max_deg']:.3g} deg at most; speed at the end "
+            f"{100 * m['convergence.speed_final_rel']:.3g} %. The half step costs "
+            f"{m['convergence.half_step_wall_per_sim_s']:.2f} s wall per simulated second."
         )
     if "twin_convergence.heading_max_deg" in m:
         L.append(
@@ -309,12 +302,10 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
         L += [
             "## Box elements on the paper's law",
             "",
-            "With the paper's bricks (2 cm x P/N x 1 cm, each of their 8 corners a contact "
-            "point) the PyBullet ring ends at "
-            f"{m['box.final_heading_deg']:+.2f} deg (spheres: "
-            f"{runs['with_input']['discrete']['heading_deg'][-1]:+.2f} deg; "
-            f"cascade angle: {runs['with_input']['angle']['heading_deg'][-1]:+.2f} deg); its "
-            "heading spans "
+            "With the paper's bricks (2 cm x P/N x 1 cm, each of their 8 corners a contact point) "
+            f"the PyBullet ring ends at {m['box.final_heading_deg']:+.2f} deg (spheres: "
+            f"{runs['with_input']['discrete']['heading_deg'][-1]:+.2f} deg; cascade angle: "
+            f"{runs['with_input']['angle']['heading_deg'][-1]:+.2f} deg); its heading spans "
             f"{m['box.heading_range_deg']:.2f} deg over the run and its tilt reaches "
             f"{m['box.max_abs_tilt_deg']:.1f} deg. "
             + (
@@ -323,11 +314,9 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
                 if m["box.heading_range_deg"] < 3
                 else "The turn does not freeze on the paper's law"
                 + (
-                    ": the ring falls. The corners' soft springs (k per corner) give the 1 cm "
-                    "face little roll "
-                    "stiffness, so the ring tips onto the boxes' edges, whose many sticking "
-                    "corners resist the turn "
-                    "that would right it (docs/discrete.md)."
+                    ": the ring falls. The corners' soft springs (k per corner) give the 1 cm face "
+                    "little roll stiffness, so the ring tips onto the boxes' edges, whose many "
+                    "sticking corners resist the turn that would right it (docs/discrete.md)."
                     if m["box.max_abs_tilt_deg"] > 45
                     else "."
                 )
@@ -387,13 +376,10 @@ def _explanation(m: dict, rings) -> str:
     if "twin" in rings:
         out.append(
             f"* **Heading.** The twin ends at {m[p + '.twin_angle.heading_final_deg'] + 0:+.2f} "
-            "deg from the cascade `angle` model "
-            f"(RMS {m[p + '.twin_angle.heading_rms_deg']:.2f} deg). The rings' contact is a patch "
-            "of "
-            f"{m[p + '.twin.mean_contacts']:.1f} loaded elements on average whose sticking "
-            "friction resists the patch's "
-            "rotation about the normal (pivot torque RMS "
-            f"{m[p + '.twin.pivot_torque_rms_Nm']:.2f} N m); the cascade "
+            f"deg from the cascade `angle` model (RMS {m[p + '.twin_angle.heading_rms_deg']:.2f} "
+            f"deg). The rings' contact is a patch of {m[p + '.twin.mean_contacts']:.1f} loaded "
+            "elements on average whose sticking friction resists the patch's rotation about the "
+            f"normal (pivot torque RMS {m[p + '.twin.pivot_torque_rms_Nm']:.2f} N m); the cascade "
             "model's point contact has none."
         )
         if "explain.twin_point_contact.heading_rms_deg" in m:
@@ -403,45 +389,36 @@ def _explanation(m: dict, rings) -> str:
             )
             out.append(
                 "* With point contacts (r_s = 0, rolling on b like the cascade model) the twin's "
-                "heading RMS from the cascade "
-                f"is {m['explain.twin_point_contact.heading_rms_deg']:.2f} deg; towards its "
-                "continuum limit "
-                f"({CONTINUUM_ELEMENTS} elements, k ∝ N³: a patch of one or two elements, no "
-                "pivot torque) it is "
-                f"{m['explain.twin_continuum.heading_rms_deg']:.2f} deg, and it ends at "
-                f"{m['explain.twin_continuum.final_heading_deg']:+.2f} deg where the cascade "
-                "model ends at "
-                f"{cascade_end:+.2f} deg. "
-                "So the cascade model is the rings' limit, and they part by the patch's pivot "
-                "friction."
+                "heading RMS from the cascade is "
+                f"{m['explain.twin_point_contact.heading_rms_deg']:.2f} deg; towards its continuum "
+                f"limit ({CONTINUUM_ELEMENTS} elements, k ∝ N³: a patch of one or two elements, no "
+                f"pivot torque) it is {m['explain.twin_continuum.heading_rms_deg']:.2f} deg, and "
+                f"it ends at {m['explain.twin_continuum.final_heading_deg']:+.2f} deg where the "
+                f"cascade model ends at {cascade_end:+.2f} deg. So the cascade model is the rings' "
+                "limit, and they part by the patch's pivot friction."
             )
         out.append(
             f"* **Speed.** The twin is {100 * m[p + '.twin_angle.speed_final_rel']:+.1f} % from "
-            "the cascade at the end "
-            "(point contacts: "
+            "the cascade at the end (point contacts: "
             f"{100 * m.get('explain.twin_point_contact.speed_final_rel', math.nan):+.1f} %, "
             "continuum limit: "
             f"{100 * m.get('explain.twin_continuum.speed_final_rel', math.nan):+.1f} %): the "
-            "damped, several-element patch "
-            "resists rolling; without spheres the ring is a polygon whose corners strike the "
-            "damped contact, the spheres "
-            "round it off."
+            "damped, several-element patch resists rolling; without spheres the ring is a polygon "
+            "whose corners strike the damped contact, the spheres round it off."
         )
     if "discrete" in rings and "twin" in rings:
         out.append(
             "* **PyBullet against the twin** (same law, same start): heading RMS "
-            f"{m[p + '.engines.heading_rms_deg']:.2f} deg, "
-            f"tilt RMS {m[p + '.engines.tilt_rms_deg']:.2f} deg, speed at the end "
-            f"{100 * m[p + '.engines.speed_final_rel']:+.1f} %. "
-            "PyBullet's semi-implicit Euler loses the ellipse's spin at first order in the step "
-            "even in free flight "
+            f"{m[p + '.engines.heading_rms_deg']:.2f} deg, tilt RMS "
+            f"{m[p + '.engines.tilt_rms_deg']:.2f} deg, speed at the end "
+            f"{100 * m[p + '.engines.speed_final_rel']:+.1f} %. PyBullet's semi-implicit Euler "
+            "loses the ellipse's spin at first order in the step even in free flight "
             "(docs/discrete.md), so its speed converges to the twin's only as the step goes to "
             "zero."
         )
     out.append(
         "* **The input's effect** on heading (mean over the last second) is "
-        f"{m['effect.angle.heading_effect_mean_deg']:+.2f} deg "
-        f"in the cascade `angle` model"
+        f"{m['effect.angle.heading_effect_mean_deg']:+.2f} deg in the cascade `angle` model"
         + "".join(
             f", {m[f'effect.{k}.heading_effect_mean_deg']:+.2f} deg on the "
             f"{'PyBullet ring' if k == 'discrete' else 'twin'}"
