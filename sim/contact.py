@@ -9,6 +9,8 @@ contact_window(scenario, b_range)     the window W (2W + 1 elements around the l
 EXTRA_COLUMNS                         what both rings add to trajectory.csv.
 ring_columns(rows, interval)          a ring run's rows as trajectory.csv columns.
 RingStart, ring_start(scenario)       the common initial state of both rings.
+LiftOff(duration, sample_dt)          the first sustained loss of contact, from samples.
+WindowTooSmall                        raised when contact reaches the edge of the window.
 lattice_phase(n)                      the φ₀ that puts an element at the lowest point.
 spring_sink(scenario, b, theta)       the lowest sphere's static penetration (m).
 
@@ -56,6 +58,39 @@ def ring_columns(rows: list[dict], interval=INTERVAL_COLUMNS) -> dict:
         for key in interval:
             rows[0][key] = rows[1][key]
     return {name: np.array([r[name] for r in rows]) for name in (*CSV_COLUMNS, *EXTRA_COLUMNS)}
+
+
+class WindowTooSmall(RuntimeError):
+    """An element at the edge of the contact window touched the plane: a larger W is needed."""
+
+    @classmethod
+    def at(cls, ring: str, elements: int, t: float) -> WindowTooSmall:
+        """The error of ``ring`` whose window of ``elements`` was reached at t (s)."""
+        return cls(
+            f"{ring}: an element at the edge of the {elements}-element contact window touched the "
+            f"plane at t = {t:.4f} s; the patch is wider than contact_window() estimated"
+        )
+
+
+class LiftOff:
+    """The first sustained loss of contact: the start (s) of the first span of at least
+    ``duration`` s with no element touching, judged from samples ``sample_dt`` s apart (a span
+    of samples counts if it lasts the duration minus 1.5 samples, for rounding)."""
+
+    def __init__(self, duration: float, sample_dt: float):
+        self.span = max(0.0, duration - 1.5 * sample_dt)
+        self.time = None
+        self._since = None
+
+    def update(self, t: float, touching) -> None:
+        """Record the sample at time t (s): ``touching`` elements carry load."""
+        if touching:
+            self._since = None
+            return
+        if self._since is None:
+            self._since = t
+        if self.time is None and t - self._since >= self.span:
+            self.time = self._since
 
 
 #: the window must reach every element that could touch: those the ellipse lifts less than

@@ -60,6 +60,8 @@ from .contact import (
     INTERVAL_COLUMNS,
     PYBULLET_WINDOWS,
     WINDOWS,
+    LiftOff,
+    WindowTooSmall,
     contact_window,
     discrete_vector,
     ring_columns,
@@ -304,10 +306,7 @@ class DiscreteRing:
         self._psi_prev, self._phi_prev = float(psi), float(phi)
         self._read_hub()
         self._reset_accumulators()
-        self._first_lift_off = None
-        self._airborne_since = None
-        # a lift-off lasts at least lift_off_duration (minus half a step for rounding)
-        self._lift_off_span = max(0.0, self.settings.lift_off_duration - 1.5 * self.dt)
+        self._lift_off = LiftOff(self.settings.lift_off_duration, self.dt)
         self.max_tracking_error = 0.0
         self.max_weld_error = 0.0
 
@@ -387,8 +386,8 @@ class DiscreteRing:
         dphi = self.hub["rates"][2]
         r, dr_ds, dr_da, dr_db = ellipse_radius(self.beta + phi_next, a, b)
         rdot = dr_ds * dphi + dr_da * da + dr_db * db
-        # POSITION_CONTROL ends the step at target + target_velocity·dt (gains 1): command r(t+dt)
-        # − ṙ dt
+        # POSITION_CONTROL ends the step at target + target_velocity·dt (gains 1): so command
+        # r(t + dt) − ṙ dt
         target = r - rdot * dt
         for body, idx, joints in zip(self.bodies, self.groups, self.joint_indices):
             m = len(idx)
@@ -479,11 +478,7 @@ class DiscreteRing:
         evaluate()
         forces, patch = res["forces"], res["patch"]
         if patch[7] <= 0:
-            raise RuntimeError(
-                f"discrete ring: an element at the edge of the {S}-element contact window touched "
-                "the plane at "
-                f"t = {self.t:.4f} s; the patch is wider than contact_window() estimated"
-            )
+            raise WindowTooSmall.at("discrete ring", S, self.t)
         points = args["points"]
         for k in np.nonzero(forces[:, 2] > 0)[0]:
             i = idx[k // K]
@@ -534,17 +529,10 @@ class DiscreteRing:
         acc["pivot"] += pivot
         if math.isfinite(clearance):
             acc["clearance"] = min(acc["clearance"], clearance)
+        self._lift_off.update(self.t, touching)
         if touching == 0:
             acc["airborne"] += 1
-            if self._airborne_since is None:
-                self._airborne_since = self.t
-            if (
-                self._first_lift_off is None
-                and self.t - self._airborne_since >= self._lift_off_span
-            ):
-                self._first_lift_off = self._airborne_since
         else:
-            self._airborne_since = None
             acc["cop"] += force[2] * np.asarray(cop)
             acc["cop_weight"] += force[2]
 
@@ -577,7 +565,7 @@ class DiscreteRing:
     def lift_off_time(self):
         """Start (s) of the first interval of at least lift_off_duration with no element touching
         the plane, or None."""
-        return self._first_lift_off
+        return self._lift_off.time
 
     # --- measurement ----------------------------------------------------------------------------
     def _check_welds(self):
@@ -630,23 +618,18 @@ class DiscreteRing:
         kinetic = 0.5 * me * float(np.sum(vel**2)) + 0.5 * mh * float(
             self.hub["vel"] @ self.hub["vel"]
         )
-        kinetic += 0.5 * float(
-            np.sum(omg**2 * self.element_inertia.mean())
-        )  # own spin of the small elements
+        # the small elements' own spin
+        kinetic += 0.5 * float(np.sum(omg**2 * self.element_inertia.mean()))
         acc = self._acc
         if acc["steps"]:
             force = acc["force"] / acc["steps"]
             contacts = acc["contacts"] / acc["steps"]
             lift = acc["airborne"] / acc["steps"]
             pivot = acc["pivot"] / acc["steps"]
-        else:  # no step since the last measure (t = 0): the last step's values, none before
-            # the first
+        else:  # no step since the last measure (t = 0): nothing to average yet
             force, contacts, lift, pivot = np.full(3, np.nan), np.nan, np.nan, np.nan
-        if acc["cop_weight"] > 0:
-            cop = acc["cop"] / acc["cop_weight"]
-        else:
-            cop = self._lowest_point()
         pc = self._lowest_point()
+        cop = acc["cop"] / acc["cop_weight"] if acc["cop_weight"] > 0 else pc
         normal = float(force[2])
         friction = math.hypot(force[0], force[1])
         out = {

@@ -6,7 +6,8 @@ TwinRing(scenario, b_range=None)   the twin, stepped by hand (the MPC plant); th
                                    cobra_sim.ring.DiscreteRing: .t, .step_to(t_end, shape),
                                    .estimated_state(), .measure(), .lift_off_time, .close().
 simulate_twin(scenario, progress=True) -> Trajectory   a whole run, in one CVODES call.
-WindowTooSmall                     raised when contact reaches the edge of the window.
+WindowTooSmall                     (cobra_sim.contact's) raised when contact reaches the edge
+                                   of the window.
 
 The equations (docs/twin.md) are generated with the rest of generated/ from
 ``cobra_derivation.discrete``: ``twin_rhs_w<W>`` and ``twin_outputs_w<W>``, W the contact
@@ -29,14 +30,19 @@ from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import Scenario
 from cobra_casadi.trajectory import SimulationError, Trajectory
 
-from .contact import contact_window, discrete_vector, ring_columns, ring_start
+from .contact import (
+    LiftOff,
+    WindowTooSmall,
+    contact_window,
+    discrete_vector,
+    ring_columns,
+    ring_start,
+)
+
+__all__ = ["TwinRing", "WindowTooSmall", "simulate_twin"]
 
 #: s between the samples behind the contact count, lift-off and the window check
 SAMPLE_DT = 5.0e-4
-
-
-class WindowTooSmall(RuntimeError):
-    """An element at the edge of the contact window touched the plane: a larger W is needed."""
 
 
 def _integrator(name, rhs, mode, grid, rtol, atol):
@@ -74,6 +80,15 @@ def _integrator(name, rhs, mode, grid, rtol, atol):
     )
 
 
+def _integrate(F, x0, p, t0: float, who: str) -> np.ndarray:
+    """The states F(x0, p) reaches; a CVODES failure becomes a SimulationError at t0 (s)."""
+    try:
+        return np.array(F(x0=x0, p=p)["xf"])
+    except RuntimeError as exc:
+        message = str(exc).strip().splitlines()[-1]
+        raise SimulationError(f"{who}: CVODES failed after t = {t0:.6g} s: {message}", t0) from None
+
+
 class TwinRing:
     """The twin of ``scenario``'s discrete ring at t = 0 in the common start (RingStart).
 
@@ -104,17 +119,14 @@ class TwinRing:
         self.params = np.array(scenario.params())
         self.discrete = np.array(discrete_vector(scenario))
         self._integrators = {}
-        start = self.start = ring_start(scenario)
+        start = ring_start(scenario)
         self.x = start.twin_state
         self.b, self.db, self.ddb = start.b, start.db, start.ddb
         self.t = 0.0
-        self._impulse = np.zeros(3)
         self._reset_accumulators()
-        self._first_lift_off = None
-        self._airborne_since = None
+        self._lift_off = LiftOff(cfg.lift_off_duration, SAMPLE_DT)
         self.max_tracking_error = 0.0  # the twin's radii are exact
         self.min_window_clearance = math.inf
-        self.steps = 0
         self._last = {
             k: v[0]
             for k, v in self._evaluate(self.x[:, None], np.array([[self.b], [self.db]])).items()
@@ -179,14 +191,7 @@ class TwinRing:
             F = self.integrator("ddb", samples)
             X0 = np.concatenate([self.x, [b, db], np.zeros(3)])
             p = np.concatenate([[ddb_mid], self.params, self.discrete, [t0, t1 - t0]])
-            try:
-                xs = np.array(F(x0=X0, p=p)["xf"])
-            except RuntimeError as exc:
-                raise SimulationError(
-                    f"twin: CVODES failed after t = {t0:.6g} s: "
-                    f"{str(exc).strip().splitlines()[-1]}",
-                    t0,
-                ) from None
+            xs = _integrate(F, X0, p, t0, "twin")
             times = t0 + (t1 - t0) * np.arange(1, samples + 1) / samples
             self._absorb(t0, times, xs[:12], xs[12:14], xs[14:17, -1])
             self.b, self.db, self.ddb = float(xs[12, -1]), float(xs[13, -1]), ddb_mid
@@ -201,11 +206,7 @@ class TwinRing:
         self.min_window_clearance = min(self.min_window_clearance, float(clearance.min()))
         if clearance.min() <= 0:
             k = int(np.argmax(clearance <= 0))
-            raise WindowTooSmall(
-                f"twin: an element at the edge of the {2 * self.window + 1}-element contact "
-                "window touched the "
-                f"plane at t = {times[k]:.4f} s; the patch is wider than contact_window() estimated"
-            )
+            raise WindowTooSmall.at("twin", 2 * self.window + 1, float(times[k]))
         contacts = rows["patch_contacts"]
         acc = self._acc
         acc["impulse"] += impulse
@@ -218,22 +219,9 @@ class TwinRing:
             [float((fz * rows["patch_cop_x"]).sum()), float((fz * rows["patch_cop_y"]).sum())]
         )
         acc["cop_weight"] += float(fz.sum())
+        acc["airborne"] += int(np.sum(contacts == 0))
         for t, c in zip(times, contacts):
-            if c == 0:
-                acc["airborne"] += 1
-                if self._airborne_since is None:
-                    self._airborne_since = float(t)
-                if (
-                    self._first_lift_off is None
-                    and t - self._airborne_since >= self._lift_off_span()
-                ):
-                    self._first_lift_off = self._airborne_since
-            else:
-                self._airborne_since = None
-        self.steps += len(times)
-
-    def _lift_off_span(self):
-        return max(0.0, self.settings.lift_off_duration - 1.5 * SAMPLE_DT)
+            self._lift_off.update(float(t), c)
 
     def _reset_accumulators(self):
         self._acc = {
@@ -251,7 +239,7 @@ class TwinRing:
     def lift_off_time(self):
         """Start (s) of the first span of at least lift_off_duration with no element touching, or
         None."""
-        return self._first_lift_off
+        return self._lift_off.time
 
     # --- measurement ---------------------------------------------------------------------------
     def estimated_state(self) -> np.ndarray:
@@ -314,9 +302,8 @@ class TwinRing:
         )
         normal = float(force[2])
         friction = math.hypot(force[0], force[1])
-        gravity = np.array(
-            self.scenario.params()[2]
-            * np.array([math.sin(self.params[3]), 0.0, -math.cos(self.params[3])])
+        gravity = self.params[2] * np.array(
+            [math.sin(self.params[3]), 0.0, -math.cos(self.params[3])]
         )
         com = self.x[3:6]
         out = {
@@ -405,14 +392,7 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
         F = ring.integrator("signal", n_out * per_out)
         X0 = np.concatenate([ring.x, np.zeros(3)])
         p = np.concatenate([sig, ring.params, ring.discrete, [t0, t1 - t0]])
-        try:
-            xs = np.array(F(x0=X0, p=p)["xf"])
-        except RuntimeError as exc:
-            raise SimulationError(
-                f"{scenario.name} (twin): CVODES failed after t = {t0:.6g} s: "
-                f"{str(exc).strip().splitlines()[-1]}",
-                t0,
-            ) from None
+        xs = _integrate(F, X0, p, t0, f"{scenario.name} (twin)")
         st = F.stats()
         stats["steps"] += int(st.get("nsteps", 0))
         stats["rhs_evaluations"] += int(st.get("nfevals", 0))
@@ -460,7 +440,7 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
             "sample_dt_s": SAMPLE_DT,
             "wall_time_s": wall,
             "wall_per_sim_s": wall / max(ring.t, 1e-12),
-            "max_tracking_error_mm": 0.0,
+            "max_tracking_error_mm": 1000.0 * ring.max_tracking_error,
             "min_window_clearance_mm": 1000.0 * ring.min_window_clearance,
             "contact": "paper",
             "collision_shape": "sphere",
