@@ -28,10 +28,10 @@ class CommandError(Exception):
 
 def _simulate(args) -> int:
     from .figures.runs import plot_runs
-    from .output import atomic_output, write_csv, write_json
+    from .output import atomic_output
     from .scenario import Scenario
     from .simulate import simulate
-    from .trajectory import CSV_COLUMNS, SimulationError
+    from .trajectory import SimulationError
 
     scenarios = [with_engine(Scenario.from_toml(p), args.engine) for p in args.scenarios]
     names = [s.name for s in scenarios]
@@ -66,14 +66,9 @@ def _simulate(args) -> int:
                     else " - continued (warn)"
                 )
             )
-    from cobra_sim.contact import EXTRA_COLUMNS as extra
-
     with atomic_output(args.out) as tmp:
         for traj in runs:
-            folder = tmp if len(runs) == 1 else tmp / traj.scenario.name
-            folder.mkdir(parents=True, exist_ok=True)
-            write_csv(folder / "trajectory.csv", traj.columns, list(CSV_COLUMNS) + list(extra))
-            write_json(folder / "summary.json", traj.summary())
+            traj.write(tmp if len(runs) == 1 else tmp / traj.scenario.name)
         marks = [
             (t.contact_loss_time, f"contact loss {t.scenario.name}")
             for t in runs
@@ -90,9 +85,11 @@ def with_engine(scenario, engine):
 
 
 def _add_engine(parser, what):
+    from .discrete_settings import ENGINES
+
     parser.add_argument(
         "--engine",
-        choices=("pybullet", "twin"),
+        choices=ENGINES,
         default=None,
         help=f"{what} (default: the scenario's [discrete] engine)",
     )

@@ -3,8 +3,9 @@
 Public entry points
 -------------------
 Trajectory          arrays named as trajectory.csv's columns, the scenario, the model, the
-                    contact-loss time and solver statistics; .summary().
+                    contact-loss time and solver statistics; .summary(), .write(folder).
 CSV_COLUMNS, UNITS  the column order of trajectory.csv and the units of its columns.
+EXTRA_COLUMNS       what the discrete rings add to trajectory.csv.
 STATE_NAMES         the cascade state x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] as columns.
 SimulationError     an integration failed: carries the time reached and the message.
 """
@@ -12,6 +13,7 @@ SimulationError     an integration failed: carries the time reached and the mess
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -54,6 +56,10 @@ CSV_COLUMNS = (
     "kinetic_energy",
     "potential_energy",
 )
+#: the columns the discrete rings add (mean touching elements, worst actuator error, fraction
+#: of time without contact, mean pivot torque of the patch, smallest clearance of the contact
+#: window's edge elements)
+EXTRA_COLUMNS = ("contacts", "tracking_error_mm", "lift_off", "pivot_torque", "window_clearance_mm")
 UNITS = {
     "t": "s",
     "heading_deg": "deg",
@@ -133,3 +139,13 @@ class Trajectory:
             "solver": self.stats,
         }
         return out
+
+    def write(self, folder) -> None:
+        """trajectory.csv (CSV_COLUMNS, EXTRA_COLUMNS, then any others) and summary.json into
+        ``folder`` (created if missing)."""
+        from .output import write_csv, write_json
+
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        write_csv(folder / "trajectory.csv", self.columns, [*CSV_COLUMNS, *EXTRA_COLUMNS])
+        write_json(folder / "summary.json", self.summary())

@@ -6,7 +6,7 @@ discrete_vector(scenario)       the generated Functions' ``discrete`` argument (
 contact_law(d, ddot, v_t, law)  the law (the generated ``contact_law``) on arrays of elements.
 lattice_inertia(a, b, phi, n, mass)   [Ixx, Iyy, Ixy, Izz] in G of n equal lumps (generated).
 contact_window(scenario, b_range)     the window W (2W + 1 elements around the lowest point).
-EXTRA_COLUMNS                         what both rings add to trajectory.csv.
+EXTRA_COLUMNS                         what both rings add to trajectory.csv (trajectory's).
 ring_columns(rows, interval)          a ring run's rows as trajectory.csv columns.
 RingStart, ring_start(scenario)       the common initial state of both rings.
 LiftOff(duration, sample_dt)          the first sustained loss of contact, from samples.
@@ -29,15 +29,11 @@ from cobra_build import SETTINGS
 from cobra_casadi.geometry import ellipse_radius, gimbal
 from cobra_casadi.model import load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_casadi.trajectory import CSV_COLUMNS
+from cobra_casadi.trajectory import CSV_COLUMNS, EXTRA_COLUMNS
 
 WINDOWS = tuple(SETTINGS["contact_windows"])
 #: the windows with a generated PyBullet contact step
 PYBULLET_WINDOWS = WINDOWS[: SETTINGS["pybullet_windows"]]
-#: the columns both rings add to trajectory.csv (mean touching elements, worst actuator error,
-#: fraction of time without contact, mean pivot torque of the patch, smallest clearance of the
-#: contact window's edge elements)
-EXTRA_COLUMNS = ("contacts", "tracking_error_mm", "lift_off", "pivot_torque", "window_clearance_mm")
 #: What a ring reports over the output interval before a sample (means, counts, the lift-off
 #: flag): the first sample has no interval before it and takes the second's.
 INTERVAL_COLUMNS = (

@@ -6,24 +6,15 @@ Public entry point: main_validate(args) -> int.
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
+from ..discrete_settings import ENGINES
 from ..figures.ring import animation_gif, comparison_figure, snapshot_figure
 from ..figures.runs import plot_runs
-from ..output import atomic_output, write_csv, write_json
-from ..trajectory import CSV_COLUMNS, Trajectory
-from .metrics import REFERENCE_MASS_MODEL
+from ..output import atomic_output, write_json
+from .metrics import REFERENCE_MASS_MODEL, RING_LABELS, rings_of
 from .report import FIGURES, fmt, write_report
-from .runs import CONTINUUM_ELEMENTS, ENGINES, TALL_B, run_validation
+from .runs import CONTINUUM_ELEMENTS, TALL_B, run_validation
 from .thresholds import check_thresholds, load_thresholds
-
-
-def _write_run(folder: Path, traj: Trajectory) -> None:
-    from cobra_sim.contact import EXTRA_COLUMNS
-
-    folder.mkdir(parents=True, exist_ok=True)
-    write_csv(folder / "trajectory.csv", traj.columns, list(CSV_COLUMNS) + list(EXTRA_COLUMNS))
-    write_json(folder / "summary.json", traj.summary())
 
 
 def main_validate(args) -> int:
@@ -38,7 +29,6 @@ def main_validate(args) -> int:
     result = run_validation(getattr(args, "scenarios", None), quiet=quiet, engines=engines)
     rows = check_thresholds(result["metrics"], thresholds, all_engines=engine is None)
     runs, pair, extra = result["runs"], result["pair"], result["extra"]
-    names = {"discrete": "PyBullet", "twin": "twin"}
     marks = []
     for role in ("with_input", "without_input"):
         for model, traj in runs[role].items():
@@ -49,41 +39,26 @@ def main_validate(args) -> int:
         labelled = []
         for role in ("with_input", "without_input"):
             for model, traj in runs[role].items():
-                ring = model in names
-                _write_run(tmp / f"{pair[role].name}_{model if ring else 'cascade_' + model}", traj)
+                ring = model in RING_LABELS
+                traj.write(tmp / f"{pair[role].name}_{model if ring else 'cascade_' + model}")
                 labelled.append(
                     (
-                        f"{pair[role].name}, {names[model] if ring else 'cascade ' + model}",
+                        f"{pair[role].name}, {RING_LABELS[model] if ring else 'cascade ' + model}",
                         traj.columns,
                     )
                 )
         for key, traj in extra.items():
             if key != "tall":
-                _write_run(tmp / traj.scenario.name, traj)
+                traj.write(tmp / traj.scenario.name)
         for key, traj in extra["tall"].items():
-            _write_run(tmp / f"{traj.scenario.name}_{key}", traj)
+            traj.write(tmp / f"{traj.scenario.name}_{key}")
         plot_runs(labelled, tmp, marks=marks)
-        rings = [k for k in ("discrete", "twin") if k in runs["with_input"]]
-        figures = [
-            f
-            for f in FIGURES
-            if f[0]
-            not in (
-                "snapshots.png",
-                "animation.gif",
-                "engines.png",
-                "convergence.png",
-                "explain.png",
-                "contact.png",
-                "box.png",
-                "tall.png",
-            )
-        ]
+        rings = rings_of(runs)
         w = runs["with_input"]
         if len(rings) == 2:
             comparison_figure(
                 tmp / "engines.png",
-                [(f"{pair[r].name}, {names[k]}", runs[r][k]) for r in runs for k in rings],
+                [(f"{pair[r].name}, {RING_LABELS[k]}", runs[r][k]) for r in runs for k in rings],
                 "The same ring, law and start in PyBullet and in the twin",
                 ("heading_deg", "tilt_deg", "speed", "normal_force"),
                 marks,
@@ -125,7 +100,7 @@ def main_validate(args) -> int:
             )
         comparison_figure(
             tmp / "contact.png",
-            [(f"{pair[r].name}, {names[k]}", runs[r][k]) for r in runs for k in rings],
+            [(f"{pair[r].name}, {RING_LABELS[k]}", runs[r][k]) for r in runs for k in rings],
             "The rings' contact patch",
             ("contacts", "pivot_torque", "normal_force", "tracking_error_mm"),
             marks,
@@ -150,7 +125,7 @@ def main_validate(args) -> int:
         ]
         comparison_figure(
             tmp / "tall.png",
-            [("cascade angle" if k == "cascade" else names[k], t) for k, t in tall.items()],
+            [("cascade angle" if k == "cascade" else RING_LABELS[k], t) for k, t in tall.items()],
             f"b held at {TALL_B} m (the pointed end down)",
             ("heading_deg", "normal_force", "lift_off"),
             tall_marks,

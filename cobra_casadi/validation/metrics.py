@@ -6,6 +6,7 @@ compare(ring, cascade)              heading, tilt, CoM and speed differences ove
 input_effect(with_input, without)   what the input changes, at the end and over the last second.
 flat_metrics(result)                every metric under a dotted name (docs/validation.md).
 REFERENCE_MASS_MODEL, FINAL_WINDOW
+RING_LABELS, rings_of(runs), ring_tag(ring, mass_model)   which rings ran, and their names.
 """
 
 from __future__ import annotations
@@ -18,6 +19,30 @@ from ..trajectory import Trajectory
 
 REFERENCE_MASS_MODEL = "angle"
 FINAL_WINDOW = 1.0  # s: input effects are wobble-averaged over the run's last second
+#: the rings' keys in runs[role] and in the metric names ("discrete": the PyBullet ring), in
+#: engine order, and their names in the report and the figures
+RING_LABELS = {"discrete": "PyBullet", "twin": "twin"}
+#: the input effects whose sign the models must share
+SIGNED_EFFECTS = ("heading_effect_mean_deg", "tilt_effect_mean_deg", "lateral_effect_final_m")
+
+
+def rings_of(runs: dict) -> list[str]:
+    """The keys of the rings in ``runs`` (run_validation's), in RING_LABELS order."""
+    return [k for k in RING_LABELS if k in runs["with_input"]]
+
+
+def ring_tag(ring: str, mass_model: str) -> str:
+    """The metric-name part of ``ring`` against the cascade ``mass_model``: the mass model
+    itself for the PyBullet ring (the names it had before the twin), twin_<mass model> for the
+    twin."""
+    return mass_model if ring == "discrete" else f"twin_{mass_model}"
+
+
+def _sign_agree(m: dict, model: str, reference: str, tag: str) -> None:
+    for q in SIGNED_EFFECTS:
+        m[f"effect.sign_agree_{tag}.{q}"] = bool(
+            np.sign(m[f"effect.{model}.{q}"]) == np.sign(m[f"effect.{reference}.{q}"])
+        )
 
 
 def _common(discrete: Trajectory, cascade: Trajectory):
@@ -117,13 +142,12 @@ def flat_metrics(result: dict) -> dict:
     box.*, tall.*."""
     runs = result["runs"]
     m = {}
-    rings = [k for k in ("discrete", "twin") if k in runs["with_input"]]
+    rings = rings_of(runs)
     for role in ("with_input", "without_input"):
         for ring in rings:
             for mm in ("arc", "angle"):
-                tag = mm if ring == "discrete" else f"twin_{mm}"
                 for k, v in compare(runs[role][ring], runs[role][mm]).items():
-                    m[f"{role}.{tag}.{k}"] = v
+                    m[f"{role}.{ring_tag(ring, mm)}.{k}"] = v
             m.update(_ring_metrics(f"{role}.{ring}", runs[role][ring]))
         if len(rings) == 2:
             for k, v in compare(runs[role]["discrete"], runs[role]["twin"]).items():
@@ -140,11 +164,7 @@ def flat_metrics(result: dict) -> dict:
             m[f"effect.{model}.{k}"] = v
     for ring in rings:
         for mm in ("arc", "angle"):
-            tag = mm if ring == "discrete" else f"twin_{mm}"
-            for q in ("heading_effect_mean_deg", "tilt_effect_mean_deg", "lateral_effect_final_m"):
-                m[f"effect.sign_agree_{tag}.{q}"] = bool(
-                    np.sign(m[f"effect.{ring}.{q}"]) == np.sign(m[f"effect.{mm}.{q}"])
-                )
+            _sign_agree(m, ring, mm, ring_tag(ring, mm))
     extra = result["extra"]
     if "half_step" in extra:
         full = runs["with_input"]["discrete"]
@@ -167,10 +187,7 @@ def flat_metrics(result: dict) -> dict:
     if "twin_continuum_no_input" in extra:
         for k, v in input_effect(extra["twin_continuum"], extra["twin_continuum_no_input"]).items():
             m[f"effect.twin_continuum.{k}"] = v
-        for q in ("heading_effect_mean_deg", "tilt_effect_mean_deg", "lateral_effect_final_m"):
-            m[f"effect.sign_agree_twin_continuum_angle.{q}"] = bool(
-                np.sign(m[f"effect.twin_continuum.{q}"]) == np.sign(m[f"effect.angle.{q}"])
-            )
+        _sign_agree(m, "twin_continuum", "angle", "twin_continuum_angle")
     if "box" in extra:
         box = extra["box"]
         m["box.final_heading_deg"] = float(box["heading_deg"][-1])

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..trajectory import Trajectory
-from .metrics import FINAL_WINDOW, REFERENCE_MASS_MODEL
+from .metrics import FINAL_WINDOW, REFERENCE_MASS_MODEL, RING_LABELS, ring_tag, rings_of
 from .runs import CONTINUUM_ELEMENTS, TALL_B
 
 
@@ -87,7 +87,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     metrics of ``result`` and the ``figures``."""
     m = result["metrics"]
     pair, runs = result["pair"], result["runs"]
-    rings = [k for k in ("discrete", "twin") if k in runs["with_input"]]
+    rings = rings_of(runs)
     failed = [r for r in rows if not r["pass"]]
     L = [
         f"# Validation: the cascade model against the discrete ring ({pair['with_input'].name} / "
@@ -151,11 +151,11 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     for role in ("with_input", "without_input"):
         for ring in rings:
             for mm in ("angle", "arc"):
-                p = f"{role}.{mm if ring == 'discrete' else 'twin_' + mm}."
+                p = f"{role}.{ring_tag(ring, mm)}."
                 table.append(
                     (
                         pair[role].name,
-                        "PyBullet" if ring == "discrete" else "twin",
+                        RING_LABELS[ring],
                         mm,
                         *(
                             m[p + k]
@@ -272,8 +272,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
         [
             (
                 {
-                    "discrete": "PyBullet",
-                    "twin": "twin",
+                    **RING_LABELS,
                     "twin_continuum": f"twin, continuum limit (N = {CONTINUUM_ELEMENTS})",
                 }.get(k, f"cascade {k}"),
                 *(
@@ -338,7 +337,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
         for k in rings:
             rows_t.append(
                 (
-                    "PyBullet" if k == "discrete" else "twin",
+                    RING_LABELS[k],
                     m[f"tall.{k}.min_normal_force_N"],
                     m[f"tall.{k}.lift_off_fraction"],
                     m[f"tall.{k}.lift_off_time_s"],
@@ -427,9 +426,7 @@ def _explanation(m: dict, rings) -> str:
         + "; the lateral CoM shift at the end: "
         f"{m['effect.angle.lateral_effect_final_m']:+.3f} m (cascade)"
         + "".join(
-            f", {m[f'effect.{k}.lateral_effect_final_m']:+.3f} m "
-            f"({'PyBullet' if k == 'discrete' else 'twin'})"
-            for k in rings
+            f", {m[f'effect.{k}.lateral_effect_final_m']:+.3f} m ({RING_LABELS[k]})" for k in rings
         )
         + "."
         + (

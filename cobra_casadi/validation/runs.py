@@ -8,13 +8,14 @@ run_validation(paths, quiet, frames, engines) -> result   the runs and their met
 scenario_pair(paths)         (with input, without input) from 0, 1 or 2 scenario files.
 continuum_scenario(scenario, elements)   the twin towards its continuum limit.
 FrameRecorder                TinyRenderer frames of the PyBullet run, for the figures.
-ENGINES, RING_KEYS, TALL_B, CONTINUUM_ELEMENTS, DEFAULT_SCENARIOS
+RING_KEYS, TALL_B, CONTINUUM_ELEMENTS, DEFAULT_SCENARIOS
 """
 
 from __future__ import annotations
 
 from cobra_build import REPO
 
+from ..discrete_settings import ENGINES
 from ..figures.ring import GIF_DT
 from ..scenario import Scenario
 from ..simulate import simulate
@@ -26,7 +27,6 @@ DEFAULT_SCENARIOS = (
     REPO / "scenarios" / "paper_no_input.toml",
 )
 
-ENGINES = ("pybullet", "twin")
 #: the model keys of the two rings in runs[role] and in the metric names
 RING_KEYS = {"pybullet": "discrete", "twin": "twin"}
 TALL_B = 0.32  # m: b held here stands the ring on its pointed end (curvature radius 4 cm)
@@ -164,7 +164,7 @@ def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dic
         )
         extra["twin_continuum"] = simulate_discrete(continuum_scenario(twin), progress=not quiet)
         extra["twin_continuum_no_input"] = simulate_discrete(
-            continuum_scenario(pair["without_input"].with_updates({"discrete.engine": "twin"})),
+            continuum_scenario(pair["without_input"]),
             progress=not quiet,
         )
     tall = pair["without_input"].with_updates(
@@ -186,7 +186,6 @@ def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dic
         "runs": runs,
         "extra": extra,
         "frames": recorders,
-        "engines": tuple(engines),
     }
     result["metrics"] = flat_metrics(result)
     return result
