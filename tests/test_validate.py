@@ -10,7 +10,12 @@ import pytest
 
 from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.validation import DEFAULT_THRESHOLDS, check_thresholds, load_thresholds
+from cobra_casadi.validation import (
+    DEFAULT_THRESHOLDS,
+    Threshold,
+    check_thresholds,
+    load_thresholds,
+)
 
 FIGURES = (
     "snapshots.png",
@@ -56,6 +61,7 @@ def test_repo_thresholds_parse_and_explain_themselves():
         ("[thresholds.x]\nmetric = 'a'\nmax = 1\nlimit = 2\n", "unknown key(s) limit"),
         ("[thresholds.x\n", "malformed TOML"),
         ("title = 'no thresholds'\n", "needs a [thresholds.NAME] table"),
+        ("[thresholds.x]\nmetric = 'a'\nmax = 1\nengines = ['bullet']\n", "pybullet, twin"),
     ],
 )
 def test_bad_thresholds_files_are_rejected(tmp_path, text, words):
@@ -64,6 +70,26 @@ def test_bad_thresholds_files_are_rejected(tmp_path, text, words):
     with pytest.raises(ValueError) as err:
         load_thresholds(path)
     assert words in str(err.value)
+
+
+def test_one_engine_skips_only_the_other_rings_thresholds_and_still_catches_a_misspelling():
+    """With --engine twin, a threshold on the PyBullet ring is not run; a misspelled metric of
+    the twin's (or of the cascade model's) is still an error, not a silent pass."""
+    pybullet = Threshold(
+        "tracking", "with_input.discrete.max_tracking_error_mm", max=1.0, engines=("pybullet",)
+    )
+    twin = Threshold("twin_ground", "with_input.twin.lifted_off", equals=False, engines=("twin",))
+    metrics = {"with_input.twin.lifted_off": False}
+    rows = check_thresholds(metrics, {"a": pybullet, "b": twin}, engines=("twin",))
+    assert rows[0]["not_run"] and rows[0]["pass"] and rows[1]["pass"] and "not_run" not in rows[1]
+    for typo in (
+        Threshold("t", "with_input.twin.liftedoff", equals=False, engines=("twin",)),
+        Threshold("c", "with_input.cascade.contact_loss", max=1.0),
+    ):
+        with pytest.raises(ValueError, match="unknown metric"):
+            check_thresholds(metrics, {"t": typo}, engines=("twin",))
+    with pytest.raises(ValueError, match="unknown metric"):
+        check_thresholds(metrics, {"a": pybullet})  # both rings ran: its metric must be there
 
 
 def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path, capsys):

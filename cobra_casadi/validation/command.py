@@ -27,7 +27,7 @@ def main_validate(args) -> int:
     engines = ENGINES if engine is None else (engine,)
     wall = time.perf_counter()
     result = run_validation(getattr(args, "scenarios", None), quiet=quiet, engines=engines)
-    rows = check_thresholds(result["metrics"], thresholds, all_engines=engine is None)
+    rows = check_thresholds(result["metrics"], thresholds, engines)
     runs, pair, extra = result["runs"], result["pair"], result["extra"]
     marks = []
     for role in ("with_input", "without_input"):

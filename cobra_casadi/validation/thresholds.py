@@ -4,7 +4,7 @@ Public entry points
 -------------------
 Threshold                       one bound on one metric (max, min or equals) and why it has it.
 load_thresholds(path)           validation.toml as {name: Threshold} (errors name the file).
-check_thresholds(metrics, thresholds, all_engines)   one row per threshold.
+check_thresholds(metrics, thresholds, engines)   one row per threshold.
 DEFAULT_THRESHOLDS              the repository's validation.toml.
 """
 
@@ -17,12 +17,15 @@ from pathlib import Path
 
 from cobra_build import REPO
 
+from ..discrete_settings import ENGINES
+
 DEFAULT_THRESHOLDS = REPO / "validation.toml"
 
 
 @dataclass(frozen=True)
 class Threshold:
-    """``metric`` must satisfy value <= max, value >= min, or value == equals; ``why`` says why."""
+    """``metric`` must satisfy value <= max, value >= min, or value == equals; ``why`` says why.
+    ``engines`` are the rings the metric comes from (none: the cascade model's)."""
 
     name: str
     metric: str
@@ -30,6 +33,7 @@ class Threshold:
     min: float | None = None
     equals: bool | None = None
     why: str = ""
+    engines: tuple = ()
 
     def bound_text(self) -> str:
         if self.equals is not None:
@@ -55,7 +59,7 @@ class Threshold:
 
 def load_thresholds(path=None) -> dict:
     """Read validation.toml: one table per threshold with ``metric``, one of max/min/equals,
-    ``why``."""
+    ``why`` and, for a metric of the rings, ``engines``."""
     path = Path(path) if path is not None else DEFAULT_THRESHOLDS
     try:
         data = tomllib.loads(path.read_text())
@@ -70,11 +74,17 @@ def load_thresholds(path=None) -> dict:
     for name, spec in table.items():
         if not isinstance(spec, dict):
             raise ValueError(f"{path}: thresholds.{name} must be a table")
-        unknown = sorted(set(spec) - {"metric", "max", "min", "equals", "why"})
+        unknown = sorted(set(spec) - {"metric", "max", "min", "equals", "why", "engines"})
         if unknown:
             raise ValueError(
                 f"{path}: unknown key(s) {', '.join(unknown)} in thresholds.{name}; valid: "
-                "equals, max, metric, min, why"
+                "engines, equals, max, metric, min, why"
+            )
+        engines = spec.get("engines", [])
+        if not isinstance(engines, list) or not set(engines) <= set(ENGINES):
+            raise ValueError(
+                f"{path}: thresholds.{name}.engines = {engines!r} must be a list of "
+                f"{', '.join(ENGINES)}"
             )
         if not isinstance(spec.get("metric"), str):
             raise ValueError(f"{path}: thresholds.{name}.metric must name a metric")
@@ -101,21 +111,18 @@ def load_thresholds(path=None) -> dict:
             min=spec.get("min"),
             equals=spec.get("equals"),
             why=str(spec.get("why", "")),
+            engines=tuple(engines),
         )
     return out
 
 
-def check_thresholds(metrics: dict, thresholds: dict, all_engines: bool = True) -> list[dict]:
-    """One row per threshold; a metric of a ring that did not run (``all_engines`` False) is
-    reported as not run and passes, any other missing metric is an error."""
+def check_thresholds(metrics: dict, thresholds: dict, engines=ENGINES) -> list[dict]:
+    """One row per threshold.  A threshold on a ring that did not run (one of its ``engines``
+    is not in ``engines``) is reported as not run and passes; any other missing metric is an
+    error."""
     rows = []
     for th in thresholds.values():
-        if th.metric not in metrics:
-            if all_engines:
-                raise ValueError(
-                    f"threshold {th.name}: unknown metric {th.metric!r}; metrics: "
-                    f"{', '.join(sorted(metrics))}"
-                )
+        if not set(th.engines) <= set(engines):
             rows.append(
                 {
                     "threshold": th.name,
@@ -128,6 +135,11 @@ def check_thresholds(metrics: dict, thresholds: dict, all_engines: bool = True) 
                 }
             )
             continue
+        if th.metric not in metrics:
+            raise ValueError(
+                f"threshold {th.name}: unknown metric {th.metric!r}; metrics: "
+                f"{', '.join(sorted(metrics))}"
+            )
         value = metrics[th.metric]
         rows.append(
             {
