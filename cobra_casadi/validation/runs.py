@@ -80,11 +80,12 @@ class FrameRecorder:
 
 
 def continuum_scenario(scenario: Scenario, elements: int = CONTINUUM_ELEMENTS) -> Scenario:
-    """The twin towards its continuum limit: N elements, k ∝ N³, c ∝ N^1.5, w ∝ N⁻³, point
-    contacts (r_s = 0), v_c = 1e-4 m/s and no hub: the patch shrinks faster than the spacing,
-    so its pivot torque and its rolling resistance vanish (docs/twin.md)."""
-    f = elements / 150
+    """The twin towards its continuum limit: N elements, k ∝ N³, c ∝ N^1.5, w ∝ N⁻³ from the
+    scenario's (N, k, c, w), point contacts (r_s = 0), v_c = 1e-4 m/s and no hub: the patch
+    shrinks faster than the spacing, so its pivot torque and its rolling resistance vanish
+    (docs/twin.md)."""
     cfg = scenario.discrete
+    f = elements / cfg.elements
     return scenario.with_updates(
         {
             "discrete.engine": "twin",
