@@ -9,8 +9,8 @@
 
 Errors print one line ``cobra: error: ...`` and exit with status 2, leaving no output files.
 
-main(argv) runs it; build_parser() is its parser; with_engine(scenario, engine) applies
-``--engine``; CommandError is a bad-input error found after parsing.
+main(argv) runs it; build_parser() is its parser; CommandError is a bad-input error found after
+parsing.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def _simulate(args) -> int:
     from .simulate import simulate
     from .trajectory import SimulationError
 
-    scenarios = [with_engine(Scenario.from_toml(p), args.engine) for p in args.scenarios]
+    scenarios = [Scenario.from_toml(p).with_engine(args.engine) for p in args.scenarios]
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise CommandError(f"scenario names must differ to share --out, got {', '.join(names)}")
@@ -77,11 +77,6 @@ def _simulate(args) -> int:
         plot_runs([(f"{t.scenario.name} ({t.model})", t.columns) for t in runs], tmp, marks=marks)
     print(f"wrote {args.out}")
     return 0
-
-
-def with_engine(scenario, engine):
-    """``scenario`` with [discrete] engine = ``engine`` (None: as the scenario says)."""
-    return scenario if engine is None else scenario.with_updates({"discrete.engine": engine})
 
 
 def _add_engine(parser, what):

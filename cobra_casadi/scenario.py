@@ -6,6 +6,7 @@ Scenario.from_toml(path), Scenario.from_dict(data), Scenario(...)   build and va
 Ring, Slope, Initial, Input, Run                                    its tables.
 field_names()                                                       every dotted field name.
 Scenario.with_updates({"input.t0": 2.5, ...})                        a modified copy (sweeps).
+Scenario.with_engine(engine)                                         the ``--engine`` option.
 Scenario.signal_vector(), .params(), .initial_state()                what the Functions take.
 shape_signal(t, signal)                                              b, ḃ, b̈ at times t.
 
@@ -177,6 +178,10 @@ class Scenario:
                 )
             data[table][leaf] = value
         return Scenario.from_dict(data)
+
+    def with_engine(self, engine: str | None) -> "Scenario":
+        """Copy with [discrete] engine = ``engine`` (None: as this scenario says)."""
+        return self if engine is None else self.with_updates({"discrete.engine": engine})
 
     # --- checks -------------------------------------------------------------------------------
     def validate(self) -> None:

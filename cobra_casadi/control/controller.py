@@ -114,9 +114,7 @@ class Controller:
         # the appended input holds ḃ (b̈ = 0) unless that would take b out of its band
         u_last = np.array([ocp.safety.shape_safe(zN, 0.0), 0.0])
         z_new = np.array(ocp.step(zN, u_last)).ravel()
-        if not (
-            np.all(np.isfinite(z_new)) and np.all(z_new >= ocp.z_lb) and np.all(z_new <= ocp.z_ub)
-        ):
+        if not ocp.inside(z_new):
             z_new = zN.copy()
         U2 = np.vstack([U[1:], u_last])
         Z2 = np.vstack([Z[1:], z_new])

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ..geometry import unwrap
 from ..scenario import Scenario
 from .controller import Controller
 from .model import z_from_x
@@ -68,7 +69,7 @@ def run_closed_loop(
     ocp = controller.ocp
     dt = ocp.dt
     n_steps = int(math.ceil(duration / dt - 1e-9))
-    sim = make_plant(plant, scenario, dt, b_range=ocp.settings.band(scenario.ring.perimeter))
+    sim = make_plant(plant, scenario, dt, b_range=ocp.band)
     pieces, steps = (
         [],
         {
@@ -108,7 +109,7 @@ def run_closed_loop(
             t = k * dt
             x, b, db = sim.estimated_state()
             if psi_prev is not None:  # the heading never wraps for the controller
-                x[1] += 2 * math.pi * round((psi_prev - x[1]) / (2 * math.pi))
+                x[1] = unwrap(x[1], psi_prev)
             psi_prev = x[1]
             u, info = controller(z_from_x(x, b, db), t, ref)
             try:

@@ -56,8 +56,9 @@ class PostureFit:
         f = load_model().function(f"posture_{mass_model}")
         self.lo, self.hi = lo, hi
         check_b = np.linspace(lo, hi, POSTURE_FIT_CHECKS)
-        ref = np.array([np.array(f(b, 1.0, mass, perimeter)[2]).ravel() for b in check_b])
-        dref = np.array([np.array(f(b, 1.0, mass, perimeter)[3]).ravel() for b in check_b])
+        outputs = [f(b, 1.0, mass, perimeter) for b in check_b]
+        ref = np.array([np.array(o[2]).ravel() for o in outputs])
+        dref = np.array([np.array(o[3]).ravel() for o in outputs])
         scale, dscale = np.abs(ref).max(), np.abs(dref).max()
         s_check = self._s(check_b)
         for deg in POSTURE_FIT_DEGREES:

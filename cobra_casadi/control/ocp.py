@@ -4,8 +4,9 @@ Public entry point
 ------------------
 HeadingOCP(scenario, settings)   .rhs, .step, .step_path, .outputs, .path (CasADi Functions of the
                                  prediction model), .nlp() (the multiple-shooting NLP),
-                                 .initial_guess(z0, u), .split(w) / .join(Z, U), .lbw / .ubw, and
-                                 .safety (the SafetyFilter behind it, cobra_casadi.control.safety).
+                                 .initial_guess(z0, u), .inside(z), .split(w) / .join(Z, U),
+                                 .lbw / .ubw, and .safety (the SafetyFilter behind it,
+                                 cobra_casadi.control.safety).
 
 State z = [θ, ψ, θ̇, ψ̇, φ̇, b, ḃ] (the tumbling state without φ, p_cx, p_cy, which no
 right-hand side depends on, plus the shape state), input u = [b̈, slack] (b̈ in m/s², held
@@ -239,6 +240,10 @@ class HeadingOCP:
             f += (-1.0 if objective == "max" else 1.0) * (Z[N][1] - math.pi)
         return {"x": w, "p": p, "f": f, "g": ca.vertcat(*g)}, np.array(lbg), np.array(ubg), eq
 
+    def inside(self, z) -> bool:
+        """z is finite and inside the state box [z_lb, z_ub]."""
+        return bool(np.all(np.isfinite(z)) and np.all(z >= self.z_lb) and np.all(z <= self.z_ub))
+
     def initial_guess(self, z0, u=None) -> np.ndarray:
         """A dynamically consistent guess: the model rolled out from z0 under u (default 0).
         Where the rollout leaves the state boxes (a plan's inputs can tip the open-loop model
@@ -252,10 +257,6 @@ class HeadingOCP:
             U[k, 1] = 0.0
             if inside:
                 z_next = np.array(self.step(Z[-1], U[k])).ravel()
-                inside = bool(
-                    np.all(np.isfinite(z_next))
-                    and np.all(z_next >= self.z_lb)
-                    and np.all(z_next <= self.z_ub)
-                )
+                inside = self.inside(z_next)
             Z.append(z_next if inside else Z[-1].copy())
         return self.join(np.array(Z), U)

@@ -26,7 +26,6 @@ class SafetyFilter:
     """The checks of one HeadingOCP (its settings, band, N_min and prediction model)."""
 
     def __init__(self, ocp):
-        self.ocp = ocp
         self.settings = s = ocp.settings
         self.band, self.n_min, self.dt = ocp.band, ocp.n_min, ocp.dt
         # the filter's model: RK4 substeps of dt/force_checks and the contact forces

@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from cobra_build import MASS_MODELS
+
 SOLVERS = ("rti", "ipopt", "fatrop")
 POSTURES = ("fit", "exact")
 QP_MODES = ("speed_abs", "speed", "balance", "robust")
@@ -194,7 +196,7 @@ class MPCSettings:
             )
         if self.posture not in POSTURES:
             raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
-        if self.mass_model not in ("", "arc", "angle"):
+        if self.mass_model not in ("", *MASS_MODELS):
             raise ValueError(
                 f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle"
             )
