@@ -88,9 +88,10 @@ class Model:
     manifest: dict
     compiled: bool
     libraries: dict | None  # {library stem: path of the compiled library}
+    directory: Path | None = None  # where functions.json (the serialized SX) is
     _functions: dict = field(default_factory=dict)
     _sx: dict = field(default_factory=dict)
-    _serialized: dict = field(default_factory=dict)
+    _serialized: dict | None = None  # read at the first sx(): 16 MB a compiled run never needs
     _maps: dict = field(default_factory=dict)
 
     @property
@@ -113,6 +114,8 @@ class Model:
 
     def sx(self, name: str) -> ca.Function:
         if name not in self._sx:
+            if self._serialized is None:
+                self._serialized = json.loads((self.directory / "functions.json").read_text())
             if name not in self._serialized:
                 raise KeyError(f"no generated function {name!r}; have {', '.join(self.names)}")
             self._sx[name] = ca.Function.deserialize(self._serialized[name])
@@ -257,10 +260,7 @@ def load_model(directory: Path | None = None, *, compiled: bool = True) -> Model
                 raise ModelOutOfDate(
                     f"{c_path} is missing or differs from its manifest: run `make derive`"
                 )
-        serialized = json.loads((gen / "functions.json").read_text())
         libs = _compile_missing(gen, manifest) if compiled else None
-        model = Model(
-            manifest=manifest, compiled=libs is not None, libraries=libs, _serialized=serialized
-        )
+        model = Model(manifest=manifest, compiled=libs is not None, libraries=libs, directory=gen)
         _CACHE[key] = model
         return model

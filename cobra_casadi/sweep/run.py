@@ -9,7 +9,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..figures.sweep import plot_sweep
 from ..output import write_atomic
 from .executors import Execution, dask_executor, local_executor
 from .spec import STATUSES, Sweep, load_sweep
@@ -116,7 +115,12 @@ def run_sweep(sweep: Sweep, out, execution: Execution = Execution()) -> SweepRes
                     bar.close()
     wall = time.perf_counter() - t_start
     table = assemble(out, sweep, table_schema)
-    figures = plot_sweep(sweep, table, out) if execution.figures else []
+    if execution.figures:
+        from ..figures.sweep import plot_sweep  # pyplot is not loaded into the workers
+
+        figures = plot_sweep(sweep, table, out)
+    else:
+        figures = []
     return SweepResult(
         table=table,
         out=out,
