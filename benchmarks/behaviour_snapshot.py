@@ -44,7 +44,7 @@ def _numeric(d, prefix="") -> dict:
             out.update(_numeric(v, key + "."))
         elif isinstance(v, (bool, np.bool_)):
             out[key] = float(v)
-        elif isinstance(v, (int, float, np.floating, np.integer)) and v is not None:
+        elif isinstance(v, (int, float, np.floating, np.integer)):
             out[key] = float(v)
         elif isinstance(v, np.ndarray) and v.dtype.kind in "fiub":
             out[key] = v.astype(float)

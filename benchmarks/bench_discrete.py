@@ -52,14 +52,14 @@ def _met(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
-def _engines(pair) -> None:
+def _engines(pair, twins) -> None:
     print("PyBullet ring (paper's law, defaults) against the twin, and against half its step:")
     print(
         f"{'run':<16} {'heading RMS':>11} {'max':>7} {'at 4 s':>8} {'tilt RMS':>9} {'speed':>8}   "
         "cost s/sim s"
     )
     for name, sc in pair.items():
-        twin, pb = _run(sc, **{"discrete.engine": "twin"}), _run(sc)
+        twin, pb = twins[name], _run(sc)
         d = _diff(pb, twin)
         goals = d["rms"] <= 0.3 and d["max"] <= 0.5 and d["tilt"] <= 0.5 and abs(d["speed"]) <= 0.01
         print(
@@ -127,7 +127,8 @@ def _free_flight() -> None:
     )
 
 
-def _twin_sensitivity(sc: Scenario) -> None:
+def _twin_sensitivity(sc: Scenario, paper, casc) -> None:
+    """``paper``: the twin's run of ``sc``; ``casc``: the cascade 'angle' model's."""
     print("Twin sensitivity (paper impulse run, 4 s; the paper's values first):")
     print(
         f"{'variant':<24} {'heading':>9} {'tilt':>8} {'speed':>7} {'loaded':>7} {'pivot RMS':>10} "
@@ -147,30 +148,28 @@ def _twin_sensitivity(sc: Scenario) -> None:
         ("k = 1e5", {"discrete.contact_stiffness": 1e5}),
     ]
     for label, upd in rows:
-        r = _run(sc, **{"discrete.engine": "twin", **upd})
+        r = _run(sc, **{"discrete.engine": "twin", **upd}) if upd else paper
         print(
             f"{label:<24} {r['heading_deg'][-1]:>+8.2f}° {r['tilt_deg'][-1]:>+7.2f}° "
             f"{r['speed'][-1]:>7.3f} {np.mean(r['contacts']):>7.2f} "
             f"{np.sqrt(np.mean(r['pivot_torque'] ** 2)):>9.3f} {r.stats['wall_per_sim_s']:>6.2f}s"
         )
-    casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
     print(
         f"{'cascade angle':<24} {casc['heading_deg'][-1]:>+8.2f}° {casc['tilt_deg'][-1]:>+7.2f}° "
         f"{casc['speed'][-1]:>7.3f}"
     )
 
 
-def _continuum(sc: Scenario) -> None:
+def _continuum(sc: Scenario, casc) -> None:
+    """``casc``: the cascade 'angle' model's run of ``sc``."""
     from cobra_casadi.validation import continuum_scenario
 
-    casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
-    twin = sc.with_updates({"discrete.engine": "twin"})
     print(
         "Continuum sequence (k ∝ N³, c ∝ N^1.5, w ∝ N⁻³, r_s = 0, v_c = 1e-4, no hub) against the "
         "cascade 'angle' model:"
     )
     for n in (150, 300, 600, 1200, 2400, 4800):
-        r = simulate_twin_quiet(continuum_scenario(twin, n))
+        r = _run(continuum_scenario(sc, n))
         dh = r["heading_deg"] - np.interp(r.t, casc.t, casc["heading_deg"])
         print(
             f"  N = {n:>4}: heading at 4 s {r['heading_deg'][-1]:+.3f}° (cascade "
@@ -180,19 +179,14 @@ def _continuum(sc: Scenario) -> None:
         )
 
 
-def simulate_twin_quiet(sc: Scenario):
-    from cobra_sim.twin import simulate_twin
-
-    return simulate_twin(sc, progress=False)
-
-
 def run() -> None:
     sc = _paper()
     pair = {
         "impulse": sc,
         "no input": sc.with_updates({"input.kind": "constant", "name": "paper_no_input"}),
     }
-    twin = _run(sc, **{"discrete.engine": "twin"})
+    twins = {name: _run(p, **{"discrete.engine": "twin"}) for name, p in pair.items()}
+    twin = twins["impulse"]
     tight = _run(sc, **{"discrete.engine": "twin", "discrete.rtol": 1e-8, "discrete.atol": 1e-10})
     d = _diff(twin, tight)
     print(
@@ -203,10 +197,11 @@ def run() -> None:
         f"heading, {100 * abs(d['speed']):.4f} % in speed; window {2 * twin.stats['window'] + 1} "
         f"elements, {twin.stats['steps']} CVODES steps"
     )
-    _engines(pair)
+    _engines(pair, twins)
     _free_flight()
-    _twin_sensitivity(sc)
-    _continuum(sc)
+    casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
+    _twin_sensitivity(sc, twin, casc)
+    _continuum(sc, casc)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
+from paper import paper
 
-from cobra_build import REPO
 from cobra_casadi.discrete_settings import DiscreteSettings
 from cobra_casadi.geometry import ellipse_radius, gimbal
 from cobra_casadi.model import load_model
-from cobra_casadi.scenario import GRAVITY, Scenario
+from cobra_casadi.scenario import GRAVITY
 from cobra_sim.contact import (
     contact_law,
     contact_window,
@@ -126,10 +126,6 @@ def test_lattice_phase_puts_an_element_at_the_lowest_point(n):
     assert -math.pi / n < phi <= math.pi / n + 1e-15
     s = 2 * math.pi * np.arange(n) / n + phi
     assert np.min(np.abs(np.sin(s) + 1)) < 1e-14
-
-
-def paper(**updates) -> Scenario:
-    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(updates)
 
 
 def test_the_springs_alone_carry_the_weight_at_the_start():

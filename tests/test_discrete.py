@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from paper import circle_straight, paper
 
 from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
@@ -26,20 +27,6 @@ from cobra_sim.contact import EXTRA_COLUMNS, ring_start
 from cobra_sim.ring import DiscreteRing, scenario_shape, simulate_discrete
 
 SLOPE = math.radians(15.0)
-
-
-def paper(**updates) -> Scenario:
-    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(updates)
-
-
-def circle_straight(**updates) -> Scenario:
-    base = {
-        "initial.heading_rate": 0.0,
-        "run.duration": 1.0,
-        "run.output_dt": 0.02,
-        "discrete.elements": 150,
-    }
-    return Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates({**base, **updates})
 
 
 # --- settings and geometry (no PyBullet) -------------------------------------------------------
@@ -184,8 +171,8 @@ def test_circle_rolls_straight_down_with_the_no_slip_acceleration():
     ideal = GRAVITY * math.sin(SLOPE) / (1 + I3 / (m * rc**2))
     assert ideal == pytest.approx(1.318, abs=0.002)
     assert accel == pytest.approx(ideal, rel=0.02)
-    # rolling without slip: CoM speed = spin rate × contact radius
-    assert np.allclose(v[keep], traj["spin_rate"][keep] * rc, rtol=0.02)
+    # rolling without slip: CoM speed = spin rate × contact radius (measured within 3.4e-4)
+    assert np.allclose(v[keep], traj["spin_rate"][keep] * rc, rtol=0.01)
     # friction pushes up the slope (−x), no sideways force, heading and tilt stay zero
     assert np.mean(traj["friction_x"][keep]) < -0.3 * m * GRAVITY * math.sin(SLOPE)
     assert np.max(np.abs(traj["heading_deg"])) < 0.1 and np.max(np.abs(traj["tilt_deg"])) < 0.1

@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from paper import short_pair
 
 from cobra_build import REPO
 
@@ -57,12 +58,7 @@ def test_the_derivation_imports_no_runtime_and_the_core_no_ring():
 
 @pytest.mark.slow
 def test_a_simulate_a_closed_loop_and_a_validate_run_load_no_sympy(tmp_path):
-    pair = []
-    for name in ("paper_impulse", "paper_no_input"):
-        text = (REPO / "scenarios" / f"{name}.toml").read_text()
-        text = text.replace("duration = 4.0", "duration = 0.3").replace("t0 = 2.0", "t0 = 0.15")
-        (tmp_path / f"{name}.toml").write_text(text)
-        pair.append(str(tmp_path / f"{name}.toml"))
+    pair = short_pair(tmp_path, duration=0.3, t0=0.15, elements=None)
     code = f"""
 import sys
 from cobra_casadi import Scenario, simulate

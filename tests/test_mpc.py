@@ -509,7 +509,7 @@ def test_readme_mpc_table_is_valid():
 
 
 @pytest.mark.slow
-def test_the_twin_is_a_discrete_plant_too(tmp_path, capsys):
+def test_the_twin_is_a_discrete_plant_too(tmp_path):
     """`cobra mpc --plant discrete --engine twin`: the controller steers the engine-free twin."""
     from cobra_casadi.cli import main as cli_main
 

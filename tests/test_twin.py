@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+from paper import circle_straight
+from paper import paper as paper_impulse
 
 from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
@@ -15,18 +17,17 @@ from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import GRAVITY, Scenario
 from cobra_casadi.simulate import simulate
 from cobra_casadi.trajectory import CSV_COLUMNS
+from cobra_casadi.validation import continuum_scenario
 from cobra_sim.contact import EXTRA_COLUMNS
 from cobra_sim.ring import scenario_shape
-from cobra_sim.twin import TwinRing, WindowTooSmall, simulate_twin
+from cobra_sim.twin import SAMPLE_DT, TwinRing, WindowTooSmall, simulate_twin
 
 SLOPE = math.radians(15.0)
 
 
 def paper(**updates) -> Scenario:
-    base = {"discrete.engine": "twin"}
-    return Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(
-        {**base, **updates}
-    )
+    """The paper's impulse scenario on the twin."""
+    return paper_impulse(**{"discrete.engine": "twin", **updates})
 
 
 def element_positions(ring: TwinRing) -> np.ndarray:
@@ -83,7 +84,9 @@ def test_free_flight_keeps_momentum_and_angular_momentum_while_the_shape_changes
         assert momentum == pytest.approx(sc.ring.mass * (v0 + g * t), rel=1e-6, abs=1e-6)
         assert np.linalg.norm(H - H0) < 1e-5 * np.linalg.norm(H0)
         assert state[9:12] == pytest.approx(H0, rel=1e-12)
-    assert TwinRing(sc).lift_off_time is None  # nothing touched before the first step
+    assert ring0.lift_off_time is None  # nothing to judge before the first step
+    ring0.step_to(0.3, scenario_shape(sc))
+    assert ring0.lift_off_time == pytest.approx(SAMPLE_DT)  # in the air from the first sample
 
 
 def test_a_rigid_circle_spinning_in_free_flight_keeps_H_to_the_tolerance():
@@ -141,12 +144,9 @@ def test_heading_at_4_s_moves_less_than_a_hundredth_of_a_degree_from_rtol_1e6_to
 
 def test_a_stiff_circle_rolls_with_the_no_slip_acceleration_of_its_outer_radius():
     """g sin α / (1 + I3/(m r_c²)), r_c = r + r_s: a stiff contact (small patch), small v_c."""
-    sc = Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates(
-        {
+    sc = circle_straight(
+        **{
             "discrete.engine": "twin",
-            "initial.heading_rate": 0.0,
-            "run.duration": 1.0,
-            "run.output_dt": 0.02,
             "discrete.contact_stiffness": 1e6,
             "discrete.contact_damping": 3e2,
             "discrete.critical_velocity": 1e-4,
@@ -177,29 +177,11 @@ def test_the_continuum_limit_approaches_the_cascade_angle_model():
     """N up with k ∝ N³, c ∝ N^1.5, w ∝ N⁻³ (the patch shrinks faster than the spacing, so it
     keeps one or two elements and its pivot torque vanishes), r_s = 0, v_c = 1e-4, no hub:
     the twin's heading error against the cascade 'angle' model falls with every doubling."""
-    sc = paper(
-        **{
-            "run.duration": 1.0,
-            "discrete.sphere_radius": 0.0,
-            "discrete.critical_velocity": 1e-4,
-            "discrete.hub_mass": 1e-6,
-        }
-    )
+    sc = paper(**{"run.duration": 1.0})
     cascade = simulate(sc.with_updates({"ring.mass_model": "angle"}))
     errors = []
     for n in (600, 1200, 2400):
-        f = n / 150
-        run = simulate_twin(
-            sc.with_updates(
-                {
-                    "discrete.elements": n,
-                    "discrete.contact_stiffness": 1e4 * f**3,
-                    "discrete.contact_damping": 1e3 * f**1.5,
-                    "discrete.transition_width": 1e-3 / f**3,
-                }
-            ),
-            progress=False,
-        )
+        run = simulate_twin(continuum_scenario(sc, n), progress=False)
         errors.append(float(np.max(np.abs(run["heading_deg"] - cascade["heading_deg"]))))
     assert errors[0] > errors[1] > errors[2], errors
     assert errors[2] < 0.5 and errors[2] < errors[0] / 3, errors

@@ -7,8 +7,8 @@ from __future__ import annotations
 import json
 
 import pytest
+from paper import short_pair
 
-from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
 from cobra_casadi.validation import (
     DEFAULT_THRESHOLDS,
@@ -33,17 +33,6 @@ FIGURES = (
     "box.png",
     "tall.png",
 )
-
-
-def short_pair(folder):
-    paths = []
-    for name in ("paper_impulse", "paper_no_input"):
-        text = (REPO / "scenarios" / f"{name}.toml").read_text()
-        text = text.replace("duration = 4.0", "duration = 0.6").replace("t0 = 2.0", "t0 = 0.3")
-        path = folder / f"{name}.toml"
-        path.write_text(text + "\n[discrete]\nelements = 26\n")
-        paths.append(str(path))
-    return paths
 
 
 def test_repo_thresholds_parse_and_explain_themselves():
