@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
 OUT ?= out
 
-.PHONY: all derive validate lint test test-fast bench mpc sweep-demo clean
+.PHONY: all derive validate lint test test-fast bench mpc sweep-demo validity example clean
 
 all: validate
 
@@ -49,6 +49,14 @@ mpc: derive
 ## sweep-demo: impulse timing x amplitude map -> $(OUT)/sweep
 sweep-demo: derive
 	rm -rf $(OUT)/sweep && $(PY) -m cobra_casadi sweep sweeps/impulse_timing_amplitude.toml --out $(OUT)/sweep
+
+## validity: where the cascade model agrees with the twin ring, b0 x amplitude -> $(OUT)/validity
+validity: derive
+	rm -rf $(OUT)/validity && $(PY) -m cobra_casadi sweep sweeps/validity_b0_amplitude.toml --out $(OUT)/validity
+
+## example: the worked example (examples/worked_example.py) -> $(OUT)/example
+example: derive
+	$(PY) examples/worked_example.py --out $(OUT)/example
 
 clean:
 	rm -rf $(OUT) generated/lib*.so generated/.build-* generated/.lock

@@ -3,7 +3,7 @@
 import importlib
 import sys
 
-MODULES = ("bench_model", "bench_discrete", "bench_mpc", "bench_sweep")
+MODULES = ("bench_model", "bench_discrete", "bench_mpc", "bench_sweep", "bench_validity")
 
 
 def main(argv=None) -> int:

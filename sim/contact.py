@@ -60,11 +60,13 @@ class WindowTooSmall(RuntimeError):
     """An element at the edge of the contact window touched the plane: a larger W is needed."""
 
     @classmethod
-    def at(cls, ring: str, elements: int, t: float) -> WindowTooSmall:
-        """The error of ``ring`` whose window of ``elements`` was reached at t (s)."""
+    def at(cls, ring: str, elements: int, t: float, tilt_deg: float | None = None):
+        """The error of ``ring`` whose window of ``elements`` was reached at t (s), the ring at
+        ``tilt_deg`` (deg, if known: a ring lying down lays a long patch)."""
+        tilt = "" if tilt_deg is None else f", tilt {tilt_deg:+.1f} deg"
         return cls(
             f"{ring}: an element at the edge of the {elements}-element contact window touched the "
-            f"plane at t = {t:.4f} s; the patch is wider than contact_window() estimated"
+            f"plane at t = {t:.4f} s{tilt}; the patch is wider than contact_window() estimated"
         )
 
 
@@ -109,12 +111,8 @@ def contact_law(d, ddot, v_t, law) -> np.ndarray:
     n = d.size
     v_t = np.asarray(v_t, dtype=float).reshape(n, 2)
     f = load_model().mapped("contact_law", n)
-    out = f(
-        d[None, :],
-        np.asarray(ddot, dtype=float).reshape(1, n),
-        v_t.T,
-        np.repeat(np.asarray(law, float)[:, None], n, 1),
-    )
+    # the one law column is broadcast by the map (no n copies of it)
+    out = f(d[None, :], np.asarray(ddot, dtype=float).reshape(1, n), v_t.T, np.asarray(law, float))
     return np.array(out).T
 
 

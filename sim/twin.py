@@ -142,14 +142,7 @@ class TwinRing:
         twin_output_columns (the runtime reads the names there, it never imports the derivation)."""
         n = x.shape[1]
         f = self.model.mapped(f"twin_outputs_w{self.window}", n)
-        rows = np.array(
-            f(
-                x,
-                shape,
-                np.repeat(self.params[:, None], n, 1),
-                np.repeat(self.discrete[:, None], n, 1),
-            )
-        )
+        rows = np.array(f(x, shape, self.params, self.discrete))  # the map broadcasts the columns
         return dict(zip(self.model.manifest["twin_output_columns"], rows))
 
     def integrator(self, mode: str, samples: int):
@@ -197,16 +190,20 @@ class TwinRing:
             self.b, self.db, self.ddb = float(xs[12, -1]), float(xs[13, -1]), ddb_mid
             self.x, self.t = xs[:12, -1].copy(), t1
 
-    def _absorb(self, t_start, times, x, shape, impulse):
+    def _absorb(self, t_start, times, x, shape, impulse, rows=None):
         """Fold the samples at ``times`` (states x, shapes) of the interval from ``t_start`` and its
-        impulse into the accumulators; check the window's edge."""
-        rows = self._evaluate(x, shape)
+        impulse into the accumulators; check the window's edge.  ``rows``: the samples' outputs,
+        if already evaluated (_evaluate of x and shape)."""
+        if rows is None:
+            rows = self._evaluate(x, shape)
         self._last = {k: v[-1] for k, v in rows.items()}
         clearance = rows["patch_edge_clearance"]
         self.min_window_clearance = min(self.min_window_clearance, float(clearance.min()))
         if clearance.min() <= 0:
             k = int(np.argmax(clearance <= 0))
-            raise WindowTooSmall.at("twin", 2 * self.window + 1, float(times[k]))
+            raise WindowTooSmall.at(
+                "twin", 2 * self.window + 1, float(times[k]), math.degrees(rows["tilt"][k])
+            )
         contacts = rows["patch_contacts"]
         acc = self._acc
         acc["impulse"] += impulse
@@ -405,6 +402,8 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
             )
         )
         impulse_prev = np.zeros(3)
+        # the outputs of every sample of the call at once (one mapped evaluation, not n_out)
+        outputs = ring._evaluate(xs[:12], np.vstack([b, db]))
         for j in range(n_out):
             sl = slice(j * per_out, (j + 1) * per_out)
             impulse = xs[12:15, sl.stop - 1]
@@ -414,6 +413,7 @@ def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
                 xs[:12, sl],
                 np.vstack([b[sl], db[sl]]),
                 impulse - impulse_prev,
+                {name: column[sl] for name, column in outputs.items()},
             )
             impulse_prev = impulse
             ring.x, ring.t = xs[:12, sl.stop - 1].copy(), float(sample_t[sl.stop - 1])

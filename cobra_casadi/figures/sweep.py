@@ -1,7 +1,11 @@
 """Figures of a sweep: heat maps of the input's heading effect (hatched where contact is lost)
 and line plots for one swept parameter.
 
-Public entry point: plot_sweep(sweep, table, out) -> the written paths.
+Public entry points
+-------------------
+plot_sweep(sweep, table, out) -> the written paths (a compare sweep's: figures.validity).
+heat_grid, hatch_cells, set_axes, fixed_title, varying_axes, STATUS_PATCHES   the heat maps'
+parts, shared with figures.validity.
 """
 
 from __future__ import annotations
@@ -74,20 +78,40 @@ def _plain_log_ticks(axis) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
-def _legend_handles():
+def _legend_handles(sweep: Sweep, hatched_only: bool = False):
     from matplotlib.patches import Patch
 
-    return [
-        Patch(facecolor="none", edgecolor="k", hatch="///", label="contact lost (N <= 0)"),
+    ring = sweep.model != "cascade"
+    handles = [
+        Patch(
+            facecolor="none",
+            edgecolor="k",
+            hatch="///",
+            label="ring lifted off" if ring else "contact lost (N <= 0)",
+        ),
         Patch(facecolor="0.8", edgecolor="0.4", hatch="xx", label="infeasible shape"),
-        Patch(facecolor="0.5", edgecolor="k", label="solver failed / no value"),
     ]
+    if ring:
+        handles.insert(
+            1,
+            Patch(facecolor="none", edgecolor="0.2", hatch="\\\\\\", label="ring left its window"),
+        )
+    if not hatched_only:
+        handles.append(Patch(facecolor="0.5", edgecolor="k", label="solver failed / no value"))
+    return handles
 
 
-def _heatmap(sweep: Sweep, rows: dict, ax_x: Axis, ax_y: Axis, fixed: dict, path: Path) -> None:
-    from matplotlib.colors import TwoSlopeNorm
-    from matplotlib.patches import Rectangle
+#: how a cell of each status is drawn over a heat map (None: drawn by its value)
+STATUS_PATCHES = {
+    "contact_loss": dict(fill=False, hatch="///", edgecolor="k", lw=0),
+    "window_exceeded": dict(fill=False, hatch="\\\\\\", edgecolor="0.2", lw=0),
+    "infeasible": dict(facecolor="0.8", hatch="xx", edgecolor="0.4", lw=0),
+}
 
+
+def heat_grid(rows: dict, ax_x: Axis, ax_y: Axis, fixed: dict, column: str):
+    """The cells of a heat map of ``column`` over ``ax_x`` × ``ax_y`` (other axes at ``fixed``):
+    (Z, status, (x edges, x labels), (y edges, y labels)); Z is NaN where there is no value."""
     xs, xe, xl = _coords(ax_x.values, ax_x.log)
     ys, ye, yl = _coords(ax_y.values, ax_y.log)
     xkey = sorted(ax_x.values, key=(str if xl else float))
@@ -97,26 +121,27 @@ def _heatmap(sweep: Sweep, rows: dict, ax_x: Axis, ax_y: Axis, fixed: dict, path
     sel = [i for i in range(len(rows["point"])) if all(rows[f][i] == v for f, v in fixed.items())]
     for i in sel:
         c, r = xkey.index(rows[ax_x.field][i]), ykey.index(rows[ax_y.field][i])
-        v = rows["heading_effect_deg"][i]
-        Z[r, c] = np.nan if v is None else v
+        v = rows[column][i]
+        Z[r, c] = np.nan if v is None else float(v)
         status[r, c] = rows["status"][i]
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
-    ax.set_facecolor("0.5")
-    vmax = np.nanmax(np.abs(Z)) if np.isfinite(Z).any() else 1.0
-    vmax = vmax or 1.0
-    mesh = ax.pcolormesh(
-        xe, ye, np.ma.masked_invalid(Z), cmap="RdBu_r", norm=TwoSlopeNorm(0.0, -vmax, vmax)
-    )
-    fig.colorbar(mesh, ax=ax, label="heading effect at the end (deg): with input - without")
-    for r in range(len(ys)):
-        for c in range(len(xs)):
-            kw = None
-            if status[r, c] == "contact_loss":
-                kw = dict(fill=False, hatch="///", edgecolor="k", lw=0)
-            elif status[r, c] == "infeasible":
-                kw = dict(facecolor="0.8", hatch="xx", edgecolor="0.4", lw=0)
+    return Z, status, (xe, xl), (ye, yl)
+
+
+def hatch_cells(ax, status, x, y) -> None:
+    """Hatch the cells whose status has a STATUS_PATCHES entry."""
+    from matplotlib.patches import Rectangle
+
+    (xe, _), (ye, _) = x, y
+    for r in range(status.shape[0]):
+        for c in range(status.shape[1]):
+            kw = STATUS_PATCHES.get(status[r, c])
             if kw:
                 ax.add_patch(Rectangle((xe[c], ye[r]), xe[c + 1] - xe[c], ye[r + 1] - ye[r], **kw))
+
+
+def set_axes(ax, ax_x: Axis, ax_y: Axis, x, y) -> None:
+    """Scales, ticks, labels and limits of a heat map."""
+    (xe, xl), (ye, yl) = x, y
     for axis, a, labels, setter in (
         (ax.xaxis, ax_x, xl, ax.set_xscale),
         (ax.yaxis, ax_y, yl, ax.set_yscale),
@@ -132,14 +157,35 @@ def _heatmap(sweep: Sweep, rows: dict, ax_x: Axis, ax_y: Axis, fixed: dict, path
         xlim=(xe[0], xe[-1]),
         ylim=(ye[0], ye[-1]),
     )
+
+
+def fixed_title(fixed: dict) -> str:
+    """ "field = value, ..." for the axes held fixed in a heat map."""
+    return ", ".join(
+        f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in fixed.items()
+    )
+
+
+def _heatmap(sweep: Sweep, rows: dict, ax_x: Axis, ax_y: Axis, fixed: dict, path: Path) -> None:
+    from matplotlib.colors import TwoSlopeNorm
+
+    Z, status, x, y = heat_grid(rows, ax_x, ax_y, fixed, "heading_effect_deg")
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    ax.set_facecolor("0.5")
+    vmax = np.nanmax(np.abs(Z)) if np.isfinite(Z).any() else 1.0
+    vmax = vmax or 1.0
+    mesh = ax.pcolormesh(
+        x[0], y[0], np.ma.masked_invalid(Z), cmap="RdBu_r", norm=TwoSlopeNorm(0.0, -vmax, vmax)
+    )
+    fig.colorbar(mesh, ax=ax, label="heading effect at the end (deg): with input - without")
+    hatch_cells(ax, status, x, y)
+    set_axes(ax, ax_x, ax_y, x, y)
     title = f"{sweep.name}: heading effect of the input"
     if fixed:
-        title += "\n" + ", ".join(
-            f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in fixed.items()
-        )
+        title += "\n" + fixed_title(fixed)
     ax.set_title(title, fontsize=10)
     ax.legend(
-        handles=_legend_handles(),
+        handles=_legend_handles(sweep),
         fontsize=7,
         loc="upper left",
         bbox_to_anchor=(0, -0.12),
@@ -180,6 +226,7 @@ def _lineplot(sweep: Sweep, rows: dict, axis: Axis, path: Path) -> None:
     a2.set(ylabel="minimum normal force (N)", xlabel=LABELS.get(axis.field, axis.field))
     hatched = {
         "contact_loss": dict(facecolor="none", hatch="///", edgecolor="k", lw=0),
+        "window_exceeded": dict(facecolor="none", hatch="\\\\\\", edgecolor="0.2", lw=0),
         "infeasible": dict(facecolor="0.85", hatch="xx", edgecolor="0.4", lw=0),
     }
     for j, i in enumerate(order):
@@ -196,13 +243,17 @@ def _lineplot(sweep: Sweep, rows: dict, axis: Axis, path: Path) -> None:
     if labels:
         a2.set_xticks(np.arange(len(labels)), labels)
     a1.legend(fontsize=8)
-    a2.legend(handles=a2.get_legend_handles_labels()[0] + _legend_handles()[:2], fontsize=7)
+    a2.legend(
+        handles=a2.get_legend_handles_labels()[0] + _legend_handles(sweep, hatched_only=True),
+        fontsize=7,
+    )
     fig.tight_layout()
     write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
     plt.close(fig)
 
 
-def _varying_axes(sweep: Sweep) -> list[Axis]:
+def varying_axes(sweep: Sweep) -> list[Axis]:
+    """The sweep's axes (a grid's, or those of explicit points) with more than one value."""
     if sweep.axes is not None:
         return [a for a in sweep.axes if len(a.values) > 1]
     out = []
@@ -219,7 +270,11 @@ def plot_sweep(sweep: Sweep, table, out) -> list[Path]:
     when one axis varies; for explicit points, the line plot of a single varying field."""
     out = Path(out)
     rows = table.to_pydict()
-    axes = _varying_axes(sweep)
+    if sweep.compare:
+        from .validity import plot_compare
+
+        return plot_compare(sweep, rows, out)
+    axes = varying_axes(sweep)
     paths = []
     if len(axes) == 1:
         p = out / f"heading_effect_vs_{axes[0].field}.png"

@@ -30,7 +30,8 @@ class SweepResult:
 
     table: the results (pyarrow.Table, one row per point, ordered by point).
     out: the output folder.  figures: the PNGs written.
-    points_run / runs: points and CVODES runs computed by this call (resumed chunks excluded).
+    points_run / runs: points and runs (of either model) computed by this call (resumed chunks
+      excluded).
     wall_time_s: wall time (s) from the call to the last chunk written, executor start-up
       included (runs_per_minute uses it); total_time_s adds the table and the figures;
       cpu_time_s: CPU time the workers spent in the chunks (their share of shared cores).
@@ -55,11 +56,17 @@ def run_sweep(sweep: Sweep, out, execution: Execution = Execution()) -> SweepRes
     import pyarrow.parquet as pq
     from tqdm import tqdm
 
-    if sweep.n_points > sweep.max_points and not execution.yes:
+    if sweep.n_points > sweep.point_limit and not execution.yes:
+        if sweep.point_limit < sweep.max_points:
+            bound = (
+                f"PYBULLET_MAX_POINTS = {sweep.point_limit} (a PyBullet point runs twice, ~90 s)"
+            )
+            hint = "pass --yes to run it anyway"
+        else:
+            bound = f"max_points = {sweep.max_points}"
+            hint = "pass --yes to run it anyway (or raise max_points in the sweep file)"
         raise ValueError(
-            f"sweep {sweep.name!r} has {sweep.n_points} points, more than max_points = "
-            f"{sweep.max_points}; "
-            "pass --yes to run it anyway (or raise max_points in the sweep file)"
+            f"sweep {sweep.name!r} has {sweep.n_points} points, more than {bound}; {hint}"
         )
     t_start = time.perf_counter()
     out = Path(out)
@@ -121,6 +128,10 @@ def run_sweep(sweep: Sweep, out, execution: Execution = Execution()) -> SweepRes
         figures = plot_sweep(sweep, table, out)
     else:
         figures = []
+    if sweep.compare:
+        from .validity import write_validity
+
+        write_validity(sweep, table, out, figures)
     return SweepResult(
         table=table,
         out=out,
@@ -158,9 +169,18 @@ def main_sweep(args) -> int:
     counts = ", ".join(f"{status.count(s)} {s}" for s in STATUSES if status.count(s))
     print(
         f"{sweep.name}: {sweep.n_points} points ({counts}); this run: {res.points_run} points, "
-        f"{res.runs} CVODES runs in {res.wall_time_s:.1f} s ({res.runs_per_minute:.0f} runs/min); "
+        f"{res.runs} runs in {res.wall_time_s:.1f} s ({res.runs_per_minute:.0f} runs/min); "
         f"table and figures {res.total_time_s - res.wall_time_s:.1f} s"
     )
+    if sweep.compare:
+        from .validity import classes
+
+        agree = classes(res.table, sweep.tolerance_deg).count("agrees")
+        print(
+            f"the cascade model agrees with the {sweep.model} ring (heading within "
+            f"{sweep.tolerance_deg:g} deg, effect of the same sign) at {agree} of "
+            f"{sweep.n_points} points: {Path(args.out) / 'VALIDITY.md'}"
+        )
     print(
         f"wrote {Path(args.out) / 'results.parquet'}, results.csv and {len(res.figures)} figure(s)"
     )

@@ -4,8 +4,10 @@ Public entry points
 -------------------
 load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/sweep.md).
 Sweep.from_dict(data, where, root)   the same from a dict (``root``: folder for a relative base).
-Axis, sweepable_fields(), SWEEPABLE_TABLES, STATUSES
+Axis, sweepable_fields(model), SWEEPABLE_TABLES, STATUSES, MODELS
 field_type(base, name)               the Python type of a swept field.
+PYBULLET_MAX_POINTS                  PyBullet sweeps with more points need ``--yes``.
+DEFAULT_TOLERANCE_DEG                a compare sweep's heading tolerance unless it sets one.
 grid_index(grid, t)                  the index of time t on the output grid (or None).
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
 import math
 import typing
@@ -26,15 +29,36 @@ from ..settings import coerce, read_toml
 
 #: Tables whose fields change a cascade run (discrete/mpc fields do not).
 SWEEPABLE_TABLES = ("ring", "slope", "initial", "input", "run")
-SWEEP_KEYS = ("name", "base", "grid", "points", "times", "chunk_size", "max_points")
+#: what a sweep runs: the cascade model, or one of the discrete rings (its [discrete] engine)
+MODELS = ("cascade", "twin", "pybullet")
+SWEEP_KEYS = (
+    "name",
+    "base",
+    "model",
+    "compare",
+    "tolerance_deg",
+    "grid",
+    "points",
+    "times",
+    "chunk_size",
+    "max_points",
+)
 RANGE_KEYS = ("start", "stop", "num", "scale")
-STATUSES = ("ok", "contact_loss", "infeasible", "solver_failed")
+#: window_exceeded: the ring's contact reached the edge of its contact window (a ring lying
+#: down or a patch wider than the window: the ring has left the model's domain)
+STATUSES = ("ok", "contact_loss", "window_exceeded", "infeasible", "solver_failed")
 MAX_CHUNK_POINTS = 50
+#: a PyBullet point costs ~90 s (two 4 s runs at 11 s per simulated second): more need --yes
+PYBULLET_MAX_POINTS = 8
+#: heading tolerance (deg) of a compare sweep's VALIDITY.md unless the file sets tolerance_deg
+DEFAULT_TOLERANCE_DEG = 2.0
 
 
-def sweepable_fields() -> list[str]:
-    """Dotted scenario fields a sweep may vary (every field of the tables in SWEEPABLE_TABLES)."""
-    return [f for f in field_names() if f.partition(".")[0] in SWEEPABLE_TABLES]
+def sweepable_fields(model: str = "cascade") -> list[str]:
+    """Dotted scenario fields a sweep of ``model`` may vary: every field of the tables in
+    SWEEPABLE_TABLES, and for a ring the [discrete] table's too (but its engine, the model)."""
+    tables = SWEEPABLE_TABLES if model == "cascade" else (*SWEEPABLE_TABLES, "discrete")
+    return [f for f in field_names() if f.partition(".")[0] in tables and f != "discrete.engine"]
 
 
 def field_type(base: Scenario, name: str):
@@ -48,11 +72,31 @@ def _base_value(base: Scenario, name: str):
     return getattr(getattr(base, table), leaf)
 
 
-def _check_field(name: str, where: str) -> None:
-    if name not in sweepable_fields():
-        raise ValueError(
-            f"{where}: unknown field {name!r}; valid fields: {', '.join(sweepable_fields())}"
+def _check_field(name: str, where: str, model: str) -> None:
+    if name not in sweepable_fields(model):
+        hint = (
+            ' ([discrete] fields need model = "twin" or "pybullet")'
+            if name.startswith("discrete.") and model == "cascade"
+            else ""
         )
+        raise ValueError(
+            f"{where}: unknown field {name!r}{hint}; valid fields: "
+            f"{', '.join(sweepable_fields(model))}"
+        )
+
+
+def _check_discrete(base: Scenario, fields, rows, where: str) -> None:
+    """Every combination of the sweep's [discrete] values within its bounds (ValueError naming
+    it): a ring setting out of range is a mistake in the file, not a point to report as
+    infeasible.  ``rows``: the values of ``fields``, one tuple per point (or combination)."""
+    cols = [j for j, f in enumerate(fields) if f.startswith("discrete.")]
+    for combo in dict.fromkeys(tuple(r[j] for j in cols) for r in rows):
+        updates = {fields[j]: v for j, v in zip(cols, combo)}
+        try:
+            base.with_updates(updates)
+        except ValueError as exc:
+            named = ", ".join(f"{k} = {v!r}" for k, v in updates.items())
+            raise ValueError(f"{where}: {named}: {exc}") from None
 
 
 def _flatten(table: dict, prefix: str = "") -> dict:
@@ -149,6 +193,12 @@ class Sweep:
     axes: the grid's axes (the grid is their product, the last axis varying fastest), or None
       when the sweep lists explicit ``points``.
     explicit: the explicit points (tuples of values in ``fields`` order), or () for a grid.
+    model: "cascade" (the cascade model), "twin" or "pybullet" (the discrete ring on that
+      engine: the base's [discrete] table with engine = model).
+    compare: run the cascade model *and* the ring on every point and tabulate their differences
+      (model must be a ring); VALIDITY.md states where they agree.
+    tolerance_deg: heading tolerance (deg) of a compare sweep: its agreement_time_s column and
+      VALIDITY.md's region of agreement.
     times: fixed times (s), on the base's output grid, at which the effects are also reported.
     chunk_size: points per chunk, the unit of work, of writing and of ``--resume``.
     max_points: sweeps with more points need ``--yes``.
@@ -159,6 +209,9 @@ class Sweep:
     fields: tuple
     axes: tuple | None
     explicit: tuple = ()
+    model: str = "cascade"
+    compare: bool = False
+    tolerance_deg: float = DEFAULT_TOLERANCE_DEG
     times: tuple = ()
     chunk_size: int = 1
     max_points: int = 10_000
@@ -173,6 +226,24 @@ class Sweep:
         name = data.get("name", "sweep")
         if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
             raise ValueError(f"{where}: name = {name!r} must be a non-empty string without slashes")
+        model = data.get("model", "cascade")
+        if model not in MODELS:
+            raise ValueError(f"{where}: model = {model!r}; valid: {', '.join(MODELS)}")
+        compare = data.get("compare", False)
+        if not isinstance(compare, bool):
+            raise ValueError(f"{where}: compare = {compare!r} must be true or false")
+        if compare and model == "cascade":
+            raise ValueError(
+                f"{where}: compare = true compares the cascade model with a ring: set model = "
+                '"twin" or "pybullet"'
+            )
+        tolerance = coerce(
+            data.get("tolerance_deg", DEFAULT_TOLERANCE_DEG), float, f"{where}: tolerance_deg"
+        )
+        if not (math.isfinite(tolerance) and tolerance > 0):
+            raise ValueError(f"{where}: tolerance_deg = {tolerance} must be > 0 (deg)")
+        if "tolerance_deg" in data and not compare:
+            raise ValueError(f"{where}: tolerance_deg applies to compare sweeps (compare = true)")
         base = data.get("base")
         if isinstance(base, str):
             path = Path(base)
@@ -186,6 +257,8 @@ class Sweep:
                 f'{where}: needs base = "scenario.toml" (a path) or a [base] table of scenario '
                 "tables"
             )
+        if model != "cascade":
+            base = base.with_engine(model)
         if ("grid" in data) == ("points" in data):
             raise ValueError(
                 f"{where}: give either a [grid] table or [[points]], not "
@@ -196,7 +269,7 @@ class Sweep:
                 raise ValueError(f"{where}: [grid] must be a table naming at least one field")
             axes = []
             for fname, spec in _flatten(data["grid"]).items():
-                _check_field(fname, f"{where}: [grid]")
+                _check_field(fname, f"{where}: [grid]", model)
                 axes.append(_parse_axis(fname, spec, base, f"{where}: [grid]"))
             fields, explicit, axes = tuple(a.field for a in axes), (), tuple(axes)
             n = math.prod(len(a.values) for a in axes)
@@ -211,7 +284,7 @@ class Sweep:
                 flat.append(_flatten(p))
             fields = tuple(dict.fromkeys(f for p in flat for f in p))
             for f in fields:
-                _check_field(f, f"{where}: [[points]]")
+                _check_field(f, f"{where}: [[points]]", model)
             explicit = tuple(
                 tuple(
                     coerce(p[f], field_type(base, f), f"{where}: points[{k}].{f}")
@@ -222,6 +295,16 @@ class Sweep:
                 for k, p in enumerate(flat)
             )
             axes, n = None, len(explicit)
+        if axes is not None:
+            ring_axes = [a for a in axes if a.field.startswith("discrete.")]
+            _check_discrete(
+                base,
+                [a.field for a in ring_axes],
+                list(itertools.product(*(a.values for a in ring_axes))),
+                f"{where}: [grid]",
+            )
+        else:
+            _check_discrete(base, fields, explicit, f"{where}: [[points]]")
         times = data.get("times")
         if times is None:  # whole seconds inside (0, duration) that lie on the output grid
             grid = base.output_times()
@@ -259,6 +342,9 @@ class Sweep:
             fields=fields,
             axes=axes,
             explicit=explicit,
+            model=model,
+            compare=compare,
+            tolerance_deg=tolerance,
             times=tuple(sorted(times)),
             chunk_size=chunk_size,
             max_points=max_points,
@@ -272,6 +358,14 @@ class Sweep:
             if self.axes is not None
             else len(self.explicit)
         )
+
+    @property
+    def point_limit(self) -> int:
+        """Points above which running needs --yes (max_points, and PYBULLET_MAX_POINTS on the
+        PyBullet ring)."""
+        if self.model == "pybullet":
+            return min(self.max_points, PYBULLET_MAX_POINTS)
+        return self.max_points
 
     @property
     def n_chunks(self) -> int:
@@ -300,6 +394,10 @@ class Sweep:
             "times": list(self.times),
             "chunk_size": self.chunk_size,
         }
+        if self.model != "cascade":  # (a cascade sweep's spec, and fingerprint, as before)
+            spec["sweep_model"] = self.model
+        if self.compare:
+            spec.update(compare=True, tolerance_deg=self.tolerance_deg)
         return json.loads(json.dumps(spec, default=list))
 
     def fingerprint(self) -> str:

@@ -32,11 +32,15 @@ def schema(sweep: Sweep):
         "reason": pa.string(),
         "steps": pa.int64(),
         "rhs_evaluations": pa.int64(),
+        "ring_steps": pa.int64(),
+        "heading_effect_sign_agree": pa.bool_(),
+        "lateral_effect_sign_agree": pa.bool_(),
     }
     pytype = {float: pa.float64(), int: pa.int64(), str: pa.string(), bool: pa.bool_()}
     for f in sweep.fields:
         types[f] = pytype[field_type(sweep.base, f)]
-    return pa.schema([(c, types.get(c, pa.float64())) for c in columns(sweep.fields, sweep.times)])
+    names = columns(sweep.fields, sweep.times, sweep.compare)
+    return pa.schema([(c, types.get(c, pa.float64())) for c in names])
 
 
 def task(sweep: Sweep, k: int, fingerprint: str) -> dict:
@@ -49,6 +53,9 @@ def task(sweep: Sweep, k: int, fingerprint: str) -> dict:
         "base": sweep.base.to_dict(),
         "fields": list(sweep.fields),
         "times": list(sweep.times),
+        "sweep_model": sweep.model,
+        "compare": sweep.compare,
+        "tolerance_deg": sweep.tolerance_deg,
         "first": k * sweep.chunk_size,
         "points": sweep.chunk_points(k),
     }

@@ -3,15 +3,20 @@
 Public entry points
 -------------------
 run_chunk(task) -> columns    run one chunk (a plain dict: picklable for processes and Dask).
-point_metrics(scenario, times)   the numbers one run contributes (equal to simulate()'s).
-columns(fields, times)        the results table's columns, in order.
+point_metrics(scenario, times)   the numbers one cascade run contributes (equal to simulate()'s).
+ring_point_metrics(scenario, times)   the same numbers from a run of the discrete ring.
+agreement_time(ring, cascade, until, tolerance_deg)   how long the headings stay together.
+columns(fields, times, compare)   the results table's columns, in order; COMPARE_COLUMNS.
 trajectory_metrics(t, heading, ...)   those numbers from arrays (the grid run or simulate()).
 suffix(t)                     the column-name suffix of output time t (_t2, _t2.5).
 
 Each point is the base scenario with the swept fields replaced; it runs twice: as given and as
 its no-input baseline (the same scenario with ``input.kind = "constant"``; the baseline's
 amplitude, t0 and sharpness, which a constant b ignores, are reset to the base's so that points
-differing only in them share one baseline run, cached per process).
+differing only in them share one baseline run, cached per process).  A compare sweep runs both
+in the cascade model and on the ring (four runs, the two baselines shared) and tabulates the
+ring minus the cascade model (``cobra_casadi.validation.metrics``' compare and input_effect, the
+numbers ``cobra validate`` reports for the paper's pair).
 """
 
 from __future__ import annotations
@@ -124,38 +129,95 @@ def point_metrics(scenario: Scenario, times) -> dict:
     )
 
 
+def ring_point_metrics(scenario: Scenario, times) -> dict:
+    """Run ``scenario`` on its discrete ring ([discrete] engine) and return the metrics
+    point_metrics returns for the cascade model; the contact loss is the ring's lift-off (no
+    element touching for longer than discrete.lift_off_duration), the normal force the mean
+    over each output interval.  Raises SimulationError, or WindowTooSmall (cobra_sim.contact)
+    when the contact reaches the edge of the ring's contact window."""
+    return _ring_metrics(_ring_run(scenario), times)
+
+
+def _ring_run(scenario: Scenario):
+    from cobra_sim.ring import simulate_discrete
+
+    return simulate_discrete(scenario, progress=False)
+
+
+def _ring_metrics(tr, times) -> dict:
+    c = tr.columns
+    return trajectory_metrics(
+        c["t"],
+        c["heading_deg"],
+        c["tilt_deg"],
+        c["normal_force"],
+        c["friction_ratio"],
+        tr.contact_loss_time,
+        tr.stats.get("steps"),
+        tr.stats.get("rhs_evaluations"),
+        times,
+    )
+
+
+def _cascade_run(scenario: Scenario):
+    from ..simulate import simulate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # on_contact_loss = "warn"
+        return simulate(scenario)
+
+
+def _pair_run(scenario: Scenario):
+    """(cascade trajectory, ring trajectory) of ``scenario``, for a compare sweep."""
+    return _cascade_run(scenario), _ring_run(scenario)
+
+
 #: per-process caches: the no-input baselines points share, and the base scenarios of the sweeps
-#: this worker has seen (a Dask worker may serve many sweeps), both least-recently-used
+#: this worker has seen (a Dask worker may serve many sweeps), both least-recently-used; a
+#: compare baseline holds two trajectories (~0.2 MB), so fewer of them are kept
 _BASELINES = _LRU(4096)
+_PAIR_BASELINES = _LRU(64)
 _BASES = _LRU(16)
 _RUN_LOCK = threading.Lock()  # one CasADi run at a time per process (Dask workers may have threads)
 
 
-def _baseline_metrics(sc: Scenario, base: Scenario, times):
-    """(metrics or SimulationError, ran) of the no-input baseline of ``sc``, cached per process.
+def _baseline(sc: Scenario, base: Scenario, run, key, cache):
+    """(run(baseline) or the exception it raised, ran) for the no-input baseline of ``sc``,
+    cached per process under ``key`` (with the baseline's tables).
 
     The baseline is ``sc`` with input.kind = "constant" and the input's amplitude, t0 and
     sharpness (which a constant b ignores) set to the base's, so points differing only in
     them share it; the Scenario is built only when the cache misses."""
+    from cobra_sim.contact import WindowTooSmall
 
     d = sc.to_dict()
     u = base.input
     d["input"].update(kind="constant", amplitude=u.amplitude, t0=u.t0, sharpness=u.sharpness)
-    key = (json.dumps({k: d[k] for k in SWEEPABLE_TABLES}, sort_keys=True), times)
-    value = _BASELINES.get(key)
+    tables = (*SWEEPABLE_TABLES, "discrete")
+    key = (json.dumps({k: d[k] for k in tables}, sort_keys=True), key)
+    value = cache.get(key)
     if value is not None:
         return value, False
     try:
-        value = point_metrics(Scenario.from_dict(d), times)
-    except SimulationError as exc:
+        value = run(Scenario.from_dict(d))
+    except (SimulationError, WindowTooSmall) as exc:
         value = exc
-    _BASELINES.put(key, value)
+    cache.put(key, value)
     return value, True
+
+
+def _failure(exc, who: str) -> dict:
+    """The status and reason of a run that raised ``exc``."""
+    from cobra_sim.contact import WindowTooSmall
+
+    status = "window_exceeded" if isinstance(exc, WindowTooSmall) else "solver_failed"
+    return {"status": status, "reason": f"{who}: {exc}"}
 
 
 def run_chunk(task: dict) -> dict:
     """Run one chunk (a plain dict, see ``_task``) in this process; returns its rows as columns
-    plus ``_runs`` (CVODES runs done), ``_wall`` and ``_cpu`` (s).  Used by every executor."""
+    plus ``_runs`` (runs done, of either model), ``_wall`` and ``_cpu`` (s).  Used by every
+    executor."""
     from ..model import load_model
 
     mine = load_model().manifest.get("c_sha256")
@@ -173,57 +235,155 @@ def run_chunk(task: dict) -> dict:
             _BASES.put(task["fingerprint"], base)
         times = tuple(task["times"])
         rows, runs = [], 0
+        point = _compare_point if task["compare"] else _effect_point
         for i, values in enumerate(task["points"]):
             t0 = time.perf_counter()
             row = {"point": task["first"] + i, **dict(zip(task["fields"], values))}
             try:
                 sc = base.with_updates(dict(zip(task["fields"], values)))
             except ValueError as exc:
-                rows.append(
-                    {
-                        **row,
-                        "status": "infeasible",
-                        "reason": str(exc),
-                        "wall_time_s": time.perf_counter() - t0,
-                    }
-                )
-                continue
-            want = (*times, float(sc.output_times()[-1]))
-            try:
-                m = point_metrics(sc, want)
-                runs += 1
-            except SimulationError as exc:
-                runs += 1
-                rows.append(
-                    {
-                        **row,
-                        "status": "solver_failed",
-                        "reason": f"input run: {exc}",
-                        "wall_time_s": time.perf_counter() - t0,
-                    }
-                )
-                continue
-            bm, ran = _baseline_metrics(sc, base, want)
-            runs += ran
-            row.update(_row(m, bm, times))
+                row.update(status="infeasible", reason=str(exc))
+            else:
+                want = (*times, float(sc.output_times()[-1]))
+                ran = point(row, sc, base, want, times, task)
+                runs += ran
             row["wall_time_s"] = time.perf_counter() - t0
             rows.append(row)
-        cols = {name: [r.get(name) for r in rows] for name in columns(task["fields"], times)}
+        names = columns(task["fields"], times, task["compare"])
+        cols = {name: [r.get(name) for r in rows] for name in names}
         cols["_runs"], cols["_wall"] = runs, time.perf_counter() - t_chunk
         cols["_cpu"] = time.process_time() - cpu_chunk
         return cols
+
+
+def _effect_point(row: dict, sc: Scenario, base: Scenario, want, times, task: dict) -> int:
+    """Fill ``row`` with the input's effect in the sweep's model at point ``sc``; returns the runs
+    done."""
+    from cobra_sim.contact import WindowTooSmall
+
+    model = task["sweep_model"]
+    metrics = point_metrics if model == "cascade" else ring_point_metrics
+    try:
+        m = metrics(sc, want)
+    except (SimulationError, WindowTooSmall) as exc:
+        row.update(_failure(exc, "input run"))
+        return 1
+    bm, ran = _baseline(sc, base, lambda s: metrics(s, want), (model, want), _BASELINES)
+    row.update(_row(m, bm, times, "normal force <= 0" if model == "cascade" else "lift-off"))
+    return 1 + ran
+
+
+def _compare_point(row: dict, sc: Scenario, base: Scenario, want, times, task: dict) -> int:
+    """Fill ``row`` with the ring minus the cascade model at point ``sc``; returns the runs done
+    (a cascade run and a ring run count one each)."""
+    from cobra_sim.contact import WindowTooSmall
+
+    runs = 0
+    try:
+        cascade = _cascade_run(sc)
+        runs += 1
+        ring = _ring_run(sc)
+        runs += 1
+    except (SimulationError, WindowTooSmall) as exc:
+        row.update(_failure(exc, "input run"))
+        return runs + 1
+    pair, ran = _baseline(sc, base, _pair_run, (task["sweep_model"], "pair"), _PAIR_BASELINES)
+    row.update(_compare_row(cascade, ring, pair, times, task["tolerance_deg"]))
+    return runs + 2 * ran
+
+
+def agreement_time(ring, cascade, until: float, tolerance_deg: float) -> float:
+    """How long (s) the ring's heading stays within ``tolerance_deg`` of the cascade model's:
+    the last output time before |ring − cascade| first exceeds it (``until``, the end of the
+    compared span, if it never does)."""
+    t = cascade.t[cascade.t <= until + 1e-9]
+    dh = np.interp(t, ring.t, ring["heading_deg"]) - cascade["heading_deg"][: t.size]
+    over = np.flatnonzero(np.abs(dh) > tolerance_deg)
+    return float(until if over.size == 0 else t[max(over[0] - 1, 0)])
+
+
+def _compare_row(cascade, ring, baseline, times, tolerance) -> dict:
+    from ..validation.metrics import compare, input_effect
+
+    row = {"status": "ok", "reason": ""}
+    d = compare(ring, cascade)
+    row.update(
+        agreement_time_s=agreement_time(ring, cascade, d["compared_until_s"], tolerance),
+        compared_until_s=d["compared_until_s"],
+        heading_diff_final_deg=d["heading_final_deg"],
+        heading_diff_rms_deg=d["heading_rms_deg"],
+        heading_diff_max_deg=d["heading_max_deg"],
+        tilt_diff_rms_deg=d["tilt_rms_deg"],
+        com_deviation_final_rel=d["com_deviation_final_rel"],
+        speed_diff_final_rel=d["speed_final_rel"],
+        cascade_heading_deg=float(cascade["heading_deg"][-1]),
+        ring_heading_deg=float(ring["heading_deg"][-1]),
+        cascade_min_normal_force_N=_finite(float(np.min(cascade["normal_force"]))),
+        ring_min_normal_force_N=_finite(float(np.nanmin(ring["normal_force"]))),
+        cascade_contact_loss_time_s=cascade.contact_loss_time,
+        ring_lift_off_time_s=ring.contact_loss_time,
+        ring_lift_off_fraction=_finite(float(np.nanmean(ring["lift_off"]))),
+        ring_steps=ring.stats.get("steps"),
+    )
+    for t in times:  # the heading difference at the fixed times (None after a contact loss)
+        k = grid_index(cascade.t, t)
+        row[f"heading_diff_deg{suffix(t)}"] = (
+            None
+            if k is None or t > d["compared_until_s"] + 1e-9
+            else float(np.interp(t, ring.t, ring["heading_deg"]) - cascade["heading_deg"][k])
+        )
+    reasons = [
+        f"{who}: {what} at t = {tc:.6g} s"
+        for who, tr, what in (
+            ("cascade", cascade, "normal force <= 0"),
+            ("ring", ring, "lift-off"),
+        )
+        if (tc := tr.contact_loss_time) is not None
+    ]
+    if isinstance(baseline, Exception):
+        row.update(_failure(baseline, "baseline"))
+        return row
+    base_cascade, base_ring = baseline
+    reasons += [
+        f"baseline {who}: {what} at t = {tc:.6g} s"
+        for who, tr, what in (
+            ("cascade", base_cascade, "normal force <= 0"),
+            ("ring", base_ring, "lift-off"),
+        )
+        if (tc := tr.contact_loss_time) is not None
+    ]
+    if reasons:
+        row.update(status="contact_loss", reason="; ".join(reasons))
+    b = compare(base_ring, base_cascade)
+    row.update(
+        baseline_heading_diff_final_deg=b["heading_final_deg"],
+        baseline_heading_diff_rms_deg=b["heading_rms_deg"],
+    )
+    effects = {
+        "cascade": input_effect(cascade, base_cascade),
+        "ring": input_effect(ring, base_ring),
+    }
+    for who, e in effects.items():
+        row[f"{who}_heading_effect_deg"] = e["heading_effect_mean_deg"]
+        row[f"{who}_lateral_effect_m"] = e["lateral_effect_final_m"]
+    for q in ("heading_effect_deg", "lateral_effect_m"):
+        row[f"{q.rsplit('_', 1)[0]}_sign_agree"] = bool(
+            np.sign(row[f"cascade_{q}"]) == np.sign(row[f"ring_{q}"])
+        )
+    return row
 
 
 def _diff(a, b):
     return None if a is None or b is None else a - b
 
 
-def _row(m: dict, bm, times) -> dict:
-
+def _row(m: dict, bm, times, loss: str) -> dict:
+    """An effect row from the input run's and the baseline's metrics; ``loss``: what a contact
+    loss is in this model (the cascade's N <= 0, a ring's lift-off)."""
     row = {"status": "ok", "reason": ""}
     reasons = []
     if m["contact_loss"] is not None:
-        reasons.append(f"input run: normal force <= 0 at t = {m['contact_loss']:.6g} s")
+        reasons.append(f"input run: {loss} at t = {m['contact_loss']:.6g} s")
     row.update(
         heading_deg=m["heading"][-1],
         min_normal_force_N=m["min_normal"],
@@ -233,11 +393,11 @@ def _row(m: dict, bm, times) -> dict:
         steps=m["steps"],
         rhs_evaluations=m["rhs"],
     )
-    if isinstance(bm, SimulationError):
-        row.update(status="solver_failed", reason=f"baseline: {bm}")
+    if isinstance(bm, Exception):
+        row.update(_failure(bm, "baseline"))
         return row
     if bm["contact_loss"] is not None:
-        reasons.append(f"baseline: normal force <= 0 at t = {bm['contact_loss']:.6g} s")
+        reasons.append(f"baseline: {loss} at t = {bm['contact_loss']:.6g} s")
     if reasons:
         row.update(status="contact_loss", reason="; ".join(reasons))
     suffixes = [suffix(t) for t in times] + [""]
@@ -258,8 +418,49 @@ def suffix(t: float) -> str:
     return f"_t{t:g}"
 
 
-def columns(fields, times) -> list[str]:
-    """The results table's columns, in order."""
+#: the columns of a compare sweep after the swept fields, status and reason (docs/sweep.md)
+COMPARE_COLUMNS = (
+    "heading_diff_final_deg",
+    "heading_diff_rms_deg",
+    "heading_diff_max_deg",
+    "agreement_time_s",
+    "tilt_diff_rms_deg",
+    "com_deviation_final_rel",
+    "speed_diff_final_rel",
+    "baseline_heading_diff_final_deg",
+    "baseline_heading_diff_rms_deg",
+    "cascade_heading_effect_deg",
+    "ring_heading_effect_deg",
+    "heading_effect_sign_agree",
+    "cascade_lateral_effect_m",
+    "ring_lateral_effect_m",
+    "lateral_effect_sign_agree",
+    "cascade_heading_deg",
+    "ring_heading_deg",
+    "cascade_min_normal_force_N",
+    "ring_min_normal_force_N",
+    "cascade_contact_loss_time_s",
+    "ring_lift_off_time_s",
+    "ring_lift_off_fraction",
+    "compared_until_s",
+    "ring_steps",
+    "wall_time_s",
+)
+
+
+def columns(fields, times, compare: bool = False) -> list[str]:
+    """The results table's columns, in order (an effect sweep's, or a compare sweep's)."""
+    if compare:
+        at = [f"heading_diff_deg{suffix(t)}" for t in times]
+        return [
+            "point",
+            *fields,
+            "status",
+            "reason",
+            *COMPARE_COLUMNS[:4],
+            *at,
+            *COMPARE_COLUMNS[4:],
+        ]
     eff = [f"heading_effect_deg{s}" for s in ["", *map(suffix, times)]]
     eff += [f"tilt_effect_deg{s}" for s in ["", *map(suffix, times)]]
     return [
