@@ -478,7 +478,8 @@ class DiscreteRing:
         evaluate()
         forces, patch = res["forces"], res["patch"]
         if patch[7] <= 0:
-            raise WindowTooSmall.at("discrete ring", S, self.t)
+            tilt = math.degrees(hub["euler"][0] - math.pi / 2)
+            raise WindowTooSmall.at("discrete ring", S, self.t, tilt)
         points = args["points"]
         for k in np.nonzero(forces[:, 2] > 0)[0]:
             i = idx[k // K]
