@@ -341,7 +341,37 @@ def test_a_pybullet_compare_point(tmp_path):
     assert (tmp_path / "VALIDITY.md").read_text().count("the PyBullet ring (step 0.000125 s") == 1
 
 
+@pytest.mark.slow
+def test_a_stiffer_contact_removes_the_reversal_of_the_input_effect(tmp_path):
+    # docs/validity.md: on the paper's contact (c/k = 0.1 s) the input moves the ring's CoM
+    # left where the cascade model moves it right; with k 10x (c/k = 10 ms) it goes right too
+    sw = load_sweep(REPO / "sweeps" / "validity_contact_from_paper.toml")
+    two = Sweep.from_dict(
+        {
+            "name": "two",
+            "base": {"ring": {"mass_model": "angle"}},
+            "model": "twin",
+            "compare": True,
+            "points": [
+                {"discrete.contact_stiffness": 1e4},
+                {"discrete.contact_stiffness": 1e5},
+            ],
+        }
+    )
+    assert sw.explicit[4] == (150, 0.01, 1e-3, 1e-3, 1e5, 1e3)  # the file's k x 10 point
+    paper_ring, stiff = run_sweep(two, tmp_path, Execution(workers=2, **QUIET)).table.to_pylist()
+    assert (
+        paper_ring["cascade_lateral_effect_m"] < -0.05 < 0.05 < paper_ring["ring_lateral_effect_m"]
+    )
+    assert not paper_ring["lateral_effect_sign_agree"]
+    assert stiff["ring_lateral_effect_m"] < 0 and stiff["lateral_effect_sign_agree"]
+    assert abs(stiff["ring_heading_effect_deg"]) < 0.2 < paper_ring["ring_heading_effect_deg"]
+
+
 def test_the_shipped_validity_sweeps_load():
+    for name in ("validity_contact_from_paper", "validity_contact_from_continuum"):
+        sw = load_sweep(REPO / "sweeps" / f"{name}.toml")
+        assert sw.compare and sw.model == "twin" and sw.axes is None and sw.n_points >= 7
     small = load_sweep(REPO / "sweeps" / "validity_b0_amplitude.toml")
     large = load_sweep(REPO / "sweeps" / "validity_slope_spin.toml")
     for sw in (small, large):
