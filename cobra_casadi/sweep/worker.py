@@ -89,7 +89,7 @@ def point_metrics(scenario: Scenario, times) -> dict:
     ``simulate()`` itself (contact-loss bisection, failure report).  Raises SimulationError.
     """
     from ..model import load_model
-    from ..simulate import integrate_grid, output_matrix, simulate
+    from ..simulate import integrate_grid, output_matrix
 
     grid = scenario.output_times()
     try:
@@ -112,21 +112,7 @@ def point_metrics(scenario: Scenario, times) -> dict:
                 int(stats.get("nfevals", 0)),
                 times,
             )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # on_contact_loss = "warn"
-        tr = simulate(scenario)
-    c = tr.columns
-    return trajectory_metrics(
-        c["t"],
-        c["heading_deg"],
-        c["tilt_deg"],
-        c["normal_force"],
-        c["friction_ratio"],
-        tr.contact_loss_time,
-        tr.stats["steps"],
-        tr.stats["rhs_evaluations"],
-        times,
-    )
+    return _metrics_of(_cascade_run(scenario), times)
 
 
 def ring_point_metrics(scenario: Scenario, times) -> dict:
@@ -135,7 +121,7 @@ def ring_point_metrics(scenario: Scenario, times) -> dict:
     element touching for longer than discrete.lift_off_duration), the normal force the mean
     over each output interval.  Raises SimulationError, or WindowTooSmall (cobra_sim.contact)
     when the contact reaches the edge of the ring's contact window."""
-    return _ring_metrics(_ring_run(scenario), times)
+    return _metrics_of(_ring_run(scenario), times)
 
 
 def _ring_run(scenario: Scenario):
@@ -144,7 +130,8 @@ def _ring_run(scenario: Scenario):
     return simulate_discrete(scenario, progress=False)
 
 
-def _ring_metrics(tr, times) -> dict:
+def _metrics_of(tr, times) -> dict:
+    """trajectory_metrics of a Trajectory (a ring's has no rhs_evaluations on PyBullet)."""
     c = tr.columns
     return trajectory_metrics(
         c["t"],
