@@ -13,7 +13,9 @@
      constraints (open-loop OCPs), which shows where a tracking goal is out of reach;
   4. the whole run optimised at once (one IPOPT solve over all 6 s from the initial state,
      perfect model, inputs then applied open loop to the same plant) for step:+10: what a
-     receding-horizon controller could hope for at best.
+     receding-horizon controller could hope for at best;
+  5. under issue 15's realistic envelope (b in [0.10, 0.30] m, |db| <= 0.5 m/s): the closed loop
+     beside the whole-run optimum for the three references, and their ratio (goal <= 1.2).
 
     python -m benchmarks.bench_mpc [--quick]
 """
@@ -232,14 +234,33 @@ def bench_reachability(times=(1.0, 2.0, 4.0)):
     return rows
 
 
-def bench_whole_run(duration=6.0, reference="step:+10"):
+def whole_run_optimum(sc, reference, duration=6.0, track_from=2.0, warm_u=None):
+    """The closed-loop summary of the whole run optimised at once (IPOPT, N = duration /
+    control_dt, the controller's constraints, perfect model and future), its inputs applied
+    open loop to the cascade plant; the cost tracks the heading from ``track_from`` s on (2 s:
+    the metric itself, the best any controller can reach up to local optima).  ``warm_u``: the
+    b̈ per control step to start IPOPT from (a closed loop's: its local optimum is then no worse
+    than that loop on the cost), default the rollout at b̈ = 0.  Returns (summary, IPOPT status,
+    IPOPT wall time in s)."""
     import dataclasses
 
     from cobra_casadi.control import Controller, HeadingOCP, NLPSolver, StepInfo, run_closed_loop
 
     class WholeRunOptimum(Controller):
-        """The whole run as one OCP (horizon = duration), solved to convergence by IPOPT in
-        Controller.reset before t = 0; its inputs are then applied open loop."""
+        """The whole run as one OCP, solved to convergence by IPOPT in Controller.reset before
+        t = 0; its inputs then applied open loop."""
+
+        def reset(self, z0, t0=0.0, reference=None):
+            super().reset(z0, t0, None)  # the rollout
+            if warm_u is not None:
+                u = np.zeros((self.ocp.N, 2))
+                u[: len(warm_u), 0] = warm_u[: self.ocp.N]
+                self.w = self.ocp.initial_guess(z0, u)
+            t = time.perf_counter()
+            result = self.solver.solve(self.w, self.params(z0, t0, reference))
+            self.init = {"solve_ms": (time.perf_counter() - t) * 1e3, "status": str(result)}
+            if result.ok:
+                self.w = result.iterate
 
         def __call__(self, z, t, reference):
             U = self.ocp.split(self.w)[1]  # the plan of t = 0: never shifted
@@ -248,9 +269,16 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
                 "ok", 0.0, False, float("nan"), float("nan")
             )
 
-    sc = _scenario()
     n = int(round(duration / sc.mpc.control_dt))
     ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n))
+    ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000, track_from_s=track_from))
+    r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl)
+    return r.summary, ctrl.init["status"], ctrl.init["solve_ms"] / 1e3
+
+
+def bench_whole_run(duration=6.0, reference="step:+10"):
+    sc = _scenario()
+    n = int(round(duration / sc.mpc.control_dt))
     g = GOALS_RMS.get(reference)
     print(
         f"-- {reference}, the whole {duration:g} s optimised at once (N = {n}, IPOPT, perfect "
@@ -260,16 +288,47 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
     # the controller's cost (heading error from t = 0), and the metric itself (from t = 2 s):
     # the second is the best any controller can reach on "RMS after 2 s" (up to local optima)
     for label, track_from in (("controller's cost", 0.0), ("cost = the metric", 2.0)):
-        ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000, track_from_s=track_from))
-        r = run_closed_loop(
-            sc, reference, duration=duration, progress=False, controller=ctrl
-        ).summary
+        r, status, wall = whole_run_optimum(sc, reference, duration, track_from)
         out[label] = r
         print(
             f"  {label:<18} RMS after 2 s {r['rms_heading_error_after_2s_deg']:.2f} deg (goal <= "
             f"{g} deg), min N {r['min_normal_force_N']:.2f} N, samples below N_min "
             f"{r['constraint_violations']['normal_force_below_n_min']} (IPOPT "
-            f"{ctrl.init['status']}, {ctrl.init['solve_ms'] / 1e3:.0f} s)"
+            f"{status}, {wall:.0f} s)"
+        )
+    return out
+
+
+#: issue 15's realistic shape envelope: b in [0.10, 0.30] m (of P/4 = 0.4 m), |db| <= 0.5 m/s
+ENVELOPE = {"mpc.b_min_frac": 0.25, "mpc.b_max_frac": 0.75, "mpc.db_max": 0.5}
+GOAL_OPTIMUM_RATIO = 1.2
+
+
+def bench_envelope(duration=6.0):
+    """Under ENVELOPE, on the cascade plant: the RTI closed loop beside the whole-run optimum of
+    the metric for hold, step:+10 and step:-10, and their ratio (issue 15's goal: <= 1.2)."""
+    from cobra_casadi.control import run_closed_loop
+
+    sc = _scenario().with_updates(ENVELOPE)
+    lo, hi = sc.mpc.band(sc.ring.perimeter)
+    print(
+        f"-- realistic envelope (b in [{lo:.2f}, {hi:.2f}] m, |db| <= {sc.mpc.db_max} m/s), "
+        f"cascade plant, {duration:g} s, RMS after 2 s: closed loop vs whole-run optimum"
+    )
+    out = {}
+    for reference in ("hold", "step:+10", "step:-10"):
+        run = run_closed_loop(sc, reference, duration=duration, progress=False)
+        loop = run.summary
+        cold, _, _ = whole_run_optimum(sc, reference, duration, 2.0)
+        best, status, wall = whole_run_optimum(sc, reference, duration, 2.0, run.steps["u"])
+        a, b = loop["rms_heading_error_after_2s_deg"], best["rms_heading_error_after_2s_deg"]
+        out[reference] = (a, b)
+        print(
+            f"  {reference:<9} closed loop {a:6.2f} deg, optimum {b:6.2f} deg (IPOPT {status} "
+            f"from the loop's inputs, {wall:.0f} s; from a rollout "
+            f"{cold['rms_heading_error_after_2s_deg']:.2f} deg): ratio {a / b:.2f} (goal <= "
+            f"{GOAL_OPTIMUM_RATIO}: {'met' if a <= GOAL_OPTIMUM_RATIO * b else 'NOT met'}); "
+            f"closed-loop min N {loop['min_normal_force_N']:.1f} N"
         )
     return out
 
@@ -281,6 +340,7 @@ def run(quick: bool = False) -> None:
     bench_reachability((1.0,) if quick else (1.0, 2.0, 4.0))
     if not quick:
         bench_whole_run()
+        bench_envelope()
 
 
 if __name__ == "__main__":
