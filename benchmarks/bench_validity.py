@@ -49,20 +49,22 @@ def twin_sweep(points: int, rtol: float | None = None, atol: float | None = None
     )
 
 
-def tolerance_error(rtol: float, atol: float) -> float:
-    """Largest heading difference (deg) of the paper's twin run at (rtol, atol) from the same run
-    at rtol 1e-9, atol 1e-11."""
+def tolerance_errors(*tolerances) -> list[float]:
+    """Largest heading difference (deg) of the paper's twin run at each (rtol, atol) from the
+    same run at rtol 1e-9, atol 1e-11 (run once)."""
     import numpy as np
 
     from cobra_casadi import Scenario
     from cobra_sim.twin import simulate_twin
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_engine("twin")
-    runs = [
-        simulate_twin(sc.with_updates({"discrete.rtol": r, "discrete.atol": a}), progress=False)
-        for r, a in ((rtol, atol), (1e-9, 1e-11))
-    ]
-    return float(np.max(np.abs(runs[0]["heading_deg"] - runs[1]["heading_deg"])))
+
+    def heading(rtol, atol):
+        tol = {"discrete.rtol": rtol, "discrete.atol": atol}
+        return simulate_twin(sc.with_updates(tol), progress=False)["heading_deg"]
+
+    reference = heading(1e-9, 1e-11)
+    return [float(np.max(np.abs(heading(r, a) - reference))) for r, a in tolerances]
 
 
 def compare_sweep():
@@ -127,13 +129,15 @@ def run(points: int = 16) -> None:
         print(f"  tables identical on 1 and 2 workers: {'yes' if same else 'NO'}")
         default = sweep.base.discrete
         loose = _timed(twin_sweep(points, LOOSE_RTOL, LOOSE_ATOL), Path(tmp) / "loose", 2)
+        err_loose, err_default = tolerance_errors(
+            (LOOSE_RTOL, LOOSE_ATOL), (default.rtol, default.atol)
+        )
         print(
             f"  twin at rtol {LOOSE_RTOL:g} / atol {LOOSE_ATOL:g}, 2 workers: "
             f"{loose.runs_per_minute:6.1f} runs/min (goal "
             f"{'met' if loose.runs_per_minute >= GOAL_TWIN_RUNS_PER_MIN else 'NOT met'}); "
-            f"heading from the rtol 1e-9 run: {tolerance_error(LOOSE_RTOL, LOOSE_ATOL):.4f} deg "
-            f"at most, against {tolerance_error(default.rtol, default.atol):.4f} deg at the "
-            f"default rtol {default.rtol:g} / atol {default.atol:g}"
+            f"heading from the rtol 1e-9 run: {err_loose:.4f} deg at most, against "
+            f"{err_default:.4f} deg at the default rtol {default.rtol:g} / atol {default.atol:g}"
         )
         cmp = compare_sweep()
         r = _timed(cmp, Path(tmp) / "compare", 2)

@@ -12,6 +12,7 @@ RingStart, ring_start(scenario)       the common initial state of both rings.
 LiftOff(duration, sample_dt)          the first sustained loss of contact, from samples.
 WindowTooSmall                        raised when contact reaches the edge of the window.
 lattice_phase(n)                      the φ₀ that puts an element at the lowest point.
+simulated_time_bar(scenario, ring, progress)   the tqdm bar of a run, in simulated seconds.
 spring_sink(scenario, b, theta)       the lowest sphere's static penetration (m).
 
 The law itself is defined once, in ``cobra_derivation.discrete.contact_law``, and compiled
@@ -95,6 +96,21 @@ class LiftOff:
 #: this many static sinks (plus the transition width) above its lowest point, at this tilt
 WINDOW_SINKS = 3.0
 WINDOW_TILT_DEG = 30.0
+
+
+def simulated_time_bar(scenario: Scenario, ring: str, progress: bool):
+    """A tqdm bar over the run's simulated seconds for ``ring`` ("discrete", "twin"), with the
+    wall time (and a postfix the caller may set); disabled unless ``progress``."""
+    from tqdm import tqdm
+
+    return tqdm(
+        total=float(scenario.output_times()[-1]),
+        unit="s",
+        disable=not progress,
+        leave=False,
+        desc=f"{scenario.name} ({ring})",
+        bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall{postfix}",
+    )
 
 
 def discrete_vector(scenario: Scenario) -> list[float]:

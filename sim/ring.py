@@ -66,6 +66,7 @@ from .contact import (
     discrete_vector,
     ring_columns,
     ring_start,
+    simulated_time_bar,
 )
 
 #: the paper's element: 2 cm radial × P/N tangential × 1 cm thick (the box's inertia for both
@@ -749,8 +750,6 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
     before a step).  ``contact_loss_time`` is the start of the first time span of at least
     [discrete] lift_off_duration with no element touching the plane (ballistic flight).
     """
-    from tqdm import tqdm
-
     if scenario.discrete.engine == "twin":
         from .twin import simulate_twin
 
@@ -759,14 +758,7 @@ def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None)
     shape = scenario_shape(scenario)
     rows = []
     wall0 = time.perf_counter()
-    bar = tqdm(
-        total=float(times[-1]),
-        unit="s",
-        disable=not progress,
-        leave=False,
-        desc=f"{scenario.name} (discrete)",
-        bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall{postfix}",
-    )
+    bar = simulated_time_bar(scenario, "discrete", progress)
     with DiscreteRing(scenario) as ring:
         for k, t in enumerate(times):
             ring.step_to(t, shape)

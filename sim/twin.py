@@ -37,6 +37,7 @@ from .contact import (
     discrete_vector,
     ring_columns,
     ring_start,
+    simulated_time_bar,
 )
 
 __all__ = ["TwinRing", "WindowTooSmall", "simulate_twin"]
@@ -360,22 +361,13 @@ class TwinRing:
 def simulate_twin(scenario: Scenario, progress: bool = True) -> Trajectory:
     """Run ``scenario`` on the twin; outputs on the scenario's output grid (the t = 0 row's
     contact columns repeat the first interval's, as on the PyBullet ring)."""
-    from tqdm import tqdm
-
     times = scenario.output_times()
     ring = TwinRing(scenario)
     scenario = ring.scenario
     wall0 = time.perf_counter()
     rows = [ring.measure()]
     sig = np.array(scenario.signal_vector())
-    bar = tqdm(
-        total=float(times[-1]),
-        unit="s",
-        disable=not progress,
-        leave=False,
-        desc=f"{scenario.name} (twin)",
-        bar_format="{desc}: {n:.2f}/{total:.2f} s simulated |{bar}| {elapsed} wall",
-    )
+    bar = simulated_time_bar(scenario, "twin", progress)
     # one CVODES call per output interval keeps the samples of each interval together; the
     # integrator is not restarted between them (one call per piece of at most a second)
     per_out = max(1, round((times[1] - times[0]) / SAMPLE_DT)) if len(times) > 1 else 1

@@ -29,17 +29,30 @@ def circle_straight(**updates) -> Scenario:
     return Scenario.from_toml(SCENARIOS / "circle.toml").with_updates({**base, **updates})
 
 
+def short_scenario(
+    folder,
+    name: str = "paper_impulse",
+    duration: float = 0.6,
+    t0: float | None = None,
+    elements: int | None = None,
+) -> str:
+    """scenarios/``name``.toml shortened to ``duration`` s (impulse at ``t0``; None: the file's),
+    with ``elements`` ring elements (None: the default), written into ``folder``; its path."""
+    text = (SCENARIOS / f"{name}.toml").read_text()
+    text = text.replace("duration = 4.0", f"duration = {duration}")
+    if t0 is not None:
+        text = text.replace("t0 = 2.0", f"t0 = {t0}")
+    if elements is not None:
+        text += f"\n[discrete]\nelements = {elements}\n"
+    path = folder / f"{name}.toml"
+    path.write_text(text)
+    return str(path)
+
+
 def short_pair(folder, duration: float = 0.6, t0: float = 0.3, elements: int | None = 26):
     """The paper's pair shortened to ``duration`` s (impulse at ``t0``), written into ``folder``
     with ``elements`` ring elements (None: the default); returns the two paths."""
-    paths = []
-    for name in ("paper_impulse", "paper_no_input"):
-        text = (SCENARIOS / f"{name}.toml").read_text()
-        text = text.replace("duration = 4.0", f"duration = {duration}")
-        text = text.replace("t0 = 2.0", f"t0 = {t0}")
-        if elements is not None:
-            text += f"\n[discrete]\nelements = {elements}\n"
-        path = folder / f"{name}.toml"
-        path.write_text(text)
-        paths.append(str(path))
-    return paths
+    return [
+        short_scenario(folder, name, duration, t0, elements)
+        for name in ("paper_impulse", "paper_no_input")
+    ]

@@ -13,9 +13,8 @@ import math
 
 import numpy as np
 import pytest
-from paper import circle_straight, paper
+from paper import circle_straight, paper, short_scenario
 
-from cobra_build import REPO
 from cobra_casadi.cli import main as cli_main
 from cobra_casadi.discrete_settings import DiscreteSettings
 from cobra_casadi.geometry import ellipse_radius, euler_rates, euler_zxz, gimbal, spin
@@ -235,13 +234,7 @@ def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
 
 
 def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):
-    sc_path = tmp_path / "short.toml"
-    text = (
-        (REPO / "scenarios" / "paper_impulse.toml")
-        .read_text()
-        .replace("duration = 4.0", "duration = 0.1")
-    )
-    sc_path.write_text(text + "\n[discrete]\nelements = 24\n")
+    sc_path = short_scenario(tmp_path, duration=0.1, elements=24)
     assert (
         cli_main(
             [

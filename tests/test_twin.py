@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from paper import circle_straight
+from paper import circle_straight, short_scenario
 from paper import paper as paper_impulse
 
 from cobra_build import REPO
@@ -199,19 +199,13 @@ def test_a_window_that_is_too_small_is_an_error_not_a_wrong_answer():
 
 
 def test_cli_simulates_the_twin_and_writes_its_columns(tmp_path):
-    sc_path = tmp_path / "short.toml"
-    text = (
-        (REPO / "scenarios" / "paper_impulse.toml")
-        .read_text()
-        .replace("duration = 4.0", "duration = 0.2")
-    )
-    sc_path.write_text(text)
+    sc_path = short_scenario(tmp_path, duration=0.2)
     out = tmp_path / "out"
     assert (
         cli_main(
             [
                 "simulate",
-                str(sc_path),
+                sc_path,
                 "--model",
                 "discrete",
                 "--engine",

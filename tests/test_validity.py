@@ -23,9 +23,8 @@ from cobra_casadi.sweep import (
 )
 from cobra_casadi.sweep.store import schema, task
 from cobra_casadi.sweep.validity import classes, classify, write_validity
-from cobra_casadi.sweep.worker import agreement_time
 from cobra_casadi.trajectory import Trajectory
-from cobra_casadi.validation.metrics import compare, input_effect
+from cobra_casadi.validation.metrics import agreement_time, compare, input_effect
 from cobra_sim.ring import simulate_discrete
 
 PAPER = str(REPO / "scenarios" / "paper_impulse.toml")
@@ -235,23 +234,28 @@ def test_verdicts():
     assert classify({**ok, "heading_diff_max_deg": 2.0}, 2.0) == "agrees"  # within: <=
 
 
-def _trajectory(t, heading):
-    return Trajectory(scenario=paper(), columns={"t": np.asarray(t), "heading_deg": heading})
+def _trajectory(t, heading, contact_loss_time=None):
+    return Trajectory(
+        scenario=paper(),
+        columns={"t": np.asarray(t), "heading_deg": heading},
+        contact_loss_time=contact_loss_time,
+    )
 
 
 def test_agreement_time_is_the_last_output_time_within_the_tolerance():
     t = np.arange(0.0, 1.0001, 0.1)
     cascade = _trajectory(t, np.zeros_like(t))
     ramp = _trajectory(t, 10.0 * t)  # 1° at 0.1 s, 2° at 0.2 s, 3° at 0.3 s ...
-    assert agreement_time(ramp, cascade, 1.0, 2.5) == pytest.approx(0.2)  # 3° at 0.3 s is out
-    assert agreement_time(ramp, cascade, 1.0, 2.0) == pytest.approx(0.2)  # 2° is within
-    assert agreement_time(ramp, cascade, 1.0, 20.0) == 1.0  # never out: the whole span
-    assert agreement_time(ramp, cascade, 0.5, 20.0) == 0.5  # the span ends at a contact loss
+    assert agreement_time(ramp, cascade, 2.5) == pytest.approx(0.2)  # 3° at 0.3 s is out
+    assert agreement_time(ramp, cascade, 2.0) == pytest.approx(0.2)  # 2° is within
+    assert agreement_time(ramp, cascade, 20.0) == 1.0  # never out: the whole span
+    lost = _trajectory(t, np.zeros_like(t), contact_loss_time=0.5)
+    assert agreement_time(ramp, lost, 20.0) == 0.5  # the span ends at a contact loss
     jump = _trajectory(t, np.where(t > 0, 5.0, 0.0))
-    assert agreement_time(jump, cascade, 1.0, 2.0) == 0.0  # out at the first step
+    assert agreement_time(jump, cascade, 2.0) == 0.0  # out at the first step
     # the ring's heading on its own grid, interpolated onto the cascade's
     fine = np.linspace(0.0, 1.0, 1001)
-    assert agreement_time(_trajectory(fine, 10.0 * fine), cascade, 1.0, 2.5) == pytest.approx(0.2)
+    assert agreement_time(_trajectory(fine, 10.0 * fine), cascade, 2.5) == pytest.approx(0.2)
 
 
 def test_validity_md_states_the_region_and_the_agreement_times(tmp_path):

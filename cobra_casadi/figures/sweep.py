@@ -224,13 +224,8 @@ def _lineplot(sweep: Sweep, rows: dict, axis: Axis, path: Path) -> None:
     a2.plot(x, col("baseline_min_normal_force_N"), ".--", lw=1, label="without input")
     a2.axhline(0, color="k", lw=0.8)
     a2.set(ylabel="minimum normal force (N)", xlabel=LABELS.get(axis.field, axis.field))
-    hatched = {
-        "contact_loss": dict(facecolor="none", hatch="///", edgecolor="k", lw=0),
-        "window_exceeded": dict(facecolor="none", hatch="\\\\\\", edgecolor="0.2", lw=0),
-        "infeasible": dict(facecolor="0.85", hatch="xx", edgecolor="0.4", lw=0),
-    }
-    for j, i in enumerate(order):
-        kw = hatched.get(rows["status"][i])
+    for i in order:
+        kw = STATUS_PATCHES.get(rows["status"][i])
         if kw:
             c = key.index(rows[axis.field][i])
             for a in (a1, a2):

@@ -5,7 +5,6 @@ Public entry points
 run_chunk(task) -> columns    run one chunk (a plain dict: picklable for processes and Dask).
 point_metrics(scenario, times)   the numbers one cascade run contributes (equal to simulate()'s).
 ring_point_metrics(scenario, times)   the same numbers from a run of the discrete ring.
-agreement_time(ring, cascade, until, tolerance_deg)   how long the headings stay together.
 columns(fields, times, compare)   the results table's columns, in order; COMPARE_COLUMNS.
 trajectory_metrics(t, heading, ...)   those numbers from arrays (the grid run or simulate()).
 suffix(t)                     the column-name suffix of output time t (_t2, _t2.5).
@@ -279,23 +278,13 @@ def _compare_point(row: dict, sc: Scenario, base: Scenario, want, times, task: d
     return runs + 2 * ran
 
 
-def agreement_time(ring, cascade, until: float, tolerance_deg: float) -> float:
-    """How long (s) the ring's heading stays within ``tolerance_deg`` of the cascade model's:
-    the last output time before |ring − cascade| first exceeds it (``until``, the end of the
-    compared span, if it never does)."""
-    t = cascade.t[cascade.t <= until + 1e-9]
-    dh = np.interp(t, ring.t, ring["heading_deg"]) - cascade["heading_deg"][: t.size]
-    over = np.flatnonzero(np.abs(dh) > tolerance_deg)
-    return float(until if over.size == 0 else t[max(over[0] - 1, 0)])
-
-
 def _compare_row(cascade, ring, baseline, times, tolerance) -> dict:
-    from ..validation.metrics import compare, input_effect
+    from ..validation.metrics import agreement_time, compare, input_effect
 
     row = {"status": "ok", "reason": ""}
     d = compare(ring, cascade)
     row.update(
-        agreement_time_s=agreement_time(ring, cascade, d["compared_until_s"], tolerance),
+        agreement_time_s=agreement_time(ring, cascade, tolerance),
         compared_until_s=d["compared_until_s"],
         heading_diff_final_deg=d["heading_final_deg"],
         heading_diff_rms_deg=d["heading_rms_deg"],

@@ -3,6 +3,7 @@
 Public entry points
 -------------------
 compare(ring, cascade)              heading, tilt, CoM and speed differences over the common span.
+agreement_time(ring, cascade, tolerance_deg)   how long the headings stay within a tolerance.
 input_effect(with_input, without)   what the input changes, at the end and over the last second.
 flat_metrics(result)                every metric under a dotted name (docs/validation.md).
 REFERENCE_MASS_MODEL, FINAL_WINDOW
@@ -88,6 +89,16 @@ def compare(discrete: Trajectory, cascade: Trajectory) -> dict:
         "speed_rms_mps": rms(dv),
         "speed_final_rel": float(dv[-1] / _on(cascade, "speed", t)[-1]),
     }
+
+
+def agreement_time(discrete: Trajectory, cascade: Trajectory, tolerance_deg: float) -> float:
+    """How long (s) the ring's heading stays within ``tolerance_deg`` of the cascade model's over
+    their common span: the last output time before |ring − cascade| first exceeds it (the end of
+    the span, compare()'s compared_until_s, if it never does)."""
+    t = _common(discrete, cascade)
+    dh = _on(discrete, "heading_deg", t) - _on(cascade, "heading_deg", t)
+    over = np.flatnonzero(np.abs(dh) > tolerance_deg)
+    return float(t[-1] if over.size == 0 else t[max(over[0] - 1, 0)])
 
 
 def input_effect(with_input: Trajectory, without: Trajectory) -> dict:
