@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
 OUT ?= out
 
-.PHONY: all derive validate lint test test-fast bench mpc sweep-demo validity example clean
+.PHONY: all derive validate lint test test-fast bench mpc identify sweep-demo validity example clean
 
 all: validate
 
@@ -45,6 +45,10 @@ bench: derive
 ## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md
 mpc: derive
 	$(PY) -m cobra_casadi.control.demo --out $(OUT)/mpc
+
+## identify: the ring model's patch correction from 60 twin runs -> generated/ring_patch.json
+identify: derive
+	$(PY) -m cobra_casadi.control.patch
 
 ## sweep-demo: impulse timing x amplitude map -> $(OUT)/sweep
 sweep-demo: derive

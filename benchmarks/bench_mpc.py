@@ -14,8 +14,12 @@
   4. the whole run optimised at once (one IPOPT solve over all 6 s from the initial state,
      perfect model, inputs then applied open loop to the same plant) for step:+10: what a
      receding-horizon controller could hope for at best;
-  5. under issue 15's realistic envelope (b in [0.10, 0.30] m, |db| <= 0.5 m/s): the closed loop
-     beside the whole-run optimum for the three references, and their ratio (goal <= 1.2).
+  5. under issue 15's realistic envelope (the defaults: b in [0.10, 0.30] m, |db| <= 0.5 m/s,
+     |ddb| <= 5 m/s^2): the closed loop beside the whole-run optimum for the three references,
+     and their ratio (goal <= 1.2);
+  6. on the converged discrete ring (the twin): the closed loop on the ring prediction model
+     beside the uncontrolled ring and the cascade plant's closed loop (goal <= 1.5 x), contact
+     and falls, and the solve time against 5 ms median / 15 ms p99.
 
     python -m benchmarks.bench_mpc [--quick]
 """
@@ -299,8 +303,9 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
     return out
 
 
-#: issue 15's realistic shape envelope: b in [0.10, 0.30] m (of P/4 = 0.4 m), |db| <= 0.5 m/s
-ENVELOPE = {"mpc.b_min_frac": 0.25, "mpc.b_max_frac": 0.75, "mpc.db_max": 0.5}
+#: issue 15's realistic shape envelope (b in [0.10, 0.30] m of P/4 = 0.4 m, |db| <= 0.5 m/s,
+#: |ddb| <= 5 m/s^2) is the default since issue 15: nothing to override
+ENVELOPE = {}
 GOAL_OPTIMUM_RATIO = 1.2
 
 
@@ -321,14 +326,69 @@ def bench_envelope(duration=6.0):
         loop = run.summary
         cold, _, _ = whole_run_optimum(sc, reference, duration, 2.0)
         best, status, wall = whole_run_optimum(sc, reference, duration, 2.0, run.steps["u"])
-        a, b = loop["rms_heading_error_after_2s_deg"], best["rms_heading_error_after_2s_deg"]
+        # both are local optima: the better one bounds the loop
+        a = loop["rms_heading_error_after_2s_deg"]
+        b = min(best["rms_heading_error_after_2s_deg"], cold["rms_heading_error_after_2s_deg"])
         out[reference] = (a, b)
         print(
             f"  {reference:<9} closed loop {a:6.2f} deg, optimum {b:6.2f} deg (IPOPT {status} "
-            f"from the loop's inputs, {wall:.0f} s; from a rollout "
-            f"{cold['rms_heading_error_after_2s_deg']:.2f} deg): ratio {a / b:.2f} (goal <= "
+            f"from the loop's inputs {best['rms_heading_error_after_2s_deg']:.2f} deg, "
+            f"{wall:.0f} s; from a rollout {cold['rms_heading_error_after_2s_deg']:.2f} deg): "
+            f"ratio {a / b:.2f} (goal <= "
             f"{GOAL_OPTIMUM_RATIO}: {'met' if a <= GOAL_OPTIMUM_RATIO * b else 'NOT met'}); "
             f"closed-loop min N {loop['min_normal_force_N']:.1f} N"
+        )
+    return out
+
+
+GOAL_RING_RATIO, GOAL_RING_MEDIAN_MS, GOAL_RING_P99_MS = 1.5, 5.0, 15.0
+
+
+def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "step:-10")):
+    """Issue 15 on the converged discrete ring (``engine``, the paper's contact law, defaults:
+    the ring prediction model): per reference the closed loop, the uncontrolled ring and the
+    cascade plant's closed loop, the goal RMS <= 1.5 x cascade, contact (min 10 ms-mean N,
+    lift-off samples, |tilt|), and the solve time (one BLAS thread) against 5 ms median /
+    15 ms p99."""
+    from cobra_casadi.control import run_closed_loop
+
+    sc = _scenario().with_engine(engine)
+    print(
+        f"-- converged ring ({engine}), {duration:g} s, RMS after 2 s: NMPC on the ring model, "
+        "the uncontrolled ring, the cascade plant's closed loop"
+    )
+    out = {}
+    for reference in references:
+        ring = run_closed_loop(sc, reference, "discrete", duration=duration, progress=False)
+        cascade = run_closed_loop(sc, reference, duration=duration, progress=False)
+        r, c = ring.summary, cascade.summary
+        a, b = r["rms_heading_error_after_2s_deg"], c["rms_heading_error_after_2s_deg"]
+        free = r["uncontrolled"]["rms_heading_error_after_2s_deg"]
+        sm = r["solve_ms"]
+        lift = r["constraint_violations"].get("lift_off_samples", 0)
+        sustained = r["sustained_lift_off_s"]
+        contact_ok = r["min_normal_force_N"] >= r["n_min_N"] and sustained is None
+        fell = r["max_abs_tilt_deg"] >= 45.0 or r["plant_failure"] is not None
+        out[reference] = (a, b, free, sm["median"], sm["p99"])
+
+        def verdict(ok):
+            return "met" if ok else "NOT met"
+
+        print(
+            f"  {reference:<9} ring {a:6.2f} deg (uncontrolled {free:6.2f}), cascade {b:6.2f}: "
+            f"ratio {a / b:.2f} (goal <= {GOAL_RING_RATIO}: {verdict(a <= GOAL_RING_RATIO * b)})"
+        )
+        print(
+            f"            min N {r['min_normal_force_N']:.1f} N vs N_min {r['n_min_N']:.2f} N, "
+            f"samples with lift-off {lift}, contact lost >= 5 ms at "
+            f"{'never' if sustained is None else f'{sustained:.3f} s'} "
+            f"(contact {verdict(contact_ok)}), max |tilt| "
+            f"{r['max_abs_tilt_deg']:.1f} deg (no fall: {verdict(not fell)})"
+        )
+        print(
+            f"            solve median {sm['median']:.2f} ms (goal <= {GOAL_RING_MEDIAN_MS:g}: "
+            f"{verdict(sm['median'] <= GOAL_RING_MEDIAN_MS)}), p99 {sm['p99']:.2f} ms (goal <= "
+            f"{GOAL_RING_P99_MS:g}: {verdict(sm['p99'] <= GOAL_RING_P99_MS)})"
         )
     return out
 
@@ -341,6 +401,7 @@ def run(quick: bool = False) -> None:
     if not quick:
         bench_whole_run()
         bench_envelope()
+        bench_ring()
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Heading NMPC (issue 5): OCP dynamics = generated Functions, closed loop, robustness, checks."""
 
+import json
 import math
 
 import numpy as np
@@ -25,7 +26,7 @@ SCENARIO = "scenarios/paper_no_input.toml"
 #: (a cheaper initial IPOPT solve) keep the tests fast; the defaults are measured in docs/mpc.md
 FAST = dict(compile=False, horizon=60)
 #: shorter horizon (cheaper initial solve) where only the machinery is tested
-SHORT = dict(compile=False, horizon=40)
+SHORT = dict(compile=False, horizon=40, ring_horizon=40)
 
 
 @pytest.fixture(scope="module")
@@ -139,8 +140,8 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
     ocp = HeadingOCP(scenario, MPCSettings(**FAST))
     lo, hi = ocp.band
     dt, amax = ocp.dt, ocp.settings.ddb_max
-    z = z_from_x(scenario.initial_state(), hi - 0.002, 0.15)
-    gentle = -2.0  # b would rise 5.6 mm above b_hi
+    z = z_from_x(scenario.initial_state(), hi - 0.002, 0.1)
+    gentle = -0.5  # b would rise 2.4 mm above b_hi within the interval
     u = ocp.safety.shape_safe(z, gentle)
     assert u < gentle - 1.0
     tau = np.linspace(0, dt, 2001)
@@ -176,10 +177,11 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
 def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
     """A b̈ that drives N below N_min within the interval is replaced by the closest one that
     keeps N ≥ N_min and |F_t| ≤ μ N at every point, checked here independently with CVODES
-    and the generated outputs on a 1 ms grid; one that passes is applied unchanged."""
+    and the generated outputs on a 1 ms grid; one that passes is applied unchanged.  (At the
+    default |b̈| ≤ 5 m/s² no input drops N below N_min from this state: the bound is widened.)"""
     import casadi as ca
 
-    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    ocp = HeadingOCP(scenario, MPCSettings(ddb_max=30.0, **FAST))
     x0, b0, db0 = scenario.initial_state(), scenario.input.b0, 0.0
     z = z_from_x(x0, b0, db0)
     rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
@@ -415,7 +417,9 @@ def test_demo_writes_the_report(tmp_path):
     from cobra_casadi.control.demo import main
 
     toml = tmp_path / "sc.toml"
-    toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\ncompile = false\n")
+    toml.write_text(
+        Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\nring_horizon = 20\ncompile = false\n"
+    )
     out = tmp_path / "demo"
     rc = main(
         [
@@ -431,13 +435,16 @@ def test_demo_writes_the_report(tmp_path):
             "hold",
             "--unreachable",
             "step:+90@0.2",
+            "--robustness",
+            "hold",
             "--no-reach",
             "--quiet",
         ]
     )
     assert rc == 0
     report = (out / "REPORT.md").read_text()
-    assert "| cascade | arc | hold |" in report and "| step:+90@0.2 |" in report
+    assert "| cascade | cascade, arc | hold |" in report and "| step:+90@0.2 |" in report
+    assert "## Robustness on the twin ring" in report and "| mass +20 % | hold |" in report
     assert (out / "cascade_stepplus90_at_0.2" / "heading.png").exists()
     assert main(["--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
     assert not (tmp_path / "bad").exists()
@@ -516,7 +523,7 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path):
     toml = tmp_path / "s.toml"
     toml.write_text(
         (REPO / "scenarios" / "paper_impulse.toml").read_text()
-        + "\n[mpc]\ncompile = false\nhorizon = 40\n"
+        + "\n[mpc]\ncompile = false\nhorizon = 40\nring_horizon = 40\n"
     )
     out = tmp_path / "out"
     assert (
@@ -542,3 +549,51 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path):
     cols = read_csv(out / "trajectory.csv")
     assert cols["t"][-1] == pytest.approx(0.5) and np.all(cols["contacts"] >= 1)
     assert np.all(cols["tracking_error_mm"] == 0)  # the twin's radii are exact
+    # the uncontrolled ring beside it, in the summary and the animation
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["prediction"] == "ring" and summary["uncontrolled"]["final_heading_deg"] != 0
+    assert (out / "steered.gif").stat().st_size > 10_000
+
+
+def test_uncontrolled_run_is_the_no_input_simulation(scenario):
+    """run_uncontrolled on the cascade plant is the CVODES simulation with b held (the paper's
+    no-input run), sampled the same way."""
+    from cobra_casadi.control.loop import run_uncontrolled
+    from cobra_casadi.simulate import simulate
+
+    summary, cols = run_uncontrolled(scenario, "cascade", "hold", 1.0, 0.05)
+    ref = simulate(scenario.with_updates({"run.duration": 1.0}))
+    assert cols["t"][-1] == pytest.approx(1.0)
+    assert cols["heading_deg"][-1] == pytest.approx(ref.columns["heading_deg"][-1], abs=1e-5)
+    assert summary["final_heading_deg"] == cols["heading_deg"][-1]
+    t = cols["t"]
+    assert summary["rms_heading_error_deg"] == pytest.approx(
+        math.sqrt(np.mean(cols["heading_deg"][t >= 1.0] ** 2))
+    )
+
+
+def test_measurement_noise_is_seeded(scenario):
+    """Noise on the hub's pose and rates changes what the controller sees, reproducibly."""
+    base = dict(noise_pose_deg=0.5, noise_rate=0.05, **SHORT)
+    runs = [
+        run_closed_loop(
+            scenario,
+            "hold",
+            settings=MPCSettings(noise_seed=seed, **base),
+            duration=0.2,
+            progress=False,
+            uncontrolled=False,
+        )
+        for seed in (1, 1, 2)
+    ]
+    clean = run_closed_loop(
+        scenario,
+        "hold",
+        settings=MPCSettings(**SHORT),
+        duration=0.2,
+        progress=False,
+        uncontrolled=False,
+    )
+    assert np.array_equal(runs[0].steps["u"], runs[1].steps["u"])
+    assert not np.array_equal(runs[0].steps["u"], runs[2].steps["u"])
+    assert not np.array_equal(runs[0].steps["u"], clean.steps["u"])

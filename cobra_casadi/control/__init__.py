@@ -12,6 +12,9 @@ plants       the Plant protocol, CascadePlant, DiscretePlant (PyBullet or the tw
 loop         run_closed_loop -> MPCResult, summarize.
 report       write_outputs, format_summary, main_mpc (``cobra mpc``).
 reach        reachable_headings.
+patch        the ring prediction model: the contact patch's correction identified from the twin
+             (``python -m cobra_casadi.control.patch``, so not imported here).
+robustness   run_robustness: the ring controller on perturbed plants.
 demo         ``make mpc`` (python -m cobra_casadi.control.demo).
 
 The public names are importable from here: ``from cobra_casadi.control import run_closed_loop``.
@@ -25,6 +28,7 @@ from .plants import CascadePlant, DiscretePlant, Plant, make_plant
 from .reach import reachable_headings
 from .reference import Reference, parse_reference
 from .report import MPC_COLUMNS, format_summary, main_mpc, write_outputs
+from .robustness import run_robustness
 from .safety import SafetyFilter
 from .settings import MPCSettings
 from .solvers import NLPSolver, RTISolver, Solver, SolveResult, SolverStatus, make_solver
@@ -56,6 +60,7 @@ __all__ = [
     "parse_reference",
     "reachable_headings",
     "run_closed_loop",
+    "run_robustness",
     "summarize",
     "write_outputs",
     "z_from_x",

@@ -1,11 +1,14 @@
-"""``make mpc``: the three references on both plants, and REPORT.md with figures and a table.
+"""``make mpc``: the three references on the cascade plant and the converged discrete ring (the
+twin and PyBullet, the paper's contact law), each beside the uncontrolled plant, and REPORT.md.
 
-    python -m cobra_casadi.control.demo --out out/mpc [--duration 6] [--plants cascade,discrete]
+    python -m cobra_casadi.control.demo --out out/mpc [--duration 6]
+                                    [--plants cascade,twin,pybullet]
                                     [--references hold,step:+10,step:-10]
                                     [--unreachable step:+90@1,step:-90@1] [--no-reach] [--quiet]
 
 Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's initial shape
-b0 = 0.15 m), each into OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures), then
+b0 = 0.15 m), each into OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures; on the
+ring steered.gif, the steered ring beside the uncontrolled one), then
 runs the unreachable references on the cascade plant (reported as such, every constraint kept?),
 measures the reachable heading range (1, 2, 4 s) and writes OUT/REPORT.md and OUT/summary.json.
 main(argv) runs it; report(...) writes the Markdown.
@@ -24,8 +27,18 @@ from ..scenario import Scenario
 from .loop import run_closed_loop
 from .reach import reachable_headings
 from .report import format_summary, write_outputs
+from .robustness import robustness_table, run_robustness
 
-GOALS = {"hold": 1.5, "step:+10": 4.0, "step:-10": 1.5}
+#: the demo's plants: (plant, engine) of run_closed_loop
+PLANTS = {
+    "cascade": ("cascade", None),
+    "discrete": ("discrete", None),
+    "twin": ("discrete", "twin"),
+    "pybullet": ("discrete", "pybullet"),
+}
+#: issue 15: the discrete ring's RMS within RING_GOAL_RATIO × the cascade plant's closed loop on
+#: the same reference (the cascade plant's goal, 1.2 × the whole-run optimum, is in `make bench`)
+RING_GOAL_RATIO = 1.5
 
 
 def _folder(plant: str, ref: str) -> str:
@@ -33,7 +46,7 @@ def _folder(plant: str, ref: str) -> str:
     return f"{plant}_{name}"
 
 
-def report(rows, reach, scenario, duration, unreachable=()) -> str:
+def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
     """The demo's Markdown report: settings, reach, one line per run and the unreachable cases."""
     s = scenario.mpc
     lines = [
@@ -42,26 +55,44 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
         f"Scenario `{scenario.name}` (paper initial state: upright, heading 0, spin 2π rad/s, "
         f"heading rate π/6 rad/s, 15° slope, b0 = {scenario.input.b0} m), {duration:g} s per run.",
         f"Controller: solver `{s.solver}`, horizon N = {s.horizon} intervals ({s.lookahead():g} s "
-        f"look-ahead, control interval {s.control_dt} s), RK4 × {s.rk_steps} per interval, posture "
+        f"look-ahead; {s.ring_horizon} intervals, {s.lookahead('ring'):g} s, with the ring "
+        f"model; control interval {s.control_dt} s), RK4 × {s.rk_steps} per interval, posture "
         f"`{s.posture}` of the `{s.mass_model or scenario.ring.mass_model}` mass model (`angle` on "
         f"the discrete ring unless set); |ḃ| ≤ {s.db_max} m/s, |b̈| ≤ {s.ddb_max} m/s², N ≥ "
         f"{s.n_min_frac}·m g cos α (OCP: +{s.n_backoff_frac}), friction ratio ≤ {s.friction_mu}, "
-        f"|tilt| ≤ {s.tilt_max_deg}°.",
+        f"|tilt| ≤ {s.tilt_max_deg}°, b in [{s.band(scenario.ring.perimeter)[0]:.2f}, "
+        f"{s.band(scenario.ring.perimeter)[1]:.2f}] m.",
+        "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
+        "cascade "
+        "model plus the contact patch's correction identified from the twin, "
+        "generated/ring_patch.json) unless `[mpc] prediction` says otherwise. 'uncontrolled': the "
+        "same plant with b held at b0. Goal on the ring: RMS within "
+        f"{RING_GOAL_RATIO:g} × the cascade plant's closed loop on the same reference.",
         "",
-        "| plant | controller model | reference | RMS err after 2 s (deg) | goal | RMS after 1 s | "
-        "final err | settling (s) | max abs tilt (deg) | min N (N) | N_min (N) | violating samples "
-        "| solve median / p90 / max (ms) | failures |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| plant | prediction model | reference | RMS err after 2 s (deg) | uncontrolled | goal | "
+        "RMS after 1 s | final err | settling (s) | max abs tilt (deg) | min N (N) | N_min (N) | "
+        "violating samples | solve median / p90 / max (ms) | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    cascade = {ref: summ for plant, ref, summ in rows if plant == "cascade"}
     for plant, ref, summ in rows:
-        g = GOALS.get(ref)
-        goal = f"≤ {g * (2 if plant == 'discrete' else 1):g}" if g else "-"
+        base = cascade.get(ref)
+        if plant == "cascade":
+            goal = "1.2 × optimum (`make bench`)"
+        elif base is not None:
+            limit = RING_GOAL_RATIO * base["rms_heading_error_after_2s_deg"]
+            met = summ["rms_heading_error_after_2s_deg"] <= limit
+            goal = f"≤ {limit:.2f} ({'met' if met else 'not met'})"
+        else:
+            goal = "-"
+        free = summ.get("uncontrolled", {}).get("rms_heading_error_after_2s_deg")
+        free = "-" if free is None else f"{free:.2f}"
         sm = summ["solve_ms"]
         viol = sum(summ["constraint_violations"].values())
         settle = "-" if summ["settling_time_s"] is None else f"{summ['settling_time_s']:.2f}"
         lines.append(
-            f"| {plant} | {summ['controller_mass_model']} | {ref} | "
-            f"{summ['rms_heading_error_after_2s_deg']:.2f} | {goal} | "
+            f"| {plant} | {summ['prediction']}, {summ['controller_mass_model']} | {ref} | "
+            f"{summ['rms_heading_error_after_2s_deg']:.2f} | {free} | {goal} | "
             f"{summ['rms_heading_error_deg']:.2f} | {summ['final_heading_error_deg']:+.2f} | "
             f"{settle} | {summ['max_abs_tilt_deg']:.1f} | {summ['min_normal_force_N']:.2f} | "
             f"{summ['n_min_N']:.2f} | {viol} | {sm['median']:.2f} / {sm['p90']:.2f} / "
@@ -101,6 +132,16 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
                 f"{summ['solver_failures']} |"
             )
         lines.append("")
+    if robust:
+        lines += [
+            "## Robustness on the twin ring",
+            "",
+            "The plant perturbed, the controller built for the nominal scenario (its ring model "
+            "identified on it); the noise is white, on the hub's measured pose and rates.",
+            "",
+            *robustness_table(list(robust)),
+            "",
+        ]
     if reach:
         lines += [
             "## Reachable heading from the paper's initial state",
@@ -124,6 +165,7 @@ def report(rows, reach, scenario, duration, unreachable=()) -> str:
             f"![heading]({f}/heading.png) ![tilt]({f}/tilt.png)",
             f"![shape]({f}/shape.png) ![normal force]({f}/normal_force.png)",
             f"![solve time]({f}/solve_time.png)",
+            *([f"![steered beside uncontrolled]({f}/steered.gif)"] if plant != "cascade" else []),
             "",
         ]
     return "\n".join(lines) + "\n"
@@ -137,7 +179,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("out/mpc"))
     ap.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "paper_no_input.toml")
     ap.add_argument("--duration", type=float, default=6.0)
-    ap.add_argument("--plants", default="cascade,discrete")
+    ap.add_argument(
+        "--plants",
+        default="cascade,twin,pybullet",
+        help="cascade, twin, pybullet (the converged discrete ring on that engine) or discrete "
+        "(the scenario's engine)",
+    )
     ap.add_argument("--references", default="hold,step:+10,step:-10")
     ap.add_argument(
         "--unreachable",
@@ -145,25 +192,34 @@ def main(argv=None) -> int:
         help="references far beyond reach, run on the cascade plant ('' = none)",
     )
     ap.add_argument("--no-reach", action="store_true", help="skip the reachability measurement")
+    ap.add_argument(
+        "--robustness",
+        default="hold,step:+10,step:-10",
+        help="references of the robustness table on the twin ring ('' = none)",
+    )
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
         scenario = Scenario.from_toml(args.scenario)
         scenario.mpc.check(scenario)
         plants = [p for p in args.plants.split(",") if p]
+        unknown = [p for p in plants if p not in PLANTS]
+        if unknown:
+            raise ValueError(f"--plants {','.join(unknown)}: valid: {', '.join(PLANTS)}")
         refs = [r for r in args.references.split(",") if r]
         with atomic_output(args.out) as tmp:
 
-            def run(plant, ref):
+            def run(name, ref):
+                plant, engine = PLANTS[name]
                 res = run_closed_loop(
-                    scenario,
+                    scenario.with_engine(engine),
                     ref,
                     plant=plant,
                     duration=args.duration,
                     progress=not args.quiet,
-                    label=f"{plant} {ref}",
+                    label=f"{name} {ref}",
                 )
-                write_outputs(res, tmp / _folder(plant, ref))
+                write_outputs(res, tmp / _folder(name, ref))
                 print(format_summary(res.summary), flush=True)
                 return res.summary
 
@@ -174,9 +230,16 @@ def main(argv=None) -> int:
                 if args.no_reach
                 else reachable_headings(scenario, (1.0, 2.0, 4.0), progress=not args.quiet)
             )
+            robust_refs = [r for r in args.robustness.split(",") if r]
+            robust = (
+                run_robustness(scenario, robust_refs, args.duration, progress=not args.quiet)
+                if robust_refs
+                else []
+            )
             write_json(
                 tmp / "summary.json",
                 {
+                    "robustness": robust,
                     "runs": [{"plant": p, "reference": r, **s} for p, r, s in rows],
                     "unreachable": [
                         {"plant": "cascade", "reference": r, **s} for r, s in unreachable
@@ -185,7 +248,7 @@ def main(argv=None) -> int:
                 },
             )
             (tmp / "REPORT.md").write_text(
-                report(rows, reach, scenario, args.duration, unreachable)
+                report(rows, reach, scenario, args.duration, unreachable, robust)
             )
     except ValueError as exc:
         print(f"cobra_casadi.control.demo: error: {exc}", file=sys.stderr)

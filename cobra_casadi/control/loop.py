@@ -6,6 +6,7 @@ run_closed_loop(scenario, reference, plant, settings, duration, ...) -> MPCResul
 MPCResult     scenario, reference, plant, settings, columns (plant outputs plus heading_ref_deg,
               u, solve_ms, solver_status, mpc_step), steps (per control step), summary.
 summarize(result, ocp, controller)   tracking errors, constraint violations, solve times.
+run_uncontrolled(scenario, plant, reference, duration, control_dt)   the plant with b held.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from .settings import GOAL_RMS_FROM_S, MPCSettings
 @dataclass
 class MPCResult:
     """One closed-loop run: its inputs, the sampled ``columns`` (plant time series), the
-    per-step controller record ``steps`` and the ``summary`` from :func:`summarize`."""
+    per-step controller record ``steps``, the ``summary`` from :func:`summarize` and the
+    ``uncontrolled`` plant's columns (b held at b0; None if not run)."""
 
     scenario: Scenario
     reference: Reference
@@ -39,6 +41,31 @@ class MPCResult:
     columns: dict
     steps: dict
     summary: dict = field(default_factory=dict)
+    uncontrolled: dict | None = None
+
+
+def run_uncontrolled(scenario, plant: str, reference, duration: float, control_dt: float):
+    """The plant with b held at b0 (b̈ = 0) for ``duration`` s: (summary, columns); summary has
+    the RMS heading error against ``reference`` after 1 s and after 2 s (deg), the final heading
+    (deg) and the smallest normal force (N; on the discrete ring its 10 ms mean)."""
+    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
+    sim = make_plant(plant, scenario, control_dt)
+    try:
+        n = int(math.ceil(duration / control_dt - 1e-9))
+        pieces = [sim.step(0.0, (k + 1) * control_dt) for k in range(n)]
+        pieces.append(sim.measure())  # the sample at the end
+    finally:
+        sim.close()
+    keys = [k for k in pieces[0] if all(k in p for p in pieces)]
+    columns = {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
+    t = columns["t"]
+    err = columns["heading_deg"] - ref(t)
+    return {
+        "rms_heading_error_deg": _rms(err[t >= 1.0]),
+        "rms_heading_error_after_2s_deg": _rms(err[t >= GOAL_RMS_FROM_S]),
+        "final_heading_deg": float(columns["heading_deg"][-1]),
+        "min_normal_force_N": float(np.nanmin(columns["normal_force"])),
+    }, columns
 
 
 def run_closed_loop(
@@ -50,15 +77,21 @@ def run_closed_loop(
     progress: bool = True,
     controller: Controller | None = None,
     label: str = "",
+    uncontrolled: bool = True,
 ) -> MPCResult:
     """Run the heading controller against ``plant`` ("cascade" or "discrete") for ``duration``
-    (default run.duration) seconds from the scenario's initial state and initial shape b0."""
+    (default run.duration) seconds from the scenario's initial state and initial shape b0;
+    ``uncontrolled``: run the plant with b held beside it (summary["uncontrolled"])."""
     from tqdm import tqdm
 
     settings = settings if settings is not None else scenario.mpc
     if plant == "discrete" and not settings.mass_model:
         # the discrete ring is built of equal lumps at equal hub angles: the "angle" mass model
         settings = dataclasses.replace(settings, mass_model="angle")
+    if plant == "discrete" and not settings.prediction:
+        # the cascade model predicts the input's effect on the ring with the wrong sign (the
+        # contact patch, docs/validity.md): steer the ring on the identified patch model
+        settings = dataclasses.replace(settings, prediction="ring")
     ref = reference if isinstance(reference, Reference) else parse_reference(reference)
     duration = float(scenario.run.duration if duration is None else duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -98,7 +131,19 @@ def run_closed_loop(
     psi_prev = None
     u = 0.0
     plant_failure = None
-    x, b, db = sim.estimated_state()
+    noise = np.random.default_rng(settings.noise_seed)
+    sigma = np.radians([settings.noise_pose_deg] * 2)
+
+    def measured():
+        # what the controller sees: the hub's pose and rates with the settings' white noise
+        x, b, db = sim.estimated_state()
+        x = np.array(x, dtype=float)
+        if settings.noise_pose_deg > 0 or settings.noise_rate > 0:
+            x[:2] += sigma * noise.standard_normal(2)
+            x[3:6] += settings.noise_rate * noise.standard_normal(3)
+        return x, b, db
+
+    x, b, db = measured()
     # one BLAS thread: OpenBLAS's idle worker threads spin against the control loop's own thread
     # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
     # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
@@ -107,7 +152,7 @@ def run_closed_loop(
         controller.reset(z_from_x(x, b, db), 0.0, ref)
         for k in range(n_steps):
             t = k * dt
-            x, b, db = sim.estimated_state()
+            x, b, db = measured()
             if psi_prev is not None:  # the heading never wraps for the controller
                 x[1] = unwrap(x[1], psi_prev)
             psi_prev = x[1]
@@ -161,6 +206,7 @@ def run_closed_loop(
                 }
             )
             pieces.append(last)
+        lift_off_time = getattr(sim, "lift_off_time", None)
     finally:
         blas.restore_original_limits()
         bar.close()
@@ -171,6 +217,13 @@ def run_closed_loop(
     result = MPCResult(scenario, ref, plant, settings, columns, steps)
     result.summary = summarize(result, ocp, controller)
     result.summary["plant_failure"] = plant_failure
+    if plant == "discrete":
+        # the ring's first loss of contact lasting [discrete] lift_off_duration (None: none)
+        result.summary["sustained_lift_off_s"] = lift_off_time
+    if uncontrolled:
+        result.summary["uncontrolled"], result.uncontrolled = run_uncontrolled(
+            scenario, plant, ref, duration, dt
+        )
     return result
 
 
@@ -221,6 +274,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "plant": result.plant,
         "plant_mass_model": result.scenario.ring.mass_model,
         "controller_mass_model": ocp.mass_model,
+        "prediction": ocp.prediction,
         "posture": s.posture,
         "posture_fit": ocp.fit.error if ocp.fit is not None else None,
         "reference": ref.text,
@@ -228,7 +282,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "compiled": controller.compiled,
         "control_dt_s": ocp.dt,
         "horizon": ocp.N,
-        "lookahead_s": ocp.settings.lookahead(),
+        "lookahead_s": ocp.N * ocp.dt,
         "duration_s": float(t[-1]),
         "rms_heading_error_deg": _rms(err[t >= s.rms_from_s]),
         "rms_from_s": s.rms_from_s,
@@ -247,6 +301,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "solve_ms": {
             "median": float(np.median(solve)),
             "p90": float(np.percentile(solve, 90)),
+            "p99": float(np.percentile(solve, 99)),
             "max": float(np.max(solve)),
             "steps": int(len(solve)),
         },

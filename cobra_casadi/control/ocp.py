@@ -53,7 +53,9 @@ class HeadingOCP:
         self.mass_model = s.mass_model or scenario.ring.mass_model
         self.band = s.band(perimeter)
         self.n_min = s.n_min(mass, gravity, slope)
-        self.dt, self.N = s.control_dt, s.horizon
+        self.prediction = s.prediction or "cascade"
+        self.dt = s.control_dt
+        self.N = s.ring_horizon if self.prediction == "ring" else s.horizon
         model = load_model()
         self.tumbling = model.sx("tumbling_rhs")
         self.contact = model.sx("contact_force")
@@ -76,6 +78,14 @@ class HeadingOCP:
         y = post(z[5], z[6])
         xdot = self.tumbling(full_x(z), y, self.params)
         zdot = ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
+        self.posture = post
+        self.rhs_cascade = ca.Function("rhs_cascade", [z, u], [zdot], ["z", "u"], ["zdot"])
+        self.patch = None
+        if self.prediction == "ring":
+            from .patch import PatchModel, patch_features
+
+            self.patch = PatchModel.load(s.patch_file or None)
+            zdot = zdot + ca.vertcat(0, 0, self.patch.K @ patch_features(self, z, u), 0, 0)
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
         ddb, slack = u[0], u[1]
         force = self.contact(full_x(z), y, ddb, self.params)
@@ -97,7 +107,6 @@ class HeadingOCP:
             inner.append(zk)
             zk = rk4(self.rhs, zk, u, h)
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
-        self.posture = post
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
         # the constraints cannot all hold.  Rows:

@@ -160,6 +160,12 @@ class DiscretePlant:
     def measure(self) -> dict:
         return {k: np.array([v]) for k, v in self._first.items()}
 
+    @property
+    def lift_off_time(self):
+        """Start (s) of the first loss of contact of at least [discrete] lift_off_duration (5 ms
+        by default), or None."""
+        return self.ring.lift_off_time
+
     def close(self) -> None:
         self.ring.close()
 

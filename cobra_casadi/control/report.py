@@ -2,7 +2,8 @@
 
 Public entry points
 -------------------
-write_outputs(result, out_dir)   trajectory.csv, summary.json and the figures (figures.control).
+write_outputs(result, out_dir)   trajectory.csv, summary.json and the figures (figures.control);
+                                 on the discrete ring also steered.gif (beside the uncontrolled).
 format_summary(summary)          the lines ``cobra mpc`` prints.
 main_mpc(args)                   ``cobra mpc SCENARIO --plant P --reference R --out DIR ...``.
 MPC_COLUMNS                      the columns a closed loop adds to trajectory.csv.
@@ -32,6 +33,15 @@ def write_outputs(result: MPCResult, out_dir) -> None:
     write_csv(out_dir / "trajectory.csv", result.columns, list(CSV_COLUMNS) + list(MPC_COLUMNS))
     write_json(out_dir / "summary.json", result.summary)
     plot_result(result, out_dir)
+    if result.plant == "discrete" and result.uncontrolled is not None:
+        from ..figures.ring import steered_gif
+
+        steered_gif(
+            out_dir / "steered.gif",
+            result.columns,
+            result.uncontrolled,
+            f"{result.reference.text} on the discrete ring: NMPC (left), b held (right)",
+        )
 
 
 def format_summary(s: dict) -> str:
@@ -57,6 +67,19 @@ def format_summary(s: dict) -> str:
         f"  solve time median {sm['median']:.2f} ms, p90 {sm['p90']:.2f} ms, max {sm['max']:.2f} "
         f"ms over {sm['steps']} steps",
     ]
+    if "sustained_lift_off_s" in s:
+        when = s["sustained_lift_off_s"]
+        lines.append(
+            "  contact lost for at least [discrete] lift_off_duration: "
+            + ("never" if when is None else f"from {when:.3f} s")
+        )
+    free = s.get("uncontrolled")
+    if free:
+        rms_free, final_free = free["rms_heading_error_after_2s_deg"], free["final_heading_deg"]
+        lines.append(
+            f"  uncontrolled (b held): RMS heading error {rms_free:.2f} deg after 2 s, final "
+            f"heading {final_free:+.2f} deg, min normal force {free['min_normal_force_N']:.2f} N"
+        )
     if s.get("reference_unreachable"):
         lines.append(
             "  reference unreachable: every plan of the last second ends farther than "

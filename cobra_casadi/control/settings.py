@@ -39,7 +39,7 @@ INIT_MAX_ITER = 500
 #: b (m) or ḃ (m/s) beyond their bounds that the shape checks still count as inside (rounding)
 SHAPE_TOL = 1e-9
 #: candidate b̈ values (evenly spaced over ±ddb_max) the shape check tries when the plan's
-#: fails: 0.03 m/s² apart at ddb_max = 30
+#: fails: 0.005 m/s² apart at ddb_max = 5
 SHAPE_GRID = 2001
 #: candidate b̈ values the safety filter tries when the plan's fails its force check, and the
 #: bisection steps from the best of them toward the plan's (to ~0.02 m/s²)
@@ -83,6 +83,10 @@ class MPCSettings:
     Timing
       control_dt: control interval (s); the input b̈ is held constant over it.
       horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
+      ring_horizon: the horizon with the ring prediction model (intervals): its patch correction
+        is identified over 0.5 s and 2 s windows, and beyond ~3 s its plans are extrapolations
+        (on the twin, step:-10: N = 60 0.72°, no QP failure, solve median 3.8 ms; N = 80
+        0.69° with 22 failed QPs; N = 100 1.29° with 38, NaN in the last nodes' data).
       rk_steps: explicit RK4 steps per control interval in the prediction model.
       path_checks: points per control interval (the node and every rk_steps/path_checks RK
         steps after it) where the OCP enforces N ≥ N_min; must divide rk_steps.  1 = the
@@ -97,9 +101,19 @@ class MPCSettings:
       posture: "fit" (Chebyshev fit of the generated posture Function over the b band: the same
         derivation output, about 4x fewer operations) or "exact" (the generated Function itself).
       posture_fit_tol: relative accuracy the fit must reach on the inertias over the band.
+      prediction: "" ("cascade" on the cascade plant, "ring" on the discrete ring), "cascade"
+        (the generated cascade model) or "ring" (the cascade model plus the contact patch's
+        correction identified from the twin, cobra_casadi.control.patch).
+      patch_file: the identified patch model ("" = generated/ring_patch.json, `make identify`).
     Constraints (at every node)
-      b_min_frac, b_max_frac: b band as fractions of P/4 (default well inside (0, P/4)).
-      db_max: |ḃ| bound (m/s); ddb_max: |b̈| bound (m/s²), the input.
+      b_min_frac, b_max_frac: b band as fractions of P/4: the realistic envelope, b in
+        [0.10, 0.30] m on the paper's ring (the paper's input stays in [0.15, 0.25] m; below
+        0.10 m the ring lies almost flat (contact curvature radius 1.4 m), above 0.30 m it stands
+        on an end whose curvature radius falls from 14 cm to 4 cm at 0.36 m, where 150 elements
+        form a coarse polygon and bounce).
+      db_max: |ḃ| bound (m/s), 0.5: the paper's input peaks at 0.385 m/s.
+      ddb_max: |b̈| bound (m/s²), the input, 5: the paper's input peaks at 5.0 m/s²; at
+        10 m/s² the twin's 10 ms-mean normal force fell to 2 N on both steps (docs/mpc.md).
       n_min_frac: normal force N ≥ n_min_frac · m g cos α (must be in [0, 1)).
       n_backoff_frac: the OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that
         the plant, between nodes and under model error, stays above N_min (constraint tightening).
@@ -109,6 +123,11 @@ class MPCSettings:
       w_heading: weight on (heading − reference)² (1/rad²) at every node;
       w_terminal: extra weight on the last node's heading error;
       w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
+    Measurement
+      noise_pose_deg, noise_rate: standard deviations of the white noise added to the measured
+        tilt and heading (deg) and to the measured tilt, heading and spin rates (rad/s) before
+        the controller sees them (a robot's hub IMU; 0 = exact measurements).
+      noise_seed: seed of that noise.
     Reference
       ref_window_deg: the OCP tracks the reference clipped to the current heading ±
         ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
@@ -145,16 +164,19 @@ class MPCSettings:
 
     control_dt: float = 0.05
     horizon: int = 100
+    ring_horizon: int = 60
     rk_steps: int = 4
     path_checks: int = 2
     force_checks: int = 20
     mass_model: str = ""
     posture: str = "fit"
     posture_fit_tol: float = 1e-7
-    b_min_frac: float = 0.10
-    b_max_frac: float = 0.90
-    db_max: float = 1.0
-    ddb_max: float = 30.0
+    prediction: str = ""
+    patch_file: str = ""
+    b_min_frac: float = 0.25
+    b_max_frac: float = 0.75
+    db_max: float = 0.5
+    ddb_max: float = 5.0
     n_min_frac: float = 0.2
     n_backoff_frac: float = 0.05
     friction_mu: float = 5.0
@@ -164,6 +186,9 @@ class MPCSettings:
     w_db: float = 1e-4
     w_ddb: float = 1e-5
     w_tilt_rate: float = 1e-5
+    noise_pose_deg: float = 0.0
+    noise_rate: float = 0.0
+    noise_seed: int = 0
     ref_window_deg: float = 20.0
     solver: str = "rti"
     max_iter: int = 100
@@ -196,6 +221,10 @@ class MPCSettings:
             )
         if self.posture not in POSTURES:
             raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
+        if self.prediction not in ("", "cascade", "ring"):
+            raise ValueError(
+                f"mpc.prediction = {self.prediction!r}; valid: '' (by plant), cascade, ring"
+            )
         if self.mass_model not in ("", *MASS_MODELS):
             raise ValueError(
                 f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle"
@@ -227,12 +256,15 @@ class MPCSettings:
             "time_limit_s",
             "rms_from_s",
             "friction_mu",
+            "noise_pose_deg",
+            "noise_rate",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
         for name, lo in (
             ("horizon", 2),
+            ("ring_horizon", 2),
             ("rk_steps", 1),
             ("force_checks", 0),
             ("max_iter", 1),
@@ -271,9 +303,9 @@ class MPCSettings:
         if self.tilt_max_deg >= 90:
             raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
 
-    def lookahead(self) -> float:
-        """The prediction horizon in seconds."""
-        return self.horizon * self.control_dt
+    def lookahead(self, prediction: str = "cascade") -> float:
+        """The prediction horizon in seconds (with the ``prediction`` model)."""
+        return (self.ring_horizon if prediction == "ring" else self.horizon) * self.control_dt
 
     # --- what depends on the ring ---------------------------------------------------------------
     def band(self, perimeter: float) -> tuple[float, float]:

@@ -1,7 +1,8 @@
 """Figures of a closed-loop run (cobra mpc): heading against its reference, tilt, shape, normal
 force, solve time.
 
-Public entry point: plot_result(result, out_dir, prefix="") -> the written paths.
+Public entry point: plot_result(result, out_dir, prefix="") -> the written paths (with the
+uncontrolled plant's heading beside the controlled one where the run has it).
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(c["t"], c["heading_deg"], label="heading")
+    if result.uncontrolled is not None:
+        free = result.uncontrolled
+        ax.plot(free["t"], free["heading_deg"], color="0.55", lw=1, label="uncontrolled (b held)")
     ax.plot(c["t"], c["heading_ref_deg"], "k--", lw=1, label="reference")
     ax.set(xlabel="time t (s)", ylabel="heading (deg)", title=f"Heading: {title}")
     save(fig, ax, "heading.png")

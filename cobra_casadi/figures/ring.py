@@ -6,6 +6,9 @@ draw_cascade(ax, columns, k)      the cascade ring in 3D at sample k: the ellips
                                   material points spun through it, the contact and the CoM path.
 snapshot_figure(path, cascade, frames), animation_gif(path, cascade, frames)
                                   PyBullet's TinyRenderer frames beside the cascade drawing.
+steered_gif(path, steered, uncontrolled, title)
+                                  a controlled run beside the uncontrolled one, both drawn from
+                                  their sampled state (cobra mpc on the discrete ring).
 comparison_figure(path, runs, title, quantities, marks)   one panel per quantity, one line a run.
 """
 
@@ -140,3 +143,28 @@ def comparison_figure(
     np.atleast_1d(axes)[0].set_title(title, fontsize=10)
     np.atleast_1d(axes)[-1].set(xlabel="time t (s)")
     return save_figure(fig, path)
+
+
+def steered_gif(path, steered: dict, uncontrolled: dict, title: str = "") -> Path:
+    """Animated GIF, every GIF_DT s: the steered ring (left) beside the uncontrolled one (b held,
+    right), each drawn by draw_cascade from its own sampled columns (on the discrete ring: the
+    hub's pose, the commanded shape and the measured contact point)."""
+    import imageio.v2 as imageio
+
+    images = []
+    fig = plt.figure(figsize=(7.0, 3.4), dpi=90)
+    end = min(steered["t"][-1], uncontrolled["t"][-1])
+    for t in np.arange(0.0, end + 1e-9, GIF_DT):
+        fig.clf()
+        for j, (cols, name) in enumerate(((steered, "steered"), (uncontrolled, "uncontrolled"))):
+            ax = fig.add_subplot(1, 2, j + 1, projection="3d")
+            k = _index(cols, t)
+            heading = cols["heading_deg"][k]
+            draw_cascade(ax, cols, k, f"{name}, t = {t:.1f} s, heading {heading:+.1f}°")
+        if title:
+            fig.suptitle(title, fontsize=9)
+        fig.canvas.draw()
+        images.append(np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy())
+    plt.close(fig)
+    imageio.mimsave(path, images, duration=GIF_DT * 1000, loop=0)
+    return Path(path)

@@ -1,0 +1,420 @@
+"""The contact patch's effect on the ring, identified from the twin: the "ring" prediction model.
+
+The cascade model touches the ground at one point that rolls without slip; the converged
+discrete ring touches it with a damped patch of ~5 elements (c/k = 100 ms, each element 15-50 ms
+in the patch; docs/validity.md).  The patch resists tilting and turning, and more so when it is
+pressed: raising b pushes the patch into the ground (the normal force rises by m b̈), and the
+heading rate drops within one 50 ms interval (0.52 -> 0.07 rad/s on the twin at the paper's
+start, 0.52 -> 0.28 without input).  The cascade model predicts the opposite (docs/mpc.md).
+
+The "ring" prediction model is the cascade model plus angular accelerations linear in 15
+features of the state, of which 6 are scaled by the cascade model's normal force
+n = N / (m g cos α) (clipped to [0, 3]):
+
+    (θ̈, ψ̈, φ̈) = cascade(z, b̈) + K · f(z, b̈),
+    f = [θ̇, θ̇ s, θ̇ Δb, ψ̇, ψ̇ s, ψ̇ Δb, τ, τ s, τ Δb, n ω_n, n θ̇, n τ, n ψ̇, n ω_n s, n θ̇ s]
+
+with τ = θ − π/2 (tilt), s = φ̇ / 10 s⁻¹, Δb = b − 0.2 m and ω_n = ψ̇ + φ̇ cos θ (the ring's rate
+about the plane's normal: the patch's drilling rate).  K (3 × 15) is fitted to twin runs by
+multi-step prediction error (tilt and heading, deg, over windows of control intervals rolled out
+by the controller's own RK4; ridge ``regularisation``), not by one-step residuals, which gave
+models worse than the cascade model beyond 0.5 s.  Two sets of runs, each excited by random
+shape moves (every 4th run with b held): 60 of 2.5 s from randomised heading rates, tilt rates,
+spin rates, headings and shapes over 0.5 s windows (the patch's fast response after a start;
+a settled ring is uninformative), and 24 of 6 s from the scenario's own start over 2 s windows
+(the slow drift of the heading a controller must hold; fitted on the 0.5 s windows alone, the
+model had the drift's sign but 40 % of its size, and the closed loop let step:−10 drift back).
+
+Public entry points
+-------------------
+PATCH_FEATURES                  the feature names, in K's column order.
+patch_features(ocp, z, u)       f(z, u) (SX), with n from the OCP's generated contact force.
+PatchModel                      K and how it was identified; .load(path) / .save(path).
+identify(scenario, ...)         -> PatchModel: twin runs, then the multi-step fit.
+twin_runs(...), excitation(...) the identification runs and their random shape moves.
+main(argv)                      ``python -m cobra_casadi.control.patch`` (``make identify``):
+                                writes generated/ring_patch.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from cobra_build import generated_dir
+
+from .model import NZ, full_x, z_from_x
+
+PATCH_FILE = "ring_patch.json"
+PATCH_FEATURES = (
+    "dtilt",
+    "dtilt*s",
+    "dtilt*db",
+    "dpsi",
+    "dpsi*s",
+    "dpsi*db",
+    "tilt",
+    "tilt*s",
+    "tilt*db",
+    "n*w_n",
+    "n*dtilt",
+    "n*tilt",
+    "n*dpsi",
+    "n*w_n*s",
+    "n*dtilt*s",
+)
+SPIN_SCALE = 10.0  # rad/s: s = φ̇ / SPIN_SCALE keeps K's columns of one order
+B_REF = 0.2  # m: Δb = b − B_REF (the middle of the realistic band)
+N_CLIP = 3.0  # the normal-force factor n is clipped to [0, N_CLIP]
+
+
+def patch_features(ocp, z, u):
+    """f(z, u) of the module docstring (SX); ``ocp`` supplies the generated posture and contact
+    force and the scenario's parameters (the normal force is the cascade model's, at b̈ = u[0])."""
+    mass, _, gravity, slope = ocp.params
+    y = ocp.posture(z[5], z[6])
+    n = ocp.contact(full_x(z), y, u[0], ocp.params)[2] / (mass * gravity * math.cos(slope))
+    # a patch carries no tension, and far beyond the data (0.36-1.64) a linear term means nothing:
+    # unclipped, plans 4-5 s ahead reached NaN in 22 of 120 QPs of a step:-10 run
+    n = ca.fmin(ca.fmax(n, 0.0), N_CLIP)
+    tilt, dtilt, dpsi = z[0] - math.pi / 2, z[2], z[3]
+    s, db = z[4] / SPIN_SCALE, z[5] - B_REF
+    w_n = dpsi + z[4] * ca.cos(z[0])
+    return ca.vertcat(
+        dtilt,
+        dtilt * s,
+        dtilt * db,
+        dpsi,
+        dpsi * s,
+        dpsi * db,
+        tilt,
+        tilt * s,
+        tilt * db,
+        n * w_n,
+        n * dtilt,
+        n * tilt,
+        n * dpsi,
+        n * w_n * s,
+        n * dtilt * s,
+    )
+
+
+@dataclass
+class PatchModel:
+    """The identified patch correction and its provenance.
+
+    coefficients: K, 3 rows (θ̈, ψ̈, φ̈ in rad/s²) × len(PATCH_FEATURES) columns.
+    identified_on: the twin runs (count, duration, seed, randomised ranges, the base scenario).
+    fit: the fit's settings (horizon_steps, regularisation) and its tilt / heading RMS over the
+      windows (deg), of the cascade model and of the corrected one, on training and held-out runs.
+    """
+
+    coefficients: list
+    features: list = field(default_factory=lambda: list(PATCH_FEATURES))
+    identified_on: dict = field(default_factory=dict)
+    fit: dict = field(default_factory=dict)
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.asarray(self.coefficients, dtype=float)
+
+    @classmethod
+    def load(cls, path=None) -> "PatchModel":
+        path = Path(path) if path is not None else generated_dir() / PATCH_FILE
+        if not path.exists():
+            raise FileNotFoundError(
+                f"{path}: no identified patch model; run `make identify` (or set [mpc] "
+                "prediction = 'cascade')"
+            )
+        data = json.loads(path.read_text())
+        model = cls(**data)
+        if tuple(model.features) != PATCH_FEATURES or model.K.shape != (3, len(PATCH_FEATURES)):
+            raise ValueError(f"{path}: features {model.features} do not match {PATCH_FEATURES}")
+        return model
+
+    def save(self, path) -> None:
+        path = Path(path)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(asdict(self), indent=1) + "\n")
+        tmp.replace(path)
+
+
+# --- identification -----------------------------------------------------------------------------
+#: randomised start of the identification runs: (field, low, high)
+RANDOMISED = (
+    ("initial.heading_rate", -0.8, 0.8),
+    ("initial.tilt_rate", -0.4, 0.4),
+    ("initial.spin_rate", 5.0, 14.0),
+    ("initial.heading_deg", -20.0, 20.0),
+    ("input.b0", 0.13, 0.27),
+)
+
+
+#: the identification runs' shape envelope: wider than the controller's (b in [0.10, 0.90] of
+#: P/4, [0.04, 0.36] m on the paper's ring; |ḃ| ≤ 1 m/s, |b̈| ≤ 6 m/s²), so that the model is
+#: fitted beyond where it is used (the cascade model's posture fit covers the same band)
+IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX = (0.10, 0.90), 1.0, 6.0
+
+
+def excitation(rng, n: int, dt: float, b: float, band, db_max: float, ddb_max: float):
+    """Random shape moves inside ``band`` (m): a new target every 0.2-0.8 s, approached at up to
+    0.9 db_max (m/s) with |b̈| ≤ ddb_max (m/s²), starting after 0-0.6 s."""
+    lo, hi = band[0] + 0.01, band[1] - 0.01
+    db, target, t_next = 0.0, b, rng.uniform(0.0, 0.6)
+    out = np.empty(n)
+    for k in range(n):
+        if k * dt >= t_next:
+            target, t_next = rng.uniform(lo, hi), k * dt + rng.uniform(0.2, 0.8)
+        db_target = np.clip(4.0 * (target - b), -0.9 * db_max, 0.9 * db_max)
+        u = float(np.clip((db_target - db) / dt, -ddb_max, ddb_max))
+        out[k] = u
+        b, db = b + db * dt + 0.5 * u * dt * dt, db + u * dt
+    return out
+
+
+def twin_runs(
+    scenario,
+    settings,
+    n_runs: int,
+    duration: float,
+    seed: int,
+    progress: bool,
+    randomise: bool = True,
+):
+    """``n_runs`` twin runs inside the band and control interval of ``settings``, from
+    randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every 4th with b
+    held, the rest with random shape moves: [(Z, U), ...] with Z the controller's state z at
+    every control step (from the hub's estimated state) and U the applied b̈ (m/s²)."""
+    from tqdm import tqdm
+
+    from .plants import make_plant
+
+    dt, band = settings.control_dt, settings.band(scenario.ring.perimeter)
+    n = int(round(duration / dt))
+    runs = []
+    for i in tqdm(range(n_runs), desc="twin runs", disable=not progress):
+        rng = np.random.default_rng(seed + i)
+        updates = {"run.duration": duration}
+        if randomise:
+            updates.update({key: float(rng.uniform(lo, hi)) for key, lo, hi in RANDOMISED})
+        sc = scenario.with_updates(updates).with_engine("twin")
+        if i % 4 == 0:
+            U = np.zeros(n)
+        else:
+            U = excitation(rng, n, dt, sc.input.b0, band, IDENT_DB_MAX, IDENT_DDB_MAX)
+        plant = make_plant("discrete", sc, dt, b_range=band)
+        Z = []
+        try:
+            for k in range(n):
+                Z.append(z_from_x(*plant.estimated_state()))
+                plant.step(float(U[k]), (k + 1) * dt)
+            Z.append(z_from_x(*plant.estimated_state()))
+        finally:
+            plant.close()
+        runs.append((np.array(Z), U))
+    return runs
+
+
+def _step_with(ocp, K):
+    """One control interval of the corrected model with K symbolic (SX 3 × nf)."""
+    from .model import rk4
+
+    z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", 1)
+    uu = ca.vertcat(u, 0)
+    zdot = ocp.rhs_cascade(z, uu) + ca.vertcat(0, 0, K @ patch_features(ocp, z, uu), 0, 0)
+    f = ca.Function("f", [z, u, K], [zdot])
+    zk, h = z, ocp.dt / ocp.settings.rk_steps
+    for _ in range(ocp.settings.rk_steps):
+        zk = rk4(lambda zz, uu_: f(zz, uu_, K), zk, u, h)
+    return ca.Function("step_k", [z, u, K], [zk])
+
+
+def _windows(runs, horizon: int, every: int):
+    Z0, U, target = [], [], []
+    for Z, Uk in runs:
+        for i in range(0, len(Uk) - horizon + 1, every):
+            Z0.append(Z[i])
+            U.append(Uk[i : i + horizon])
+            target.append(Z[i + 1 : i + horizon + 1, :2])
+    return np.array(Z0), np.array(U), np.array(target)
+
+
+def _residual_function(ocp, runs, horizon: int, every: int):
+    """r(K): tilt and heading errors (deg) over every window, and its Jacobian."""
+    nf = len(PATCH_FEATURES)
+    K = ca.SX.sym("K", 3, nf)
+    step = _step_with(ocp, K)
+    Kv = ca.MX.sym("K", 3 * nf)
+    z0, uw = ca.MX.sym("z0", NZ), ca.MX.sym("u", horizon)
+    zz, rows = z0, []
+    for i in range(horizon):
+        zz = step(zz, uw[i], ca.reshape(Kv, 3, nf))
+        rows.append(zz[:2])
+    window = ca.Function("window", [z0, uw, Kv], [ca.horzcat(*rows)])
+    Z0, U, target = _windows(runs, horizon, every)
+    W = len(Z0)
+    out = window.map(W)(ca.DM(Z0.T), ca.DM(U.T), ca.repmat(Kv, 1, W))
+    err = ca.vec(out) - ca.DM(target.reshape(W * horizon * 2))
+    err = err * (180 / math.pi)
+    return ca.Function("r", [Kv], [err, ca.jacobian(err, Kv)]), W
+
+
+def _rms(r) -> list:
+    e = np.asarray(r).reshape(-1, 2)
+    return [float(v) for v in np.sqrt((e**2).mean(0))]
+
+
+def identify(
+    scenario,
+    settings,
+    n_runs: int = 60,
+    duration: float = 2.5,
+    n_task_runs: int = 24,
+    task_duration: float = 6.0,
+    seed: int = 1000,
+    horizon_steps: int = 10,
+    task_horizon_steps: int = 40,
+    task_weight: float = 3.0,
+    regularisation: float = 0.01,
+    progress: bool = True,
+) -> PatchModel:
+    """Identify K (module docstring) from two sets of twin runs, every 5th run of each held out:
+    ``n_runs`` of ``duration`` s from randomised starts, fitted over windows of
+    ``horizon_steps`` intervals (the patch's fast response), and ``n_task_runs`` of
+    ``task_duration`` s from the scenario's own start, fitted over windows of
+    ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
+    windows leave to the noise), weighted ``task_weight``."""
+    import dataclasses
+
+    from scipy.optimize import least_squares
+
+    from .ocp import HeadingOCP
+
+    settings = dataclasses.replace(
+        settings,
+        prediction="cascade",
+        mass_model="angle",
+        b_min_frac=IDENT_BAND_FRAC[0],
+        b_max_frac=IDENT_BAND_FRAC[1],
+        db_max=IDENT_DB_MAX,
+        ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
+    )
+    ocp = HeadingOCP(scenario, settings)
+    sets = {
+        "randomised": (
+            twin_runs(scenario, settings, n_runs, duration, seed, progress),
+            horizon_steps,
+            5,
+            1.0,
+        ),
+        "task": (
+            twin_runs(
+                scenario, settings, n_task_runs, task_duration, seed + n_runs, progress, False
+            ),
+            task_horizon_steps,
+            10,
+            task_weight,
+        ),
+    }
+    parts = {}
+    for name, (runs, horizon, every, weight) in sets.items():
+        train = [r for i, r in enumerate(runs) if i % 5 != 1]
+        test = [r for i, r in enumerate(runs) if i % 5 == 1]
+        r_train, w_train = _residual_function(ocp, train, horizon, every)
+        r_test, w_test = _residual_function(ocp, test, horizon, every)
+        parts[name] = (r_train, r_test, weight / math.sqrt(w_train * horizon), w_train, w_test)
+    n = 3 * len(PATCH_FEATURES)
+
+    def fun(k):
+        r = [np.array(p[0](k)[0]).ravel() * p[2] for p in parts.values()]
+        return np.concatenate([*r, regularisation * k])
+
+    def jac(k):
+        j = [np.array(p[0](k)[1]) * p[2] for p in parts.values()]
+        return np.vstack([*j, regularisation * np.eye(n)])
+
+    k0 = np.zeros(n)
+    sol = least_squares(fun, k0, jac=jac, method="lm", max_nfev=100)
+    K = sol.x.reshape(len(PATCH_FEATURES), 3).T  # casadi's column-major vec
+    fit = {
+        "regularisation": regularisation,
+        "least_squares": {"status": int(sol.status), "evaluations": int(sol.nfev)},
+    }
+    for name, (runs, horizon, every, weight) in sets.items():
+        r_train, r_test, _, w_train, w_test = parts[name]
+        fit[name] = {
+            "horizon_steps": horizon,
+            "window_every": every,
+            "weight": weight,
+            "windows": {"train": w_train, "held_out": w_test},
+            "rms_deg_tilt_heading": {
+                "cascade_train": _rms(r_train(k0)[0]),
+                "cascade_held_out": _rms(r_test(k0)[0]),
+                "ring_train": _rms(r_train(sol.x)[0]),
+                "ring_held_out": _rms(r_test(sol.x)[0]),
+            },
+        }
+    identified_on = {
+        "engine": "twin",
+        "held_out": "every 5th run of each set (i % 5 == 1)",
+        "b_held": "every 4th run of each set (i % 4 == 0)",
+        "randomised": {
+            "runs": n_runs,
+            "duration_s": duration,
+            "seed": seed,
+            "ranges": {key: [lo, hi] for key, lo, hi in RANDOMISED},
+        },
+        "task": {"runs": n_task_runs, "duration_s": task_duration, "seed": seed + n_runs},
+        "band_m": list(settings.band(scenario.ring.perimeter)),
+        "db_max": IDENT_DB_MAX,
+        "ddb_max": IDENT_DDB_MAX,
+        "scenario": scenario.to_dict(),
+    }
+    return PatchModel(K.tolist(), identified_on=identified_on, fit=fit)
+
+
+def main(argv=None) -> int:
+    """``make identify``: identify the patch model and write it (exit status 2 on bad input)."""
+    from ..scenario import Scenario
+
+    parser = argparse.ArgumentParser(
+        prog="python -m cobra_casadi.control.patch",
+        description="Identify the ring prediction model's patch correction from twin runs.",
+    )
+    parser.add_argument("scenario", nargs="?", default="scenarios/paper_no_input.toml")
+    parser.add_argument("--out", default=str(generated_dir() / PATCH_FILE))
+    parser.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
+    parser.add_argument(
+        "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
+    )
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    if args.runs < 10:
+        print(f"error: --runs = {args.runs} must be >= 10 (every 5th is held out)", file=sys.stderr)
+        return 2
+    if args.task_runs < 5:
+        print(f"error: --task-runs = {args.task_runs} must be >= 5", file=sys.stderr)
+        return 2
+    try:
+        sc = Scenario.from_toml(args.scenario)
+    except (OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    model = identify(
+        sc, sc.mpc, n_runs=args.runs, n_task_runs=args.task_runs, progress=not args.quiet
+    )
+    model.save(args.out)
+    for name in ("randomised", "task"):
+        print(name, json.dumps(model.fit[name]["rms_deg_tilt_heading"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""Robustness of the ring controller: the plant perturbed, the controller's model not.
+
+Public entry points
+-------------------
+CASES                       (name, plant scenario updates, controller settings updates).
+run_robustness(scenario, references, duration, engine, progress, cases) -> rows
+    per case and reference: the closed loop on the perturbed discrete ring, steered by the
+    controller built for the nominal scenario (the ring prediction model identified on it), its
+    RMS heading error after 2 s against the nominal run's, falls and contact.
+robustness_table(rows)      its Markdown table.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from .controller import Controller
+from .ocp import HeadingOCP
+
+#: issue 15's table: mass ±20 %, slope 10° and 20°, initial heading rate ±50 %, and hub-pose /
+#: rate noise 0.5° / 0.05 rad/s; every entry changes the plant only (the noise changes what the
+#: controller measures)
+CASES = (
+    ("nominal", {}, {}),
+    ("mass -20 %", {"ring.mass": 0.8}, {}),
+    ("mass +20 %", {"ring.mass": 1.2}, {}),
+    ("slope 10°", {"slope.angle_deg": 10.0}, {}),
+    ("slope 20°", {"slope.angle_deg": 20.0}, {}),
+    ("heading rate -50 %", {"initial.heading_rate": 0.5}, {}),
+    ("heading rate +50 %", {"initial.heading_rate": 1.5}, {}),
+    ("noise 0.5° / 0.05 rad/s", {}, {"noise_pose_deg": 0.5, "noise_rate": 0.05}),
+)
+#: the fields of CASES whose value is a factor on the nominal one
+RELATIVE = ("ring.mass", "initial.heading_rate")
+FALL_TILT_DEG = 45.0
+RMS_RATIO_GOAL = 2.0
+
+
+def _plant_scenario(scenario, updates: dict):
+    values = {}
+    for key, value in updates.items():
+        table, leaf = key.split(".")
+        nominal = getattr(getattr(scenario, table), leaf)
+        values[key] = nominal * value if key in RELATIVE else value
+    return scenario.with_updates(values) if values else scenario
+
+
+def run_robustness(
+    scenario,
+    references=("hold",),
+    duration: float = 6.0,
+    engine: str = "twin",
+    progress=True,
+    cases=CASES,
+) -> list[dict]:
+    """The closed loops of CASES for each reference on the discrete ring (``engine``): rows of
+    case, reference, RMS after 2 s (deg), its ratio to the nominal case's, max |tilt| (deg),
+    min normal force (N) against N_min, sustained lift-off (s or None), fell, within the goal."""
+    from .loop import run_closed_loop
+
+    nominal = scenario.with_engine(engine)
+    base = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
+    rows, nominal_rms = [], {}
+    for name, plant_updates, settings_updates in cases:
+        plant = _plant_scenario(nominal, plant_updates)
+        settings = dataclasses.replace(base, **settings_updates)
+        for reference in references:
+            # the controller knows the nominal ring and slope only
+            controller = Controller(HeadingOCP(nominal, settings))
+            res = run_closed_loop(
+                plant,
+                reference,
+                "discrete",
+                settings=settings,
+                duration=duration,
+                progress=progress,
+                controller=controller,
+                label=f"{name} {reference}",
+                uncontrolled=False,
+            )
+            s = res.summary
+            rms = s["rms_heading_error_after_2s_deg"]
+            if name == "nominal":
+                nominal_rms[reference] = rms
+            ratio = rms / nominal_rms[reference] if nominal_rms.get(reference) else math.nan
+            fell = s["max_abs_tilt_deg"] >= FALL_TILT_DEG or s["plant_failure"] is not None
+            rows.append(
+                {
+                    "case": name,
+                    "reference": reference,
+                    "rms_heading_error_after_2s_deg": rms,
+                    "ratio_to_nominal": ratio,
+                    "max_abs_tilt_deg": s["max_abs_tilt_deg"],
+                    "min_normal_force_N": s["min_normal_force_N"],
+                    "n_min_N": s["n_min_N"],
+                    "sustained_lift_off_s": s["sustained_lift_off_s"],
+                    "fell": fell,
+                    "goal_met": (not fell) and ratio <= RMS_RATIO_GOAL,
+                }
+            )
+    return rows
+
+
+def robustness_table(rows: list[dict]) -> list[str]:
+    """Markdown lines of the rows."""
+    lines = [
+        "| case | reference | RMS after 2 s (deg) | ratio to nominal | max abs tilt (deg) | "
+        "min N (N) | contact lost ≥ 5 ms | fell | goal (no fall, ratio ≤ 2) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lost = (
+            "never" if r["sustained_lift_off_s"] is None else f"{r['sustained_lift_off_s']:.2f} s"
+        )
+        lines.append(
+            f"| {r['case']} | {r['reference']} | {r['rms_heading_error_after_2s_deg']:.2f} | "
+            f"{r['ratio_to_nominal']:.2f} | {r['max_abs_tilt_deg']:.1f} | "
+            f"{r['min_normal_force_N']:.1f} | {lost} | {'yes' if r['fell'] else 'no'} | "
+            f"{'met' if r['goal_met'] else 'not met'} |"
+        )
+    return lines
