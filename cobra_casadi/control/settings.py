@@ -113,7 +113,8 @@ class MPCSettings:
         form a coarse polygon and bounce).
       db_max: |ḃ| bound (m/s), 0.5: the paper's input peaks at 0.385 m/s.
       ddb_max: |b̈| bound (m/s²), the input, 5: the paper's input peaks at 5.0 m/s²; at
-        10 m/s² the twin's 10 ms-mean normal force fell to 2 N on both steps (docs/mpc.md).
+        10 m/s² the twin's 10 ms-mean normal force fell to 2 N on both steps (the first ring
+        model, N = 100; docs/mpc.md).
       n_min_frac: normal force N ≥ n_min_frac · m g cos α (must be in [0, 1)).
       n_backoff_frac: the OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that
         the plant, between nodes and under model error, stays above N_min (constraint tightening).
