@@ -322,7 +322,7 @@ def bench_envelope(duration=6.0):
     )
     out = {}
     for reference in ("hold", "step:+10", "step:-10"):
-        run = run_closed_loop(sc, reference, duration=duration, progress=False)
+        run = run_closed_loop(sc, reference, duration=duration, progress=False, uncontrolled=False)
         loop = run.summary
         cold, _, _ = whole_run_optimum(sc, reference, duration, 2.0)
         best, status, wall = whole_run_optimum(sc, reference, duration, 2.0, run.steps["u"])
@@ -360,7 +360,9 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
     out = {}
     for reference in references:
         ring = run_closed_loop(sc, reference, "discrete", duration=duration, progress=False)
-        cascade = run_closed_loop(sc, reference, duration=duration, progress=False)
+        cascade = run_closed_loop(
+            sc, reference, duration=duration, progress=False, uncontrolled=False
+        )
         r, c = ring.summary, cascade.summary
         a, b = r["rms_heading_error_after_2s_deg"], c["rms_heading_error_after_2s_deg"]
         free = r["uncontrolled"]["rms_heading_error_after_2s_deg"]

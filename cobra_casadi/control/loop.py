@@ -44,6 +44,12 @@ class MPCResult:
     uncontrolled: dict | None = None
 
 
+def _join(pieces: list[dict]) -> dict:
+    """The plant's sampled pieces joined into columns (the keys every piece has)."""
+    keys = [k for k in pieces[0] if all(k in p for p in pieces)]
+    return {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
+
+
 def run_uncontrolled(scenario, plant: str, reference, duration: float, control_dt: float):
     """The plant with b held at b0 (b̈ = 0) for ``duration`` s: (summary, columns); summary has
     the RMS heading error against ``reference`` after 1 s and after 2 s (deg), the final heading
@@ -56,8 +62,7 @@ def run_uncontrolled(scenario, plant: str, reference, duration: float, control_d
         pieces.append(sim.measure())  # the sample at the end
     finally:
         sim.close()
-    keys = [k for k in pieces[0] if all(k in p for p in pieces)]
-    columns = {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
+    columns = _join(pieces)
     t = columns["t"]
     err = columns["heading_deg"] - ref(t)
     return {
@@ -211,8 +216,7 @@ def run_closed_loop(
         blas.restore_original_limits()
         bar.close()
         sim.close()
-    keys = [k for k in pieces[0] if all(k in p for p in pieces)]
-    columns = {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
+    columns = _join(pieces)
     steps = {k: np.array(v) for k, v in steps.items()}
     result = MPCResult(scenario, ref, plant, settings, columns, steps)
     result.summary = summarize(result, ocp, controller)

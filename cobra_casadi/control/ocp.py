@@ -55,7 +55,7 @@ class HeadingOCP:
         self.n_min = s.n_min(mass, gravity, slope)
         self.prediction = s.prediction or "cascade"
         self.dt = s.control_dt
-        self.N = s.ring_horizon if self.prediction == "ring" else s.horizon
+        self.N = s.horizon_for(self.prediction)
         model = load_model()
         self.tumbling = model.sx("tumbling_rhs")
         self.contact = model.sx("contact_force")
@@ -82,10 +82,10 @@ class HeadingOCP:
         self.rhs_cascade = ca.Function("rhs_cascade", [z, u], [zdot], ["z", "u"], ["zdot"])
         self.patch = None
         if self.prediction == "ring":
-            from .patch import PatchModel, patch_features
+            from .patch import PatchModel, patch_correction
 
             self.patch = PatchModel.load(s.patch_file or None)
-            zdot = zdot + ca.vertcat(0, 0, self.patch.K @ patch_features(self, z, u), 0, 0)
+            zdot = zdot + patch_correction(self, z, u, self.patch.K)
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
         ddb, slack = u[0], u[1]
         force = self.contact(full_x(z), y, ddb, self.params)

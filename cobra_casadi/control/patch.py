@@ -29,6 +29,7 @@ Public entry points
 -------------------
 PATCH_FEATURES                  the feature names, in K's column order.
 patch_features(ocp, z, u)       f(z, u) (SX), with n from the OCP's generated contact force.
+patch_correction(ocp, z, u, K)  the correction of ż: K f(z, u) on the θ̈, ψ̈, φ̈ rows.
 PatchModel                      K and how it was identified; .load(path) / .save(path).
 identify(scenario, ...)         -> PatchModel: twin runs, then the multi-step fit.
 twin_runs(...), excitation(...) the identification runs and their random shape moves.
@@ -104,6 +105,11 @@ def patch_features(ocp, z, u):
         n * w_n * s,
         n * dtilt * s,
     )
+
+
+def patch_correction(ocp, z, u, K):
+    """The correction of ż (SX, NZ rows): K f(z, u) on the rows of θ̈, ψ̈, φ̈, zero elsewhere."""
+    return ca.vertcat(0, 0, K @ patch_features(ocp, z, u), 0, 0)
 
 
 @dataclass
@@ -228,7 +234,7 @@ def _step_with(ocp, K):
 
     z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", 1)
     uu = ca.vertcat(u, 0)
-    zdot = ocp.rhs_cascade(z, uu) + ca.vertcat(0, 0, K @ patch_features(ocp, z, uu), 0, 0)
+    zdot = ocp.rhs_cascade(z, uu) + patch_correction(ocp, z, uu, K)
     f = ca.Function("f", [z, u, K], [zdot])
     zk, h = z, ocp.dt / ocp.settings.rk_steps
     for _ in range(ocp.settings.rk_steps):

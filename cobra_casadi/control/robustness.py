@@ -65,9 +65,9 @@ def run_robustness(
     for name, plant_updates, settings_updates in cases:
         plant = _plant_scenario(nominal, plant_updates)
         settings = dataclasses.replace(base, **settings_updates)
+        ocp = HeadingOCP(nominal, settings)  # the controller knows the nominal ring and slope
         for reference in references:
-            # the controller knows the nominal ring and slope only
-            controller = Controller(HeadingOCP(nominal, settings))
+            controller = Controller(ocp)
             res = run_closed_loop(
                 plant,
                 reference,

@@ -304,9 +304,13 @@ class MPCSettings:
         if self.tilt_max_deg >= 90:
             raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
 
+    def horizon_for(self, prediction: str) -> int:
+        """The horizon (intervals) with the ``prediction`` model: ring_horizon for "ring"."""
+        return self.ring_horizon if prediction == "ring" else self.horizon
+
     def lookahead(self, prediction: str = "cascade") -> float:
         """The prediction horizon in seconds (with the ``prediction`` model)."""
-        return (self.ring_horizon if prediction == "ring" else self.horizon) * self.control_dt
+        return self.horizon_for(prediction) * self.control_dt
 
     # --- what depends on the ring ---------------------------------------------------------------
     def band(self, perimeter: float) -> tuple[float, float]:
