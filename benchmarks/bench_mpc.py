@@ -15,11 +15,12 @@
      perfect model, inputs then applied open loop to the same plant) for step:+10: what a
      receding-horizon controller could hope for at best;
   5. under issue 15's realistic envelope (the defaults: b in [0.10, 0.30] m, |db| <= 0.5 m/s,
-     |ddb| <= 5 m/s^2): the closed loop beside the whole-run optimum for the three references,
-     and their ratio (goal <= 1.2);
-  6. on the converged discrete ring (the twin): the closed loop on the ring prediction model
-     beside the uncontrolled ring and the cascade plant's closed loop (goal <= 1.5 x), contact
-     and falls, and the solve time against 5 ms median / 15 ms p99.
+     |ddb| <= 5 m/s^2), on the goals' task (goal_task: the heading counts from 2 s on, in the
+     controller's cost as in the optimum's): the closed loop beside the whole-run optimum for
+     the three references, and their ratio (goal <= 1.2);
+  6. on the converged discrete ring (the twin), on the goals' task: the closed loop on the ring
+     prediction model beside the uncontrolled ring and the cascade plant's closed loop (goal
+     <= 1.5 x), contact and falls, and the solve time against 5 ms median / 15 ms p99.
 
     python -m benchmarks.bench_mpc [--quick]
 """
@@ -274,8 +275,8 @@ def whole_run_optimum(sc, reference, duration=6.0, track_from=2.0, warm_u=None):
             )
 
     n = int(round(duration / sc.mpc.control_dt))
-    ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n))
-    ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000, track_from_s=track_from))
+    ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n, track_from_s=track_from))
+    ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000))
     r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl)
     return r.summary, ctrl.init["status"], ctrl.init["solve_ms"] / 1e3
 
@@ -312,9 +313,9 @@ GOAL_OPTIMUM_RATIO = 1.2
 def bench_envelope(duration=6.0):
     """Under ENVELOPE, on the cascade plant: the RTI closed loop beside the whole-run optimum of
     the metric for hold, step:+10 and step:-10, and their ratio (issue 15's goal: <= 1.2)."""
-    from cobra_casadi.control import run_closed_loop
+    from cobra_casadi.control import goal_task, run_closed_loop
 
-    sc = _scenario().with_updates(ENVELOPE)
+    sc = goal_task(_scenario().with_updates(ENVELOPE))
     lo, hi = sc.mpc.band(sc.ring.perimeter)
     print(
         f"-- realistic envelope (b in [{lo:.2f}, {hi:.2f}] m, |db| <= {sc.mpc.db_max} m/s), "
@@ -350,9 +351,9 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
     cascade plant's closed loop, the goal RMS <= 1.5 x cascade, contact (min 10 ms-mean N,
     lift-off samples, |tilt|), and the solve time (one BLAS thread) against 5 ms median /
     15 ms p99."""
-    from cobra_casadi.control import run_closed_loop
+    from cobra_casadi.control import goal_task, run_closed_loop
 
-    sc = _scenario().with_engine(engine)
+    sc = goal_task(_scenario()).with_engine(engine)
     print(
         f"-- converged ring ({engine}), {duration:g} s, RMS after 2 s: NMPC on the ring model, "
         "the uncontrolled ring, the cascade plant's closed loop"

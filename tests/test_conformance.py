@@ -77,7 +77,7 @@ def test_every_solver_keeps_the_solver_protocol(name):
     assert isinstance(solver, Solver) and solver.name == name and solver.compiled is False
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     w0 = ocp.initial_guess(z0)
-    p = np.concatenate([z0, np.zeros(ocp.N + 1)])
+    p = ocp.params_vector(z0, np.zeros(ocp.N + 1))
     result = solver.solve(w0, p)
     assert isinstance(result, SolveResult) and isinstance(result.status, SolverStatus)
     assert result.ok and str(result) == "ok" and result.iterate.shape == (ocp.nw,)

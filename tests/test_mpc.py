@@ -229,15 +229,17 @@ def test_reference_governor_clips_to_the_heading_window(scenario):
     z = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)
     heading = math.degrees(z[1] - math.pi)
     p = ctl.params(z, 0.0, parse_reference("step:+90@0.5"))
-    assert ctl.governed and np.degrees(p[7:]).max() == pytest.approx(heading + 20.0)
+    refs = np.degrees(ocp.split_params(p)[1])
+    assert ctl.governed and refs.max() == pytest.approx(heading + 20.0)
     assert ctl.ref_end == pytest.approx(
         math.radians(90.0)
     )  # unreachability is judged on the real one
     p = ctl.params(z, 0.0, parse_reference("step:+10@0.5"))
-    assert not ctl.governed and np.degrees(p[7:]).max() == pytest.approx(10.0)
+    assert not ctl.governed and np.degrees(ocp.split_params(p)[1]).max() == pytest.approx(10.0)
     off = Controller(HeadingOCP(scenario, MPCSettings(ref_window_deg=0.0, **SHORT)), "ipopt")
     p = off.params(z, 0.0, parse_reference("step:+90@0.5"))
-    assert not off.governed and np.degrees(p[7:]).max() == pytest.approx(90.0)
+    refs = np.degrees(off.ocp.split_params(p)[1])
+    assert not off.governed and refs.max() == pytest.approx(90.0)
 
 
 def test_rollout_guess_stays_inside_the_state_boxes(scenario):

@@ -158,3 +158,28 @@ def test_robustness_perturbs_the_plant_only(scenario):
     assert rows[0]["ratio_to_nominal"] == 1.0 and len(set(rms)) == 3
     assert all(not r["fell"] for r in rows)
     assert len(robustness_table(rows)) == 2 + len(rows)
+
+
+@pytest.mark.slow
+def test_the_ring_model_steers_the_twin_to_the_step_goal(scenario):
+    """Issue 15's hardest nominal goal, on the goals' task (the heading counts from 2 s on):
+    step:-10 on the twin, 6 s from the paper's start, RMS after 2 s within 1.5 x the cascade
+    plant's closed loop, N >= N_min and no lost contact; the same controller tracking from the
+    start does worse than the uncontrolled ring (measured 3.01 against 2.55 deg), which is
+    what the task's window is for."""
+    from cobra_casadi.control import goal_task
+
+    task = goal_task(scenario).with_updates({"mpc.compile": False})
+    ring = run_closed_loop(
+        task.with_engine("twin"), "step:-10", "discrete", duration=6.0, progress=False
+    )
+    cascade = run_closed_loop(task, "step:-10", duration=6.0, progress=False, uncontrolled=False)
+    r, c = ring.summary, cascade.summary
+    # measured (compiled): ring 0.52 deg, uncontrolled 2.55 deg, cascade 0.86 deg
+    assert r["rms_heading_error_after_2s_deg"] <= 1.5 * c["rms_heading_error_after_2s_deg"]
+    assert (
+        r["rms_heading_error_after_2s_deg"]
+        < 0.5 * r["uncontrolled"]["rms_heading_error_after_2s_deg"]
+    )
+    assert r["min_normal_force_N"] >= r["n_min_N"] and r["sustained_lift_off_s"] is None
+    assert r["track_from_s"] == 2.0 and r["solver_failures"] == 0

@@ -7,6 +7,7 @@ safety       SafetyFilter: the input actually applied (b band, |ḃ|, N, frictio
 compile      compile_function: compiled solver functions, cached by hash.
 solvers      the Solver protocol, SolveResult/SolverStatus, RTISolver, NLPSolver, make_solver.
 controller   Controller: receding horizon, warm start, fallback on failure; StepInfo.
+estimator    DisturbanceObserver: the model's acceleration error, estimated for the OCP.
 reference    Reference, parse_reference.
 plants       the Plant protocol, CascadePlant, DiscretePlant (PyBullet or the twin), make_plant.
 loop         run_closed_loop -> MPCResult, summarize.
@@ -21,6 +22,7 @@ The public names are importable from here: ``from cobra_casadi.control import ru
 """
 
 from .controller import Controller, StepInfo
+from .estimator import DisturbanceObserver
 from .loop import MPCResult, run_closed_loop, summarize
 from .model import NU, NZ, Z_NAMES, z_from_x
 from .ocp import HeadingOCP
@@ -30,7 +32,7 @@ from .reference import Reference, parse_reference
 from .report import MPC_COLUMNS, format_summary, main_mpc, write_outputs
 from .robustness import run_robustness
 from .safety import SafetyFilter
-from .settings import MPCSettings
+from .settings import MPCSettings, goal_task
 from .solvers import NLPSolver, RTISolver, Solver, SolveResult, SolverStatus, make_solver
 
 __all__ = [
@@ -41,6 +43,7 @@ __all__ = [
     "CascadePlant",
     "Controller",
     "DiscretePlant",
+    "DisturbanceObserver",
     "HeadingOCP",
     "MPCResult",
     "MPCSettings",
@@ -54,6 +57,7 @@ __all__ = [
     "SolverStatus",
     "StepInfo",
     "format_summary",
+    "goal_task",
     "main_mpc",
     "make_plant",
     "make_solver",

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .estimator import DisturbanceObserver
 from .ocp import HeadingOCP
 from .settings import FALLBACK_U_MAX, INIT_MAX_ITER
 from .solvers import NLPSolver, SolveResult, SolverStatus, make_solver
@@ -36,6 +37,7 @@ class StepInfo:
     ref_end_deg: float
     planned_u: float = float("nan")  # the plan's b̈ before the safety filter (m/s²)
     governed: bool = False  # the reference governor clipped this step's reference
+    disturbance: tuple = (0.0, 0.0, 0.0)  # the observer's estimate d (θ̈, ψ̈, φ̈; rad/s²)
 
 
 class Controller:
@@ -58,6 +60,8 @@ class Controller:
         self.init = {"solve_ms": 0.0, "iterations": 0, "status": "not started"}
         self.ref_end = math.nan
         self.governed = False
+        self.observer = DisturbanceObserver(ocp)
+        self.u_applied = None
 
     @property
     def solver_name(self) -> str:
@@ -68,8 +72,9 @@ class Controller:
         return bool(self.solver.compiled)
 
     def params(self, z, t: float, reference) -> np.ndarray:
-        """[z, the horizon's reference (rad)], the reference clipped to the current heading
-        ± ref_window_deg (the reference governor; ``governed`` says whether it clipped)."""
+        """p of the OCP: z, the horizon's reference (rad) clipped to the current heading ±
+        ref_window_deg (the reference governor; ``governed`` says whether it clipped), which of
+        its nodes count (settings.track_from_s) and the observer's disturbance estimate d."""
         refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
         self.ref_end = float(refs[-1])
         window = math.radians(self.ocp.settings.ref_window_deg)
@@ -80,7 +85,7 @@ class Controller:
             refs = clipped
         else:
             self.governed = False
-        return np.concatenate([np.asarray(z, dtype=float), refs])
+        return self.ocp.params_vector(z, refs, self.ocp.counts(t), self.observer.d)
 
     def reset(self, z0, t0: float = 0.0, reference=None):
         """Start from a rollout of the model (b̈ = 0) and, given the reference, solve the OCP to
@@ -88,6 +93,8 @@ class Controller:
         Gauss-Newton steps diverge from a rollout): a real
         controller does this while the robot waits.  Sets ``init`` (time, iterations, status)."""
         self.w = self.ocp.initial_guess(z0)
+        self.observer.reset()
+        self.u_applied = None
         self.failures = 0
         self.init = {"solve_ms": 0.0, "iterations": 0, "status": "rollout only"}
         if reference is None:
@@ -127,6 +134,7 @@ class Controller:
         ocp = self.ocp
         if self.w is None:
             self.w = ocp.initial_guess(z)
+        self.observer.update(z, self.u_applied)
         p = self.params(z, t, reference)
         guess = self.w
         t0 = time.perf_counter()
@@ -143,6 +151,7 @@ class Controller:
         planned_u = float(ocp.split(plan)[1][0, 0])
         planned_u = planned_u if math.isfinite(planned_u) else 0.0
         u = ocp.safety.safe_input(z, planned_u)
+        self.u_applied = u
         # measurement to applied input: the solve and the safety filter (what follows prepares
         # the next step, after the input is out)
         solve_ms = (time.perf_counter() - t0) * 1e3
@@ -167,5 +176,6 @@ class Controller:
             math.degrees(self.ref_end),
             planned_u,
             self.governed,
+            tuple(float(v) for v in self.observer.d),
         )
         return u, info

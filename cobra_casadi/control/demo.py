@@ -7,10 +7,11 @@ twin and PyBullet, the paper's contact law), each beside the uncontrolled plant,
                                     [--unreachable step:+90@1,step:-90@1] [--no-reach] [--quiet]
 
 Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's initial shape
-b0 = 0.15 m), each into OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures; on the
-ring steered.gif, the steered ring beside the uncontrolled one), then
-runs the unreachable references on the cascade plant (reported as such, every constraint kept?),
-measures the reachable heading range (1, 2, 4 s) and writes OUT/REPORT.md and OUT/summary.json.
+b0 = 0.15 m) on the goals' task (``goal_task``: the heading counts from 2 s on), each into
+OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures; on the ring steered.gif, the
+steered ring beside the uncontrolled one), then runs the unreachable references on the cascade
+plant (reported as such, every constraint kept), the robustness table on the twin, measures the
+reachable heading range (1, 2, 4 s) and writes OUT/REPORT.md and OUT/summary.json.
 main(argv) runs it; report(...) writes the Markdown.
 """
 
@@ -28,6 +29,7 @@ from .loop import run_closed_loop
 from .reach import reachable_headings
 from .report import format_summary, write_outputs
 from .robustness import robustness_table, run_robustness
+from .settings import goal_task
 
 #: the demo's plants: (plant, engine) of run_closed_loop
 PLANTS = {
@@ -62,6 +64,10 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
         f"{s.n_min_frac}·m g cos α (OCP: +{s.n_backoff_frac}), friction ratio ≤ {s.friction_mu}, "
         f"|tilt| ≤ {s.tilt_max_deg}°, b in [{s.band(scenario.ring.perimeter)[0]:.2f}, "
         f"{s.band(scenario.ring.perimeter)[1]:.2f}] m.",
+        f"Task: the heading error counts from t = {s.track_from_s:g} s on, in the controller's "
+        "cost (`track_from_s`) as in the goals' RMS and the whole-run optimum; earlier nodes "
+        "carry the regularisation only. Disturbance observer: "
+        + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off."),
         "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
         "cascade "
         "model plus the contact patch's correction identified from the twin, "
@@ -200,7 +206,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
-        scenario = Scenario.from_toml(args.scenario)
+        # the goals' task: the heading counts from 2 s on, in the cost as in the goals' RMS
+        scenario = goal_task(Scenario.from_toml(args.scenario))
         scenario.mpc.check(scenario)
         plants = [p for p in args.plants.split(",") if p]
         unknown = [p for p in plants if p not in PLANTS]

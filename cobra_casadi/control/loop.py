@@ -21,7 +21,7 @@ from threadpoolctl import threadpool_limits
 from ..geometry import unwrap
 from ..scenario import Scenario
 from .controller import Controller
-from .model import z_from_x
+from .model import ND, z_from_x
 from .ocp import HeadingOCP
 from .plants import make_plant
 from .reference import Reference, parse_reference
@@ -122,6 +122,7 @@ def run_closed_loop(
                 "predicted_end_deg",
                 "ref_end_deg",
                 "governed",
+                "disturbance",
             )
         },
     )
@@ -188,6 +189,7 @@ def run_closed_loop(
                 ("predicted_end_deg", info.predicted_end_deg),
                 ("ref_end_deg", info.ref_end_deg),
                 ("governed", info.governed),
+                ("disturbance", info.disturbance),
             ):
                 steps[key].append(val)
             bar.update(
@@ -218,6 +220,7 @@ def run_closed_loop(
         sim.close()
     columns = _join(pieces)
     steps = {k: np.array(v) for k, v in steps.items()}
+    steps["disturbance"] = steps["disturbance"].reshape(-1, ND)
     result = MPCResult(scenario, ref, plant, settings, columns, steps)
     result.summary = summarize(result, ocp, controller)
     result.summary["plant_failure"] = plant_failure
@@ -323,6 +326,11 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "ref_window_deg": s.ref_window_deg,
         "reference_unreachable": unreachable,
         "reach_tol_deg": s.reach_tol_deg,
+        "track_from_s": s.track_from_s,
+        "disturbance_tau_s": s.disturbance_tau_s,
+        # the observer's estimate of the model's (θ̈, ψ̈, φ̈) error (rad/s²): largest and last
+        "disturbance_max_abs": [float(v) for v in np.max(np.abs(st["disturbance"]), 0, initial=0)],
+        "disturbance_final": [float(v) for v in st["disturbance"][-1]] if len(solve) else None,
     }
     if "lift_off" in c:
         out["lift_off"] = bool(viol["lift_off_samples"] > 0)

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..model import load_model
 from ..scenario import Scenario
-from .model import NU, NZ, X_OF_Z, PostureFit, full_x, rk4
+from .model import ND, NU, NZ, X_OF_Z, PostureFit, full_x, rk4
 from .safety import SafetyFilter
 from .settings import (
     HARD_TILT_MARGIN_DEG,
@@ -87,6 +87,12 @@ class HeadingOCP:
             self.patch = PatchModel.load(s.patch_file or None)
             zdot = zdot + patch_correction(self, z, u, self.patch.K)
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
+        # the disturbance observer's estimate d of the model's error in (θ̈, ψ̈, φ̈) (rad/s²), a
+        # parameter held constant over the horizon (zero unless settings.disturbance_tau_s > 0)
+        d = ca.SX.sym("d", ND)
+        rhs_d = ca.Function(
+            "rhs_d", [z, u, d], [zdot + ca.vertcat(0, 0, d, 0, 0)], ["z", "u", "d"], ["zdot"]
+        )
         ddb, slack = u[0], u[1]
         force = self.contact(full_x(z), y, ddb, self.params)
         # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²)
@@ -102,11 +108,18 @@ class HeadingOCP:
             ["out"],
         )
         h = self.dt / s.rk_steps
-        zk, inner = z, []
+        zk, zd, inner_k, inner_d = z, z, [], []
         for _ in range(s.rk_steps):
-            inner.append(zk)
+            inner_k.append(zk)
+            inner_d.append(zd)
             zk = rk4(self.rhs, zk, u, h)
+            zd = rk4(lambda zz, uu: rhs_d(zz, uu, d), zd, u, h)
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
+        self.step_d = ca.Function("step_d", [z, u, d], [zd], ["z", "u", "d"], ["z_next"])
+        # without the observer the OCP's steps are the plain ones (d an unused input): the
+        # same expression graph, so the same rounding, as before the observer existed
+        observed = s.disturbance_tau_s > 0
+        z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
         # the constraints cannot all hold.  Rows:
@@ -146,33 +159,39 @@ class HeadingOCP:
             )
             + slack
         )
-        self.path = ca.Function("path", [z, u], [rows], ["z", "u"], ["h"])
+        rows_0 = ca.substitute(rows, d, ca.DM.zeros(ND)) if observed else rows
+        self.path = ca.Function("path", [z, u], [rows_0], ["z", "u"], ["h"])
         # one Function for both, so that the RK stages are built once in the QP data and the NLP
-        self.step_path = ca.Function("step_path", [z, u], [zk, rows], ["z", "u"], ["z_next", "h"])
+        self.step_path = ca.Function(
+            "step_path", [z, u, d], [z_next, rows], ["z", "u", "d"], ["z_next", "h"]
+        )
         self.n_path = rows.shape[0]
-        # least-squares residual of one stage: r(z, u, ref)ᵀ r is the stage cost
-        ref = ca.SX.sym("ref")
+        # least-squares residual of one stage: r(z, u, ref, c)ᵀ r is the stage cost, c (0 or 1)
+        # says whether the node's heading error counts (settings.track_from_s; with it at 0 every
+        # node counts and c is unused: the expression graph, so the rounding, of before it)
+        ref, count_in = ca.SX.sym("ref"), ca.SX.sym("count")
+        count = count_in if s.track_from_s > 0 else 1.0
         self.residual = ca.Function(
             "residual",
-            [z, u, ref],
+            [z, u, ref, count_in],
             [
                 ca.vertcat(
-                    math.sqrt(s.w_heading) * (z[1] - math.pi - ref),
+                    math.sqrt(s.w_heading) * count * (z[1] - math.pi - ref),
                     math.sqrt(s.w_db) * z[6],
                     math.sqrt(s.w_tilt_rate) * z[2],
                     math.sqrt(s.w_ddb) * u[0],
                     math.sqrt(W_SLACK) * u[1],
                 )
             ],
-            ["z", "u", "ref"],
+            ["z", "u", "ref", "count"],
             ["r"],
         )
         self.cost_linear = np.array([0.0, W_SLACK])  # the exact-penalty part, linear in the slack
         self.terminal = ca.Function(
             "terminal",
-            [z, ref],
-            [math.sqrt(s.w_heading + s.w_terminal) * (z[1] - math.pi - ref)],
-            ["z", "ref"],
+            [z, ref, count_in],
+            [math.sqrt(s.w_heading + s.w_terminal) * count * (z[1] - math.pi - ref)],
+            ["z", "ref", "count"],
             ["r"],
         )
         # a hard tilt box well beyond the soft bound keeps iterates away from the Euler
@@ -213,37 +232,54 @@ class HeadingOCP:
         w[self.iu.ravel()] = np.asarray(U).ravel()
         return w
 
-    def nlp(self, objective: str = "track", track_from_s: float = 0.0):
-        """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N]; g ordered
-        [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k), path h(z_k, u_k)]; with the
-        equality flags and bounds lbg, ubg.  objective "max"/"min": the final heading instead of
-        tracking (plus the regularisation), for the reachability measurement.  track_from_s:
-        the heading error counts only at nodes from this time on (the benchmark's bound on the
-        "RMS after 2 s" metric; the controller tracks from the start)."""
+    @property
+    def n_params(self) -> int:
+        """Length of the parameter vector p = [z_init, ref_0..ref_N, c_0..c_N, d]."""
+        return NZ + 2 * (self.N + 1) + ND
+
+    def counts(self, t: float) -> np.ndarray:
+        """c_k: 1 where node k (at t + k dt) is at or after settings.track_from_s, else 0."""
+        times = t + self.dt * np.arange(self.N + 1)
+        return (times >= self.settings.track_from_s - 1e-9).astype(float)
+
+    def params_vector(self, z0, refs, counts=None, disturbance=None) -> np.ndarray:
+        """p = [z_init, ref_0..ref_N (rad), c_0..c_N (1 = the node's heading error counts; all 1
+        by default), d (rad/s², zero by default; ignored unless settings.disturbance_tau_s > 0)]."""
+        c = np.ones(self.N + 1) if counts is None else np.asarray(counts, dtype=float)
+        d = np.zeros(ND) if disturbance is None else np.asarray(disturbance, dtype=float)
+        return np.concatenate([np.asarray(z0, dtype=float), np.asarray(refs, dtype=float), c, d])
+
+    def split_params(self, p):
+        """(z_init, refs, counts, d) of a parameter vector (numbers or CasADi symbols)."""
+        n = self.N + 1
+        return p[:NZ], p[NZ : NZ + n], p[NZ + n : NZ + 2 * n], p[NZ + 2 * n :]
+
+    def nlp(self, objective: str = "track"):
+        """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N, c_0..c_N, d]; g
+        ordered [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k, d), path h(z_k, u_k)];
+        with the equality flags and bounds lbg, ubg.  objective "max"/"min": the final heading
+        instead of tracking (plus the regularisation), for the reachability measurement."""
         N = self.N
         w = ca.SX.sym("w", self.nw)
-        p = ca.SX.sym("p", NZ + N + 1)
-        z0, ref = p[:NZ], p[NZ:]
+        p = ca.SX.sym("p", self.n_params)
+        z0, ref, count, d = self.split_params(p)
+        if objective != "track":  # every heading term in, then subtracted below
+            count = ca.DM.ones(N + 1)
         Z = [w[self.iz[k]] for k in range(N + 1)]
         U = [w[self.iu[k]] for k in range(N)]
         f = 0
         g, lbg, ubg, eq = [Z[0] - z0], [0.0] * NZ, [0.0] * NZ, [True] * NZ
         for k in range(N):
-            r = self.residual(Z[k], U[k], ref[k])
+            r = self.residual(Z[k], U[k], ref[k], count[k])
             f += ca.dot(r, r) + ca.dot(self.cost_linear, U[k])
-            zn, hk = self.step_path(Z[k], U[k])
+            zn, hk = self.step_path(Z[k], U[k], d)
             g += [Z[k + 1] - zn, hk]
             lbg += [0.0] * NZ + [0.0] * self.n_path
             ubg += [0.0] * NZ + [np.inf] * self.n_path
             eq += [True] * NZ + [False] * self.n_path
         if objective == "track":
-            rN = self.terminal(Z[N], ref[N])
+            rN = self.terminal(Z[N], ref[N], count[N])
             f += ca.dot(rN, rN)
-            f -= sum(
-                self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2
-                for k in range(N)
-                if k * self.dt < track_from_s - 1e-9
-            )
         else:  # drop the tracking terms, keep the regularisation and the slack penalty
             f -= sum(self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2 for k in range(N))
             f += (-1.0 if objective == "max" else 1.0) * (Z[N][1] - math.pi)

@@ -169,15 +169,18 @@ RANDOMISED = (
 IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX = (0.10, 0.90), 1.0, 6.0
 
 
-def excitation(rng, n: int, dt: float, b: float, band, db_max: float, ddb_max: float):
-    """Random shape moves inside ``band`` (m): a new target every 0.2-0.8 s, approached at up to
-    0.9 db_max (m/s) with |b̈| ≤ ddb_max (m/s²), starting after 0-0.6 s."""
+def excitation(
+    rng, n: int, dt: float, b: float, band, db_max: float, ddb_max: float, hold=(0.2, 0.8)
+):
+    """Random shape moves inside ``band`` (m): a new target every ``hold`` s (uniform in the
+    range), approached at up to 0.9 db_max (m/s) with |b̈| ≤ ddb_max (m/s²), starting after
+    0-0.6 s."""
     lo, hi = band[0] + 0.01, band[1] - 0.01
     db, target, t_next = 0.0, b, rng.uniform(0.0, 0.6)
     out = np.empty(n)
     for k in range(n):
         if k * dt >= t_next:
-            target, t_next = rng.uniform(lo, hi), k * dt + rng.uniform(0.2, 0.8)
+            target, t_next = rng.uniform(lo, hi), k * dt + rng.uniform(*hold)
         db_target = np.clip(4.0 * (target - b), -0.9 * db_max, 0.9 * db_max)
         u = float(np.clip((db_target - db) / dt, -ddb_max, ddb_max))
         out[k] = u
@@ -193,11 +196,14 @@ def twin_runs(
     seed: int,
     progress: bool,
     randomise: bool = True,
+    hold=(0.2, 0.8),
+    held_every: int = 4,
 ):
     """``n_runs`` twin runs inside the band and control interval of ``settings``, from
-    randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every 4th with b
-    held, the rest with random shape moves: [(Z, U), ...] with Z the controller's state z at
-    every control step (from the hub's estimated state) and U the applied b̈ (m/s²)."""
+    randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every
+    ``held_every``-th with b held (0 = none), the rest with random shape moves held ``hold`` s
+    (``excitation``): [(Z, U), ...] with Z the controller's state z at every control step (from
+    the hub's estimated state) and U the applied b̈ (m/s²)."""
     from tqdm import tqdm
 
     from .plants import make_plant
@@ -211,10 +217,10 @@ def twin_runs(
         if randomise:
             updates.update({key: float(rng.uniform(lo, hi)) for key, lo, hi in RANDOMISED})
         sc = scenario.with_updates(updates).with_engine("twin")
-        if i % 4 == 0:
+        if held_every and i % held_every == 0:
             U = np.zeros(n)
         else:
-            U = excitation(rng, n, dt, sc.input.b0, band, IDENT_DB_MAX, IDENT_DDB_MAX)
+            U = excitation(rng, n, dt, sc.input.b0, band, IDENT_DB_MAX, IDENT_DDB_MAX, hold)
         plant = make_plant("discrete", sc, dt, b_range=band)
         Z = []
         try:
@@ -288,6 +294,8 @@ def identify(
     horizon_steps: int = 10,
     task_horizon_steps: int = 40,
     task_weight: float = 3.0,
+    task_hold_s=(0.2, 0.8),
+    task_held_every: int = 4,
     regularisation: float = 0.01,
     progress: bool = True,
 ) -> PatchModel:
@@ -322,7 +330,15 @@ def identify(
         ),
         "task": (
             twin_runs(
-                scenario, settings, n_task_runs, task_duration, seed + n_runs, progress, False
+                scenario,
+                settings,
+                n_task_runs,
+                task_duration,
+                seed + n_runs,
+                progress,
+                False,
+                task_hold_s,
+                task_held_every,
             ),
             task_horizon_steps,
             10,
@@ -377,7 +393,13 @@ def identify(
             "seed": seed,
             "ranges": {key: [lo, hi] for key, lo, hi in RANDOMISED},
         },
-        "task": {"runs": n_task_runs, "duration_s": task_duration, "seed": seed + n_runs},
+        "task": {
+            "runs": n_task_runs,
+            "duration_s": task_duration,
+            "seed": seed + n_runs,
+            "hold_s": list(task_hold_s),
+            "b_held_every": task_held_every,
+        },
         "band_m": list(settings.band(scenario.ring.perimeter)),
         "db_max": IDENT_DB_MAX,
         "ddb_max": IDENT_DDB_MAX,

@@ -51,7 +51,7 @@ def reachable_headings(
             )
             sol = solver(
                 x0=ocp.initial_guess(z0),
-                p=np.concatenate([z0, np.zeros(N + 1)]),
+                p=ocp.params_vector(z0, np.zeros(N + 1)),
                 lbx=ocp.lbw,
                 ubx=ocp.ubw,
                 lbg=lbg,

@@ -1,6 +1,7 @@
 """Settings of the heading controller: the scenario's [mpc] table, and every tuning constant.
 
-Public entry points: MPCSettings (the [mpc] table; ``check(scenario)``), SOLVERS, POSTURES,
+Public entry points: MPCSettings (the [mpc] table; ``check(scenario)``), goal_task(scenario)
+(the goals' task), SOLVERS, POSTURES,
 QP_MODES, and the named constants below, each with its reason.
 
 Every field has a default chosen from measurement (docs/mpc.md); a TOML ``[mpc]`` table may set
@@ -62,6 +63,14 @@ POSTURE_FIT_DEGREES = range(8, 61, 2)
 FALLBACK_U_MAX = 1e3
 #: the goals' heading-error window: RMS over t >= 2 s (issue 5's goals; rms_from_s is the setting)
 GOAL_RMS_FROM_S = 2.0
+
+
+def goal_task(scenario):
+    """The scenario as the goals pose the task: the heading counts from GOAL_RMS_FROM_S on, in
+    the controller's cost (``track_from_s``) as in the goals' RMS and the whole-run optimum."""
+    return scenario.with_updates({"mpc.track_from_s": GOAL_RMS_FROM_S})
+
+
 IPOPT_OPTIONS = {
     "print_level": 0,
     "sb": "yes",
@@ -85,8 +94,9 @@ class MPCSettings:
       horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
       ring_horizon: the horizon with the ring prediction model (intervals): its patch correction
         is identified over 0.5 s and 2 s windows, and beyond ~3 s its plans are extrapolations
-        (on the twin, step:-10: N = 60 0.72°, no QP failure, solve median 3.8 ms; N = 80
-        0.69° with 22 failed QPs; N = 100 1.29° with 38, NaN in the last nodes' data).
+        (on the twin, step:-10 with an earlier fit, tracking from the start: N = 60 0.72°, no
+        QP failure, solve median 3.8 ms; N = 80 0.69° with 22 failed QPs; N = 100 1.29° with
+        38, NaN in the last nodes' data).
       rk_steps: explicit RK4 steps per control interval in the prediction model.
       path_checks: points per control interval (the node and every rk_steps/path_checks RK
         steps after it) where the OCP enforces N ≥ N_min; must divide rk_steps.  1 = the
@@ -124,11 +134,21 @@ class MPCSettings:
       w_heading: weight on (heading − reference)² (1/rad²) at every node;
       w_terminal: extra weight on the last node's heading error;
       w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
+      track_from_s: the heading error counts in the cost at nodes from this time of the run (s)
+        on, earlier nodes carry the regularisation only: a task that asks for the heading from a
+        deadline on (the goals' RMS counts from GOAL_RMS_FROM_S = 2 s; the whole-run optimum of
+        `make bench` is taken with the same window); 0 = from the start.
     Measurement
       noise_pose_deg, noise_rate: standard deviations of the white noise added to the measured
         tilt and heading (deg) and to the measured tilt, heading and spin rates (rad/s) before
         the controller sees them (a robot's hub IMU; 0 = exact measurements).
       noise_seed: seed of that noise.
+      disturbance_tau_s: time constant (s) of the disturbance observer
+        (cobra_casadi.control.estimator): the measured minus the predicted tilt, heading and
+        spin accelerations of the last interval, low-pass filtered, are added to the prediction
+        model as constants over the horizon (offset-free MPC); 0 = off.  Off by default: on
+        the twin (goals' task) τ = 0.5 s takes the hold at a 10° slope from 2.02° to 0.40° but
+        step:-10 from 0.52° to 2.12° (docs/mpc.md).
     Reference
       ref_window_deg: the OCP tracks the reference clipped to the current heading ±
         ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
@@ -187,9 +207,11 @@ class MPCSettings:
     w_db: float = 1e-4
     w_ddb: float = 1e-5
     w_tilt_rate: float = 1e-5
+    track_from_s: float = 0.0
     noise_pose_deg: float = 0.0
     noise_rate: float = 0.0
     noise_seed: int = 0
+    disturbance_tau_s: float = 0.0
     ref_window_deg: float = 20.0
     solver: str = "rti"
     max_iter: int = 100
@@ -259,6 +281,8 @@ class MPCSettings:
             "friction_mu",
             "noise_pose_deg",
             "noise_rate",
+            "disturbance_tau_s",
+            "track_from_s",
         ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):

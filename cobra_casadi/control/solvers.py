@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from .compile import cache_dir, compile_function
-from .model import NU, NZ
+from .model import ND, NU, NZ
 from .settings import IPOPT_OPTIONS, QP_INF
 
 if TYPE_CHECKING:
@@ -65,7 +65,7 @@ class Solver(Protocol):
     compiled: bool
 
     def solve(self, w: np.ndarray, p: np.ndarray) -> SolveResult:
-        """Solve from the guess w for parameters p = [z, the horizon's reference]."""
+        """Solve from the guess w for parameters p (HeadingOCP.params_vector)."""
 
     def shift(self) -> None:
         """Shift the solver's own memory (multipliers) one stage, like the primal guess."""
@@ -84,13 +84,14 @@ class RTISolver:
         self.ocp = ocp
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
+        cs, ds_ = ca.SX.sym("c"), ca.SX.sym("d", ND)
         v = ca.vertcat(zs, us)
-        F, h = ocp.step_path(zs, us)
-        r = ocp.residual(zs, us, rs)
+        F, h = ocp.step_path(zs, us, ds_)
+        r = ocp.residual(zs, us, rs, cs)
         Jr = ca.jacobian(r, v)
         stage = ca.Function(
             "stage",
-            [zs, us, zn, rs],
+            [zs, us, zn, rs, cs, ds_],
             [
                 zn - F,
                 ca.jacobian(F, v),
@@ -100,18 +101,20 @@ class RTISolver:
                 ca.jacobian(h, v),
             ],
         )
-        rN = ocp.terminal(zs, rs)
+        rN = ocp.terminal(zs, rs, cs)
         JN = ca.jacobian(rN, zs)
-        term = ca.Function("term", [zs, rs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
-        W, P = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", NZ + N + 1)
+        term = ca.Function("term", [zs, rs, cs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
+        W, P = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", ocp.n_params)
         D, DS = ca.MX.sym("damping"), ca.MX.sym("state_damping")
         ZU = ca.reshape(W[: N * (NZ + NU)], NZ + NU, N)
         zN = W[N * (NZ + NU) :]
         Zk, Uk = ZU[:NZ, :], ZU[NZ:, :]
         Zk1 = ca.horzcat(Zk[:, 1:], zN)
-        ref = P[NZ:]
-        defect, Jf, Hk, gk, hk, Jh = stage.map(N, "serial")(Zk, Uk, Zk1, ref[:N].T)
-        HN, gN = term(zN, ref[N])
+        _, ref, count, dist = ocp.split_params(P)
+        defect, Jf, Hk, gk, hk, Jh = stage.map(N, "serial")(
+            Zk, Uk, Zk1, ref[:N].T, count[:N].T, dist
+        )
+        HN, gN = term(zN, ref[N], count[N])
         nv = NZ + NU
         # Levenberg-Marquardt damping of the input step (b̈): a trust region for the one
         # Gauss-Newton step per control step, without changing the OCP's optimum
@@ -231,13 +234,11 @@ class NLPSolver:
     """A full NLP solve per control step: IPOPT (exact Hessian, warm-started from the shifted
     previous primal and dual solution) or fatrop (structure-exploiting interior point)."""
 
-    def __init__(
-        self, ocp: HeadingOCP, name: str, max_iter: int | None = None, track_from_s: float = 0.0
-    ):
+    def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None):
         self.ocp, self.name = ocp, name
         s = ocp.settings
         max_iter = max_iter or s.max_iter
-        nlp, self.lbg, self.ubg, eq = ocp.nlp(track_from_s=track_from_s)
+        nlp, self.lbg, self.ubg, eq = ocp.nlp()
         if name == "ipopt":
             ip = {**IPOPT_OPTIONS, "max_iter": max_iter, **s.ipopt_options}
             if s.time_limit_s > 0:

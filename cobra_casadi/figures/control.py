@@ -69,4 +69,16 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
         xlabel="time t (s)", ylabel="solve time per step (ms)", title="Solver time per control step"
     )
     save(fig, ax, "solve_time.png", which="both")
+
+    if s.disturbance_tau_s > 0:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        d = st["disturbance"]
+        for i, name in enumerate(("tilt θ̈", "heading ψ̈", "spin φ̈")):
+            ax.plot(st["t"], d[:, i], label=name)
+        ax.set(
+            xlabel="time t (s)",
+            ylabel="estimated model error (rad/s²)",
+            title=f"Disturbance observer (τ = {s.disturbance_tau_s:g} s)",
+        )
+        save(fig, ax, "disturbance.png")
     return paths

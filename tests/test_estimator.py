@@ -1,0 +1,117 @@
+"""The disturbance observer (cobra_casadi.control.estimator) and the OCP's disturbance
+parameter: the estimate converges to a known error of the model, with its sign and size, and the
+OCP's plans carry it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cobra_build import REPO
+from cobra_casadi.control import HeadingOCP, MPCSettings, make_solver, z_from_x
+from cobra_casadi.control.estimator import D_MAX, DisturbanceObserver
+from cobra_casadi.scenario import Scenario
+
+D_TRUE = np.array([0.3, -0.5, 0.1])  # rad/s²: the "plant" is the model plus this
+
+
+def _ocp(**settings):
+    sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
+    return sc, HeadingOCP(sc, MPCSettings(compile=False, horizon=20, **settings))
+
+
+def test_the_observer_converges_to_the_models_acceleration_error():
+    sc, ocp = _ocp(disturbance_tau_s=0.1)
+    obs = DisturbanceObserver(ocp)
+    z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+    u = 0.0
+    obs.update(z, None)
+    assert np.array_equal(obs.d, np.zeros(3))  # nothing to compare with at the first step
+    alpha = ocp.dt / (0.1 + ocp.dt)
+    for k in range(40):
+        u = 2.0 * np.sin(k / 3)
+        z = np.array(ocp.step_d(z, [u, 0.0], D_TRUE)).ravel()
+        d = obs.update(z, u).copy()
+        if k == 0:
+            # one step of the low-pass filter from 0: α times the error (J⁻¹ inverts the
+            # coupling to second order in the step)
+            np.testing.assert_allclose(d, alpha * D_TRUE, rtol=3e-3)
+    # (1 - α)^40 ~ 1e-7 of the error is left
+    np.testing.assert_allclose(obs.d, D_TRUE, rtol=1e-5, atol=1e-6)
+    obs.reset()
+    assert np.array_equal(obs.d, np.zeros(3))
+
+
+def test_the_observer_is_off_by_default_and_clips_glitches():
+    sc, ocp = _ocp()
+    obs = DisturbanceObserver(ocp)
+    z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+    obs.update(z, None)
+    far = z.copy()
+    far[3] += 50.0  # a 50 rad/s jump of the heading rate
+    assert not obs.active and np.array_equal(obs.update(far, 0.0), np.zeros(3))
+    sc, ocp = _ocp(disturbance_tau_s=0.01)
+    obs = DisturbanceObserver(ocp)
+    obs.update(z, None)
+    assert obs.update(far, 0.0)[1] == D_MAX
+    with pytest.raises(ValueError, match="disturbance_tau_s = -1"):
+        MPCSettings(disturbance_tau_s=-1.0)
+
+
+@pytest.mark.parametrize("name", ["rti", "ipopt"])
+def test_the_ocp_plans_with_the_disturbance(name):
+    """A plan of the OCP with d in its parameters is a trajectory of the model plus d (its gaps
+    closed), and d = 0 leaves the plan as it was."""
+    sc, ocp = _ocp(solver=name, sqp_iterations=3, disturbance_tau_s=0.5)
+    z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+    refs = np.zeros(ocp.N + 1)
+    plans = {}
+    for label, d in (("zero", None), ("d", D_TRUE)):
+        solver = make_solver(ocp)
+        w = ocp.initial_guess(z0)
+        for _ in range(1 if name == "ipopt" else 4):
+            result = solver.solve(w, ocp.params_vector(z0, refs, disturbance=d))
+            assert result.ok
+            w = result.iterate
+        plans[label] = ocp.split(w)
+    Z, U = plans["d"]
+    gap = {}
+    for label, d in (("d", D_TRUE), ("zero", np.zeros(3))):
+        nxt = [np.array(ocp.step_d(Z[k], U[k], d)).ravel() for k in range(ocp.N)]
+        gap[label] = np.max(np.abs(Z[1:] - np.array(nxt)))
+    # the plan is a trajectory of the model plus d (up to the gaps a few damped Gauss-Newton
+    # steps leave), not of the model without it
+    assert gap["d"] < 2e-4 and gap["d"] < 0.01 * gap["zero"]
+    # the disturbance moves the plan: ψ̈ offset -0.5 rad/s² over 1 s is ~14° of heading
+    Z0 = plans["zero"][0]
+    assert np.max(np.abs(Z[:, 1] - Z0[:, 1])) > np.radians(1.0)
+    # with the observer off the OCP's steps are the plain ones: d is ignored
+    _, off = _ocp(solver=name)
+    p = off.params_vector(z0, refs)
+    a = make_solver(off).solve(off.initial_guess(z0), p).iterate
+    b = make_solver(off).solve(off.initial_guess(z0), off.params_vector(z0, refs, None, D_TRUE))
+    np.testing.assert_array_equal(a, b.iterate)
+
+
+@pytest.mark.parametrize("name", ["rti", "ipopt"])
+def test_heading_counts_only_from_track_from_s(name):
+    """Nodes before track_from_s carry no heading term: with the whole horizon before it, the
+    plan does not depend on the reference; with it at 0 the reference moves the plan; and
+    counts(t) marks the nodes at or after it."""
+    sc, ocp = _ocp(solver=name, track_from_s=100.0)
+    np.testing.assert_array_equal(ocp.counts(99.5 - 5 * ocp.dt), [0] * 15 + [1] * 6)
+    z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+
+    def plan(ocp, t, ref):
+        w = make_solver(ocp).solve(
+            ocp.initial_guess(z0),
+            ocp.params_vector(z0, np.full(ocp.N + 1, ref), ocp.counts(t)),
+        )
+        assert w.ok
+        return w.iterate
+
+    late = [plan(ocp, 0.0, ref) for ref in (0.0, 0.3)]
+    np.testing.assert_allclose(late[0], late[1], rtol=0, atol=1e-9)
+    _, ocp0 = _ocp(solver=name)
+    early = [plan(ocp0, 0.0, ref) for ref in (0.0, 0.3)]
+    assert np.max(np.abs(early[0] - early[1])) > 1e-3
