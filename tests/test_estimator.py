@@ -115,3 +115,36 @@ def test_heading_counts_only_from_track_from_s(name):
     _, ocp0 = _ocp(solver=name)
     early = [plan(ocp0, 0.0, ref) for ref in (0.0, 0.3)]
     assert np.max(np.abs(early[0] - early[1])) > 1e-3
+
+
+def test_with_a_perfect_model_the_observer_sees_no_disturbance(tmp_path):
+    """On the cascade plant (CVODES of the generated model) the prediction model is exact up to
+    the posture fit and RK4, so the estimate stays near zero; against the plant at a 10° slope
+    (the controller's model at 15°) it does not.  The run writes disturbance.png."""
+    import json
+
+    from cobra_casadi.control import Controller, run_closed_loop, write_outputs
+
+    sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
+    settings = MPCSettings(compile=False, horizon=40, disturbance_tau_s=0.2)
+    ocp = HeadingOCP(sc, settings)
+    runs = {}
+    for label, plant in (("same", sc), ("slope 10", sc.with_updates({"slope.angle_deg": 10.0}))):
+        runs[label] = run_closed_loop(
+            plant,
+            "hold",
+            settings=settings,
+            duration=1.0,
+            progress=False,
+            controller=Controller(ocp),
+            uncontrolled=False,
+        )
+    same = np.abs(runs["same"].steps["disturbance"]).max()
+    other = np.abs(runs["slope 10"].steps["disturbance"]).max()
+    # measured: 2.3e-4 rad/s² with the model's own slope, 1.32 rad/s² at 10°
+    assert same < 0.01 and other > 0.5, (same, other)
+    write_outputs(runs["slope 10"], tmp_path)
+    assert (tmp_path / "disturbance.png").exists()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["disturbance_tau_s"] == 0.2 and len(summary["disturbance_final"]) == 3
+    assert max(summary["disturbance_max_abs"]) == pytest.approx(other)
