@@ -85,8 +85,14 @@ def test_the_ocp_plans_with_the_disturbance(name):
     # the disturbance moves the plan: ψ̈ offset -0.5 rad/s² over 1 s is ~14° of heading
     Z0 = plans["zero"][0]
     assert np.max(np.abs(Z[:, 1] - Z0[:, 1])) > np.radians(1.0)
+    # the rollouts behind the guesses (shift, fallback) advance the same model
+    u = [1.0, 0.0]
+    np.testing.assert_array_equal(
+        ocp.advance(z0, u, D_TRUE), np.array(ocp.step_d(z0, u, D_TRUE)).ravel()
+    )
     # with the observer off the OCP's steps are the plain ones: d is ignored
     _, off = _ocp(solver=name)
+    np.testing.assert_array_equal(off.advance(z0, u, D_TRUE), np.array(off.step(z0, u)).ravel())
     p = off.params_vector(z0, refs)
     a = make_solver(off).solve(off.initial_guess(z0), p).iterate
     b = make_solver(off).solve(off.initial_guess(z0), off.params_vector(z0, refs, None, D_TRUE))

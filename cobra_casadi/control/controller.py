@@ -4,8 +4,9 @@ Public entry points
 -------------------
 Controller(ocp, solver)   .reset(z0, t0, reference) (the cold solve before the loop),
                           controller(z, t, reference) -> (b̈, StepInfo); .failures, .init,
-                          .solver_name, .compiled.
-StepInfo                  what one step did (status, solve time, fallback, plan ends, governor).
+                          .solver_name, .compiled, .observer (DisturbanceObserver).
+StepInfo                  what one step did (status, solve time, fallback, plan ends, governor,
+                          the observer's disturbance estimate).
 """
 
 from __future__ import annotations
@@ -120,7 +121,7 @@ class Controller:
         zN = Z[-1]
         # the appended input holds ḃ (b̈ = 0) unless that would take b out of its band
         u_last = np.array([ocp.safety.shape_safe(zN, 0.0), 0.0])
-        z_new = np.array(ocp.step(zN, u_last)).ravel()
+        z_new = ocp.advance(zN, u_last, self.observer.d)
         if not ocp.inside(z_new):
             z_new = zN.copy()
         U2 = np.vstack([U[1:], u_last])
@@ -134,10 +135,10 @@ class Controller:
         ocp = self.ocp
         if self.w is None:
             self.w = ocp.initial_guess(z)
+        t0 = time.perf_counter()  # the observer's update is on the path to the input too
         self.observer.update(z, self.u_applied)
         p = self.params(z, t, reference)
         guess = self.w
-        t0 = time.perf_counter()
         try:
             result = self.solver.solve(guess, p)
         except Exception as exc:  # noqa: BLE001 - a failed solve must not end the loop
@@ -161,7 +162,7 @@ class Controller:
             # from the measured state (a failed QP often comes from a plan gone inconsistent)
             Ug = ocp.split(guess)[1]
             rolled = ocp.initial_guess(
-                z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, FALLBACK_U_MAX))
+                z, np.clip(Ug, ocp.u_lb, np.minimum(ocp.u_ub, FALLBACK_U_MAX)), self.observer.d
             )
             if np.all(np.isfinite(rolled)):
                 plan = rolled

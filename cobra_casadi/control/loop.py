@@ -326,8 +326,9 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "ref_window_deg": s.ref_window_deg,
         "reference_unreachable": unreachable,
         "reach_tol_deg": s.reach_tol_deg,
-        "track_from_s": s.track_from_s,
-        "disturbance_tau_s": s.disturbance_tau_s,
+        # the controller's own settings (a passed-in controller may differ from ``settings``)
+        "track_from_s": ocp.settings.track_from_s,
+        "disturbance_tau_s": ocp.settings.disturbance_tau_s,
         # the observer's estimate of the model's (θ̈, ψ̈, φ̈) error (rad/s²): largest and last
         "disturbance_max_abs": [float(v) for v in np.max(np.abs(st["disturbance"]), 0, initial=0)],
         "disturbance_final": [float(v) for v in st["disturbance"][-1]] if len(solve) else None,

@@ -2,9 +2,11 @@
 
 Public entry point
 ------------------
-HeadingOCP(scenario, settings)   .rhs, .step, .step_path, .outputs, .path (CasADi Functions of the
-                                 prediction model), .nlp() (the multiple-shooting NLP),
-                                 .initial_guess(z0, u), .inside(z), .split(w) / .join(Z, U),
+HeadingOCP(scenario, settings)   .rhs, .step, .step_d, .step_path, .outputs, .path (CasADi
+                                 Functions of the prediction model), .nlp() (the multiple-shooting
+                                 NLP), .params_vector / .split_params / .n_params / .counts(t)
+                                 (its parameters: z, references, counts, d), .advance(z, u, d),
+                                 .initial_guess(z0, u, d), .inside(z), .split(w) / .join(Z, U),
                                  .lbw / .ubw, and .safety (the SafetyFilter behind it,
                                  cobra_casadi.control.safety).
 
@@ -256,7 +258,7 @@ class HeadingOCP:
 
     def nlp(self, objective: str = "track"):
         """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N, c_0..c_N, d]; g
-        ordered [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k, d), path h(z_k, u_k)];
+        ordered [z0 − z_init, then per stage: gap z_{k+1} − F(z_k, u_k, d), path h(z_k, u_k, d)];
         with the equality flags and bounds lbg, ubg.  objective "max"/"min": the final heading
         instead of tracking (plus the regularisation), for the reachability measurement."""
         N = self.N
@@ -289,11 +291,19 @@ class HeadingOCP:
         """z is finite and inside the state box [z_lb, z_ub]."""
         return bool(np.all(np.isfinite(z)) and np.all(z >= self.z_lb) and np.all(z <= self.z_ub))
 
-    def initial_guess(self, z0, u=None) -> np.ndarray:
-        """A dynamically consistent guess: the model rolled out from z0 under u (default 0).
-        Where the rollout leaves the state boxes (a plan's inputs can tip the open-loop model
-        over), the rest of the guess holds the last state inside them: a gap the next QP closes,
-        instead of a tail of 1e59 values that poison its data."""
+    def advance(self, z, u, disturbance=None) -> np.ndarray:
+        """One control interval of the OCP's model from z under u = [b̈, slack]: with the
+        observer's estimate d when the observer is on (settings.disturbance_tau_s > 0)."""
+        if disturbance is None or self.settings.disturbance_tau_s <= 0:
+            return np.array(self.step(z, u)).ravel()
+        return np.array(self.step_d(z, u, disturbance)).ravel()
+
+    def initial_guess(self, z0, u=None, disturbance=None) -> np.ndarray:
+        """A dynamically consistent guess: the model (with ``disturbance``, see ``advance``)
+        rolled out from z0 under u (default 0).  Where the rollout leaves the state boxes (a
+        plan's inputs can tip the open-loop model over), the rest of the guess holds the last
+        state inside them: a gap the next QP closes, instead of a tail of 1e59 values that poison
+        its data."""
         U = np.zeros((self.N, NU)) if u is None else np.asarray(u, dtype=float).reshape(self.N, NU)
         Z = [np.asarray(z0, dtype=float)]
         inside = True
@@ -301,7 +311,7 @@ class HeadingOCP:
             U[k, 0] = self.safety.shape_safe(Z[-1], U[k, 0])
             U[k, 1] = 0.0
             if inside:
-                z_next = np.array(self.step(Z[-1], U[k])).ravel()
+                z_next = self.advance(Z[-1], U[k], disturbance)
                 inside = self.inside(z_next)
             Z.append(z_next if inside else Z[-1].copy())
         return self.join(np.array(Z), U)

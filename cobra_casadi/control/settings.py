@@ -131,7 +131,7 @@ class MPCSettings:
       friction_mu: friction ratio |F_t| / N ≤ friction_mu (the discrete ring's μ is 5).
       tilt_max_deg: |tilt| bound (degrees).
     Cost
-      w_heading: weight on (heading − reference)² (1/rad²) at every node;
+      w_heading: weight on (heading − reference)² (1/rad²) at every node from track_from_s on;
       w_terminal: extra weight on the last node's heading error;
       w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
       track_from_s: the heading error counts in the cost at nodes from this time of the run (s)

@@ -30,6 +30,11 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
         free = result.uncontrolled
         ax.plot(free["t"], free["heading_deg"], color="0.55", lw=1, label="uncontrolled (b held)")
     ax.plot(c["t"], c["heading_ref_deg"], "k--", lw=1, label="reference")
+    track_from = summ.get("track_from_s", 0.0)
+    if track_from > 0:
+        ax.axvspan(
+            0.0, track_from, color="0.92", label=f"error not in the cost (t < {track_from:g} s)"
+        )
     ax.set(xlabel="time t (s)", ylabel="heading (deg)", title=f"Heading: {title}")
     save(fig, ax, "heading.png")
 
@@ -70,7 +75,8 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
     )
     save(fig, ax, "solve_time.png", which="both")
 
-    if s.disturbance_tau_s > 0:
+    tau = summ.get("disturbance_tau_s", 0.0)
+    if tau > 0:
         fig, ax = plt.subplots(figsize=(7, 4))
         d = st["disturbance"]
         for i, name in enumerate(("tilt θ̈", "heading ψ̈", "spin φ̈")):
@@ -78,7 +84,7 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
         ax.set(
             xlabel="time t (s)",
             ylabel="estimated model error (rad/s²)",
-            title=f"Disturbance observer (τ = {s.disturbance_tau_s:g} s)",
+            title=f"Disturbance observer (τ = {tau:g} s)",
         )
         save(fig, ax, "disturbance.png")
     return paths
