@@ -304,18 +304,17 @@ def bench_whole_run(duration=6.0, reference="step:+10"):
     return out
 
 
-#: issue 15's realistic shape envelope (b in [0.10, 0.30] m of P/4 = 0.4 m, |db| <= 0.5 m/s,
-#: |ddb| <= 5 m/s^2) is the default since issue 15: nothing to override
-ENVELOPE = {}
 GOAL_OPTIMUM_RATIO = 1.2
 
 
 def bench_envelope(duration=6.0):
-    """Under ENVELOPE, on the cascade plant: the RTI closed loop beside the whole-run optimum of
-    the metric for hold, step:+10 and step:-10, and their ratio (issue 15's goal: <= 1.2)."""
+    """Under issue 15's realistic envelope (the defaults: b in [0.10, 0.30] m of P/4 = 0.4 m,
+    |db| <= 0.5 m/s, |ddb| <= 5 m/s^2), on the cascade plant: the RTI closed loop beside the
+    whole-run optimum of the metric for hold, step:+10 and step:-10, and their ratio (issue 15's
+    goal: <= 1.2)."""
     from cobra_casadi.control import goal_task, run_closed_loop
 
-    sc = goal_task(_scenario().with_updates(ENVELOPE))
+    sc = goal_task(_scenario())
     lo, hi = sc.mpc.band(sc.ring.perimeter)
     print(
         f"-- realistic envelope (b in [{lo:.2f}, {hi:.2f}] m, |db| <= {sc.mpc.db_max} m/s), "
@@ -352,6 +351,7 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
     lift-off samples, |tilt|), and the solve time (one BLAS thread) against 5 ms median /
     15 ms p99."""
     from cobra_casadi.control import goal_task, run_closed_loop
+    from cobra_casadi.control.robustness import fell
 
     sc = goal_task(_scenario()).with_engine(engine)
     print(
@@ -371,7 +371,7 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
         lift = r["constraint_violations"].get("lift_off_samples", 0)
         sustained = r["sustained_lift_off_s"]
         contact_ok = r["min_normal_force_N"] >= r["n_min_N"] and sustained is None
-        fell = r["max_abs_tilt_deg"] >= 45.0 or r["plant_failure"] is not None
+        down = fell(r)
         out[reference] = (a, b, free, sm["median"], sm["p99"])
 
         def verdict(ok):
@@ -386,7 +386,7 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
             f"samples with lift-off {lift}, contact lost >= 5 ms at "
             f"{'never' if sustained is None else f'{sustained:.3f} s'} "
             f"(contact {verdict(contact_ok)}), max |tilt| "
-            f"{r['max_abs_tilt_deg']:.1f} deg (no fall: {verdict(not fell)})"
+            f"{r['max_abs_tilt_deg']:.1f} deg (no fall: {verdict(not down)})"
         )
         print(
             f"            solve median {sm['median']:.2f} ms (goal <= {GOAL_RING_MEDIAN_MS:g}: "

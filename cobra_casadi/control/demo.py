@@ -69,8 +69,7 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
         "carry the regularisation only. Disturbance observer: "
         + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off."),
         "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
-        "cascade "
-        "model plus the contact patch's correction identified from the twin, "
+        "cascade model plus the contact patch's correction identified from the twin, "
         "generated/ring_patch.json) unless `[mpc] prediction` says otherwise. 'uncontrolled': the "
         "same plant with b held at b0. Goal on the ring: RMS within "
         f"{RING_GOAL_RATIO:g} × the cascade plant's closed loop on the same reference.",

@@ -46,7 +46,7 @@ class DisturbanceObserver:
 
     @property
     def active(self) -> bool:
-        return self.tau > 0
+        return self.ocp.observed
 
     def reset(self) -> None:
         self.d = np.zeros(ND)

@@ -110,17 +110,22 @@ class HeadingOCP:
             ["out"],
         )
         h = self.dt / s.rk_steps
-        zk, zd, inner_k, inner_d = z, z, [], []
-        for _ in range(s.rk_steps):
-            inner_k.append(zk)
-            inner_d.append(zd)
-            zk = rk4(self.rhs, zk, u, h)
-            zd = rk4(lambda zz, uu: rhs_d(zz, uu, d), zd, u, h)
+
+        def interval(rhs):
+            """RK4 over one control interval: the end state and the RK steps' start states."""
+            zj, starts = z, []
+            for _ in range(s.rk_steps):
+                starts.append(zj)
+                zj = rk4(rhs, zj, u, h)
+            return zj, starts
+
+        zk, inner_k = interval(self.rhs)
+        zd, inner_d = interval(lambda zz, uu: rhs_d(zz, uu, d))
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
         self.step_d = ca.Function("step_d", [z, u, d], [zd], ["z", "u", "d"], ["z_next"])
         # without the observer the OCP's steps are the plain ones (d an unused input): the
         # same expression graph, so the same rounding, as before the observer existed
-        observed = s.disturbance_tau_s > 0
+        self.observed = observed = s.disturbance_tau_s > 0
         z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
@@ -294,7 +299,7 @@ class HeadingOCP:
     def advance(self, z, u, disturbance=None) -> np.ndarray:
         """One control interval of the OCP's model from z under u = [b̈, slack]: with the
         observer's estimate d when the observer is on (settings.disturbance_tau_s > 0)."""
-        if disturbance is None or self.settings.disturbance_tau_s <= 0:
+        if disturbance is None or not self.observed:
             return np.array(self.step(z, u)).ravel()
         return np.array(self.step_d(z, u, disturbance)).ravel()
 

@@ -8,6 +8,7 @@ run_robustness(scenario, references, duration, engine, progress, cases) -> rows
     controller built for the nominal scenario (the ring prediction model identified on it), its
     RMS heading error after 2 s against the nominal run's, falls and contact.
 robustness_table(rows)      its Markdown table.
+fell(summary)               the ring fell (|tilt| ≥ FALL_TILT_DEG or the plant failed).
 """
 
 from __future__ import annotations
@@ -34,6 +35,14 @@ CASES = (
 #: the fields of CASES whose value is a factor on the nominal one
 RELATIVE = ("ring.mass", "initial.heading_rate")
 FALL_TILT_DEG = 45.0
+
+
+def fell(summary: dict) -> bool:
+    """A closed loop's summary says the ring fell: |tilt| reached FALL_TILT_DEG or the plant
+    itself failed."""
+    return summary["max_abs_tilt_deg"] >= FALL_TILT_DEG or summary["plant_failure"] is not None
+
+
 RMS_RATIO_GOAL = 2.0
 
 
@@ -84,7 +93,7 @@ def run_robustness(
             if name == "nominal":
                 nominal_rms[reference] = rms
             ratio = rms / nominal_rms[reference] if nominal_rms.get(reference) else math.nan
-            fell = s["max_abs_tilt_deg"] >= FALL_TILT_DEG or s["plant_failure"] is not None
+            down = fell(s)
             rows.append(
                 {
                     "case": name,
@@ -95,8 +104,8 @@ def run_robustness(
                     "min_normal_force_N": s["min_normal_force_N"],
                     "n_min_N": s["n_min_N"],
                     "sustained_lift_off_s": s["sustained_lift_off_s"],
-                    "fell": fell,
-                    "goal_met": (not fell) and ratio <= RMS_RATIO_GOAL,
+                    "fell": down,
+                    "goal_met": (not down) and ratio <= RMS_RATIO_GOAL,
                 }
             )
     return rows
