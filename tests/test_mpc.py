@@ -326,6 +326,9 @@ def test_solver_failure_is_survived(scenario):
         ({"path_checks": 3}, "divide mpc.rk_steps"),
         ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
         ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),
+        ({"track_from_s": -1.0}, r"mpc.track_from_s = -1.0 must be >= 0"),
+        ({"disturbance_tau_s": -0.5}, r"mpc.disturbance_tau_s = -0.5 must be >= 0"),
+        ({"disturbance_tau_s": float("nan")}, r"mpc.disturbance_tau_s = nan is not finite"),
     ],
 )
 def test_infeasible_settings_are_rejected(table, match):
