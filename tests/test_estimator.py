@@ -1,22 +1,29 @@
-"""The disturbance observer (cobra_casadi.control.estimator) and the OCP's disturbance
-parameter: the estimate converges to a known error of the model, with its sign and size, and the
-OCP's plans carry it."""
+"""The estimator (cobra_casadi.control.estimator) and the OCP's parameter d: the disturbance
+estimate converges to a known error of the model, with its sign and size, the slope estimate to
+the plant's slope, and the OCP's plans carry both."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pytest
 
 from cobra_build import REPO
 from cobra_casadi.control import HeadingOCP, MPCSettings, make_solver, z_from_x
-from cobra_casadi.control.estimator import D_MAX, DisturbanceObserver
+from cobra_casadi.control.estimator import D_MAX, SLOPE_MAX_DEG, DisturbanceObserver
+from cobra_casadi.control.model import ND
 from cobra_casadi.scenario import Scenario
 
-D_TRUE = np.array([0.3, -0.5, 0.1])  # rad/s²: the "plant" is the model plus this
+D_TRUE = np.array(
+    [0.3, -0.5, 0.1, 0.0]
+)  # rad/s² (and the slope's 0): the "plant" is the model plus this
 
 
-def _ocp(**settings):
+def _ocp(slope_deg=None, **settings):
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
+    if slope_deg is not None:
+        sc = sc.with_updates({"slope.angle_deg": slope_deg})
     return sc, HeadingOCP(sc, MPCSettings(compile=False, horizon=20, **settings))
 
 
@@ -26,7 +33,7 @@ def test_the_observer_converges_to_the_models_acceleration_error():
     z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     u = 0.0
     obs.update(z, None)
-    assert np.array_equal(obs.d, np.zeros(3))  # nothing to compare with at the first step
+    assert np.array_equal(obs.d, np.zeros(ND))  # nothing to compare with at the first step
     alpha = ocp.dt / (0.1 + ocp.dt)
     for k in range(40):
         u = 2.0 * np.sin(k / 3)
@@ -35,11 +42,12 @@ def test_the_observer_converges_to_the_models_acceleration_error():
         if k == 0:
             # one step of the low-pass filter from 0: α times the error (J⁻¹ inverts the
             # coupling to second order in the step)
-            np.testing.assert_allclose(d, alpha * D_TRUE, rtol=3e-3)
+            np.testing.assert_allclose(d[:3], alpha * D_TRUE[:3], rtol=3e-3)
+            assert d[3] == 0.0  # the slope estimator is off
     # (1 - α)^40 ~ 1e-7 of the error is left
     np.testing.assert_allclose(obs.d, D_TRUE, rtol=1e-5, atol=1e-6)
     obs.reset()
-    assert np.array_equal(obs.d, np.zeros(3))
+    assert np.array_equal(obs.d, np.zeros(ND))
 
 
 def test_the_observer_is_off_by_default_and_clips_glitches():
@@ -49,13 +57,15 @@ def test_the_observer_is_off_by_default_and_clips_glitches():
     obs.update(z, None)
     far = z.copy()
     far[3] += 50.0  # a 50 rad/s jump of the heading rate
-    assert not obs.active and np.array_equal(obs.update(far, 0.0), np.zeros(3))
+    assert not obs.active and np.array_equal(obs.update(far, 0.0), np.zeros(ND))
     sc, ocp = _ocp(disturbance_tau_s=0.01)
     obs = DisturbanceObserver(ocp)
     obs.update(z, None)
     assert obs.update(far, 0.0)[1] == D_MAX
     with pytest.raises(ValueError, match="disturbance_tau_s = -1"):
         MPCSettings(disturbance_tau_s=-1.0)
+    with pytest.raises(ValueError, match="slope_tau_s = -1.0 must be >= 0"):
+        MPCSettings(slope_tau_s=-1.0)
 
 
 @pytest.mark.parametrize("name", ["rti", "ipopt"])
@@ -76,7 +86,7 @@ def test_the_ocp_plans_with_the_disturbance(name):
         plans[label] = ocp.split(w)
     Z, U = plans["d"]
     gap = {}
-    for label, d in (("d", D_TRUE), ("zero", np.zeros(3))):
+    for label, d in (("d", D_TRUE), ("zero", np.zeros(ND))):
         nxt = [np.array(ocp.step_d(Z[k], U[k], d)).ravel() for k in range(ocp.N)]
         gap[label] = np.max(np.abs(Z[1:] - np.array(nxt)))
     # the plan is a trajectory of the model plus d (up to the gaps a few damped Gauss-Newton
@@ -154,3 +164,73 @@ def test_with_a_perfect_model_the_observer_sees_no_disturbance(tmp_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["disturbance_tau_s"] == 0.2 and len(summary["disturbance_final"]) == 3
     assert max(summary["disturbance_max_abs"]) == pytest.approx(other)
+
+
+@pytest.mark.parametrize("prediction", ["cascade", "ring"])
+def test_the_models_slope_is_the_scenarios_plus_the_estimate(prediction):
+    """With the slope estimator on, the OCP's model at d = (0, 0, 0, Δα) is the model built for
+    the slope α + Δα (dynamics, patch term and contact rows; N_min stays the scenario's), and at
+    d = 0 the model of the scenario's slope."""
+    sc, ocp = _ocp(prediction=prediction, mass_model="angle", slope_tau_s=0.5)
+    _, other = _ocp(11.0, prediction=prediction, mass_model="angle")
+    _, plain = _ocp(prediction=prediction, mass_model="angle")
+    z = z_from_x(sc.initial_state(), 0.22, 0.1)
+    u = [1.5, 0.0]
+    delta = np.array([0.0, 0.0, 0.0, math.radians(11.0 - 15.0)])
+    np.testing.assert_allclose(ocp.advance(z, u, delta), other.advance(z, u), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        ocp.advance(z, u, np.zeros(ND)), plain.advance(z, u), rtol=0, atol=1e-12
+    )
+    _, h = ocp.step_path(z, u, delta)
+    h_other = np.array(other.path(z, u)).ravel()
+    mass, _, gravity, _ = sc.params()
+    shift = (other.n_min_ocp - ocp.n_min_ocp) / (mass * gravity)
+    n_rows = ocp.settings.path_checks  # the normal-force rows come first
+    expected = h_other + np.r_[np.full(n_rows, shift), np.zeros(len(h_other) - n_rows)]
+    np.testing.assert_allclose(np.array(h).ravel(), expected, rtol=0, atol=1e-9)
+
+
+def test_the_slope_estimate_converges_to_the_plants_slope():
+    """The controller's model is built for 15°, the "plant" is the same model on 11° (and on
+    30°, beyond the clip): the estimate converges to 11° with the other rows of d untouched, and
+    stops at 15° + SLOPE_MAX_DEG for 30°."""
+    for true_deg, expected in ((11.0, 11.0), (30.0, 15.0 + SLOPE_MAX_DEG)):
+        sc, ocp = _ocp(slope_tau_s=0.1)
+        _, plant = _ocp(true_deg)
+        obs = DisturbanceObserver(ocp)
+        z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+        obs.update(z, None)
+        for k in range(40):
+            u = 2.0 * np.sin(k / 3)
+            z = plant.advance(z, [u, 0.0])
+            d = obs.update(z, u)
+        assert 15.0 + math.degrees(d[3]) == pytest.approx(expected, abs=1e-3)
+        assert np.array_equal(d[:3], np.zeros(3))
+
+
+def test_the_slope_estimate_on_the_cascade_plant(tmp_path):
+    """On the cascade plant at 10° (CVODES of the generated model) the controller's model, built
+    for 15°, finds the plant's slope within 1.5 s; the run writes slope.png and the summary's
+    slope fields."""
+    import json
+
+    from cobra_casadi.control import Controller, run_closed_loop, write_outputs
+
+    sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
+    settings = MPCSettings(compile=False, horizon=40, slope_tau_s=0.3)
+    run = run_closed_loop(
+        sc.with_updates({"slope.angle_deg": 10.0}),
+        "hold",
+        settings=settings,
+        duration=1.5,
+        progress=False,
+        controller=Controller(HeadingOCP(sc, settings)),
+        uncontrolled=False,
+    )
+    write_outputs(run, tmp_path)
+    assert (tmp_path / "slope.png").exists() and not (tmp_path / "disturbance.png").exists()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["plant_slope_deg"] == 10.0 and summary["model_slope_deg"] == 15.0
+    # measured: 10.03° after 1.5 s (11.1° after 0.5 s)
+    assert summary["slope_estimate_final_deg"] == pytest.approx(10.0, abs=0.2)
+    assert np.array_equal(run.steps["disturbance"][:, :3], np.zeros((len(run.steps["t"]), 3)))

@@ -1,23 +1,33 @@
-"""The disturbance observer: offset-free prediction on the same CasADi Functions.
+"""The estimator: offset-free prediction and the slope, on the same CasADi Functions.
 
 Public entry point
 ------------------
 DisturbanceObserver(ocp)   .reset(), .update(z, u) -> d, .d: the estimate of the prediction
-                           model's error in (θ̈, ψ̈, φ̈) (rad/s²), which the OCP adds to the model
-                           as a constant over the horizon (its parameter p's last ND entries).
+                           model's error in (θ̈, ψ̈, φ̈) (rad/s²) and in its slope (rad), which the
+                           OCP holds constant over the horizon (its parameter p's last ND entries).
 
 Over one control interval the model with the current estimate predicts the rates
-r(z, u, d) = (θ̇, ψ̇, φ̇) at its end; the measured rates differ by e.  The d that would have
-explained them is d + J⁻¹ e with J = ∂r/∂d (from the OCP's own RK4 step, ``step_d``; J ≈ dt·I
-plus the gyroscopic coupling of the spinning ring, which moves a heading error into the tilt
-within one interval).  d is that low-pass filtered with time constant ``disturbance_tau_s``:
-d ← d + α J⁻¹ e, α = dt / (τ + dt), the steady-state observer of a slowly drifting (random-walk)
-disturbance when the state is measured, as the hub's IMU and the shape encoders measure it
-here.  It corrects what the model does not know (a slope, a mass,
-the patch's slow effect it under-predicts) for as long as the error is slow next to τ.
+r(z, u, d) = (θ̇, ψ̇, φ̇) at its end; the measured rates differ by e.  J = ∂r/∂d comes from the
+OCP's own RK4 step (``step_d``).
+
+- The slope (``slope_tau_s`` > 0): the slope error that best explains e is j·e / j·j with j the
+  slope's column of J (a rolling ring's spin accelerates by about g cos α / 2R per radian of
+  slope, 19 rad/s² on the paper's ring: one interval's spin rate shows a 5° error at 0.1 rad/s,
+  twice the rate noise of the robustness table).  Low-pass filtered with time constant τ_α:
+  d₃ ← d₃ + α j·e / j·j, α = dt / (τ + dt), and clipped to ±SLOPE_MAX_DEG.  What it explains
+  is taken off e.
+- The accelerations (``disturbance_tau_s`` > 0): the d that would have explained the rest of e
+  is d + J₃⁻¹ e (J₃: the three acceleration columns, ≈ dt·I plus the gyroscopic coupling of the
+  spinning ring, which moves a heading error into the tilt within one interval), filtered the
+  same way with τ: the steady-state observer of a slowly drifting (random-walk) disturbance
+  when the state is measured, as the hub's IMU and the shape encoders measure it here.  It
+  corrects what the model does not know (a mass, the patch's slow effect it under-predicts) for
+  as long as the error is slow next to τ.
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 import numpy as np
@@ -27,15 +37,19 @@ from .model import ND, NU, NZ
 #: |d| beyond this (rad/s², per row) is clipped: ten times the largest error of the ring model
 #: measured on the twin's identification runs; a measurement glitch must not steer the plan
 D_MAX = 20.0
+#: the slope estimate stays within the scenario's ± this (deg): the ring model's patch term is
+#: identified on slopes 7-23° (generated/ring_patch.json) around the paper's 15°
+SLOPE_MAX_DEG = 8.0
 
 
 class DisturbanceObserver:
-    """Low-pass observer of the model's acceleration error (module docstring); off (d = 0
-    always) unless ``ocp.settings.disturbance_tau_s`` > 0."""
+    """The model-error estimator of the module docstring; off (d = 0 always) unless
+    ``ocp.settings.disturbance_tau_s`` or ``slope_tau_s`` > 0."""
 
     def __init__(self, ocp):
         self.ocp = ocp
         self.tau = ocp.settings.disturbance_tau_s
+        self.tau_slope = ocp.settings.slope_tau_s
         if self.active:
             z, u, d = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("d", ND)
             rates = ocp.step_d(z, u, d)[2:5]
@@ -59,10 +73,22 @@ class DisturbanceObserver:
         if self.active and self._last is not None and u_applied is not None:
             dt = self.ocp.dt
             rates, jac = self.predict(self._last, [float(u_applied), 0.0], self.d)
+            jac = np.array(jac)
             error = z[2:5] - np.array(rates).ravel()
-            step = np.linalg.solve(np.array(jac), error)
-            if np.all(np.isfinite(step)):
-                alpha = dt / (self.tau + dt)
-                self.d = np.clip(self.d + alpha * step, -D_MAX, D_MAX)
+            if self.tau_slope > 0:
+                j = jac[:, 3]
+                step = float(error[2] / j[2])
+                if math.isfinite(step):
+                    limit = math.radians(SLOPE_MAX_DEG)
+                    new = float(
+                        np.clip(self.d[3] + dt / (self.tau_slope + dt) * step, -limit, limit)
+                    )
+                    error = error - j * (new - self.d[3])
+                    self.d[3] = new
+            if self.tau > 0:
+                step = np.linalg.solve(jac[:, :3], error)
+                if np.all(np.isfinite(step)):
+                    alpha = dt / (self.tau + dt)
+                    self.d[:3] = np.clip(self.d[:3] + alpha * step, -D_MAX, D_MAX)
         self._last = z.copy()
         return self.d

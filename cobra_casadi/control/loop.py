@@ -270,6 +270,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     if "lift_off" in c:
         viol["lift_off_samples"] = int(np.sum(np.nan_to_num(c["lift_off"]) > 0))
     solve = st["solve_ms"]
+    dist = st["disturbance"].reshape(-1, ND)
     adjusted = ~st["fallback"].astype(bool) & (np.abs(st["u"] - st["planned_u"]) > 1e-9)
     statuses, counts = np.unique(st["status"], return_counts=True)
     miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > s.reach_tol_deg
@@ -330,8 +331,16 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "track_from_s": ocp.settings.track_from_s,
         "disturbance_tau_s": ocp.settings.disturbance_tau_s,
         # the observer's estimate of the model's (θ̈, ψ̈, φ̈) error (rad/s²): largest and last
-        "disturbance_max_abs": [float(v) for v in np.max(np.abs(st["disturbance"]), 0, initial=0)],
-        "disturbance_final": [float(v) for v in st["disturbance"][-1]] if len(solve) else None,
+        "disturbance_max_abs": [float(v) for v in np.max(np.abs(dist[:, :3]), 0, initial=0)],
+        "disturbance_final": [float(v) for v in dist[-1, :3]] if len(solve) else None,
+        # the slope the controller's model ran on (deg): the plant's, the model's own, and
+        # the estimator's last (the model's own when slope_tau_s = 0)
+        "slope_tau_s": ocp.settings.slope_tau_s,
+        "plant_slope_deg": result.scenario.slope.angle_deg,
+        "model_slope_deg": ocp.scenario.slope.angle_deg,
+        "slope_estimate_final_deg": (
+            ocp.scenario.slope.angle_deg + math.degrees(dist[-1, 3]) if len(solve) else None
+        ),
     }
     if "lift_off" in c:
         out["lift_off"] = bool(viol["lift_off_samples"] > 0)

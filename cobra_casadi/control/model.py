@@ -20,7 +20,8 @@ from ..model import load_model
 from .settings import POSTURE_FIT_CHECKS, POSTURE_FIT_DEGREES
 
 NZ, NU = 7, 2  # u = [b̈, slack of the path constraints]
-ND = 3  # the disturbance observer's estimate: errors of the model's θ̈, ψ̈, φ̈ (rad/s²)
+#: the estimator's parameters d: errors of the model's θ̈, ψ̈, φ̈ (rad/s²) and of its slope (rad)
+ND = 4
 Z_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db")
 #: positions of z's tumbling part in the full state x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy]
 X_OF_Z = (0, 1, 3, 4, 5)

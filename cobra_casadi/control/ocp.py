@@ -89,15 +89,26 @@ class HeadingOCP:
             self.patch = PatchModel.load(s.patch_file or None)
             zdot = zdot + patch_correction(self, z, u, self.patch.K)
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
-        # the disturbance observer's estimate d of the model's error in (θ̈, ψ̈, φ̈) (rad/s²), a
-        # parameter held constant over the horizon (zero unless settings.disturbance_tau_s > 0)
+        # the estimator's d (cobra_casadi.control.estimator), parameters held constant over the
+        # horizon: the model's errors in (θ̈, ψ̈, φ̈) (rad/s², zero unless
+        # settings.disturbance_tau_s > 0) and in its slope (rad, zero unless
+        # settings.slope_tau_s > 0: then the model's slope is the scenario's plus d[3])
         d = ca.SX.sym("d", ND)
+        self.slope_estimated = s.slope_tau_s > 0
+        params_d = self.params
+        zdot_d = zdot
+        if self.slope_estimated:
+            params_d = ca.vertcat(mass, perimeter, gravity, slope + d[3])
+            xdot_d = self.tumbling(full_x(z), y, params_d)
+            zdot_d = ca.vertcat(xdot_d[list(X_OF_Z)], z[6], u[0])
+            if self.patch is not None:
+                zdot_d = zdot_d + patch_correction(self, z, u, self.patch.K, params_d)
         rhs_d = ca.Function(
-            "rhs_d", [z, u, d], [zdot + ca.vertcat(0, 0, d, 0, 0)], ["z", "u", "d"], ["zdot"]
+            "rhs_d", [z, u, d], [zdot_d + ca.vertcat(0, 0, d[:3], 0, 0)], ["z", "u", "d"], ["zdot"]
         )
         ddb, slack = u[0], u[1]
         force = self.contact(full_x(z), y, ddb, self.params)
-        # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²)
+        # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²), on the scenario's slope
         self.outputs = ca.Function(
             "outputs",
             [z, u],
@@ -123,9 +134,9 @@ class HeadingOCP:
         zd, inner_d = interval(lambda zz, uu: rhs_d(zz, uu, d))
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
         self.step_d = ca.Function("step_d", [z, u, d], [zd], ["z", "u", "d"], ["z_next"])
-        # without the observer the OCP's steps are the plain ones (d an unused input): the
-        # same expression graph, so the same rounding, as before the observer existed
-        self.observed = observed = s.disturbance_tau_s > 0
+        # without the estimator the OCP's steps are the plain ones (d an unused input): the
+        # same expression graph, so the same rounding, as before the estimator existed
+        self.observed = observed = s.disturbance_tau_s > 0 or self.slope_estimated
         z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
@@ -146,8 +157,11 @@ class HeadingOCP:
         tilt = z[0] - math.pi / 2
         self.n_min_ocp = (s.n_min_frac + s.n_backoff_frac) * mass * gravity * math.cos(slope)
         every = s.rk_steps // s.path_checks
+        # the path rows on the model's slope (the estimated one when the slope estimator is on)
+        if self.slope_estimated:
+            force = self.contact(full_x(z), y, ddb, params_d)
         normal = [force[2]] + [
-            self.contact(full_x(zj), post(zj[5], zj[6]), ddb, self.params)[2]
+            self.contact(full_x(zj), post(zj[5], zj[6]), ddb, params_d)[2]
             for zj in inner[every::every]
         ]
         b_lo, b_hi = self.band

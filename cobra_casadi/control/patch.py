@@ -76,12 +76,15 @@ B_REF = 0.2  # m: Δb = b − B_REF (the middle of the realistic band)
 N_CLIP = 3.0  # the normal-force factor n is clipped to [0, N_CLIP]
 
 
-def patch_features(ocp, z, u):
+def patch_features(ocp, z, u, params=None):
     """f(z, u) of the module docstring (SX); ``ocp`` supplies the generated posture and contact
-    force and the scenario's parameters (the normal force is the cascade model's, at b̈ = u[0])."""
-    mass, _, gravity, slope = ocp.params
+    force and the scenario's parameters, or ``params`` = [m, P, g, α] (α may be a symbol: the
+    slope estimator's); the normal force is the cascade model's, at b̈ = u[0]."""
+    params = ocp.params if params is None else params
+    mass, gravity, slope = params[0], params[2], params[3]
     y = ocp.posture(z[5], z[6])
-    n = ocp.contact(full_x(z), y, u[0], ocp.params)[2] / (mass * gravity * math.cos(slope))
+    cos_slope = ca.cos(slope) if isinstance(slope, ca.SX) else math.cos(slope)
+    n = ocp.contact(full_x(z), y, u[0], params)[2] / (mass * gravity * cos_slope)
     # a patch carries no tension, and far beyond the data (0.36-1.64) a linear term means nothing:
     # unclipped, plans 4-5 s ahead reached NaN in 22 of 120 QPs of a step:-10 run
     n = ca.fmin(ca.fmax(n, 0.0), N_CLIP)
@@ -107,9 +110,10 @@ def patch_features(ocp, z, u):
     )
 
 
-def patch_correction(ocp, z, u, K):
-    """The correction of ż (SX, NZ rows): K f(z, u) on the rows of θ̈, ψ̈, φ̈, zero elsewhere."""
-    return ca.vertcat(0, 0, K @ patch_features(ocp, z, u), 0, 0)
+def patch_correction(ocp, z, u, K, params=None):
+    """The correction of ż (SX, NZ rows): K f(z, u) on the rows of θ̈, ψ̈, φ̈, zero elsewhere
+    (``params`` as in ``patch_features``)."""
+    return ca.vertcat(0, 0, K @ patch_features(ocp, z, u, params), 0, 0)
 
 
 @dataclass
@@ -198,6 +202,7 @@ def twin_runs(
     randomise: bool = True,
     hold=(0.2, 0.8),
     held_every: int = 4,
+    slopes_deg=(),
 ):
     """``n_runs`` twin runs inside the band and control interval of ``settings``, from
     randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every
@@ -216,6 +221,10 @@ def twin_runs(
         updates = {"run.duration": duration}
         if randomise:
             updates.update({key: float(rng.uniform(lo, hi)) for key, lo, hi in RANDOMISED})
+        slope = scenario.slope.angle_deg
+        if slopes_deg:  # drawn only when asked: the default runs stay those of before
+            slope = float(rng.choice(slopes_deg))
+            updates["slope.angle_deg"] = slope
         sc = scenario.with_updates(updates).with_engine("twin")
         if held_every and i % held_every == 0:
             U = np.zeros(n)
@@ -230,7 +239,7 @@ def twin_runs(
             Z.append(z_from_x(*plant.estimated_state()))
         finally:
             plant.close()
-        runs.append((np.array(Z), U))
+        runs.append((np.array(Z), U, slope))
     return runs
 
 
@@ -250,7 +259,7 @@ def _step_with(ocp, K):
 
 def _windows(runs, horizon: int, every: int):
     Z0, U, target = [], [], []
-    for Z, Uk in runs:
+    for Z, Uk, _ in runs:
         for i in range(0, len(Uk) - horizon + 1, every):
             Z0.append(Z[i])
             U.append(Uk[i : i + horizon])
@@ -278,6 +287,25 @@ def _residual_function(ocp, runs, horizon: int, every: int):
     return ca.Function("r", [Kv], [err, ca.jacobian(err, Kv)]), W
 
 
+def _residual_by_slope(ocp_of, runs, horizon: int, every: int):
+    """r(K) of ``_residual_function`` over runs on several slopes, each group rolled out by the
+    controller's model of its slope (``ocp_of(slope)``): their rows stacked."""
+    groups = {}
+    for run in runs:
+        groups.setdefault(run[2], []).append(run)
+    parts = [
+        _residual_function(ocp_of(sl), rs, horizon, every) for sl, rs in sorted(groups.items())
+    ]
+    if len(parts) == 1:
+        return parts[0]
+    Kv = ca.MX.sym("K", parts[0][0].size1_in(0))
+    outs = [f(Kv) for f, _ in parts]
+    r = ca.Function(
+        "r", [Kv], [ca.vertcat(*[o[0] for o in outs]), ca.vertcat(*[o[1] for o in outs])]
+    )
+    return r, sum(w for _, w in parts)
+
+
 def _rms(r) -> list:
     e = np.asarray(r).reshape(-1, 2)
     return [float(v) for v in np.sqrt((e**2).mean(0))]
@@ -297,6 +325,7 @@ def identify(
     task_hold_s=(0.2, 0.8),
     task_held_every: int = 4,
     regularisation: float = 0.01,
+    slopes_deg=(),
     progress: bool = True,
 ) -> PatchModel:
     """Identify K (module docstring) from two sets of twin runs, every 5th run of each held out:
@@ -304,7 +333,9 @@ def identify(
     ``horizon_steps`` intervals (the patch's fast response), and ``n_task_runs`` of
     ``task_duration`` s from the scenario's own start, fitted over windows of
     ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
-    windows leave to the noise), weighted ``task_weight``."""
+    windows leave to the noise), weighted ``task_weight``.  ``slopes_deg``: each run on one of
+    these slopes (deg), drawn at random, and fitted with the controller's model of its slope
+    (default: the scenario's slope only)."""
     import dataclasses
 
     from scipy.optimize import least_squares
@@ -320,10 +351,16 @@ def identify(
         db_max=IDENT_DB_MAX,
         ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
     )
-    ocp = HeadingOCP(scenario, settings)
+    ocps = {}
+
+    def ocp_of(slope):
+        if slope not in ocps:
+            ocps[slope] = HeadingOCP(scenario.with_updates({"slope.angle_deg": slope}), settings)
+        return ocps[slope]
+
     sets = {
         "randomised": (
-            twin_runs(scenario, settings, n_runs, duration, seed, progress),
+            twin_runs(scenario, settings, n_runs, duration, seed, progress, slopes_deg=slopes_deg),
             horizon_steps,
             5,
             1.0,
@@ -339,6 +376,7 @@ def identify(
                 False,
                 task_hold_s,
                 task_held_every,
+                slopes_deg,
             ),
             task_horizon_steps,
             10,
@@ -349,8 +387,8 @@ def identify(
     for name, (runs, horizon, every, weight) in sets.items():
         train = [r for i, r in enumerate(runs) if i % 5 != 1]
         test = [r for i, r in enumerate(runs) if i % 5 == 1]
-        r_train, w_train = _residual_function(ocp, train, horizon, every)
-        r_test, w_test = _residual_function(ocp, test, horizon, every)
+        r_train, w_train = _residual_by_slope(ocp_of, train, horizon, every)
+        r_test, w_test = _residual_by_slope(ocp_of, test, horizon, every)
         parts[name] = (r_train, r_test, weight / math.sqrt(w_train * horizon), w_train, w_test)
     n = 3 * len(PATCH_FEATURES)
 
@@ -400,6 +438,7 @@ def identify(
             "hold_s": list(task_hold_s),
             "b_held_every": task_held_every,
         },
+        "slopes_deg": sorted(ocps),
         "band_m": list(settings.band(scenario.ring.perimeter)),
         "db_max": IDENT_DB_MAX,
         "ddb_max": IDENT_DDB_MAX,
@@ -422,6 +461,14 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
     )
+    parser.add_argument(
+        "--slopes",
+        type=float,
+        nargs="+",
+        default=[],
+        metavar="DEG",
+        help="identify across these slopes (deg), one drawn per run (default: the scenario's)",
+    )
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     if args.runs < 10:
@@ -435,8 +482,17 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    bad = [v for v in args.slopes if not 0.0 < v < 90.0]
+    if bad:
+        print(f"error: --slopes {bad[0]} must be in (0, 90) deg", file=sys.stderr)
+        return 2
     model = identify(
-        sc, sc.mpc, n_runs=args.runs, n_task_runs=args.task_runs, progress=not args.quiet
+        sc,
+        sc.mpc,
+        n_runs=args.runs,
+        n_task_runs=args.task_runs,
+        slopes_deg=tuple(args.slopes),
+        progress=not args.quiet,
     )
     model.save(args.out)
     for name in ("randomised", "task"):

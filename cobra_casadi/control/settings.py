@@ -149,6 +149,10 @@ class MPCSettings:
         model as constants over the horizon (offset-free MPC); 0 = off.  Off by default: on
         the twin (goals' task) τ = 0.5 s takes the hold at a 10° slope from 2.02° to 0.40° but
         step:-10 from 0.52° to 2.12° (docs/mpc.md).
+      slope_tau_s: time constant (s) of the slope estimator (same module): the slope that best
+        explains the measured minus the predicted rates of the last interval, low-pass
+        filtered, replaces the scenario's in the prediction model (dynamics and contact rows);
+        a robot on an unknown slope.  0 = the model keeps the scenario's slope.
     Reference
       ref_window_deg: the OCP tracks the reference clipped to the current heading ±
         ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
@@ -212,6 +216,7 @@ class MPCSettings:
     noise_rate: float = 0.0
     noise_seed: int = 0
     disturbance_tau_s: float = 0.0
+    slope_tau_s: float = 0.0
     ref_window_deg: float = 20.0
     solver: str = "rti"
     max_iter: int = 100
@@ -282,6 +287,7 @@ class MPCSettings:
             "noise_pose_deg",
             "noise_rate",
             "disturbance_tau_s",
+            "slope_tau_s",
             "track_from_s",
         ):
             v = getattr(self, name)

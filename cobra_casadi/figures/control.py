@@ -7,6 +7,7 @@ uncontrolled plant's heading beside the controlled one where the run has it).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from . import finish_axes, plt, save_figure
@@ -87,4 +88,17 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
             title=f"Disturbance observer (τ = {tau:g} s)",
         )
         save(fig, ax, "disturbance.png")
+    tau_slope = summ.get("slope_tau_s", 0.0)
+    if tau_slope > 0:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        model = summ["model_slope_deg"]
+        ax.plot(st["t"], model + st["disturbance"][:, 3] * (180 / math.pi), label="estimate")
+        ax.axhline(summ["plant_slope_deg"], color="k", ls="--", lw=1, label="plant's slope")
+        ax.axhline(model, color="0.5", ls=":", lw=1, label="scenario's slope (the prior)")
+        ax.set(
+            xlabel="time t (s)",
+            ylabel="slope α (deg)",
+            title=f"Slope estimate of the controller's model (τ = {tau_slope:g} s)",
+        )
+        save(fig, ax, "slope.png")
     return paths
