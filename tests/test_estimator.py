@@ -28,7 +28,7 @@ def _ocp(slope_deg=None, **settings):
 
 
 def test_the_observer_converges_to_the_models_acceleration_error():
-    sc, ocp = _ocp(disturbance_tau_s=0.1)
+    sc, ocp = _ocp(disturbance_tau_s=0.1, slope_tau_s=0.0)
     obs = DisturbanceObserver(ocp)
     z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     u = 0.0
@@ -51,14 +51,14 @@ def test_the_observer_converges_to_the_models_acceleration_error():
 
 
 def test_the_observer_is_off_by_default_and_clips_glitches():
-    sc, ocp = _ocp()
+    sc, ocp = _ocp(slope_tau_s=0.0)
     obs = DisturbanceObserver(ocp)
     z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     obs.update(z, None)
     far = z.copy()
     far[3] += 50.0  # a 50 rad/s jump of the heading rate
     assert not obs.active and np.array_equal(obs.update(far, 0.0), np.zeros(ND))
-    sc, ocp = _ocp(disturbance_tau_s=0.01)
+    sc, ocp = _ocp(disturbance_tau_s=0.01, slope_tau_s=0.0)
     obs = DisturbanceObserver(ocp)
     obs.update(z, None)
     assert obs.update(far, 0.0)[1] == D_MAX
@@ -72,7 +72,7 @@ def test_the_observer_is_off_by_default_and_clips_glitches():
 def test_the_ocp_plans_with_the_disturbance(name):
     """A plan of the OCP with d in its parameters is a trajectory of the model plus d (its gaps
     closed), and d = 0 leaves the plan as it was."""
-    sc, ocp = _ocp(solver=name, sqp_iterations=3, disturbance_tau_s=0.5)
+    sc, ocp = _ocp(solver=name, sqp_iterations=3, disturbance_tau_s=0.5, slope_tau_s=0.0)
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     refs = np.zeros(ocp.N + 1)
     plans = {}
@@ -100,8 +100,8 @@ def test_the_ocp_plans_with_the_disturbance(name):
     np.testing.assert_array_equal(
         ocp.advance(z0, u, D_TRUE), np.array(ocp.step_d(z0, u, D_TRUE)).ravel()
     )
-    # with the observer off the OCP's steps are the plain ones: d is ignored
-    _, off = _ocp(solver=name)
+    # with the estimators off the OCP's steps are the plain ones: d is ignored
+    _, off = _ocp(solver=name, slope_tau_s=0.0)
     np.testing.assert_array_equal(off.advance(z0, u, D_TRUE), np.array(off.step(z0, u)).ravel())
     p = off.params_vector(z0, refs)
     a = make_solver(off).solve(off.initial_guess(z0), p).iterate
@@ -142,7 +142,7 @@ def test_with_a_perfect_model_the_observer_sees_no_disturbance(tmp_path):
     from cobra_casadi.control import Controller, run_closed_loop, write_outputs
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
-    settings = MPCSettings(compile=False, horizon=40, disturbance_tau_s=0.2)
+    settings = MPCSettings(compile=False, horizon=40, disturbance_tau_s=0.2, slope_tau_s=0.0)
     ocp = HeadingOCP(sc, settings)
     runs = {}
     for label, plant in (("same", sc), ("slope 10", sc.with_updates({"slope.angle_deg": 10.0}))):
@@ -171,9 +171,9 @@ def test_the_models_slope_is_the_scenarios_plus_the_estimate(prediction):
     """With the slope estimator on, the OCP's model at d = (0, 0, 0, Δα) is the model built for
     the slope α + Δα (dynamics, patch term and contact rows; N_min stays the scenario's), and at
     d = 0 the model of the scenario's slope."""
-    sc, ocp = _ocp(prediction=prediction, mass_model="angle", slope_tau_s=0.5)
-    _, other = _ocp(11.0, prediction=prediction, mass_model="angle")
-    _, plain = _ocp(prediction=prediction, mass_model="angle")
+    sc, ocp = _ocp(prediction=prediction, mass_model="angle")  # the estimator on by default
+    _, other = _ocp(11.0, prediction=prediction, mass_model="angle", slope_tau_s=0.0)
+    _, plain = _ocp(prediction=prediction, mass_model="angle", slope_tau_s=0.0)
     z = z_from_x(sc.initial_state(), 0.22, 0.1)
     u = [1.5, 0.0]
     delta = np.array([0.0, 0.0, 0.0, math.radians(11.0 - 15.0)])

@@ -11,7 +11,12 @@ import pytest
 
 from cobra_casadi.control import HeadingOCP, MPCSettings, run_closed_loop
 from cobra_casadi.control.model import z_from_x
-from cobra_casadi.control.patch import PATCH_FEATURES, PatchModel, identify
+from cobra_casadi.control.patch import (
+    FREE,
+    PATCH_FEATURES,
+    PatchModel,
+    identify,
+)
 from cobra_casadi.control.plants import make_plant
 from cobra_casadi.scenario import Scenario
 
@@ -78,10 +83,15 @@ def test_shipped_patch_model_states_its_fit():
     """generated/ring_patch.json: the features of the code, and a held-out fit better than the
     cascade model's."""
     model = PatchModel.load()
-    assert tuple(model.features) == PATCH_FEATURES and model.K.shape == (3, 15)
+    assert tuple(model.features) == PATCH_FEATURES and model.K.shape == (3, len(PATCH_FEATURES))
+    # the mirror symmetry: θ̈, ψ̈ on the odd features only, φ̈ on the even ones
+    assert np.all(model.K[~FREE] == 0.0) and np.all(model.K[FREE] != 0.0)
     for name in ("randomised", "task"):
-        rms = model.fit[name]["rms_deg_tilt_heading"]
+        rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
+        # heading and spin rate both better than the cascade model's on held-out runs
         assert rms["ring_held_out"][1] < 0.7 * rms["cascade_held_out"][1], (name, rms)
+        assert rms["ring_held_out"][2] < 0.7 * rms["cascade_held_out"][2], (name, rms)
+    assert model.identified_on["slopes_deg"] == [15.0]
     assert model.identified_on["engine"] == "twin"
     assert model.identified_on["randomised"]["runs"] >= 50
 
@@ -122,7 +132,7 @@ def test_discrete_plant_defaults_to_the_ring_model(scenario):
 @pytest.mark.slow
 def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_path):
     """A small identification (10 randomised twin runs of 1 s, 5 from the start of 2 s) already
-    predicts held-out runs better than the cascade model."""
+    predicts held-out runs better than the cascade model, in heading and in spin rate."""
     model = identify(
         scenario,
         MPCSettings(),
@@ -134,9 +144,11 @@ def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_p
         progress=False,
     )
     for name in ("randomised", "task"):
-        rms = model.fit[name]["rms_deg_tilt_heading"]
+        rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
         assert rms["ring_train"][1] < rms["cascade_train"][1], (name, rms)
         assert rms["ring_held_out"][1] < rms["cascade_held_out"][1], (name, rms)
+        # the spin rate too: the cascade model's spin runs ~20 % fast against the twin's
+        assert rms["ring_held_out"][2] < 0.5 * rms["cascade_held_out"][2], (name, rms)
     model.save(tmp_path / "p.json")
     again = PatchModel.load(tmp_path / "p.json")
     assert np.array_equal(again.K, model.K)

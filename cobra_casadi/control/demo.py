@@ -67,7 +67,14 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
         f"Task: the heading error counts from t = {s.track_from_s:g} s on, in the controller's "
         "cost (`track_from_s`) as in the goals' RMS and the whole-run optimum; earlier nodes "
         "carry the regularisation only. Disturbance observer: "
-        + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off."),
+        + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off.")
+        + " Slope estimator: "
+        + (
+            f"τ = {s.slope_tau_s:g} s (the model's slope, from the scenario's "
+            f"{scenario.slope.angle_deg:g}° on, follows the measured spin)."
+            if s.slope_tau_s > 0
+            else "off (the model keeps the scenario's slope)."
+        ),
         "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
         "cascade model plus the contact patch's correction identified from the twin, "
         "generated/ring_patch.json) unless `[mpc] prediction` says otherwise. 'uncontrolled': the "

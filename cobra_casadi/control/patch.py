@@ -7,23 +7,31 @@ pressed: raising b pushes the patch into the ground (the normal force rises by m
 heading rate drops within one 50 ms interval (0.52 -> 0.07 rad/s on the twin at the paper's
 start, 0.52 -> 0.28 without input).  The cascade model predicts the opposite (docs/mpc.md).
 
-The "ring" prediction model is the cascade model plus angular accelerations linear in 15
-features of the state, of which 6 are scaled by the cascade model's normal force
+The "ring" prediction model is the cascade model plus angular accelerations linear in 21
+features of the state, of which 8 are scaled by the cascade model's normal force
 n = N / (m g cos α) (clipped to [0, 3]):
 
     (θ̈, ψ̈, φ̈) = cascade(z, b̈) + K · f(z, b̈),
-    f = [θ̇, θ̇ s, θ̇ Δb, ψ̇, ψ̇ s, ψ̇ Δb, τ, τ s, τ Δb, n ω_n, n θ̇, n τ, n ψ̇, n ω_n s, n θ̇ s]
+    f = [θ̇, θ̇ s, θ̇ Δb, ψ̇, ψ̇ s, ψ̇ Δb, τ, τ s, τ Δb, n ω_n, n θ̇, n τ, n ψ̇, n ω_n s, n θ̇ s,
+         1, s, n, n s, Δb, Δb s]
 
 with τ = θ − π/2 (tilt), s = φ̇ / 10 s⁻¹, Δb = b − 0.2 m and ω_n = ψ̇ + φ̇ cos θ (the ring's rate
-about the plane's normal: the patch's drilling rate).  K (3 × 15) is fitted to twin runs by
-multi-step prediction error (tilt and heading, deg, over windows of control intervals rolled out
-by the controller's own RK4; ridge ``regularisation``), not by one-step residuals, which gave
-models worse than the cascade model beyond 0.5 s.  Two sets of runs, each excited by random
-shape moves (every 4th run with b held): 60 of 2.5 s from randomised heading rates, tilt rates,
-spin rates, headings and shapes over 0.5 s windows (the patch's fast response after a start;
-a settled ring is uninformative), and 24 of 6 s from the scenario's own start over 2 s windows
-(the slow drift of the heading a controller must hold; fitted on the 0.5 s windows alone, the
-model had the drift's sign but 40 % of its size, and the closed loop let step:−10 drift back).
+about the plane's normal: the patch's drilling rate).  The ring is mirror-symmetric: mirrored,
+it turns and tilts the other way and rolls the same.  So the θ̈ and ψ̈ rows of K act on the first
+15 features (odd under the mirror: the patch's resistance to tilting and turning) and the φ̈ row
+on the last 6 (even: its rolling resistance; the twin's spin accelerates ~20 % slower than the
+cascade model's at the paper's start); the other entries are zero.  K is fitted to twin runs by
+multi-step prediction error (tilt and heading in deg and the spin rate at SPIN_WEIGHT per
+rad/s, over windows of control intervals rolled out by the controller's own RK4; ridge
+``regularisation``), not by one-step residuals, which gave models worse than the cascade model
+beyond 0.5 s.  Two sets of runs, each excited by random shape moves (every 4th run with b held):
+runs of 2.5 s from randomised heading rates, tilt rates, spin rates, headings and shapes over
+0.5 s windows (the patch's fast response after a start; a settled ring is uninformative), and
+runs of 6 s from the scenario's own start over 2 s windows (the slow drift of the heading a
+controller must hold; fitted on the 0.5 s windows alone, the model had the drift's sign but 40 %
+of its size, and the closed loop let step:−10 drift back).  `make identify` fits at the
+scenario's slope; ``--slopes`` draws each run's slope from a list and rolls its windows out on
+the controller's model of that slope (measured: it costs the nominal step:−10, docs/mpc.md).
 
 Public entry points
 -------------------
@@ -54,7 +62,9 @@ from cobra_build import generated_dir
 from .model import NZ, full_x, z_from_x
 
 PATCH_FILE = "ring_patch.json"
-PATCH_FEATURES = (
+#: the features odd under the ring's mirror symmetry (tilt, heading rate, tilt rate →
+#: their negatives, spin and shape kept): the θ̈ and ψ̈ rows of K act on these only
+TURN_FEATURES = (
     "dtilt",
     "dtilt*s",
     "dtilt*db",
@@ -71,6 +81,16 @@ PATCH_FEATURES = (
     "n*w_n*s",
     "n*dtilt*s",
 )
+#: the features even under it: the φ̈ row acts on these only (the patch's rolling resistance)
+ROLL_FEATURES = ("1", "s", "n", "n*s", "db", "db*s")
+PATCH_FEATURES = TURN_FEATURES + ROLL_FEATURES
+#: K's free entries (the rest are zero): a mirrored ring turns the other way and rolls the same
+FREE = np.zeros((3, len(PATCH_FEATURES)), dtype=bool)
+FREE[:2, : len(TURN_FEATURES)] = True
+FREE[2, len(TURN_FEATURES) :] = True
+#: the fit's target: tilt and heading in deg, the spin rate at this many units per rad/s (an
+#: error of 1 rad/s counts as one of 3°; the one weight measured in closed loop, docs/mpc.md)
+SPIN_WEIGHT = 3.0
 SPIN_SCALE = 10.0  # rad/s: s = φ̇ / SPIN_SCALE keeps K's columns of one order
 B_REF = 0.2  # m: Δb = b − B_REF (the middle of the realistic band)
 N_CLIP = 3.0  # the normal-force factor n is clipped to [0, N_CLIP]
@@ -92,6 +112,7 @@ def patch_features(ocp, z, u, params=None):
     s, db = z[4] / SPIN_SCALE, z[5] - B_REF
     w_n = dpsi + z[4] * ca.cos(z[0])
     return ca.vertcat(
+        # TURN_FEATURES
         dtilt,
         dtilt * s,
         dtilt * db,
@@ -107,6 +128,13 @@ def patch_features(ocp, z, u, params=None):
         n * dpsi,
         n * w_n * s,
         n * dtilt * s,
+        # ROLL_FEATURES
+        1,
+        s,
+        n,
+        n * s,
+        db,
+        db * s,
     )
 
 
@@ -263,33 +291,49 @@ def _windows(runs, horizon: int, every: int):
         for i in range(0, len(Uk) - horizon + 1, every):
             Z0.append(Z[i])
             U.append(Uk[i : i + horizon])
-            target.append(Z[i + 1 : i + horizon + 1, :2])
+            target.append(Z[i + 1 : i + horizon + 1][:, TARGET])
     return np.array(Z0), np.array(U), np.array(target)
 
 
+#: the fit's target: tilt, heading and spin rate (rows of z), and their weights
+TARGET = [0, 1, 4]
+TARGET_SCALE = np.array([180 / math.pi, 180 / math.pi, SPIN_WEIGHT])
+
+
+def _free_to_K():
+    """S with vec(K) = S k for the free entries k of K (FREE, casadi's column-major vec)."""
+    idx = np.flatnonzero(FREE.T.ravel())
+    S = np.zeros((FREE.size, len(idx)))
+    S[idx, np.arange(len(idx))] = 1.0
+    return S
+
+
 def _residual_function(ocp, runs, horizon: int, every: int):
-    """r(K): tilt and heading errors (deg) over every window, and its Jacobian."""
+    """r(k): tilt and heading errors (deg) and spin-rate errors (SPIN_WEIGHT per rad/s) over
+    every window, as functions of K's free entries k; J(k), its Jacobian (a function of its own:
+    it costs tens of r's, and the fit asks for r alone at its trial steps); the window count."""
     nf = len(PATCH_FEATURES)
     K = ca.SX.sym("K", 3, nf)
     step = _step_with(ocp, K)
-    Kv = ca.MX.sym("K", 3 * nf)
+    S = ca.DM(_free_to_K())
+    kv = ca.MX.sym("k", S.shape[1])
+    Km = ca.reshape(ca.mtimes(S, kv), 3, nf)
     z0, uw = ca.MX.sym("z0", NZ), ca.MX.sym("u", horizon)
     zz, rows = z0, []
     for i in range(horizon):
-        zz = step(zz, uw[i], ca.reshape(Kv, 3, nf))
-        rows.append(zz[:2])
-    window = ca.Function("window", [z0, uw, Kv], [ca.horzcat(*rows)])
+        zz = step(zz, uw[i], Km)
+        rows.append(zz[TARGET] * ca.DM(TARGET_SCALE))
+    window = ca.Function("window", [z0, uw, kv], [ca.horzcat(*rows)])
     Z0, U, target = _windows(runs, horizon, every)
     W = len(Z0)
-    out = window.map(W)(ca.DM(Z0.T), ca.DM(U.T), ca.repmat(Kv, 1, W))
-    err = ca.vec(out) - ca.DM(target.reshape(W * horizon * 2))
-    err = err * (180 / math.pi)
-    return ca.Function("r", [Kv], [err, ca.jacobian(err, Kv)]), W
+    out = window.map(W)(ca.DM(Z0.T), ca.DM(U.T), ca.repmat(kv, 1, W))
+    err = ca.vec(out) - ca.DM((target * TARGET_SCALE).reshape(W * horizon * len(TARGET)))
+    return ca.Function("r", [kv], [err]), ca.Function("J", [kv], [ca.jacobian(err, kv)]), W
 
 
 def _residual_by_slope(ocp_of, runs, horizon: int, every: int):
-    """r(K) of ``_residual_function`` over runs on several slopes, each group rolled out by the
-    controller's model of its slope (``ocp_of(slope)``): their rows stacked."""
+    """r, J and the window count of ``_residual_function`` over runs on several slopes, each
+    group rolled out by the controller's model of its slope (``ocp_of(slope)``): rows stacked."""
     groups = {}
     for run in runs:
         groups.setdefault(run[2], []).append(run)
@@ -298,16 +342,16 @@ def _residual_by_slope(ocp_of, runs, horizon: int, every: int):
     ]
     if len(parts) == 1:
         return parts[0]
-    Kv = ca.MX.sym("K", parts[0][0].size1_in(0))
-    outs = [f(Kv) for f, _ in parts]
-    r = ca.Function(
-        "r", [Kv], [ca.vertcat(*[o[0] for o in outs]), ca.vertcat(*[o[1] for o in outs])]
-    )
-    return r, sum(w for _, w in parts)
+    kv = ca.MX.sym("k", parts[0][0].size1_in(0))
+    r = ca.Function("r", [kv], [ca.vertcat(*[p[0](kv) for p in parts])])
+    J = ca.Function("J", [kv], [ca.vertcat(*[p[1](kv) for p in parts])])
+    return r, J, sum(p[2] for p in parts)
 
 
 def _rms(r) -> list:
-    e = np.asarray(r).reshape(-1, 2)
+    """RMS of the tilt (deg), heading (deg) and spin-rate (rad/s) errors of r."""
+    e = np.asarray(r).reshape(-1, len(TARGET)) / TARGET_SCALE  # rad, rad, rad/s
+    e[:, :2] = np.degrees(e[:, :2])
     return [float(v) for v in np.sqrt((e**2).mean(0))]
 
 
@@ -327,6 +371,7 @@ def identify(
     regularisation: float = 0.01,
     slopes_deg=(),
     progress: bool = True,
+    runs=None,
 ) -> PatchModel:
     """Identify K (module docstring) from two sets of twin runs, every 5th run of each held out:
     ``n_runs`` of ``duration`` s from randomised starts, fitted over windows of
@@ -335,7 +380,8 @@ def identify(
     ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
     windows leave to the noise), weighted ``task_weight``.  ``slopes_deg``: each run on one of
     these slopes (deg), drawn at random, and fitted with the controller's model of its slope
-    (default: the scenario's slope only)."""
+    (default: the scenario's slope only).  ``runs``: {"randomised": ..., "task": ...}, the
+    two sets' ``twin_runs`` made with the same arguments before (a refit without simulating)."""
     import dataclasses
 
     from scipy.optimize import least_squares
@@ -358,15 +404,20 @@ def identify(
             ocps[slope] = HeadingOCP(scenario.with_updates({"slope.angle_deg": slope}), settings)
         return ocps[slope]
 
+    runs = runs or {}
     sets = {
         "randomised": (
-            twin_runs(scenario, settings, n_runs, duration, seed, progress, slopes_deg=slopes_deg),
+            runs.get("randomised")
+            or twin_runs(
+                scenario, settings, n_runs, duration, seed, progress, slopes_deg=slopes_deg
+            ),
             horizon_steps,
             5,
             1.0,
         ),
         "task": (
-            twin_runs(
+            runs.get("task")
+            or twin_runs(
                 scenario,
                 settings,
                 n_task_runs,
@@ -387,38 +438,39 @@ def identify(
     for name, (runs, horizon, every, weight) in sets.items():
         train = [r for i, r in enumerate(runs) if i % 5 != 1]
         test = [r for i, r in enumerate(runs) if i % 5 == 1]
-        r_train, w_train = _residual_by_slope(ocp_of, train, horizon, every)
-        r_test, w_test = _residual_by_slope(ocp_of, test, horizon, every)
-        parts[name] = (r_train, r_test, weight / math.sqrt(w_train * horizon), w_train, w_test)
-    n = 3 * len(PATCH_FEATURES)
+        r_train, j_train, w_train = _residual_by_slope(ocp_of, train, horizon, every)
+        r_test, _, w_test = _residual_by_slope(ocp_of, test, horizon, every)
+        scale = weight / math.sqrt(w_train * horizon)
+        parts[name] = (r_train, j_train, r_test, scale, w_train, w_test)
+    n = int(FREE.sum())
 
     def fun(k):
-        r = [np.array(p[0](k)[0]).ravel() * p[2] for p in parts.values()]
+        r = [np.array(p[0](k)).ravel() * p[3] for p in parts.values()]
         return np.concatenate([*r, regularisation * k])
 
     def jac(k):
-        j = [np.array(p[0](k)[1]) * p[2] for p in parts.values()]
+        j = [np.array(p[1](k)) * p[3] for p in parts.values()]
         return np.vstack([*j, regularisation * np.eye(n)])
 
     k0 = np.zeros(n)
     sol = least_squares(fun, k0, jac=jac, method="lm", max_nfev=100)
-    K = sol.x.reshape(len(PATCH_FEATURES), 3).T  # casadi's column-major vec
+    K = (_free_to_K() @ sol.x).reshape(len(PATCH_FEATURES), 3).T  # casadi's column-major vec
     fit = {
         "regularisation": regularisation,
         "least_squares": {"status": int(sol.status), "evaluations": int(sol.nfev)},
     }
     for name, (runs, horizon, every, weight) in sets.items():
-        r_train, r_test, _, w_train, w_test = parts[name]
+        r_train, _, r_test, _, w_train, w_test = parts[name]
         fit[name] = {
             "horizon_steps": horizon,
             "window_every": every,
             "weight": weight,
             "windows": {"train": w_train, "held_out": w_test},
-            "rms_deg_tilt_heading": {
-                "cascade_train": _rms(r_train(k0)[0]),
-                "cascade_held_out": _rms(r_test(k0)[0]),
-                "ring_train": _rms(r_train(sol.x)[0]),
-                "ring_held_out": _rms(r_test(sol.x)[0]),
+            "rms_tilt_heading_deg_spin_rad_s": {
+                "cascade_train": _rms(r_train(k0)),
+                "cascade_held_out": _rms(r_test(k0)),
+                "ring_train": _rms(r_train(sol.x)),
+                "ring_held_out": _rms(r_test(sol.x)),
             },
         }
     identified_on = {
@@ -496,7 +548,7 @@ def main(argv=None) -> int:
     )
     model.save(args.out)
     for name in ("randomised", "task"):
-        print(name, json.dumps(model.fit[name]["rms_deg_tilt_heading"]))
+        print(name, json.dumps(model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]))
     return 0
 
 

@@ -65,7 +65,9 @@ def run_robustness(
 ) -> list[dict]:
     """The closed loops of CASES for each reference on the discrete ring (``engine``): rows of
     case, reference, RMS after 2 s (deg), its ratio to the nominal case's, max |tilt| (deg),
-    min normal force (N) against N_min, sustained lift-off (s or None), fell, within the goal."""
+    min normal force (N) against N_min, sustained lift-off (s or None), the controller's model
+    slope at the end (deg: the scenario's unless settings.slope_tau_s > 0), fell, within the
+    goal."""
     from .loop import run_closed_loop
 
     nominal = scenario.with_engine(engine)
@@ -104,6 +106,7 @@ def run_robustness(
                     "min_normal_force_N": s["min_normal_force_N"],
                     "n_min_N": s["n_min_N"],
                     "sustained_lift_off_s": s["sustained_lift_off_s"],
+                    "slope_estimate_final_deg": s["slope_estimate_final_deg"],
                     "fell": down,
                     "goal_met": (not down) and ratio <= RMS_RATIO_GOAL,
                 }
@@ -115,8 +118,9 @@ def robustness_table(rows: list[dict]) -> list[str]:
     """Markdown lines of the rows."""
     lines = [
         "| case | reference | RMS after 2 s (deg) | ratio to nominal | max abs tilt (deg) | "
-        "min N (N) | contact lost ≥ 5 ms | fell | goal (no fall, ratio ≤ 2) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "min N (N) | contact lost ≥ 5 ms | model's slope at the end (deg) | fell | "
+        "goal (no fall, ratio ≤ 2) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lost = (
@@ -125,7 +129,8 @@ def robustness_table(rows: list[dict]) -> list[str]:
         lines.append(
             f"| {r['case']} | {r['reference']} | {r['rms_heading_error_after_2s_deg']:.2f} | "
             f"{r['ratio_to_nominal']:.2f} | {r['max_abs_tilt_deg']:.1f} | "
-            f"{r['min_normal_force_N']:.1f} | {lost} | {'yes' if r['fell'] else 'no'} | "
+            f"{r['min_normal_force_N']:.1f} | {lost} | {r['slope_estimate_final_deg']:.1f} | "
+            f"{'yes' if r['fell'] else 'no'} | "
             f"{'met' if r['goal_met'] else 'not met'} |"
         )
     return lines

@@ -149,10 +149,12 @@ class MPCSettings:
         model as constants over the horizon (offset-free MPC); 0 = off.  Off by default: on
         the twin (goals' task) τ = 0.5 s takes the hold at a 10° slope from 2.02° to 0.40° but
         step:-10 from 0.52° to 2.12° (docs/mpc.md).
-      slope_tau_s: time constant (s) of the slope estimator (same module): the slope that best
-        explains the measured minus the predicted rates of the last interval, low-pass
-        filtered, replaces the scenario's in the prediction model (dynamics and contact rows);
-        a robot on an unknown slope.  0 = the model keeps the scenario's slope.
+      slope_tau_s: time constant (s) of the slope estimator (same module): the slope that
+        explains the measured minus the predicted spin rate of the last interval, low-pass
+        filtered, replaces the scenario's in the prediction model (dynamics and contact rows;
+        the scenario's is the prior).  0 = the model keeps the scenario's slope.  On the twin
+        (goals' task, the shipped fit) τ = 0.5 s reads 15.3° on the 15° ring, 9.0° on a 10°
+        one and 19.9° on a 20° one (means after 1 s of hold), docs/mpc.md.
     Reference
       ref_window_deg: the OCP tracks the reference clipped to the current heading ±
         ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
@@ -216,7 +218,7 @@ class MPCSettings:
     noise_rate: float = 0.0
     noise_seed: int = 0
     disturbance_tau_s: float = 0.0
-    slope_tau_s: float = 0.0
+    slope_tau_s: float = 0.5
     ref_window_deg: float = 20.0
     solver: str = "rti"
     max_iter: int = 100
