@@ -10,12 +10,13 @@ Over one control interval the model with the current estimate predicts the rates
 r(z, u, d) = (θ̇, ψ̇, φ̇) at its end; the measured rates differ by e.  J = ∂r/∂d comes from the
 OCP's own RK4 step (``step_d``).
 
-- The slope (``slope_tau_s`` > 0): the slope error that best explains e is j·e / j·j with j the
-  slope's column of J (a rolling ring's spin accelerates by about g cos α / 2R per radian of
-  slope, 19 rad/s² on the paper's ring: one interval's spin rate shows a 5° error at 0.1 rad/s,
-  twice the rate noise of the robustness table).  Low-pass filtered with time constant τ_α:
-  d₃ ← d₃ + α j·e / j·j, α = dt / (τ + dt), and clipped to ±SLOPE_MAX_DEG.  What it explains
-  is taken off e.
+- The slope (``slope_tau_s`` > 0): the slope error that explains the spin rate's error is
+  e_φ̇ / j_φ̇ with j the slope's column of J (a rolling ring's spin accelerates by about
+  g cos α / 2R per radian of slope, 19 rad/s² on the paper's ring: one interval shows a 5°
+  error as 0.08 rad/s of spin rate).  The spin row only: a least-squares step on all three
+  rates absorbed the tilt and heading errors the ring model leaves (it read 10.5° on the 15°
+  twin).  Low-pass filtered with time constant τ_α: d₃ ← d₃ + α e_φ̇ / j_φ̇, α = dt / (τ + dt),
+  and clipped to ±SLOPE_MAX_DEG.  What it explains (j times the change) is taken off e.
 - The accelerations (``disturbance_tau_s`` > 0): the d that would have explained the rest of e
   is d + J₃⁻¹ e (J₃: the three acceleration columns, ≈ dt·I plus the gyroscopic coupling of the
   spinning ring, which moves a heading error into the tilt within one interval), filtered the
@@ -37,8 +38,8 @@ from .model import ND, NU, NZ
 #: |d| beyond this (rad/s², per row) is clipped: ten times the largest error of the ring model
 #: measured on the twin's identification runs; a measurement glitch must not steer the plan
 D_MAX = 20.0
-#: the slope estimate stays within the scenario's ± this (deg): the ring model's patch term is
-#: identified on slopes 7-23° (generated/ring_patch.json) around the paper's 15°
+#: the slope estimate stays within the scenario's ± this (deg): beyond the robustness table's
+#: 10° and 20° by 3°, so that a glitch in the spin rate cannot carry the model to another hill
 SLOPE_MAX_DEG = 8.0
 
 

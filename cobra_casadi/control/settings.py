@@ -147,8 +147,8 @@ class MPCSettings:
         (cobra_casadi.control.estimator): the measured minus the predicted tilt, heading and
         spin accelerations of the last interval, low-pass filtered, are added to the prediction
         model as constants over the horizon (offset-free MPC); 0 = off.  Off by default: on
-        the twin (goals' task) τ = 0.5 s takes the hold at a 10° slope from 2.02° to 0.40° but
-        step:-10 from 0.52° to 2.12° (docs/mpc.md).
+        the twin (goals' task, the previous fit) τ = 0.5 s took the hold at a 10° slope from
+        2.02° to 0.40° but step:-10 from 0.52° to 2.12° (docs/mpc.md).
       slope_tau_s: time constant (s) of the slope estimator (same module): the slope that
         explains the measured minus the predicted spin rate of the last interval, low-pass
         filtered, replaces the scenario's in the prediction model (dynamics and contact rows;
