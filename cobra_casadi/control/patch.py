@@ -150,8 +150,9 @@ class PatchModel:
 
     coefficients: K, 3 rows (θ̈, ψ̈, φ̈ in rad/s²) × len(PATCH_FEATURES) columns.
     identified_on: the twin runs (count, duration, seed, randomised ranges, the base scenario).
-    fit: the fit's settings (horizon_steps, regularisation) and its tilt / heading RMS over the
-      windows (deg), of the cascade model and of the corrected one, on training and held-out runs.
+    fit: the fit's settings (horizon_steps, regularisation) and its tilt / heading (deg) and
+      spin-rate (rad/s) RMS over the windows, of the cascade model and of the corrected one, on
+      training and held-out runs.
     """
 
     coefficients: list
