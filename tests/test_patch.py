@@ -16,6 +16,7 @@ from cobra_casadi.control.patch import (
     PATCH_FEATURES,
     PatchModel,
     identify,
+    main,
 )
 from cobra_casadi.control.plants import make_plant
 from cobra_casadi.scenario import Scenario
@@ -105,6 +106,23 @@ def test_patch_model_file_errors(tmp_path):
         PatchModel.load(bad)
     with pytest.raises(ValueError, match="prediction"):
         MPCSettings(prediction="twin")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--runs", "5"], "--runs = 5 must be >= 10"),
+        (["--task-runs", "2"], "--task-runs = 2 must be >= 5"),
+        (["--slopes", "10", "95"], "--slopes 95.0 must be in (0, 90) deg"),
+        (["--slopes", "0"], "--slopes 0.0 must be in (0, 90) deg"),
+    ],
+)
+def test_identify_rejects_bad_input_before_any_run(tmp_path, capsys, args, message):
+    """`make identify`'s entry point: exit status 2, the value and its bound named, no file."""
+    out = tmp_path / "patch.json"
+    assert main([SCENARIO, "--out", str(out), "--quiet", *args]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_discrete_plant_defaults_to_the_ring_model(scenario):

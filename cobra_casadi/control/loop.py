@@ -270,7 +270,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     if "lift_off" in c:
         viol["lift_off_samples"] = int(np.sum(np.nan_to_num(c["lift_off"]) > 0))
     solve = st["solve_ms"]
-    dist = st["disturbance"].reshape(-1, ND)
+    dist = st["disturbance"]  # (steps, ND)
     adjusted = ~st["fallback"].astype(bool) & (np.abs(st["u"] - st["planned_u"]) > 1e-9)
     statuses, counts = np.unique(st["status"], return_counts=True)
     miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > s.reach_tol_deg

@@ -78,16 +78,28 @@ class HeadingOCP:
 
         z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", NU)
         y = post(z[5], z[6])
-        xdot = self.tumbling(full_x(z), y, self.params)
-        zdot = ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
         self.posture = post
-        self.rhs_cascade = ca.Function("rhs_cascade", [z, u], [zdot], ["z", "u"], ["zdot"])
         self.patch = None
         if self.prediction == "ring":
             from .patch import PatchModel, patch_correction
 
             self.patch = PatchModel.load(s.patch_file or None)
-            zdot = zdot + patch_correction(self, z, u, self.patch.K)
+
+        def cascade_zdot(params):
+            """ż of the cascade model on [m, P, g, α]: the generated tumbling right-hand side
+            and the shape's double integrator."""
+            xdot = self.tumbling(full_x(z), y, params)
+            return ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
+
+        def model_zdot(zdot_cascade, params=None):
+            """The prediction model's ż: the cascade model's plus the patch term (ring)."""
+            if self.patch is None:
+                return zdot_cascade
+            return zdot_cascade + patch_correction(self, z, u, self.patch.K, params)
+
+        zdot = cascade_zdot(self.params)
+        self.rhs_cascade = ca.Function("rhs_cascade", [z, u], [zdot], ["z", "u"], ["zdot"])
+        zdot = model_zdot(zdot)
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
         # the estimator's d (cobra_casadi.control.estimator), parameters held constant over the
         # horizon: the model's errors in (θ̈, ψ̈, φ̈) (rad/s², zero unless
@@ -99,10 +111,7 @@ class HeadingOCP:
         zdot_d = zdot
         if self.slope_estimated:
             params_d = ca.vertcat(mass, perimeter, gravity, slope + d[3])
-            xdot_d = self.tumbling(full_x(z), y, params_d)
-            zdot_d = ca.vertcat(xdot_d[list(X_OF_Z)], z[6], u[0])
-            if self.patch is not None:
-                zdot_d = zdot_d + patch_correction(self, z, u, self.patch.K, params_d)
+            zdot_d = model_zdot(cascade_zdot(params_d), params_d)
         rhs_d = ca.Function(
             "rhs_d", [z, u, d], [zdot_d + ca.vertcat(0, 0, d[:3], 0, 0)], ["z", "u", "d"], ["zdot"]
         )

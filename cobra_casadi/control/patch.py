@@ -372,7 +372,7 @@ def identify(
     regularisation: float = 0.01,
     slopes_deg=(),
     progress: bool = True,
-    runs=None,
+    saved_runs=None,
 ) -> PatchModel:
     """Identify K (module docstring) from two sets of twin runs, every 5th run of each held out:
     ``n_runs`` of ``duration`` s from randomised starts, fitted over windows of
@@ -381,7 +381,7 @@ def identify(
     ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
     windows leave to the noise), weighted ``task_weight``.  ``slopes_deg``: each run on one of
     these slopes (deg), drawn at random, and fitted with the controller's model of its slope
-    (default: the scenario's slope only).  ``runs``: {"randomised": ..., "task": ...}, the
+    (default: the scenario's slope only).  ``saved_runs``: {"randomised": ..., "task": ...}, the
     two sets' ``twin_runs`` made with the same arguments before (a refit without simulating)."""
     import dataclasses
 
@@ -405,10 +405,10 @@ def identify(
             ocps[slope] = HeadingOCP(scenario.with_updates({"slope.angle_deg": slope}), settings)
         return ocps[slope]
 
-    runs = runs or {}
+    saved_runs = saved_runs or {}
     sets = {
         "randomised": (
-            runs.get("randomised")
+            saved_runs.get("randomised")
             or twin_runs(
                 scenario, settings, n_runs, duration, seed, progress, slopes_deg=slopes_deg
             ),
@@ -417,7 +417,7 @@ def identify(
             1.0,
         ),
         "task": (
-            runs.get("task")
+            saved_runs.get("task")
             or twin_runs(
                 scenario,
                 settings,
