@@ -29,13 +29,13 @@ lint: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 
-## test: the whole test suite (slow tests included)
+## test: the whole test suite (slow tests included), one worker per core (pytest-xdist)
 test: derive
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist worksteal
 
 ## test-fast: everything but the tests marked slow
 test-fast: derive
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n auto --dist worksteal -m "not slow"
 
 ## bench: speed figures against the baselines the issues name (installs do-mpc for the comparison)
 bench: derive

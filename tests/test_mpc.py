@@ -580,6 +580,7 @@ def test_uncontrolled_run_is_the_no_input_simulation(scenario):
 def test_measurement_noise_is_seeded(scenario):
     """Noise on the hub's pose and rates changes what the controller sees, reproducibly."""
     base = dict(noise_pose_deg=0.5, noise_rate=0.05, **SHORT)
+    ocp = HeadingOCP(scenario, MPCSettings(**SHORT))  # the noise is the loop's, not the OCP's
     runs = [
         run_closed_loop(
             scenario,
@@ -588,6 +589,7 @@ def test_measurement_noise_is_seeded(scenario):
             duration=0.2,
             progress=False,
             uncontrolled=False,
+            controller=Controller(ocp),
         )
         for seed in (1, 1, 2)
     ]
@@ -598,6 +600,7 @@ def test_measurement_noise_is_seeded(scenario):
         duration=0.2,
         progress=False,
         uncontrolled=False,
+        controller=Controller(ocp),
     )
     assert np.array_equal(runs[0].steps["u"], runs[1].steps["u"])
     assert not np.array_equal(runs[0].steps["u"], runs[2].steps["u"])
