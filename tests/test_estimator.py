@@ -4,7 +4,9 @@ the plant's slope, and the OCP's plans carry both."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -217,7 +219,8 @@ def test_the_slope_estimate_on_the_cascade_plant(tmp_path):
     from cobra_casadi.control import Controller, run_closed_loop, write_outputs
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
-    settings = MPCSettings(compile=False, horizon=40, slope_tau_s=0.3)
+    # from the controller's own 15°: the estimate must find the slope from the spin alone
+    settings = MPCSettings(compile=False, horizon=40, slope_tau_s=0.3, slope_start="scenario")
     run = run_closed_loop(
         sc.with_updates({"slope.angle_deg": 10.0}),
         "hold",
@@ -231,6 +234,58 @@ def test_the_slope_estimate_on_the_cascade_plant(tmp_path):
     assert (tmp_path / "slope.png").exists() and not (tmp_path / "disturbance.png").exists()
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["plant_slope_deg"] == 10.0 and summary["model_slope_deg"] == 15.0
+    assert summary["slope_start"] == "scenario" and summary["slope_estimate_start_deg"] == 15.0
     # measured: 10.03° after 1.5 s (11.1° after 0.5 s)
     assert summary["slope_estimate_final_deg"] == pytest.approx(10.0, abs=0.2)
     assert np.array_equal(run.steps["disturbance"][:, :3], np.zeros((len(run.steps["t"]), 3)))
+
+
+def test_the_slope_estimate_starts_at_the_measured_slope():
+    """slope_start = "measured" (the default): the estimate starts at the plant's slope as the
+    hub's IMU reads it (exactly without noise, seeded noise_slope_deg with it, clipped like the
+    estimate), the first solve already plans on it, and the pose and rate noise is the same
+    sequence as without it; "scenario" starts at the controller's own slope."""
+    from cobra_casadi.control import Controller, run_closed_loop
+
+    sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
+    base = MPCSettings(compile=False, horizon=20, slope_tau_s=0.3)
+    ocp = HeadingOCP(sc, base)
+
+    def run(slope_deg, **changes):
+        settings = dataclasses.replace(base, **changes)
+        return run_closed_loop(
+            sc.with_updates({"slope.angle_deg": slope_deg}),
+            "hold",
+            settings=settings,
+            duration=0.1,
+            progress=False,
+            controller=Controller(ocp),
+            uncontrolled=False,
+        )
+
+    assert MPCSettings().slope_start == "measured" and MPCSettings().noise_slope_deg == 0.0
+    gentle = run(10.0)
+    assert gentle.summary["slope_estimate_start_deg"] == pytest.approx(10.0, abs=1e-12)
+    assert run(15.0).summary["slope_estimate_start_deg"] == 15.0  # the nominal: d = 0 exactly
+    prior = run(10.0, slope_start="scenario")
+    assert prior.summary["slope_estimate_start_deg"] == 15.0
+    beyond = run(40.0).summary["slope_estimate_start_deg"]
+    assert beyond == pytest.approx(15.0 + SLOPE_MAX_DEG)
+    noisy = [
+        run(10.0, noise_slope_deg=0.5, noise_seed=seed).summary["slope_estimate_start_deg"]
+        for seed in (1, 1, 2)
+    ]
+    assert noisy[0] == noisy[1] != noisy[2] and all(abs(v - 10.0) < 2.5 for v in noisy)
+    # the first plan is made on the measured slope: it differs from the one on the prior
+    assert gentle.steps["u"][0] != prior.steps["u"][0]
+    # the slope's draw has its own generator: the pose and rate noise is unchanged by it
+    pose = dict(noise_pose_deg=0.5, noise_rate=0.05, noise_seed=3)
+    a = run(15.0, **pose)
+    b = run(15.0, noise_slope_deg=0.5, slope_start="scenario", **pose)
+    assert np.array_equal(a.steps["u"], b.steps["u"])
+    for bad, message in (
+        (dict(slope_start="imu"), "mpc.slope_start = 'imu'; valid: measured, scenario"),
+        (dict(noise_slope_deg=-1.0), "mpc.noise_slope_deg = -1.0 must be >= 0"),
+    ):
+        with pytest.raises(ValueError, match=re.escape(message)):
+            MPCSettings(**bad)

@@ -6,17 +6,21 @@ import dataclasses
 import json
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 
+from cobra_build import generated_dir
 from cobra_casadi.control import HeadingOCP, MPCSettings, run_closed_loop
 from cobra_casadi.control.model import z_from_x
 from cobra_casadi.control.patch import (
     FREE,
     PATCH_FEATURES,
-    PatchModel,
+    SLOPE_OFFSETS_DEG,
+    RingPatch,
     identify,
     main,
+    patch_correction,
 )
 from cobra_casadi.control.plants import make_plant
 from cobra_casadi.scenario import Scenario
@@ -80,30 +84,112 @@ def test_ring_model_predicts_the_patch_s_response(scenario):
         assert err["ring"] < err["cascade"], (i, err)
 
 
-def test_shipped_patch_model_states_its_fit():
-    """generated/ring_patch.json: the features of the code, and a held-out fit better than the
-    cascade model's."""
-    model = PatchModel.load()
-    assert tuple(model.features) == PATCH_FEATURES and model.K.shape == (3, len(PATCH_FEATURES))
-    # the mirror symmetry: θ̈, ψ̈ on the odd features only, φ̈ on the even ones
-    assert np.all(model.K[~FREE] == 0.0) and np.all(model.K[FREE] != 0.0)
-    for name in ("randomised", "task"):
-        rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
-        # heading and spin rate both better than the cascade model's on held-out runs
-        assert rms["ring_held_out"][1] < 0.7 * rms["cascade_held_out"][1], (name, rms)
-        assert rms["ring_held_out"][2] < 0.7 * rms["cascade_held_out"][2], (name, rms)
-    assert model.identified_on["slopes_deg"] == [15.0]
-    assert model.identified_on["engine"] == "twin"
-    assert model.identified_on["randomised"]["runs"] >= 50
+def test_shipped_patch_model_states_its_fit(scenario):
+    """generated/ring_patch.json: one model per slope (the scenario's and 5° either side), the
+    features of the code, and held-out fits better than the cascade model's."""
+    patch = RingPatch.load()
+    nominal = scenario.slope.angle_deg
+    assert patch.slopes_deg == [nominal + v for v in SLOPE_OFFSETS_DEG] == [10.0, 15.0, 20.0]
+    for model in patch.models:
+        assert tuple(model.features) == PATCH_FEATURES
+        assert model.K.shape == (3, len(PATCH_FEATURES))
+        # the mirror symmetry: θ̈, ψ̈ on the odd features only, φ̈ on the even ones
+        assert np.all(model.K[~FREE] == 0.0) and np.all(model.K[FREE] != 0.0)
+        # heading and spin rate better than the cascade model's on held-out runs; at the
+        # scenario's slope the heading by 30 % (measured at 10°: 0.89 against 1.06° on the
+        # randomised windows; the slower ring's patch is harder to fit)
+        factor = 0.7 if model.slope_deg == nominal else 1.0
+        for name in ("randomised", "task"):
+            rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
+            assert rms["ring_held_out"][1] < factor * rms["cascade_held_out"][1], (name, rms)
+            assert rms["ring_held_out"][2] < 0.7 * rms["cascade_held_out"][2], (name, rms)
+        assert model.identified_on["scenario"]["slope"]["angle_deg"] == model.slope_deg
+        assert model.identified_on["engine"] == "twin"
+        assert model.identified_on["randomised"]["runs"] >= 50
+    # the same runs' seeds on every slope
+    assert len({json.dumps(m.identified_on["randomised"]) for m in patch.models}) == 1
+
+
+def test_the_patch_interpolates_in_the_slope(scenario):
+    """At a model's own slope the correction is that model's K exactly, halfway between two it
+    is their mean, beyond the ends the nearest model's; the slope estimator's symbolic slope
+    gives the same numbers as the numeric one."""
+    patch = RingPatch.load()
+    ocp = HeadingOCP(scenario, MPCSettings(compile=False, prediction="ring", mass_model="angle"))
+    z = np.array([math.pi / 2 + 0.05, math.pi + 0.1, -0.2, 0.4, 8.0, 0.22, 0.3])
+    u = np.array([2.0, 0.0])
+    params = ocp.params
+    zs, us, a = ca.SX.sym("z", 7), ca.SX.sym("u", 2), ca.SX.sym("a")
+
+    def at(slope_deg, symbolic=False):
+        p = ca.vertcat(*params[:3], a) if symbolic else [*params[:3], math.radians(slope_deg)]
+        f = ca.Function("c", [zs, us, a], [patch.correction(ocp, zs, us, p)])
+        return np.array(f(z, u, math.radians(slope_deg))).ravel()
+
+    def one(model, slope_deg):
+        p = [*params[:3], math.radians(slope_deg)]
+        f = ca.Function("c", [zs, us], [patch_correction(ocp, zs, us, model.K, p)])
+        return np.array(f(z, u)).ravel()
+
+    m10, m15, m20 = patch.models
+    assert np.array_equal(at(15.0), one(m15, 15.0))  # exactly: the shipped fit's K
+    assert np.allclose(at(12.5), 0.5 * (one(m10, 12.5) + one(m15, 12.5)), rtol=1e-12, atol=1e-12)
+    assert np.allclose(at(17.0), 0.6 * one(m15, 17.0) + 0.4 * one(m20, 17.0), atol=1e-12)
+    assert np.array_equal(at(6.0), one(m10, 6.0)) and np.array_equal(at(25.0), one(m20, 25.0))
+    for slope in (6.0, 10.0, 12.5, 15.0, 17.0, 25.0):
+        assert np.allclose(at(slope, symbolic=True), at(slope), rtol=1e-12, atol=1e-12)
+    w = patch.weights(math.radians(13.0))
+    assert sum(w) == pytest.approx(1.0) and w[2] == 0.0
+    # the models differ where the slope matters: the rolling resistance (φ̈ row) at 10° and 15°
+    assert abs(one(m10, 15.0)[4] - one(m15, 15.0)[4]) > 0.05
+
+
+def test_the_slope_s_own_model_predicts_a_gentler_slope_better(scenario):
+    """On a 10° slope, from the paper's start with random shape moves (seeds the fit never saw),
+    over 2 s windows: the 10° model predicts the twin's tilt, heading and spin rate better than
+    the 15° one would (measured on five runs of 6 s: heading 1.84 against 2.74°, spin
+    0.30 against 0.37 rad/s; the cascade model 5.65°, 1.96 rad/s)."""
+    from cobra_casadi.control import patch as P
+
+    gentle = scenario.with_updates({"slope.angle_deg": 10.0})
+    settings = dataclasses.replace(
+        MPCSettings(compile=False),
+        prediction="cascade",
+        mass_model="angle",
+        b_min_frac=P.IDENT_BAND_FRAC[0],
+        b_max_frac=P.IDENT_BAND_FRAC[1],
+        db_max=P.IDENT_DB_MAX,
+        ddb_max=P.IDENT_DDB_MAX,
+    )
+    ocp = HeadingOCP(gentle, settings)
+    runs = P.twin_runs(gentle, settings, 2, 4.0, 8000, False, False, (0.2, 0.8), 4)
+    residual, _, _ = P._residual_function(ocp, runs, 40, 10)
+    S = P._free_to_K()
+    patch = RingPatch.load()
+    rms = {}
+    for model in patch.models:
+        k = np.linalg.lstsq(S, model.K.T.ravel(), rcond=None)[0]  # K's free entries
+        rms[model.slope_deg] = P._rms(residual(k))
+    rms["cascade"] = P._rms(residual(np.zeros(S.shape[1])))
+    assert all(a < b for a, b in zip(rms[10.0], rms[15.0])), rms
+    assert rms[15.0][1] < rms["cascade"][1], rms
 
 
 def test_patch_model_file_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="make identify"):
-        PatchModel.load(tmp_path / "missing.json")
+        RingPatch.load(tmp_path / "missing.json")
     bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"coefficients": [[0.0]], "features": ["x"]}))
+    model = {"coefficients": [[0.0]], "features": ["x"], "identified_on": {"slope_deg": 15.0}}
+    bad.write_text(json.dumps({"models": [model]}))
     with pytest.raises(ValueError, match="features"):
-        PatchModel.load(bad)
+        RingPatch.load(bad)
+    bad.write_text(json.dumps({"coefficients": [[0.0]], "features": ["x"]}))
+    with pytest.raises(ValueError, match="'models'"):
+        RingPatch.load(bad)
+    shipped = json.loads((generated_dir() / "ring_patch.json").read_text())
+    bad.write_text(json.dumps({"models": shipped["models"][::-1]}))
+    with pytest.raises(ValueError, match="must increase"):
+        RingPatch.load(bad)
     with pytest.raises(ValueError, match="prediction"):
         MPCSettings(prediction="twin")
 
@@ -123,6 +209,20 @@ def test_identify_rejects_bad_input_before_any_run(tmp_path, capsys, args, messa
     assert main([SCENARIO, "--out", str(out), "--quiet", *args]) == 2
     assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_identify_names_a_default_slope_out_of_range(tmp_path, capsys):
+    """On a 3° scenario the default slopes (3° and 5° either side) include -2°: exit status 2,
+    naming where the value came from, no file."""
+    from pathlib import Path
+
+    toml = tmp_path / "gentle.toml"
+    toml.write_text(Path(SCENARIO).read_text().replace("angle_deg = 15.0", "angle_deg = 3.0"))
+    out = tmp_path / "patch.json"
+    assert main([str(toml), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "the default slopes (the scenario's 3 deg" in err and "-2.0 must be in (0, 90)" in err
+    assert not out.exists()
 
 
 def test_discrete_plant_defaults_to_the_ring_model(scenario):
@@ -167,9 +267,10 @@ def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_p
         assert rms["ring_held_out"][1] < rms["cascade_held_out"][1], (name, rms)
         # the spin rate too: the cascade model's spin runs ~20 % fast against the twin's
         assert rms["ring_held_out"][2] < 0.5 * rms["cascade_held_out"][2], (name, rms)
-    model.save(tmp_path / "p.json")
-    again = PatchModel.load(tmp_path / "p.json")
-    assert np.array_equal(again.K, model.K)
+    assert model.slope_deg == 15.0
+    RingPatch([model]).save(tmp_path / "p.json")
+    again = RingPatch.load(tmp_path / "p.json")
+    assert again.slopes_deg == [15.0] and np.array_equal(again.models[0].K, model.K)
 
 
 @pytest.mark.slow

@@ -88,16 +88,24 @@ class Controller:
             self.governed = False
         return self.ocp.params_vector(z, refs, self.ocp.counts(t), self.observer.d)
 
-    def reset(self, z0, t0: float = 0.0, reference=None):
+    def reset(self, z0, t0: float = 0.0, reference=None, slope: float | None = None):
         """Start from a rollout of the model (b̈ = 0) and, given the reference, solve the OCP to
         convergence before the loop starts (a cold IPOPT solve; for rti too, whose full
         Gauss-Newton steps diverge from a rollout): a real
-        controller does this while the robot waits.  Sets ``init`` (time, iterations, status)."""
+        controller does this while the robot waits.  ``slope``: the plant's slope as measured
+        before the run (rad), where the slope estimate starts (None: the model's).  Sets
+        ``init`` (time, iterations, status, the slope estimate's start in deg)."""
         self.w = self.ocp.initial_guess(z0)
-        self.observer.reset()
+        self.observer.reset(slope)
         self.u_applied = None
         self.failures = 0
-        self.init = {"solve_ms": 0.0, "iterations": 0, "status": "rollout only"}
+        slope_start = self.ocp.scenario.slope.angle_deg + math.degrees(self.observer.d[3])
+        self.init = {
+            "solve_ms": 0.0,
+            "iterations": 0,
+            "status": "rollout only",
+            "slope_start_deg": slope_start,
+        }
         if reference is None:
             return
         p = self.params(z0, t0, reference)
@@ -111,6 +119,7 @@ class Controller:
             "solve_ms": (time.perf_counter() - t) * 1e3,
             "iterations": result.info.get("iter"),
             "status": str(result),
+            "slope_start_deg": slope_start,
         }
         if result.ok:
             self.w = result.iterate

@@ -70,14 +70,20 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
         + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off.")
         + " Slope estimator: "
         + (
-            f"τ = {s.slope_tau_s:g} s (the model's slope, from the scenario's "
-            f"{scenario.slope.angle_deg:g}° on, follows the measured spin)."
+            f"τ = {s.slope_tau_s:g} s (the model's slope starts at "
+            + (
+                f"the plant's, read before the run (noise {s.noise_slope_deg:g}°)"
+                if s.slope_start == "measured"
+                else f"the scenario's {scenario.slope.angle_deg:g}°"
+            )
+            + " and follows the measured spin)."
             if s.slope_tau_s > 0
             else "off (the model keeps the scenario's slope)."
         ),
         "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
-        "cascade model plus the contact patch's correction identified from the twin, "
-        "generated/ring_patch.json) unless `[mpc] prediction` says otherwise. 'uncontrolled': the "
+        "cascade model plus the contact patch's correction identified from the twin at three "
+        "slopes and interpolated at the model's, generated/ring_patch.json) unless "
+        "`[mpc] prediction` says otherwise. 'uncontrolled': the "
         "same plant with b held at b0. Goal on the ring: RMS within "
         f"{RING_GOAL_RATIO:g} × the cascade plant's closed loop on the same reference.",
         "",

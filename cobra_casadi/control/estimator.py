@@ -63,9 +63,15 @@ class DisturbanceObserver:
     def active(self) -> bool:
         return self.ocp.observed
 
-    def reset(self) -> None:
+    def reset(self, slope: float | None = None) -> None:
+        """Start over: d = 0, or with the slope estimator on and ``slope`` (rad) given (a
+        measurement of the plant's slope), the slope's entry at ``slope`` minus the model's
+        (clipped like the estimate)."""
         self.d = np.zeros(ND)
         self._last = None
+        if slope is not None and self.active and self.tau_slope > 0:
+            limit = math.radians(SLOPE_MAX_DEG)
+            self.d[3] = float(np.clip(slope - self.ocp.params[3], -limit, limit))
 
     def update(self, z, u_applied: float | None) -> np.ndarray:
         """Take the measured state z after the input ``u_applied`` (b̈, m/s²) was held over the

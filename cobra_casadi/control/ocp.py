@@ -81,9 +81,9 @@ class HeadingOCP:
         self.posture = post
         self.patch = None
         if self.prediction == "ring":
-            from .patch import PatchModel, patch_correction
+            from .patch import RingPatch
 
-            self.patch = PatchModel.load(s.patch_file or None)
+            self.patch = RingPatch.load(s.patch_file or None)
 
         def cascade_zdot(params):
             """ż of the cascade model on [m, P, g, α]: the generated tumbling right-hand side
@@ -92,10 +92,11 @@ class HeadingOCP:
             return ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
 
         def model_zdot(zdot_cascade, params=None):
-            """The prediction model's ż: the cascade model's plus the patch term (ring)."""
+            """The prediction model's ż: the cascade model's plus the patch term (ring) at the
+            slope of ``params`` (default the scenario's)."""
             if self.patch is None:
                 return zdot_cascade
-            return zdot_cascade + patch_correction(self, z, u, self.patch.K, params)
+            return zdot_cascade + self.patch.correction(self, z, u, params)
 
         zdot = cascade_zdot(self.params)
         self.rhs_cascade = ca.Function("rhs_cascade", [z, u], [zdot], ["z", "u"], ["zdot"])

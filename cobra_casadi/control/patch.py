@@ -29,20 +29,27 @@ runs of 2.5 s from randomised heading rates, tilt rates, spin rates, headings an
 0.5 s windows (the patch's fast response after a start; a settled ring is uninformative), and
 runs of 6 s from the scenario's own start over 2 s windows (the slow drift of the heading a
 controller must hold; fitted on the 0.5 s windows alone, the model had the drift's sign but 40 %
-of its size, and the closed loop let step:−10 drift back).  `make identify` fits at the
-scenario's slope; ``--slopes`` draws each run's slope from a list and rolls its windows out on
-the controller's model of that slope (measured: it costs the nominal step:−10, docs/mpc.md).
+of its size, and the closed loop let step:−10 drift back).
+
+The patch's effect changes with the slope (a slower ring on a gentler one), and one K fitted
+across slopes fits none of them well (docs/mpc.md).  So `make identify` fits one K per slope
+(the scenario's and SLOPE_OFFSETS_DEG either side, the same runs' seeds on each) and the model
+interpolates between them linearly in the slope (``RingPatch``): at the scenario's slope it is
+that slope's K exactly, and with the slope estimator on it follows the estimated slope.
 
 Public entry points
 -------------------
 PATCH_FEATURES                  the feature names, in K's column order.
 patch_features(ocp, z, u)       f(z, u) (SX), with n from the OCP's generated contact force.
 patch_correction(ocp, z, u, K)  the correction of ż: K f(z, u) on the θ̈, ψ̈, φ̈ rows.
-PatchModel                      K and how it was identified; .load(path) / .save(path).
-identify(scenario, ...)         -> PatchModel: twin runs, then the multi-step fit.
+PatchModel                      one slope's K and how it was identified.
+RingPatch                       the PatchModels by slope: .correction(ocp, z, u, params) (K
+                                interpolated in the slope), .load(path) / .save(path).
+identify(scenario, ...)         -> PatchModel: twin runs on the scenario, the multi-step fit.
+identify_slopes(scenario, ...)  -> RingPatch: one identify per slope.
 twin_runs(...), excitation(...) the identification runs and their random shape moves.
 main(argv)                      ``python -m cobra_casadi.control.patch`` (``make identify``):
-                                writes generated/ring_patch.json.
+                                writes generated/ring_patch.json (~12 min per slope).
 """
 
 from __future__ import annotations
@@ -164,8 +171,66 @@ class PatchModel:
     def K(self) -> np.ndarray:
         return np.asarray(self.coefficients, dtype=float)
 
+    @property
+    def slope_deg(self) -> float:
+        """The slope (deg) the model was identified on."""
+        return float(self.identified_on["slope_deg"])
+
+    def check(self, where) -> None:
+        """ValueError naming ``where`` unless the features and K's shape are the code's."""
+        if tuple(self.features) != PATCH_FEATURES or self.K.shape != (3, len(PATCH_FEATURES)):
+            raise ValueError(f"{where}: features {self.features} do not match {PATCH_FEATURES}")
+
+
+@dataclass
+class RingPatch:
+    """The patch models identified at several slopes (``make identify``: the scenario's and
+    SLOPE_OFFSETS_DEG either side).  At slope α the correction interpolates linearly in α between
+    the two models around it and is the nearest one's beyond the ends; at a model's own slope it
+    is that model's, exactly.  α is a number (the scenario's slope) or a symbol (the slope
+    estimator's, cobra_casadi.control.estimator).
+
+    models: the PatchModels, by increasing slope.
+    """
+
+    models: list
+
+    @property
+    def slopes_deg(self) -> list:
+        return [m.slope_deg for m in self.models]
+
+    def weights(self, slope):
+        """The interpolation weight of each model at ``slope`` (rad; float or SX): hat functions
+        on the models' slopes, each 1 at its own and held beyond the ends; they sum to 1."""
+        s = [math.radians(v) for v in self.slopes_deg]
+        if len(s) == 1:
+            return [1.0]
+        symbolic = isinstance(slope, (ca.SX, ca.MX))
+        lo, hi = (ca.fmax, ca.fmin) if symbolic else (max, min)
+        out = []
+        for i in range(len(s)):
+            up = (slope - s[i - 1]) / (s[i] - s[i - 1]) if i > 0 else 1.0
+            down = (s[i + 1] - slope) / (s[i + 1] - s[i]) if i < len(s) - 1 else 1.0
+            out.append(lo(hi(hi(up, down), 1.0), 0.0))
+        return out
+
+    def correction(self, ocp, z, u, params=None):
+        """The correction of ż (SX, NZ rows) at the slope of ``params`` (``patch_features``;
+        default the OCP's): the models' K interpolated at a numeric slope, their corrections
+        interpolated at a symbolic one."""
+        slope = (ocp.params if params is None else params)[3]
+        w = self.weights(slope)
+        if not isinstance(slope, (ca.SX, ca.MX)):
+            # a model's own slope gives its K itself (a weight of exactly 1, the rest 0)
+            one = [m.K for m, wi in zip(self.models, w) if wi == 1.0]
+            K = one[0] if one else sum(wi * m.K for m, wi in zip(self.models, w))
+            return patch_correction(ocp, z, u, K, params)
+        f = patch_features(ocp, z, u, params)
+        acc = sum(wi * (m.K @ f) for m, wi in zip(self.models, w))
+        return ca.vertcat(0, 0, acc, 0, 0)
+
     @classmethod
-    def load(cls, path=None) -> "PatchModel":
+    def load(cls, path=None) -> "RingPatch":
         path = Path(path) if path is not None else generated_dir() / PATCH_FILE
         if not path.exists():
             raise FileNotFoundError(
@@ -173,15 +238,20 @@ class PatchModel:
                 "prediction = 'cascade')"
             )
         data = json.loads(path.read_text())
-        model = cls(**data)
-        if tuple(model.features) != PATCH_FEATURES or model.K.shape != (3, len(PATCH_FEATURES)):
-            raise ValueError(f"{path}: features {model.features} do not match {PATCH_FEATURES}")
-        return model
+        if not isinstance(data, dict) or not data.get("models"):
+            raise ValueError(f"{path}: no 'models' (the patch models by slope, `make identify`)")
+        models = [PatchModel(**m) for m in data["models"]]
+        for m in models:
+            m.check(path)
+        slopes = [m.slope_deg for m in models]
+        if slopes != sorted(set(slopes)):
+            raise ValueError(f"{path}: slopes_deg {slopes} must increase")
+        return cls(models)
 
     def save(self, path) -> None:
         path = Path(path)
         tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(asdict(self), indent=1) + "\n")
+        tmp.write_text(json.dumps({"models": [asdict(m) for m in self.models]}, indent=1) + "\n")
         tmp.replace(path)
 
 
@@ -231,7 +301,6 @@ def twin_runs(
     randomise: bool = True,
     hold=(0.2, 0.8),
     held_every: int = 4,
-    slopes_deg=(),
 ):
     """``n_runs`` twin runs inside the band and control interval of ``settings``, from
     randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every
@@ -250,10 +319,6 @@ def twin_runs(
         updates = {"run.duration": duration}
         if randomise:
             updates.update({key: float(rng.uniform(lo, hi)) for key, lo, hi in RANDOMISED})
-        slope = scenario.slope.angle_deg
-        if slopes_deg:  # drawn only when asked: the default runs stay those of before
-            slope = float(rng.choice(slopes_deg))
-            updates["slope.angle_deg"] = slope
         sc = scenario.with_updates(updates).with_engine("twin")
         if held_every and i % held_every == 0:
             U = np.zeros(n)
@@ -268,7 +333,7 @@ def twin_runs(
             Z.append(z_from_x(*plant.estimated_state()))
         finally:
             plant.close()
-        runs.append((np.array(Z), U, slope))
+        runs.append((np.array(Z), U))
     return runs
 
 
@@ -288,7 +353,7 @@ def _step_with(ocp, K):
 
 def _windows(runs, horizon: int, every: int):
     Z0, U, target = [], [], []
-    for Z, Uk, _ in runs:
+    for Z, Uk in runs:
         for i in range(0, len(Uk) - horizon + 1, every):
             Z0.append(Z[i])
             U.append(Uk[i : i + horizon])
@@ -332,23 +397,6 @@ def _residual_function(ocp, runs, horizon: int, every: int):
     return ca.Function("r", [kv], [err]), ca.Function("J", [kv], [ca.jacobian(err, kv)]), W
 
 
-def _residual_by_slope(ocp_of, runs, horizon: int, every: int):
-    """r, J and the window count of ``_residual_function`` over runs on several slopes, each
-    group rolled out by the controller's model of its slope (``ocp_of(slope)``): rows stacked."""
-    groups = {}
-    for run in runs:
-        groups.setdefault(run[2], []).append(run)
-    parts = [
-        _residual_function(ocp_of(sl), rs, horizon, every) for sl, rs in sorted(groups.items())
-    ]
-    if len(parts) == 1:
-        return parts[0]
-    kv = ca.MX.sym("k", parts[0][0].size1_in(0))
-    r = ca.Function("r", [kv], [ca.vertcat(*[p[0](kv) for p in parts])])
-    J = ca.Function("J", [kv], [ca.vertcat(*[p[1](kv) for p in parts])])
-    return r, J, sum(p[2] for p in parts)
-
-
 def _rms(r) -> list:
     """RMS of the tilt (deg), heading (deg) and spin-rate (rad/s) errors of r."""
     e = np.asarray(r).reshape(-1, len(TARGET)) / TARGET_SCALE  # rad, rad, rad/s
@@ -370,7 +418,6 @@ def identify(
     task_hold_s=(0.2, 0.8),
     task_held_every: int = 4,
     regularisation: float = 0.01,
-    slopes_deg=(),
     progress: bool = True,
     saved_runs=None,
 ) -> PatchModel:
@@ -379,9 +426,8 @@ def identify(
     ``horizon_steps`` intervals (the patch's fast response), and ``n_task_runs`` of
     ``task_duration`` s from the scenario's own start, fitted over windows of
     ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
-    windows leave to the noise), weighted ``task_weight``.  ``slopes_deg``: each run on one of
-    these slopes (deg), drawn at random, and fitted with the controller's model of its slope
-    (default: the scenario's slope only).  ``saved_runs``: {"randomised": ..., "task": ...}, the
+    windows leave to the noise), weighted ``task_weight``; all on the scenario's slope
+    (``identify_slopes`` for several).  ``saved_runs``: {"randomised": ..., "task": ...}, the
     two sets' ``twin_runs`` made with the same arguments before (a refit without simulating)."""
     import dataclasses
 
@@ -398,20 +444,12 @@ def identify(
         db_max=IDENT_DB_MAX,
         ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
     )
-    ocps = {}
-
-    def ocp_of(slope):
-        if slope not in ocps:
-            ocps[slope] = HeadingOCP(scenario.with_updates({"slope.angle_deg": slope}), settings)
-        return ocps[slope]
-
+    ocp = HeadingOCP(scenario, settings)
     saved_runs = saved_runs or {}
     sets = {
         "randomised": (
             saved_runs.get("randomised")
-            or twin_runs(
-                scenario, settings, n_runs, duration, seed, progress, slopes_deg=slopes_deg
-            ),
+            or twin_runs(scenario, settings, n_runs, duration, seed, progress),
             horizon_steps,
             5,
             1.0,
@@ -428,7 +466,6 @@ def identify(
                 False,
                 task_hold_s,
                 task_held_every,
-                slopes_deg,
             ),
             task_horizon_steps,
             10,
@@ -439,8 +476,8 @@ def identify(
     for name, (runs, horizon, every, weight) in sets.items():
         train = [r for i, r in enumerate(runs) if i % 5 != 1]
         test = [r for i, r in enumerate(runs) if i % 5 == 1]
-        r_train, j_train, w_train = _residual_by_slope(ocp_of, train, horizon, every)
-        r_test, _, w_test = _residual_by_slope(ocp_of, test, horizon, every)
+        r_train, j_train, w_train = _residual_function(ocp, train, horizon, every)
+        r_test, _, w_test = _residual_function(ocp, test, horizon, every)
         scale = weight / math.sqrt(w_train * horizon)
         parts[name] = (r_train, j_train, r_test, scale, w_train, w_test)
     n = int(FREE.sum())
@@ -491,7 +528,7 @@ def identify(
             "hold_s": list(task_hold_s),
             "b_held_every": task_held_every,
         },
-        "slopes_deg": sorted(ocps),
+        "slope_deg": float(scenario.slope.angle_deg),
         "band_m": list(settings.band(scenario.ring.perimeter)),
         "db_max": IDENT_DB_MAX,
         "ddb_max": IDENT_DDB_MAX,
@@ -500,8 +537,28 @@ def identify(
     return PatchModel(K.tolist(), identified_on=identified_on, fit=fit)
 
 
+#: `make identify` fits one model at the scenario's slope and one at each of these offsets (deg):
+#: a robot on a hillside meets other slopes, and the fit at 15° does not carry to them (the
+#: twin's step:-10, RMS after 2 s: 7.2° on 10° and 6.0° on 20° with it, 2.6° and 1.2° with each
+#: slope's own fit and the slope read before the run; docs/mpc.md)
+SLOPE_OFFSETS_DEG = (-5.0, 0.0, 5.0)
+
+
+def identify_slopes(scenario, settings, slopes_deg, progress: bool = True, **kwargs) -> RingPatch:
+    """One ``identify`` per slope (deg; each on the scenario with that slope, the same runs'
+    seeds and settings, ``kwargs``): the RingPatch of them, by increasing slope."""
+    models = []
+    for slope in sorted(set(float(v) for v in slopes_deg)):
+        if progress:
+            print(f"slope {slope:g} deg", file=sys.stderr)
+        sc = scenario.with_updates({"slope.angle_deg": slope})
+        models.append(identify(sc, settings, progress=progress, **kwargs))
+    return RingPatch(models)
+
+
 def main(argv=None) -> int:
-    """``make identify``: identify the patch model and write it (exit status 2 on bad input)."""
+    """``make identify``: identify the patch models and write them (exit status 2 on bad
+    input)."""
     from ..scenario import Scenario
 
     parser = argparse.ArgumentParser(
@@ -518,9 +575,9 @@ def main(argv=None) -> int:
         "--slopes",
         type=float,
         nargs="+",
-        default=[],
+        default=None,
         metavar="DEG",
-        help="identify across these slopes (deg), one drawn per run (default: the scenario's)",
+        help="one model per slope (deg; default: the scenario's and 5 deg either side)",
     )
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -535,21 +592,27 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    bad = [v for v in args.slopes if not 0.0 < v < 90.0]
+    slopes = args.slopes
+    if slopes is None:
+        slopes = [sc.slope.angle_deg + v for v in SLOPE_OFFSETS_DEG]
+    bad = [v for v in slopes if not 0.0 < v < 90.0]
     if bad:
-        print(f"error: --slopes {bad[0]} must be in (0, 90) deg", file=sys.stderr)
+        where = (
+            "--slopes"
+            if args.slopes is not None
+            else f"the default slopes (the scenario's {sc.slope.angle_deg:g} deg and "
+            f"{max(SLOPE_OFFSETS_DEG):g} deg either side; name others with --slopes):"
+        )
+        print(f"error: {where} {bad[0]} must be in (0, 90) deg", file=sys.stderr)
         return 2
-    model = identify(
-        sc,
-        sc.mpc,
-        n_runs=args.runs,
-        n_task_runs=args.task_runs,
-        slopes_deg=tuple(args.slopes),
-        progress=not args.quiet,
+    patch = identify_slopes(
+        sc, sc.mpc, slopes, n_runs=args.runs, n_task_runs=args.task_runs, progress=not args.quiet
     )
-    model.save(args.out)
-    for name in ("randomised", "task"):
-        print(name, json.dumps(model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]))
+    patch.save(args.out)
+    for model in patch.models:
+        for name in ("randomised", "task"):
+            rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
+            print(f"{model.slope_deg:g} deg", name, json.dumps(rms))
     return 0
 
 

@@ -20,8 +20,8 @@ from .controller import Controller
 from .ocp import HeadingOCP
 
 #: issue 15's table: mass ±20 %, slope 10° and 20°, initial heading rate ±50 %, and hub-pose /
-#: rate noise 0.5° / 0.05 rad/s; every entry changes the plant only (the noise changes what the
-#: controller measures)
+#: rate noise 0.5° / 0.05 rad/s (the slope read before the run, from the same IMU, with 0.5° too);
+#: every entry changes the plant only (the noise changes what the controller measures)
 CASES = (
     ("nominal", {}, {}),
     ("mass -20 %", {"ring.mass": 0.8}, {}),
@@ -30,7 +30,11 @@ CASES = (
     ("slope 20°", {"slope.angle_deg": 20.0}, {}),
     ("heading rate -50 %", {"initial.heading_rate": 0.5}, {}),
     ("heading rate +50 %", {"initial.heading_rate": 1.5}, {}),
-    ("noise 0.5° / 0.05 rad/s", {}, {"noise_pose_deg": 0.5, "noise_rate": 0.05}),
+    (
+        "noise 0.5° / 0.05 rad/s",
+        {},
+        {"noise_pose_deg": 0.5, "noise_rate": 0.05, "noise_slope_deg": 0.5},
+    ),
 )
 #: the fields of CASES whose value is a factor on the nominal one
 RELATIVE = ("ring.mass", "initial.heading_rate")

@@ -20,6 +20,7 @@ from cobra_build import MASS_MODELS
 SOLVERS = ("rti", "ipopt", "fatrop")
 POSTURES = ("fit", "exact")
 QP_MODES = ("speed_abs", "speed", "balance", "robust")
+SLOPE_STARTS = ("measured", "scenario")
 
 #: HPIPM replaces infinite bounds by this; its default 1e8 left the interior point unconverged
 #: after 100 iterations, 1e4 (far beyond any step of the scaled QP) converged in ~10.
@@ -151,8 +152,15 @@ class MPCSettings:
         2.02° to 0.40° but step:-10 from 0.52° to 2.12° (docs/mpc.md).
       slope_tau_s: time constant (s) of the slope estimator (same module): the slope that
         explains the measured minus the predicted spin rate of the last interval, low-pass
-        filtered, replaces the scenario's in the prediction model (dynamics and contact rows;
-        the scenario's is the prior).  0 = the model keeps the scenario's slope.  On the twin
+        filtered, replaces the scenario's in the prediction model (dynamics and contact rows).
+        0 = the model keeps the scenario's slope.
+      slope_start: where the slope estimate starts: "measured" (the plant's slope as the hub's
+        IMU reads it from the gravity vector before the run, with white noise noise_slope_deg)
+        or "scenario" (the controller's own scenario's slope).  The first second decides a
+        step: on a 20° slope from the 15° prior step:-10 ends at 6.1° RMS although the estimate
+        finds the slope, from the measured slope at 1.7° (docs/mpc.md).
+      noise_slope_deg: standard deviation of that measurement's noise (deg; seeded by
+        noise_seed).  On the twin
         (goals' task, the shipped fit) τ = 0.5 s reads 15.3° on the 15° ring, 9.0° on a 10°
         one and 19.9° on a 20° one (means after 1 s of hold), docs/mpc.md.
     Reference
@@ -219,6 +227,8 @@ class MPCSettings:
     noise_seed: int = 0
     disturbance_tau_s: float = 0.0
     slope_tau_s: float = 0.5
+    slope_start: str = "measured"
+    noise_slope_deg: float = 0.0
     ref_window_deg: float = 20.0
     solver: str = "rti"
     max_iter: int = 100
@@ -255,6 +265,10 @@ class MPCSettings:
             raise ValueError(
                 f"mpc.prediction = {self.prediction!r}; valid: '' (by plant), cascade, ring"
             )
+        if self.slope_start not in SLOPE_STARTS:
+            raise ValueError(
+                f"mpc.slope_start = {self.slope_start!r}; valid: {', '.join(SLOPE_STARTS)}"
+            )
         if self.mass_model not in ("", *MASS_MODELS):
             raise ValueError(
                 f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle"
@@ -290,6 +304,7 @@ class MPCSettings:
             "noise_rate",
             "disturbance_tau_s",
             "slope_tau_s",
+            "noise_slope_deg",
             "track_from_s",
         ):
             v = getattr(self, name)
