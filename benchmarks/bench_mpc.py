@@ -110,7 +110,7 @@ class DoMPCController:
         self.mpc = mpc
         self.ca = ca
 
-    def reset(self, z0, t0=0.0, reference=None):
+    def reset(self, z0, t0=0.0, reference=None, slope=None):
         self._ref = reference
         self.mpc.x0 = np.asarray(z0, dtype=float)
         self.mpc.u0 = np.zeros(2)
@@ -255,8 +255,8 @@ def whole_run_optimum(sc, reference, duration=6.0, track_from=2.0, warm_u=None):
         """The whole run as one OCP, solved to convergence by IPOPT in Controller.reset before
         t = 0; its inputs then applied open loop."""
 
-        def reset(self, z0, t0=0.0, reference=None):
-            super().reset(z0, t0, None)  # the rollout
+        def reset(self, z0, t0=0.0, reference=None, slope=None):
+            super().reset(z0, t0, None, slope)  # the rollout
             if warm_u is not None:
                 u = np.zeros((self.ocp.N, 2))
                 u[: len(warm_u), 0] = warm_u[: self.ocp.N]

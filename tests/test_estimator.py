@@ -251,7 +251,7 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     base = MPCSettings(compile=False, horizon=20, slope_tau_s=0.3)
     ocp = HeadingOCP(sc, base)
 
-    def run(slope_deg, **changes):
+    def run(slope_deg, ocp_=ocp, **changes):
         settings = dataclasses.replace(base, **changes)
         return run_closed_loop(
             sc.with_updates({"slope.angle_deg": slope_deg}),
@@ -259,7 +259,7 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
             settings=settings,
             duration=0.1,
             progress=False,
-            controller=Controller(ocp),
+            controller=Controller(ocp_),
             uncontrolled=False,
         )
 
@@ -278,10 +278,13 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     assert noisy[0] == noisy[1] != noisy[2] and all(abs(v - 10.0) < 2.5 for v in noisy)
     # the first plan is made on the measured slope: it differs from the one on the prior
     assert gentle.steps["u"][0] != prior.steps["u"][0]
-    # the slope's draw has its own generator: the pose and rate noise is unchanged by it
-    pose = dict(noise_pose_deg=0.5, noise_rate=0.05, noise_seed=3)
-    a = run(15.0, **pose)
-    b = run(15.0, noise_slope_deg=0.5, slope_start="scenario", **pose)
+    # the slope's draw has its own generator: on a controller that ignores the slope (estimator
+    # off) a run that draws it sees the same pose and rate noise as one that does not
+    blind = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0))
+    pose = dict(noise_pose_deg=0.5, noise_rate=0.05, noise_seed=3, slope_tau_s=0.0)
+    a = run(15.0, noise_slope_deg=0.5, ocp_=blind, **pose)
+    b = run(15.0, slope_start="scenario", ocp_=blind, **pose)
+    assert a.summary["slope_start"] == "measured" and b.summary["slope_start"] == "scenario"
     assert np.array_equal(a.steps["u"], b.steps["u"])
     for bad, message in (
         (dict(slope_start="imu"), "mpc.slope_start = 'imu'; valid: measured, scenario"),

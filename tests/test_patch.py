@@ -140,6 +140,21 @@ def test_the_patch_interpolates_in_the_slope(scenario):
         assert np.allclose(at(slope, symbolic=True), at(slope), rtol=1e-12, atol=1e-12)
     w = patch.weights(math.radians(13.0))
     assert sum(w) == pytest.approx(1.0) and w[2] == 0.0
+    # the slope estimator's Jacobian: between two models the weights move by ±1/h per radian,
+    # at a model's own slope (where the read slope starts) by the mean of the two sides, and
+    # their derivatives always sum to 0
+    dw = ca.Function("dw", [a], [ca.jacobian(ca.vertcat(*patch.weights(a)), a)])
+    h = math.radians(5.0)
+    for slope, expected in (
+        (12.5, [-1, 1, 0]),
+        (17.0, [0, -1, 1]),
+        (10.0, [-0.5, 0.5, 0]),
+        (15.0, [-0.5, 0, 0.5]),
+        (20.0, [0, -0.5, 0.5]),
+        (6.0, [0, 0, 0]),
+    ):
+        got = np.array(dw(math.radians(slope))).ravel() * h
+        assert np.allclose(got, expected, atol=1e-9), (slope, got)
     # the models differ where the slope matters: the rolling resistance (φ̈ row) at 10° and 15°
     assert abs(one(m10, 15.0)[4] - one(m15, 15.0)[4]) > 0.05
 

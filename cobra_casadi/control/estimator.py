@@ -2,7 +2,7 @@
 
 Public entry point
 ------------------
-DisturbanceObserver(ocp)   .reset(), .update(z, u) -> d, .d: the estimate of the prediction
+DisturbanceObserver(ocp)   .reset(slope), .update(z, u) -> d, .d: the estimate of the prediction
                            model's error in (θ̈, ψ̈, φ̈) (rad/s²) and in its slope (rad), which the
                            OCP holds constant over the horizon (its parameter p's last ND entries).
 

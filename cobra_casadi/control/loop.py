@@ -342,7 +342,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         # the slope the controller's model ran on (deg): the plant's, the model's own, and
         # the estimator's last (the model's own when slope_tau_s = 0)
         "slope_tau_s": ocp.settings.slope_tau_s,
-        "slope_start": ocp.settings.slope_start,
+        "slope_start": result.settings.slope_start,  # the loop reads the slope, not the OCP
         "slope_estimate_start_deg": controller.init.get("slope_start_deg"),
         "plant_slope_deg": result.scenario.slope.angle_deg,
         "model_slope_deg": ocp.scenario.slope.angle_deg,

@@ -177,9 +177,12 @@ class PatchModel:
         return float(self.identified_on["slope_deg"])
 
     def check(self, where) -> None:
-        """ValueError naming ``where`` unless the features and K's shape are the code's."""
+        """ValueError naming ``where`` unless the features and K's shape are the code's and the
+        slope it was identified on is stated."""
         if tuple(self.features) != PATCH_FEATURES or self.K.shape != (3, len(PATCH_FEATURES)):
             raise ValueError(f"{where}: features {self.features} do not match {PATCH_FEATURES}")
+        if "slope_deg" not in self.identified_on:
+            raise ValueError(f"{where}: a model without identified_on.slope_deg (`make identify`)")
 
 
 @dataclass
@@ -207,11 +210,20 @@ class RingPatch:
             return [1.0]
         symbolic = isinstance(slope, (ca.SX, ca.MX))
         lo, hi = (ca.fmax, ca.fmin) if symbolic else (max, min)
+        last = len(s) - 1
         out = []
+        # one clamp per side and one min or max per weight: casadi splits the derivative of a
+        # tie in half, so at a model's slope (where the read slope starts exactly) each
+        # weight's derivative is the mean of its two sides, and the derivatives sum to 0
         for i in range(len(s)):
-            up = (slope - s[i - 1]) / (s[i] - s[i - 1]) if i > 0 else 1.0
-            down = (s[i + 1] - slope) / (s[i + 1] - s[i]) if i < len(s) - 1 else 1.0
-            out.append(lo(hi(hi(up, down), 1.0), 0.0))
+            up = (slope - s[i - 1]) / (s[i] - s[i - 1]) if i > 0 else None
+            down = (s[i + 1] - slope) / (s[i + 1] - s[i]) if i < last else None
+            if up is None:
+                out.append(hi(lo(down, 0.0), 1.0))
+            elif down is None:
+                out.append(hi(lo(up, 0.0), 1.0))
+            else:
+                out.append(lo(hi(up, down), 0.0))
         return out
 
     def correction(self, ocp, z, u, params=None):
@@ -547,6 +559,8 @@ SLOPE_OFFSETS_DEG = (-5.0, 0.0, 5.0)
 def identify_slopes(scenario, settings, slopes_deg, progress: bool = True, **kwargs) -> RingPatch:
     """One ``identify`` per slope (deg; each on the scenario with that slope, the same runs'
     seeds and settings, ``kwargs``): the RingPatch of them, by increasing slope."""
+    if "saved_runs" in kwargs:
+        raise ValueError("identify_slopes: saved_runs are one slope's; refit with identify")
     models = []
     for slope in sorted(set(float(v) for v in slopes_deg)):
         if progress:

@@ -153,16 +153,16 @@ class MPCSettings:
       slope_tau_s: time constant (s) of the slope estimator (same module): the slope that
         explains the measured minus the predicted spin rate of the last interval, low-pass
         filtered, replaces the scenario's in the prediction model (dynamics and contact rows).
-        0 = the model keeps the scenario's slope.
+        0 = the model keeps the scenario's slope.  On the twin (goals' task, the previous
+        stop's fit) τ = 0.5 s read 15.3° on the 15° ring, 9.0° on a 10° one and 19.9° on a 20°
+        one from the 15° prior (means after 1 s of hold), docs/mpc.md.
       slope_start: where the slope estimate starts: "measured" (the plant's slope as the hub's
         IMU reads it from the gravity vector before the run, with white noise noise_slope_deg)
         or "scenario" (the controller's own scenario's slope).  The first second decides a
         step: on a 20° slope from the 15° prior step:-10 ends at 6.1° RMS although the estimate
         finds the slope, from the measured slope at 1.7° (docs/mpc.md).
       noise_slope_deg: standard deviation of that measurement's noise (deg; seeded by
-        noise_seed).  On the twin
-        (goals' task, the shipped fit) τ = 0.5 s reads 15.3° on the 15° ring, 9.0° on a 10°
-        one and 19.9° on a 20° one (means after 1 s of hold), docs/mpc.md.
+        noise_seed).
     Reference
       ref_window_deg: the OCP tracks the reference clipped to the current heading ±
         ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
