@@ -292,3 +292,13 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     ):
         with pytest.raises(ValueError, match=re.escape(message)):
             MPCSettings(**bad)
+
+
+def test_a_step_without_an_observer_reports_every_entry_of_d():
+    """A controller that fills StepInfo without an estimate (the whole-run optimum of `make
+    bench`, a user's own) reports zeros for all ND entries of d, the slope's included: the loop
+    reshapes them to (steps, ND), and three entries over ten steps could not be."""
+    from cobra_casadi.control import StepInfo
+
+    info = StepInfo("ok", 0.0, False, math.nan, math.nan)
+    assert info.disturbance == (0.0,) * ND and ND == 4

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .estimator import DisturbanceObserver
+from .model import ND
 from .ocp import HeadingOCP
 from .settings import FALLBACK_U_MAX, INIT_MAX_ITER
 from .solvers import NLPSolver, SolveResult, SolverStatus, make_solver
@@ -38,7 +39,8 @@ class StepInfo:
     ref_end_deg: float
     planned_u: float = float("nan")  # the plan's b̈ before the safety filter (m/s²)
     governed: bool = False  # the reference governor clipped this step's reference
-    disturbance: tuple = (0.0, 0.0, 0.0)  # the observer's estimate d (θ̈, ψ̈, φ̈; rad/s²)
+    # the observer's estimate d: (θ̈, ψ̈, φ̈) errors (rad/s²) and the slope's (rad)
+    disturbance: tuple = (0.0,) * ND
 
 
 class Controller:
