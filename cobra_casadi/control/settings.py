@@ -160,7 +160,7 @@ class MPCSettings:
         IMU reads it from the gravity vector before the run, with white noise noise_slope_deg)
         or "scenario" (the controller's own scenario's slope).  The first second decides a
         step: on a 20° slope from the 15° prior step:-10 ends at 6.1° RMS although the estimate
-        finds the slope, from the measured slope at 1.7° (docs/mpc.md).
+        finds the slope, from the measured slope at 1.2-1.7° (docs/mpc.md).
       noise_slope_deg: standard deviation of that measurement's noise (deg; seeded by
         noise_seed).
     Reference
