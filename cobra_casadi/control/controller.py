@@ -101,12 +101,11 @@ class Controller:
         self.observer.reset(slope)
         self.u_applied = None
         self.failures = 0
-        slope_start = self.ocp.scenario.slope.angle_deg + math.degrees(self.observer.d[3])
         self.init = {
             "solve_ms": 0.0,
             "iterations": 0,
             "status": "rollout only",
-            "slope_start_deg": slope_start,
+            "slope_start_deg": self.ocp.scenario.slope.angle_deg + math.degrees(self.observer.d[3]),
         }
         if reference is None:
             return
@@ -117,12 +116,11 @@ class Controller:
         else:  # full steps from a rollout diverge: converge with IPOPT once
             init = NLPSolver(self.ocp, "ipopt", max_iter=INIT_MAX_ITER)
         result = init.solve(self.w, p)
-        self.init = {
-            "solve_ms": (time.perf_counter() - t) * 1e3,
-            "iterations": result.info.get("iter"),
-            "status": str(result),
-            "slope_start_deg": slope_start,
-        }
+        self.init.update(
+            solve_ms=(time.perf_counter() - t) * 1e3,
+            iterations=result.info.get("iter"),
+            status=str(result),
+        )
         if result.ok:
             self.w = result.iterate
 

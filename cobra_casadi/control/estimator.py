@@ -43,6 +43,12 @@ D_MAX = 20.0
 SLOPE_MAX_DEG = 8.0
 
 
+def _clip_slope(error: float) -> float:
+    """A slope error (rad) within ±SLOPE_MAX_DEG."""
+    limit = math.radians(SLOPE_MAX_DEG)
+    return float(np.clip(error, -limit, limit))
+
+
 class DisturbanceObserver:
     """The model-error estimator of the module docstring; off (d = 0 always) unless
     ``ocp.settings.disturbance_tau_s`` or ``slope_tau_s`` > 0."""
@@ -70,8 +76,7 @@ class DisturbanceObserver:
         self.d = np.zeros(ND)
         self._last = None
         if slope is not None and self.active and self.tau_slope > 0:
-            limit = math.radians(SLOPE_MAX_DEG)
-            self.d[3] = float(np.clip(slope - self.ocp.params[3], -limit, limit))
+            self.d[3] = _clip_slope(slope - self.ocp.params[3])
 
     def update(self, z, u_applied: float | None) -> np.ndarray:
         """Take the measured state z after the input ``u_applied`` (b̈, m/s²) was held over the
@@ -86,10 +91,7 @@ class DisturbanceObserver:
                 j = jac[:, 3]
                 step = float(error[2] / j[2])
                 if math.isfinite(step):
-                    limit = math.radians(SLOPE_MAX_DEG)
-                    new = float(
-                        np.clip(self.d[3] + dt / (self.tau_slope + dt) * step, -limit, limit)
-                    )
+                    new = _clip_slope(self.d[3] + dt / (self.tau_slope + dt) * step)
                     error = error - j * (new - self.d[3])
                     self.d[3] = new
             if self.tau > 0:

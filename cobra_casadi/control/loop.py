@@ -150,15 +150,15 @@ def run_closed_loop(
         return x, b, db
 
     x, b, db = measured()
-    # one BLAS thread: OpenBLAS's idle worker threads spin against the control loop's own thread
-    # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
-    # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
     slope = None
     if settings.slope_start == "measured":
         # the hub's IMU reads the gravity vector before the run: the plant's slope, with noise
         # of its own (a generator of its own: the pose and rate noise stay as they were)
         draw = np.random.default_rng([settings.noise_seed, 1]).standard_normal()
         slope = math.radians(scenario.slope.angle_deg + settings.noise_slope_deg * draw)
+    # one BLAS thread: OpenBLAS's idle worker threads spin against the control loop's own thread
+    # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
+    # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
     blas = threadpool_limits(limits=1)
     try:
         controller.reset(z_from_x(x, b, db), 0.0, ref, slope)

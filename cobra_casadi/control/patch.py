@@ -148,7 +148,12 @@ def patch_features(ocp, z, u, params=None):
 def patch_correction(ocp, z, u, K, params=None):
     """The correction of ż (SX, NZ rows): K f(z, u) on the rows of θ̈, ψ̈, φ̈, zero elsewhere
     (``params`` as in ``patch_features``)."""
-    return ca.vertcat(0, 0, K @ patch_features(ocp, z, u, params), 0, 0)
+    return _on_rates(K @ patch_features(ocp, z, u, params))
+
+
+def _on_rates(acc):
+    """The θ̈, ψ̈, φ̈ corrections ``acc`` as a correction of ż (NZ rows, zero elsewhere)."""
+    return ca.vertcat(0, 0, acc, 0, 0)
 
 
 @dataclass
@@ -233,13 +238,12 @@ class RingPatch:
         slope = (ocp.params if params is None else params)[3]
         w = self.weights(slope)
         if not isinstance(slope, (ca.SX, ca.MX)):
-            # a model's own slope gives its K itself (a weight of exactly 1, the rest 0)
-            one = [m.K for m, wi in zip(self.models, w) if wi == 1.0]
-            K = one[0] if one else sum(wi * m.K for m, wi in zip(self.models, w))
-            return patch_correction(ocp, z, u, K, params)
+            # at a model's own slope the weights are exactly 1 and 0: its K, bit for bit
+            return patch_correction(
+                ocp, z, u, sum(wi * m.K for m, wi in zip(self.models, w)), params
+            )
         f = patch_features(ocp, z, u, params)
-        acc = sum(wi * (m.K @ f) for m, wi in zip(self.models, w))
-        return ca.vertcat(0, 0, acc, 0, 0)
+        return _on_rates(sum(wi * (m.K @ f) for m, wi in zip(self.models, w)))
 
     @classmethod
     def load(cls, path=None) -> "RingPatch":
