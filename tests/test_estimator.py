@@ -53,13 +53,21 @@ def test_the_observer_converges_to_the_models_acceleration_error():
 
 
 def test_the_observer_is_off_by_default_and_clips_glitches():
-    sc, ocp = _ocp(slope_tau_s=0.0)
+    assert MPCSettings().disturbance_tau_s == 0.0 and MPCSettings().slope_tau_s == 0.0
+    sc, ocp = _ocp(slope_start="scenario")
     obs = DisturbanceObserver(ocp)
     z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     obs.update(z, None)
     far = z.copy()
     far[3] += 50.0  # a 50 rad/s jump of the heading rate
     assert not obs.active and np.array_equal(obs.update(far, 0.0), np.zeros(ND))
+    # the defaults: the slope read before the run is the model's and stays where it starts
+    sc, ocp = _ocp()
+    obs = DisturbanceObserver(ocp)
+    obs.reset(math.radians(12.0))
+    obs.update(z, None)
+    assert obs.active and obs.update(far, 0.0)[3] == math.radians(12.0) - ocp.params[3]
+    assert np.array_equal(obs.d[:3], np.zeros(3))
     sc, ocp = _ocp(disturbance_tau_s=0.01, slope_tau_s=0.0)
     obs = DisturbanceObserver(ocp)
     obs.update(z, None)
@@ -102,8 +110,9 @@ def test_the_ocp_plans_with_the_disturbance(name):
     np.testing.assert_array_equal(
         ocp.advance(z0, u, D_TRUE), np.array(ocp.step_d(z0, u, D_TRUE)).ravel()
     )
-    # with the estimators off the OCP's steps are the plain ones: d is ignored
-    _, off = _ocp(solver=name, slope_tau_s=0.0)
+    # with the estimators off and the slope not read the OCP's steps are the plain ones: d is
+    # ignored
+    _, off = _ocp(solver=name, slope_start="scenario")
     np.testing.assert_array_equal(off.advance(z0, u, D_TRUE), np.array(off.step(z0, u)).ravel())
     p = off.params_vector(z0, refs)
     a = make_solver(off).solve(off.initial_guess(z0), p).iterate
@@ -144,7 +153,8 @@ def test_with_a_perfect_model_the_observer_sees_no_disturbance(tmp_path):
     from cobra_casadi.control import Controller, run_closed_loop, write_outputs
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
-    settings = MPCSettings(compile=False, horizon=40, disturbance_tau_s=0.2, slope_tau_s=0.0)
+    # the slope not read: the model's 15° is the error the observer must see
+    settings = MPCSettings(compile=False, horizon=40, disturbance_tau_s=0.2, slope_start="scenario")
     ocp = HeadingOCP(sc, settings)
     runs = {}
     for label, plant in (("same", sc), ("slope 10", sc.with_updates({"slope.angle_deg": 10.0}))):
@@ -280,7 +290,7 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     assert gentle.steps["u"][0] != prior.steps["u"][0]
     # the slope's draw has its own generator: on a controller that ignores the slope (estimator
     # off) a run that draws it sees the same pose and rate noise as one that does not
-    blind = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0))
+    blind = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0, slope_start="scenario"))
     pose = dict(noise_pose_deg=0.5, noise_rate=0.05, noise_seed=3, slope_tau_s=0.0)
     a = run(15.0, noise_slope_deg=0.5, ocp_=blind, **pose)
     b = run(15.0, slope_start="scenario", ocp_=blind, **pose)

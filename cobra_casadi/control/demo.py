@@ -68,17 +68,16 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
         "cost (`track_from_s`) as in the goals' RMS and the whole-run optimum; earlier nodes "
         "carry the regularisation only. Disturbance observer: "
         + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off.")
-        + " Slope estimator: "
+        + " The model's slope: "
         + (
-            f"τ = {s.slope_tau_s:g} s (the model's slope starts at "
-            + (
-                f"the plant's, read before the run (noise {s.noise_slope_deg:g}°)"
-                if s.slope_start == "measured"
-                else f"the scenario's {scenario.slope.angle_deg:g}°"
-            )
-            + " and follows the measured spin)."
+            f"the plant's, read before the run (noise {s.noise_slope_deg:g}°)"
+            if s.slope_start == "measured"
+            else f"the scenario's {scenario.slope.angle_deg:g}°"
+        )
+        + (
+            f", then estimated from the measured spin (τ = {s.slope_tau_s:g} s)."
             if s.slope_tau_s > 0
-            else "off (the model keeps the scenario's slope)."
+            else ", held (slope estimator off)."
         ),
         "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
         "cascade model plus the contact patch's correction identified from the twin at three "

@@ -10,6 +10,9 @@ Over one control interval the model with the current estimate predicts the rates
 r(z, u, d) = (θ̇, ψ̇, φ̇) at its end; the measured rates differ by e.  J = ∂r/∂d comes from the
 OCP's own RK4 step (``step_d``).
 
+- The slope's start (``slope_start`` = "measured", the default): the slope the hub's IMU reads
+  before the run, minus the model's, is d₃ from the first solve on; with ``slope_tau_s`` = 0
+  (the default) it stays there.
 - The slope (``slope_tau_s`` > 0): the slope error that explains the spin rate's error is
   e_φ̇ / j_φ̇ with j the slope's column of J (a rolling ring's spin accelerates by about
   g cos α / 2R per radian of slope, 19 rad/s² on the paper's ring: one interval shows a 5°
@@ -57,7 +60,7 @@ class DisturbanceObserver:
         self.ocp = ocp
         self.tau = ocp.settings.disturbance_tau_s
         self.tau_slope = ocp.settings.slope_tau_s
-        if self.active:
+        if self.tau > 0 or self.tau_slope > 0:
             z, u, d = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("d", ND)
             rates = ocp.step_d(z, u, d)[2:5]
             self.predict = ca.Function(
@@ -70,19 +73,20 @@ class DisturbanceObserver:
         return self.ocp.observed
 
     def reset(self, slope: float | None = None) -> None:
-        """Start over: d = 0, or with the slope estimator on and ``slope`` (rad) given (a
-        measurement of the plant's slope), the slope's entry at ``slope`` minus the model's
-        (clipped like the estimate)."""
+        """Start over: d = 0, or with the model's slope in d (``slope_start`` = "measured" or
+        the slope estimator on) and ``slope`` (rad) given (a measurement of the plant's slope),
+        the slope's entry at ``slope`` minus the model's (clipped like the estimate)."""
         self.d = np.zeros(ND)
         self._last = None
-        if slope is not None and self.active and self.tau_slope > 0:
+        if slope is not None and self.ocp.slope_in_d:
             self.d[3] = _clip_slope(slope - self.ocp.params[3])
 
     def update(self, z, u_applied: float | None) -> np.ndarray:
         """Take the measured state z after the input ``u_applied`` (b̈, m/s²) was held over the
         last interval (None at the first step); return the new estimate d."""
         z = np.asarray(z, dtype=float)
-        if self.active and self._last is not None and u_applied is not None:
+        learning = self.tau > 0 or self.tau_slope > 0  # else d stays where reset put it
+        if learning and self._last is not None and u_applied is not None:
             dt = self.ocp.dt
             rates, jac = self.predict(self._last, [float(u_applied), 0.0], self.d)
             jac = np.array(jac)

@@ -104,13 +104,13 @@ class HeadingOCP:
         self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
         # the estimator's d (cobra_casadi.control.estimator), parameters held constant over the
         # horizon: the model's errors in (θ̈, ψ̈, φ̈) (rad/s², zero unless
-        # settings.disturbance_tau_s > 0) and in its slope (rad, zero unless
-        # settings.slope_tau_s > 0: then the model's slope is the scenario's plus d[3])
+        # settings.disturbance_tau_s > 0) and in its slope (rad: with the slope read before the
+        # run or estimated, the model's slope is the scenario's plus d[3])
         d = ca.SX.sym("d", ND)
-        self.slope_estimated = s.slope_tau_s > 0
+        self.slope_in_d = s.slope_start == "measured" or s.slope_tau_s > 0
         params_d = self.params
         zdot_d = zdot
-        if self.slope_estimated:
+        if self.slope_in_d:
             params_d = ca.vertcat(mass, perimeter, gravity, slope + d[3])
             zdot_d = model_zdot(cascade_zdot(params_d), params_d)
         rhs_d = ca.Function(
@@ -146,7 +146,7 @@ class HeadingOCP:
         self.step_d = ca.Function("step_d", [z, u, d], [zd], ["z", "u", "d"], ["z_next"])
         # without the estimator the OCP's steps are the plain ones (d an unused input): the
         # same expression graph, so the same rounding, as before the estimator existed
-        self.observed = observed = s.disturbance_tau_s > 0 or self.slope_estimated
+        self.observed = observed = s.disturbance_tau_s > 0 or self.slope_in_d
         z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
@@ -167,8 +167,8 @@ class HeadingOCP:
         tilt = z[0] - math.pi / 2
         self.n_min_ocp = (s.n_min_frac + s.n_backoff_frac) * mass * gravity * math.cos(slope)
         every = s.rk_steps // s.path_checks
-        # the path rows on the model's slope (the estimated one when the slope estimator is on)
-        if self.slope_estimated:
+        # the path rows on the model's slope (the read or estimated one when it is in d)
+        if self.slope_in_d:
             force = self.contact(full_x(z), y, ddb, params_d)
         normal = [force[2]] + [
             self.contact(full_x(zj), post(zj[5], zj[6]), ddb, params_d)[2]

@@ -150,17 +150,22 @@ class MPCSettings:
         model as constants over the horizon (offset-free MPC); 0 = off.  Off by default: on
         the twin (goals' task, the previous fit) τ = 0.5 s took the hold at a 10° slope from
         2.02° to 0.40° but step:-10 from 0.52° to 2.12° (docs/mpc.md).
-      slope_tau_s: time constant (s) of the slope estimator (same module): the slope that
-        explains the measured minus the predicted spin rate of the last interval, low-pass
-        filtered, replaces the scenario's in the prediction model (dynamics and contact rows).
-        0 = the model keeps the scenario's slope.  On the twin (goals' task, the previous
-        stop's fit) τ = 0.5 s read 15.3° on the 15° ring, 9.0° on a 10° one and 19.9° on a 20°
-        one from the 15° prior (means after 1 s of hold), docs/mpc.md.
-      slope_start: where the slope estimate starts: "measured" (the plant's slope as the hub's
-        IMU reads it from the gravity vector before the run, with white noise noise_slope_deg)
-        or "scenario" (the controller's own scenario's slope).  The first second decides a
-        step: on a 20° slope from the 15° prior step:-10 ends at 6.1° RMS although the estimate
-        finds the slope, from the measured slope at 1.2-1.7° (docs/mpc.md).
+      slope_start: the prediction model's slope at the start: "measured" (the plant's slope as
+        the hub's IMU reads it from the gravity vector before the run, with white noise
+        noise_slope_deg) or "scenario" (the controller's own scenario's slope).  The first
+        second decides a step: on a 20° slope from the 15° prior step:-10 ends at 6.1° RMS
+        although the estimate finds the slope, from the measured slope at 1.2-1.7°
+        (docs/mpc.md).
+      slope_tau_s: time constant (s) of the slope estimator (same module): from slope_start on,
+        the slope that explains the measured minus the predicted spin rate of the last
+        interval, low-pass filtered, is the prediction model's (dynamics and contact rows).
+        0 (the default) = the model keeps the slope it starts with.  Off by default because
+        the spin's error is mostly not the slope's: on the twin (goals' task, the slope read
+        before the run) τ = 0.5 s read 15.9° on the 15° ring's hold, which blended in 18 % of
+        the 20° patch model, and met 20 of the 24 robustness rows, τ = 2 s 21, off 22
+        (docs/mpc.md); on PyBullet's step:+10 τ = 0.5 s drifted to 12.7°.  From the 15° prior
+        (slope_start = "scenario") τ = 0.5 s read 9.0° on a 10° ring and 19.9° on a 20° one
+        (means after 1 s of hold).
       noise_slope_deg: standard deviation of that measurement's noise (deg; seeded by
         noise_seed).
     Reference
@@ -226,7 +231,7 @@ class MPCSettings:
     noise_rate: float = 0.0
     noise_seed: int = 0
     disturbance_tau_s: float = 0.0
-    slope_tau_s: float = 0.5
+    slope_tau_s: float = 0.0
     slope_start: str = "measured"
     noise_slope_deg: float = 0.0
     ref_window_deg: float = 20.0
