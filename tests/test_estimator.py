@@ -261,13 +261,13 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     base = MPCSettings(compile=False, horizon=20, slope_tau_s=0.3)
     ocp = HeadingOCP(sc, base)
 
-    def run(slope_deg, ocp_=ocp, **changes):
+    def run(slope_deg, ocp_=ocp, duration=0.1, **changes):
         settings = dataclasses.replace(base, **changes)
         return run_closed_loop(
             sc.with_updates({"slope.angle_deg": slope_deg}),
             "hold",
             settings=settings,
-            duration=0.1,
+            duration=duration,
             progress=False,
             controller=Controller(ocp_),
             uncontrolled=False,
@@ -288,6 +288,13 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     assert noisy[0] == noisy[1] != noisy[2] and all(abs(v - 10.0) < 2.5 for v in noisy)
     # the first plan is made on the measured slope: it differs from the one on the prior
     assert gentle.steps["u"][0] != prior.steps["u"][0]
+    # the defaults (estimator off): the read slope is the model's and stays there
+    held_ocp = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0))
+    held = run(10.0, ocp_=held_ocp, slope_tau_s=0.0, duration=0.3)
+    slopes = 15.0 + np.degrees(held.steps["disturbance"][:, 3])
+    assert len(slopes) == 6 and np.all(slopes == slopes[0])
+    assert slopes[0] == pytest.approx(10.0, abs=1e-12)
+    assert held.summary["slope_estimate_final_deg"] == slopes[0]
     # the slope's draw has its own generator: on a controller that ignores the slope (estimator
     # off) a run that draws it sees the same pose and rate noise as one that does not
     blind = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0, slope_start="scenario"))
