@@ -321,7 +321,7 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal(scenario):
     )
     cascade = run_closed_loop(task, "step:-10", duration=6.0, progress=False, uncontrolled=False)
     r, c = ring.summary, cascade.summary
-    # measured (compiled): ring 0.52 deg, uncontrolled 2.55 deg, cascade 0.86 deg
+    # measured (make mpc, compiled, 2026-12-20): ring 0.74 deg, uncontrolled 2.55 deg, cascade 0.86
     assert r["rms_heading_error_after_2s_deg"] <= 1.5 * c["rms_heading_error_after_2s_deg"]
     assert (
         r["rms_heading_error_after_2s_deg"]
