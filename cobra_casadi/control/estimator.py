@@ -53,14 +53,14 @@ def _clip_slope(error: float) -> float:
 
 
 class DisturbanceObserver:
-    """The model-error estimator of the module docstring; off (d = 0 always) unless
-    ``ocp.settings.disturbance_tau_s`` or ``slope_tau_s`` > 0."""
+    """The model-error estimator of the module docstring: d stays where ``reset`` puts it (0, or
+    the read slope's offset) unless ``ocp.settings.disturbance_tau_s`` or ``slope_tau_s`` > 0."""
 
     def __init__(self, ocp):
         self.ocp = ocp
         self.tau = ocp.settings.disturbance_tau_s
         self.tau_slope = ocp.settings.slope_tau_s
-        if self.tau > 0 or self.tau_slope > 0:
+        if self.learning:
             z, u, d = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("d", ND)
             rates = ocp.step_d(z, u, d)[2:5]
             self.predict = ca.Function(
@@ -70,7 +70,13 @@ class DisturbanceObserver:
 
     @property
     def active(self) -> bool:
+        """The OCP takes d (an estimator on, or the slope read before the run)."""
         return self.ocp.observed
+
+    @property
+    def learning(self) -> bool:
+        """``update`` moves d (an estimator's τ > 0)."""
+        return self.tau > 0 or self.tau_slope > 0
 
     def reset(self, slope: float | None = None) -> None:
         """Start over: d = 0, or with the model's slope in d (``slope_start`` = "measured" or
@@ -85,8 +91,7 @@ class DisturbanceObserver:
         """Take the measured state z after the input ``u_applied`` (b̈, m/s²) was held over the
         last interval (None at the first step); return the new estimate d."""
         z = np.asarray(z, dtype=float)
-        learning = self.tau > 0 or self.tau_slope > 0  # else d stays where reset put it
-        if learning and self._last is not None and u_applied is not None:
+        if self.learning and self._last is not None and u_applied is not None:
             dt = self.ocp.dt
             rates, jac = self.predict(self._last, [float(u_applied), 0.0], self.d)
             jac = np.array(jac)

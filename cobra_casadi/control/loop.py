@@ -340,7 +340,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "disturbance_max_abs": [float(v) for v in np.max(np.abs(dist[:, :3]), 0, initial=0)],
         "disturbance_final": [float(v) for v in dist[-1, :3]] if len(solve) else None,
         # the slope the controller's model ran on (deg): the plant's, the model's own, and
-        # the estimator's last (the model's own when slope_tau_s = 0)
+        # the estimator's last (the read slope, or the model's own, when slope_tau_s = 0)
         "slope_tau_s": ocp.settings.slope_tau_s,
         "slope_start": result.settings.slope_start,  # the loop reads the slope, not the OCP
         "slope_estimate_start_deg": controller.init.get("slope_start_deg"),

@@ -144,8 +144,8 @@ class HeadingOCP:
         zd, inner_d = interval(lambda zz, uu: rhs_d(zz, uu, d))
         self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
         self.step_d = ca.Function("step_d", [z, u, d], [zd], ["z", "u", "d"], ["z_next"])
-        # without the estimator the OCP's steps are the plain ones (d an unused input): the
-        # same expression graph, so the same rounding, as before the estimator existed
+        # without d (no estimator, the slope not read) the OCP's steps are the plain ones (d an
+        # unused input): the same expression graph, so the same rounding, as before d existed
         self.observed = observed = s.disturbance_tau_s > 0 or self.slope_in_d
         z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input

@@ -35,7 +35,7 @@ The patch's effect changes with the slope (a slower ring on a gentler one), and 
 across slopes fits none of them well (docs/mpc.md).  So `make identify` fits one K per slope
 (the scenario's and SLOPE_OFFSETS_DEG either side, the same runs' seeds on each) and the model
 interpolates between them linearly in the slope (``RingPatch``): at the scenario's slope it is
-that slope's K exactly, and with the slope estimator on it follows the estimated slope.
+that slope's K exactly; with the slope read before the run (or estimated) it is at that slope.
 
 Public entry points
 -------------------
@@ -195,8 +195,8 @@ class RingPatch:
     """The patch models identified at several slopes (``make identify``: the scenario's and
     SLOPE_OFFSETS_DEG either side).  At slope α the correction interpolates linearly in α between
     the two models around it and is the nearest one's beyond the ends; at a model's own slope it
-    is that model's, exactly.  α is a number (the scenario's slope) or a symbol (the slope
-    estimator's, cobra_casadi.control.estimator).
+    is that model's, exactly.  α is a number (the scenario's slope) or a symbol (the OCP's slope
+    parameter d₃: read before the run or estimated, cobra_casadi.control.estimator).
 
     models: the PatchModels, by increasing slope.
     """

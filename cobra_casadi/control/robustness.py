@@ -70,7 +70,7 @@ def run_robustness(
     """The closed loops of CASES for each reference on the discrete ring (``engine``): rows of
     case, reference, RMS after 2 s (deg), its ratio to the nominal case's, max |tilt| (deg),
     min normal force (N) against N_min, sustained lift-off (s or None), the controller's model
-    slope at the end (deg: the scenario's unless settings.slope_tau_s > 0), fell, within the
+    slope at the end (deg: the read slope under slope_start = "measured"), fell, within the
     goal."""
     from .loop import run_closed_loop
 
