@@ -160,6 +160,35 @@ class TwinRing:
             )
         return self._integrators[key]
 
+    def shooting(self, dt: float, n: int) -> ca.Function:
+        """The twin over ``n`` intervals of ``dt`` s with b̈ held on each, from t = 0, as one
+        differentiable CasADi Function (CVODES's sensitivities; the whole-run optimum on the
+        twin itself, cobra_casadi.control.optimum).
+
+        twin_shooting(x0[17], ddb[n]) -> X[17 × n]: x0 = [twin state (12), b, ḃ, 0, 0, 0] (the
+        ring's ``shooting_start()``), ddb the b̈ of each interval (m/s²); column k of X is the
+        state at the end of interval k: the twin state, b (m), ḃ (m/s) and the contact impulse
+        over that interval (N s).  The same integrator and tolerances as ``step_to`` with one
+        output sample per interval, so the states agree with stepping to the solver's
+        tolerance, not bit for bit.
+        """
+        if not (math.isfinite(dt) and dt > 0 and n >= 1):
+            raise ValueError(f"shooting: dt = {dt} s must be > 0 and n = {n} >= 1")
+        F = self.integrator("ddb", 1)
+        x, u, t0 = ca.MX.sym("x", 17), ca.MX.sym("ddb"), ca.MX.sym("t0")
+        p = ca.vertcat(u, ca.DM(self.params), ca.DM(self.discrete), t0, dt)
+        # the impulse is the interval's: it starts from zero at every interval
+        xf = F(x0=ca.vertcat(x[:14], ca.DM.zeros(3)), p=p)["xf"]
+        step = ca.Function("twin_interval", [x, u, t0], [xf], ["x", "ddb", "t0"], ["xf"])
+        chain = step.mapaccum("twin_chain", n)
+        x0, ddb = ca.MX.sym("x0", 17), ca.MX.sym("ddb", n)
+        X = chain(x0, ddb.T, ca.DM(dt * np.arange(n)).T)
+        return ca.Function("twin_shooting", [x0, ddb], [X], ["x0", "ddb"], ["X"])
+
+    def shooting_start(self) -> np.ndarray:
+        """x0 of ``shooting``: the ring's state now, its shape (b, ḃ) and a zero impulse."""
+        return np.concatenate([self.x, [self.b, self.db], np.zeros(3)])
+
     # --- stepping ------------------------------------------------------------------------------
     def step_to(self, t_end: float, shape) -> None:
         """Integrate to ``t_end`` (s) commanding b(t), ḃ, b̈ = shape(t)."""

@@ -16,6 +16,9 @@ reach        reachable_headings.
 patch        the ring prediction model: the contact patch's correction identified from the twin
              (``python -m cobra_casadi.control.patch``, so not imported here).
 robustness   run_robustness: the ring controller on perturbed plants.
+optimum      ring_optimum: the whole-run optimum on the twin itself (IPOPT through its CVODES),
+             the best heading the ring allows (``python -m cobra_casadi.control.optimum``, so
+             not imported here).
 demo         ``make mpc`` (python -m cobra_casadi.control.demo).
 
 The public names are importable from here: ``from cobra_casadi.control import run_closed_loop``.
