@@ -233,8 +233,11 @@ def ring_optimum(
         raise ValueError(f"warm_u has {u0.size} values; {n} intervals need {n}")
     rms_of = ca.Function("rms", [U], [ca.sqrt(cost)])
     warm_rms = float(rms_of(u0))
-    bar = tqdm(
-        total=max_iter, unit="it", desc="ring optimum (IPOPT on the twin)", disable=not progress
+    bar = tqdm(  # IPOPT reports its start as iteration 0
+        total=max_iter + 1,
+        unit="it",
+        desc="ring optimum (IPOPT on the twin)",
+        disable=not progress,
     )
     record = _Record(n, 2 * n, bar)
     solver = ca.nlpsol(
