@@ -100,9 +100,8 @@ def replay(
 ) -> tuple[dict, dict]:
     """``ddb`` (b̈ per control interval, m/s²) applied open loop to the scenario's twin:
     (summary, columns); summary has the RMS heading error from ``track_from_s`` on (deg; the
-    goals' metric at the default), min
-    normal force (N, its 10 ms mean) against N_min, max |tilt| (deg), the band b kept (m) and the
-    first sustained lift-off (s or None)."""
+    goals' metric at the default), min normal force (N, its 10 ms mean) against N_min, max
+    |tilt| (deg), the band b kept (m) and the first sustained lift-off (s or None)."""
     from .loop import _join, _rms
     from .plants import make_plant
 
