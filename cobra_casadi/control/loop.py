@@ -7,6 +7,7 @@ MPCResult     scenario, reference, plant, settings, columns (plant outputs plus 
               u, solve_ms, solver_status, mpc_step), steps (per control step), summary.
 summarize(result, ocp, controller)   tracking errors, constraint violations, solve times.
 run_uncontrolled(scenario, plant, reference, duration, control_dt)   the plant with b held.
+run_open_loop(scenario, plant, ddb, control_dt, b_range)   the plant driven by given b̈.
 """
 
 from __future__ import annotations
@@ -50,19 +51,26 @@ def _join(pieces: list[dict]) -> dict:
     return {k: np.concatenate([np.asarray(p[k], dtype=float) for p in pieces]) for k in keys}
 
 
+def run_open_loop(scenario, plant: str, ddb, control_dt: float, b_range=None):
+    """The plant driven by ``ddb`` (b̈ per control interval, m/s²), open loop: (columns, the
+    first sustained loss of contact in s or None; None on the cascade plant)."""
+    sim = make_plant(plant, scenario, control_dt, b_range=b_range)
+    try:
+        pieces = [sim.step(float(u), (k + 1) * control_dt) for k, u in enumerate(ddb)]
+        pieces.append(sim.measure())  # the sample at the end
+        lift_off = getattr(sim, "lift_off_time", None)
+    finally:
+        sim.close()
+    return _join(pieces), lift_off
+
+
 def run_uncontrolled(scenario, plant: str, reference, duration: float, control_dt: float):
     """The plant with b held at b0 (b̈ = 0) for ``duration`` s: (summary, columns); summary has
     the RMS heading error against ``reference`` after 1 s and after 2 s (deg), the final heading
     (deg) and the smallest normal force (N; on the discrete ring its 10 ms mean)."""
-    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
-    sim = make_plant(plant, scenario, control_dt)
-    try:
-        n = int(math.ceil(duration / control_dt - 1e-9))
-        pieces = [sim.step(0.0, (k + 1) * control_dt) for k in range(n)]
-        pieces.append(sim.measure())  # the sample at the end
-    finally:
-        sim.close()
-    columns = _join(pieces)
+    ref = parse_reference(reference)
+    n = int(math.ceil(duration / control_dt - 1e-9))
+    columns, _ = run_open_loop(scenario, plant, np.zeros(n), control_dt)
     t = columns["t"]
     err = columns["heading_deg"] - ref(t)
     return {
@@ -97,7 +105,7 @@ def run_closed_loop(
         # the cascade model predicts the input's effect on the ring with the wrong sign (the
         # contact patch, docs/validity.md): steer the ring on the identified patch model
         settings = dataclasses.replace(settings, prediction="ring")
-    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
+    ref = parse_reference(reference)
     duration = float(scenario.run.duration if duration is None else duration)
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration = {duration} s must be > 0")

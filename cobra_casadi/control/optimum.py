@@ -24,6 +24,8 @@ heading_problem(scenario, reference, settings, duration, track_from_s)
 ring_optimum(scenario, reference, settings, duration, warm_u, max_iter, progress,
              track_from_s)        IPOPT on it -> RingOptimum.
 replay(scenario, ddb, settings, reference)  b̈ applied open loop to the twin: (summary, columns).
+intervals(duration, control_dt, what)
+                                  a run's control intervals (ValueError unless a multiple).
 main(argv)                        ``python -m cobra_casadi.control.optimum``: a closed loop on the
                                   twin, the optimum warm-started from it, JSON and figures.
 """
@@ -91,8 +93,15 @@ class RingOptimum:
     columns: dict = field(default_factory=dict)
 
 
-def _twin(scenario):
-    return scenario.with_engine("twin")
+def intervals(duration: float, control_dt: float, what: str = "duration") -> int:
+    """The control intervals in ``duration`` s; ValueError naming ``what`` unless it is a
+    positive multiple of ``control_dt``."""
+    n = int(round(duration / control_dt)) if math.isfinite(duration) else 0
+    if n < 1 or abs(n * control_dt - duration) > 1e-9:
+        raise ValueError(
+            f"{what} = {duration} s must be a positive multiple of control_dt = {control_dt} s"
+        )
+    return n
 
 
 def replay(
@@ -102,31 +111,21 @@ def replay(
     (summary, columns); summary has the RMS heading error from ``track_from_s`` on (deg; the
     goals' metric at the default), min normal force (N, its 10 ms mean) against N_min, max
     |tilt| (deg), the band b kept (m) and the first sustained lift-off (s or None)."""
-    from .loop import _join, _rms
-    from .plants import make_plant
+    from .loop import _rms, run_open_loop
 
-    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
-    sc = _twin(scenario)
-    dt = settings.control_dt
+    ref = parse_reference(reference)
+    sc = scenario.with_engine("twin")
     band = settings.band(sc.ring.perimeter)
-    plant = make_plant("discrete", sc, dt, b_range=band)
-    try:
-        pieces = [plant.step(float(u), (k + 1) * dt) for k, u in enumerate(ddb)]
-        pieces.append(plant.measure())
-        lift_off = plant.lift_off_time
-    finally:
-        plant.close()
-    c = _join(pieces)
+    c, lift_off = run_open_loop(sc, "discrete", ddb, settings.control_dt, band)
     t = c["t"]
     err = c["heading_deg"] - ref(t)
     mass, _, gravity, slope = sc.params()
-    n_min = settings.n_min(mass, gravity, slope)
     return {
         "rms_heading_error_deg": _rms(err[t >= track_from_s]),
         "rms_from_s": track_from_s,
         "final_heading_deg": float(c["heading_deg"][-1]),
         "min_normal_force_N": float(np.nanmin(c["normal_force"])),
-        "n_min_N": n_min,
+        "n_min_N": settings.n_min(mass, gravity, slope),
         "max_abs_tilt_deg": float(np.max(np.abs(c["tilt_deg"]))),
         "b_range_m": [float(c["b"].min()), float(c["b"].max())],
         "max_abs_db_m_s": float(np.max(np.abs(c["db"]))),
@@ -178,14 +177,12 @@ def heading_problem(scenario, reference, settings: MPCSettings, duration: float,
     ``track_from_s`` on, g = [b, ḃ] at every interval end (linear in U) within lbg, ubg."""
     from cobra_sim.twin import TwinRing
 
-    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
+    ref = parse_reference(reference)
     dt = settings.control_dt
-    n = int(round(duration / dt))
-    if n < 1 or abs(n * dt - duration) > 1e-9:
-        raise ValueError(f"duration = {duration} s must be a multiple of control_dt = {dt} s")
+    n = intervals(duration, dt)
     if not 0 <= track_from_s < duration:
         raise ValueError(f"track_from_s = {track_from_s} s must be in [0, {duration}) s")
-    sc = _twin(scenario)
+    sc = scenario.with_engine("twin")
     lo, hi = settings.band(sc.ring.perimeter)
     ring = TwinRing(sc, (lo, hi))
     x0 = ring.shooting_start()
@@ -224,7 +221,7 @@ def ring_optimum(
     from tqdm import tqdm
 
     settings = settings if settings is not None else scenario.mpc
-    ref = reference if isinstance(reference, Reference) else parse_reference(reference)
+    ref = parse_reference(reference)
     U, cost, g, lbg, ubg = heading_problem(scenario, ref, settings, duration, track_from_s)
     n = U.shape[0]
     u0 = np.zeros(n) if warm_u is None else np.asarray(warm_u, dtype=float)[:n]
@@ -344,11 +341,7 @@ def main(argv=None) -> int:
         plant = nominal.with_updates(updates) if updates else nominal
         settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
         dt = settings.control_dt
-        n = int(round(args.duration / dt))
-        if not (math.isfinite(args.duration) and n >= 1 and abs(n * dt - args.duration) < 1e-9):
-            raise ValueError(
-                f"--duration = {args.duration} s must be a positive multiple of control_dt = {dt} s"
-            )
+        intervals(args.duration, dt, "--duration")  # before the closed loop, not after it
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

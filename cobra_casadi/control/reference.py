@@ -1,6 +1,7 @@
 """Heading references: hold, steps and tabulated headings.
 
-Public entry points: Reference (callable: heading in degrees at times t), parse_reference(text).
+Public entry points: Reference (callable: heading in degrees at times t), parse_reference(text)
+(a Reference passes through).
 """
 
 from __future__ import annotations
@@ -30,10 +31,12 @@ class Reference:
         return np.interp(t, self.times, self.values)
 
 
-def parse_reference(text: str) -> Reference:
+def parse_reference(text) -> Reference:
     """``hold`` (0 deg), ``step:+10`` / ``step:-10`` (a step at t = 1 s; ``step:+10@2`` at 2 s),
     or the path of a CSV file of (t s, heading_deg) rows (header optional; linear in between,
-    held beyond the ends)."""
+    held beyond the ends); a Reference is returned as it is."""
+    if isinstance(text, Reference):
+        return text
     text = str(text).strip()
     if text == "hold":
         return Reference(text, np.array([0.0]), np.array([0.0]))
