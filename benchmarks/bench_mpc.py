@@ -81,7 +81,7 @@ class DoMPCController:
         err = z[1] - math.pi - ref
         lterm = (
             s.w_heading * err**2
-            + s.w_db * z[6] ** 2
+            + s.w_db_for(ocp.prediction) * z[6] ** 2
             + s.w_tilt_rate * z[2] ** 2
             + s.w_ddb * u[0] ** 2
             + W_SLACK * (u[1] + u[1] ** 2)

@@ -168,17 +168,21 @@ class TwinRing:
         twin_shooting(x0[17], ddb[n]) -> X[17 × n]: x0 = [twin state (12), b, ḃ, 0, 0, 0] (the
         ring's ``shooting_start()``), ddb the b̈ of each interval (m/s²); column k of X is the
         state at the end of interval k: the twin state, b (m), ḃ (m/s) and the contact impulse
-        over that interval (N s).  The same integrator and tolerances as ``step_to`` with one
-        output sample per interval, so the states agree with stepping to the solver's
-        tolerance, not bit for bit.
+        over that interval (N s).  The integrator ``step_to`` uses, with its output samples
+        every SAMPLE_DT: an interval from the same state is the stepped twin's bit for bit, and
+        a chain agrees with stepping to the solver's tolerance (t0 and h round differently).
+        The samples also bound the adjoint's work: CVODES's backward problem may take at most
+        500 steps between two outputs (casadi sets no CVodeSetMaxNumStepsB), and with one
+        output per 50 ms interval a trial plan of IPOPT's for the 15° ring at half the heading
+        rate stopped it with CV_TOO_MUCH_WORK; the gradient costs the same with 100 outputs.
         """
         if not (math.isfinite(dt) and dt > 0 and n >= 1):
             raise ValueError(f"shooting: dt = {dt} s must be > 0 and n = {n} >= 1")
-        F = self.integrator("ddb", 1)
+        F = self.integrator("ddb", max(1, math.ceil(dt / SAMPLE_DT - 1e-9)))
         x, u, t0 = ca.MX.sym("x", 17), ca.MX.sym("ddb"), ca.MX.sym("t0")
         p = ca.vertcat(u, ca.DM(self.params), ca.DM(self.discrete), t0, dt)
         # the impulse is the interval's: it starts from zero at every interval
-        xf = F(x0=ca.vertcat(x[:14], ca.DM.zeros(3)), p=p)["xf"]
+        xf = F(x0=ca.vertcat(x[:14], ca.DM.zeros(3)), p=p)["xf"][:, -1]
         step = ca.Function("twin_interval", [x, u, t0], [xf], ["x", "ddb", "t0"], ["xf"])
         chain = step.mapaccum("twin_chain", n)
         x0, ddb = ca.MX.sym("x0", 17), ca.MX.sym("ddb", n)

@@ -31,9 +31,10 @@ def settings(scenario):
 
 def test_shooting_is_the_stepped_twin(scenario, settings):
     """Six intervals of random b̈: every interval end of twin_shooting is the ring stepped by
-    the MPC plant (to the solver's tolerance: rtol 1e-9 here, one output sample against 100), b
-    and ḃ integrate b̈, and each column's impulse is that interval's contact impulse (the
-    plant's 10 ms mean forces times 10 ms)."""
+    the MPC plant (to the solver's tolerance: rtol 1e-9 here; the plant restarts CVODES at
+    every 10 ms output), b and ḃ integrate b̈, each column's impulse is that interval's contact
+    impulse (the plant's 10 ms mean forces times 10 ms), and one interval is ``step_to``'s own
+    integration, bit for bit."""
     scenario = scenario.with_updates({"discrete.rtol": 1e-9, "discrete.atol": 1e-11})
     band = settings.band(scenario.ring.perimeter)
     u = np.random.default_rng(3).uniform(-3.0, 3.0, 6)
@@ -57,6 +58,11 @@ def test_shooting_is_the_stepped_twin(scenario, settings):
             assert X[16, k] / DT > 10.0  # the ring presses on the ground: N is tens of N
     finally:
         plant.close()
+    # one interval from the start is step_to's own integration, to the bit
+    ring = TwinRing(scenario, band)
+    b0 = ring.b
+    ring.step_to(DT, lambda t: (b0 + 0.5 * u[0] * t**2, u[0] * t, u[0]))
+    assert np.array_equal(X[:14, 0], np.concatenate([ring.x, [ring.b, ring.db]]))
 
 
 @pytest.mark.slow

@@ -53,6 +53,19 @@ def _rollout(ocp, z0, inputs):
     return np.array(zs)
 
 
+def test_each_prediction_model_weighs_the_shape_rate_by_its_own_weight(scenario):
+    """ḃ's residual is √w ḃ with w = ring_w_db in the ring model's OCP and w_db in the cascade
+    model's, so the ring's weight leaves the cascade plant's closed loop as it was."""
+    settings = MPCSettings(compile=False, horizon=20, ring_horizon=20, mass_model="angle")
+    settings = dataclasses.replace(settings, w_db=1e-4, ring_w_db=4e-3)
+    z = np.array([math.pi / 2, math.pi, 0.0, 0.0, 6.0, 0.2, 0.5])
+    for prediction, w in (("cascade", 1e-4), ("ring", 4e-3)):
+        ocp = HeadingOCP(scenario, dataclasses.replace(settings, prediction=prediction))
+        r = np.array(ocp.residual(z, [0.0, 0.0], 0.0, 1.0)).ravel()
+        assert r[1] == pytest.approx(math.sqrt(w) * 0.5, rel=1e-12)
+        assert r[0] == pytest.approx(0.0, abs=1e-12)  # on the reference: the heading's row is 0
+
+
 def test_ring_model_predicts_the_patch_s_response(scenario):
     """Raise b by 5 cm in 0.2 s at the paper's start: after 1 s the twin turns several degrees
     left of the run with b held; the cascade model turns right; the ring model turns left and

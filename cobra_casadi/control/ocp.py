@@ -208,7 +208,7 @@ class HeadingOCP:
             [
                 ca.vertcat(
                     math.sqrt(s.w_heading) * count * (z[1] - math.pi - ref),
-                    math.sqrt(s.w_db) * z[6],
+                    math.sqrt(s.w_db_for(self.prediction)) * z[6],
                     math.sqrt(s.w_tilt_rate) * z[2],
                     math.sqrt(s.w_ddb) * u[0],
                     math.sqrt(W_SLACK) * u[1],

@@ -135,6 +135,11 @@ class MPCSettings:
       w_heading: weight on (heading − reference)² (1/rad²) at every node from track_from_s on;
       w_terminal: extra weight on the last node's heading error;
       w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
+      ring_w_db: w_db with the ring prediction model (s²/m²).  A weight against the identified
+        model's error: on the twin (goals' task, RMS after 2 s, robustness-table style) 1e-4
+        gives step:−10 0.74° and 2.38° on the 10° ring, 1e-3 0.52° and 0.67°, 1e-2 0.44° and
+        0.58° but N down to 9.9 N on step:+10, below N_min (docs/mpc.md).  The ring's own
+        optimum moves b slowly too (|ḃ| ≤ 0.05 m/s on the nominal step:−10).
       track_from_s: the heading error counts in the cost at nodes from this time of the run (s)
         on, earlier nodes carry the regularisation only: a task that asks for the heading from a
         deadline on (the goals' RMS counts from GOAL_RMS_FROM_S = 2 s; the whole-run optimum of
@@ -224,6 +229,7 @@ class MPCSettings:
     w_heading: float = 1.0
     w_terminal: float = 10.0
     w_db: float = 1e-4
+    ring_w_db: float = 1e-3
     w_ddb: float = 1e-5
     w_tilt_rate: float = 1e-5
     track_from_s: float = 0.0
@@ -295,6 +301,7 @@ class MPCSettings:
         for name in (
             "w_terminal",
             "w_db",
+            "ring_w_db",
             "w_ddb",
             "w_tilt_rate",
             "rti_damping",
@@ -359,6 +366,10 @@ class MPCSettings:
     def horizon_for(self, prediction: str) -> int:
         """The horizon (intervals) with the ``prediction`` model: ring_horizon for "ring"."""
         return self.ring_horizon if prediction == "ring" else self.horizon
+
+    def w_db_for(self, prediction: str) -> float:
+        """The weight on ḃ² with the ``prediction`` model: ring_w_db for "ring"."""
+        return self.ring_w_db if prediction == "ring" else self.w_db
 
     def lookahead(self, prediction: str = "cascade") -> float:
         """The prediction horizon in seconds (with the ``prediction`` model)."""
