@@ -46,6 +46,11 @@ __all__ = ["TwinRing", "WindowTooSmall", "simulate_twin"]
 SAMPLE_DT = 5.0e-4
 
 
+def _samples(span: float) -> int:
+    """The output samples ``step_to`` takes over ``span`` s: one every SAMPLE_DT (at least one)."""
+    return max(1, math.ceil(span / SAMPLE_DT - 1e-9))
+
+
 def _integrator(name, rhs, mode, grid, rtol, atol):
     """CVODES over s in [0, 1] (t = t0 + s h), outputs at ``grid`` (fractions of h).
 
@@ -178,7 +183,7 @@ class TwinRing:
         """
         if not (math.isfinite(dt) and dt > 0 and n >= 1):
             raise ValueError(f"shooting: dt = {dt} s must be > 0 and n = {n} >= 1")
-        F = self.integrator("ddb", max(1, math.ceil(dt / SAMPLE_DT - 1e-9)))
+        F = self.integrator("ddb", _samples(dt))
         x, u, t0 = ca.MX.sym("x", 17), ca.MX.sym("ddb"), ca.MX.sym("t0")
         p = ca.vertcat(u, ca.DM(self.params), ca.DM(self.discrete), t0, dt)
         # the impulse is the interval's: it starts from zero at every interval
@@ -214,7 +219,7 @@ class TwinRing:
             b, db, _ = (float(v) for v in shape(t0))
             check_shape(b, self.scenario.ring.perimeter, what="commanded b")
             ddb_mid = float(shape(0.5 * (t0 + t1))[2])
-            samples = max(1, math.ceil((t1 - t0) / SAMPLE_DT - 1e-9))
+            samples = _samples(t1 - t0)
             F = self.integrator("ddb", samples)
             X0 = np.concatenate([self.x, [b, db], np.zeros(3)])
             p = np.concatenate([[ddb_mid], self.params, self.discrete, [t0, t1 - t0]])
