@@ -4,7 +4,8 @@ Public entry points
 -------------------
 TwinRing(scenario, b_range=None)   the twin, stepped by hand (the MPC plant); the same API as
                                    cobra_sim.ring.DiscreteRing: .t, .step_to(t_end, shape),
-                                   .estimated_state(), .measure(), .lift_off_time, .close().
+                                   .estimated_state(), .measure(), .lift_off_time, .close();
+                                   .clone(): a copy at the same state.
 simulate_twin(scenario, progress=True) -> Trajectory   a whole run, in one CVODES call.
 WindowTooSmall                     (cobra_sim.contact's) raised when contact reaches the edge
                                    of the window.
@@ -19,6 +20,7 @@ The output rows are named by the manifest's ``twin_output_columns``.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 
@@ -197,6 +199,18 @@ class TwinRing:
     def shooting_start(self) -> np.ndarray:
         """x0 of ``shooting``: the ring's state now, its shape (b, ḃ) and a zero impulse."""
         return np.concatenate([self.x, [self.b, self.db], np.zeros(3)])
+
+    def clone(self) -> "TwinRing":
+        """A twin at this one's state (time, ring state, shape, the last sample), with its own
+        accumulators and lift-off record: its future under another input, for the same CVODES
+        integrators (shared, they hold no state).  Stepped alike, it and this twin agree bit for
+        bit."""
+        twin = copy.copy(self)
+        twin.x = self.x.copy()
+        twin._last = dict(self._last)
+        twin._reset_accumulators()
+        twin._lift_off = LiftOff(self.settings.lift_off_duration, SAMPLE_DT)
+        return twin
 
     # --- stepping ------------------------------------------------------------------------------
     def step_to(self, t_end: float, shape) -> None:

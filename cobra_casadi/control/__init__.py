@@ -19,6 +19,8 @@ robustness   run_robustness: the ring controller on perturbed plants.
 optimum      ring_optimum: the whole-run optimum on the twin itself (IPOPT through its CVODES),
              the best heading the ring allows (``python -m cobra_casadi.control.optimum``, so
              not imported here).
+plancheck    plan_check: the controller's plans replayed on a copy of the twin, the prediction
+             model's heading error by look-ahead along a closed loop.
 demo         ``make mpc`` (python -m cobra_casadi.control.demo).
 
 The public names are importable from here: ``from cobra_casadi.control import run_closed_loop``.
@@ -29,6 +31,7 @@ from .estimator import DisturbanceObserver
 from .loop import MPCResult, run_closed_loop, summarize
 from .model import NU, NZ, Z_NAMES, z_from_x
 from .ocp import HeadingOCP
+from .plancheck import PlanCheck, plan_check
 from .plants import CascadePlant, DiscretePlant, Plant, make_plant
 from .reach import reachable_headings
 from .reference import Reference, parse_reference
@@ -52,6 +55,7 @@ __all__ = [
     "MPCSettings",
     "NLPSolver",
     "Plant",
+    "PlanCheck",
     "RTISolver",
     "Reference",
     "SafetyFilter",
@@ -65,6 +69,7 @@ __all__ = [
     "make_plant",
     "make_solver",
     "parse_reference",
+    "plan_check",
     "reachable_headings",
     "run_closed_loop",
     "run_robustness",

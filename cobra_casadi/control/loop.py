@@ -91,10 +91,13 @@ def run_closed_loop(
     controller: Controller | None = None,
     label: str = "",
     uncontrolled: bool = True,
+    on_step=None,
 ) -> MPCResult:
     """Run the heading controller against ``plant`` ("cascade" or "discrete") for ``duration``
     (default run.duration) seconds from the scenario's initial state and initial shape b0;
-    ``uncontrolled``: run the plant with b held beside it (summary["uncontrolled"])."""
+    ``uncontrolled``: run the plant with b held beside it (summary["uncontrolled"]).
+    ``on_step(k, plant, controller)``: called after control step k's interval, the plant at
+    (k + 1) control_dt and the controller holding its shifted plan (control.plancheck)."""
     from tqdm import tqdm
 
     settings = settings if settings is not None else scenario.mpc
@@ -193,6 +196,8 @@ def run_closed_loop(
                 }
             )
             pieces.append(cols)
+            if on_step is not None:
+                on_step(k, sim, controller)
             for key, val in (
                 ("t", t),
                 ("u", u),

@@ -6,12 +6,14 @@ Plant                 protocol: .name, .t, .reset(), .estimated_state() -> (x, b
                       .step(b̈, t_end) -> output columns of the interval, .measure() -> the
                       columns now, .close().
 CascadePlant          the cascade model integrated by CVODES.
-DiscretePlant         the discrete ring of the scenario's engine (PyBullet or the twin).
+DiscretePlant         the discrete ring of the scenario's engine (PyBullet or the twin);
+                      .clone() on the twin: a copy at the same state.
 make_plant(name, scenario, control_dt, b_range)
 """
 
 from __future__ import annotations
 
+import copy
 from typing import Protocol, runtime_checkable
 
 import casadi as ca
@@ -159,6 +161,18 @@ class DiscretePlant:
 
     def measure(self) -> dict:
         return {k: np.array([v]) for k, v in self._first.items()}
+
+    def clone(self) -> "DiscretePlant":
+        """This plant at its state now, on a copy of its ring: its future under another input.
+        The twin only (a PyBullet world is not copied): ValueError on another engine."""
+        if not hasattr(self.ring, "clone"):
+            raise ValueError(
+                f"discrete.engine = {self.ring.engine!r}: only the twin's state can be copied"
+            )
+        plant = copy.copy(self)
+        plant.ring = self.ring.clone()
+        plant._first = dict(self._first)
+        return plant
 
     @property
     def lift_off_time(self):
