@@ -35,15 +35,15 @@ def test_a_copy_of_the_twin_steps_as_the_twin_bit_for_bit(scenario, settings):
         plant.step(float(u[k]), (k + 1) * DT)
     copy = plant.clone()
     x_before = plant.ring.x.copy()
-    copy.step(float(u[3]), 4 * DT)
+    other = copy.step(float(u[3]), 4 * DT)
     np.testing.assert_array_equal(plant.ring.x, x_before)
     assert plant.t == pytest.approx(3 * DT, abs=0) and copy.t == pytest.approx(4 * DT, abs=0)
     for k in range(3, 6):
         cols = plant.step(float(u[k]), (k + 1) * DT)
         if k > 3:
             other = copy.step(float(u[k]), (k + 1) * DT)
-            for name in cols:
-                np.testing.assert_array_equal(other[name], cols[name], err_msg=name)
+        for name in cols:  # the copy's first interval too, stepped before the plant's
+            np.testing.assert_array_equal(other[name], cols[name], err_msg=f"{name}, step {k}")
     np.testing.assert_array_equal(copy.ring.x, plant.ring.x)
     assert (copy.b, copy.db) == (plant.b, plant.db)
     plant.close()

@@ -106,7 +106,8 @@ def plan_check(
     and ``controller``: pass one built for another scenario to check the plans of a controller
     that does not know the plant, as in the robustness table), and at each time of ``at_s`` (s,
     multiples of the control interval inside the run) the held plan replayed on a copy of the
-    twin.  ValueError if a time is outside (0, duration) or the engine is not the twin."""
+    twin.  ValueError, before the run, if a time is outside (0, duration) or not a multiple of
+    the control interval, or the engine is not the twin."""
     from .loop import run_closed_loop
     from .optimum import intervals
 
@@ -115,9 +116,10 @@ def plan_check(
             f"discrete.engine = {scenario.discrete.engine!r}: the plan check copies the twin's "
             "state (engine 'twin')"
         )
-    dt = (settings if settings is not None else scenario.mpc).control_dt
     if controller is not None:
         dt = controller.ocp.dt
+    else:
+        dt = (settings if settings is not None else scenario.mpc).control_dt
     steps = {}
     for t in at_s:
         if not (0.0 < t < duration):
