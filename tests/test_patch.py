@@ -227,6 +227,7 @@ def test_patch_model_file_errors(tmp_path):
     [
         (["--runs", "5"], "--runs = 5 must be >= 10"),
         (["--task-runs", "2"], "--task-runs = 2 must be >= 5"),
+        (["--closed-runs", "3"], "--closed-runs = 3 must be 0 or >= 5"),
         (["--slopes", "10", "95"], "--slopes 95.0 must be in (0, 90) deg"),
         (["--slopes", "0"], "--slopes 0.0 must be in (0, 90) deg"),
     ],
@@ -277,8 +278,10 @@ def test_discrete_plant_defaults_to_the_ring_model(scenario):
 
 @pytest.mark.slow
 def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_path):
-    """A small identification (10 randomised twin runs of 1 s, 5 from the start of 2 s) already
-    predicts held-out runs better than the cascade model, in heading and in spin rate."""
+    """A small identification (10 randomised twin runs of 1 s, 5 from the start of 2 s, then 5
+    closed loops of 2 s steered on that first fit) already predicts held-out runs better than
+    the cascade model, in heading and in spin rate; on the closed loops' held-out windows the
+    refit predicts the heading better than the first fit that steered them."""
     model = identify(
         scenario,
         MPCSettings(),
@@ -287,9 +290,14 @@ def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_p
         n_task_runs=5,
         task_duration=2.0,
         task_horizon_steps=20,
+        n_closed_runs=5,
+        closed_horizon_steps=20,
         progress=False,
     )
-    for name in ("randomised", "task"):
+    closed = model.fit["closed"]["rms_tilt_heading_deg_spin_rad_s"]
+    assert closed["ring_held_out"][1] < closed["first_fit_held_out"][1], closed
+    assert model.identified_on["closed"]["runs"] == 5
+    for name in ("randomised", "task", "closed"):
         rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
         assert rms["ring_train"][1] < rms["cascade_train"][1], (name, rms)
         assert rms["ring_held_out"][1] < rms["cascade_held_out"][1], (name, rms)

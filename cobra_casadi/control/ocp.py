@@ -44,9 +44,11 @@ from .settings import (
 
 
 class HeadingOCP:
-    """The heading OCP of one scenario (fixed ring, slope) under ``settings``."""
+    """The heading OCP of one scenario (fixed ring, slope) under ``settings``; ``patch``: the
+    ring model's RingPatch instead of the one in ``settings.patch_file`` (the identification's
+    closed loops steer with the model of its first fit)."""
 
-    def __init__(self, scenario: Scenario, settings: MPCSettings | None = None):
+    def __init__(self, scenario: Scenario, settings: MPCSettings | None = None, patch=None):
         self.scenario = scenario
         self.settings = s = settings if settings is not None else scenario.mpc
         s.check(scenario)
@@ -83,7 +85,7 @@ class HeadingOCP:
         if self.prediction == "ring":
             from .patch import RingPatch
 
-            self.patch = RingPatch.load(s.patch_file or None)
+            self.patch = patch if patch is not None else RingPatch.load(s.patch_file or None)
 
         def cascade_zdot(params):
             """ż of the cascade model on [m, P, g, α]: the generated tumbling right-hand side

@@ -29,7 +29,13 @@ runs of 2.5 s from randomised heading rates, tilt rates, spin rates, headings an
 0.5 s windows (the patch's fast response after a start; a settled ring is uninformative), and
 runs of 6 s from the scenario's own start over 2 s windows (the slow drift of the heading a
 controller must hold; fitted on the 0.5 s windows alone, the model had the drift's sign but 40 %
-of its size, and the closed loop let step:−10 drift back).
+of its size, and the closed loop let step:−10 drift back).  A third set is optional
+(``identify``'s n_closed_runs, ``make identify``'s ``--closed-runs``, off by default): closed
+loops of the controller steering on the first fit, fitted over the controller's 3 s horizon,
+then K fitted again on all three.  The open-loop runs do not visit where the controller takes
+the ring (b held at the band's bottom for a second and more), and over 3 s of its own closed
+loops the shipped 15° model predicts the heading no better than the cascade model (held out:
+3.04° against 3.00°; refitted: 0.38°; docs/mpc.md).
 
 The patch's effect changes with the slope (a slower ring on a gentler one), and one K fitted
 across slopes fits none of them well (docs/mpc.md).  So `make identify` fits one K per slope
@@ -46,6 +52,7 @@ PatchModel                      one slope's K and how it was identified.
 RingPatch                       the PatchModels by slope: .correction(ocp, z, u, params) (K
                                 interpolated in the slope), .load(path) / .save(path).
 identify(scenario, ...)         -> PatchModel: twin runs on the scenario, the multi-step fit.
+closed_runs(...)                the closed loops of identify's optional third set.
 identify_slopes(scenario, ...)  -> RingPatch: one identify per slope.
 twin_runs(...), excitation(...) the identification runs and their random shape moves.
 main(argv)                      ``python -m cobra_casadi.control.patch`` (``make identify``):
@@ -420,6 +427,99 @@ def _rms(r) -> list:
     return [float(v) for v in np.sqrt((e**2).mean(0))]
 
 
+#: the closed loops of the identification's third set: the initial heading rate times a factor
+#: drawn in this range, and every 4th run holding the heading, the rest a step at 1 s of up to
+#: this many degrees either way (beyond the reachable +: the controller's pinned plans are data)
+CLOSED_HEADING_RATE = (0.4, 1.6)
+CLOSED_STEP_DEG = 15.0
+#: the closed loops' seed is identify's plus this (5000 with the default seed: the runs whose
+#: fits and closed loops docs/mpc.md reports)
+CLOSED_SEED_OFFSET = 4000
+
+
+def closed_runs(scenario, settings, model, n_runs: int, duration: float, seed: int, progress):
+    """``n_runs`` closed loops of ``duration`` s on the scenario's twin, steered by the
+    controller of ``settings`` on the ring model ``model`` (a PatchModel) with the goals' task
+    (``goal_task``), from the scenario's start with the heading rate scaled (CLOSED_HEADING_RATE)
+    and random references (CLOSED_STEP_DEG): [(Z, U), ...] as ``twin_runs``.  The model is fitted
+    on the states its controller takes the ring to, which the open-loop runs do not visit (b
+    held at the band's bottom for a second and more, then raised: docs/mpc.md)."""
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from .controller import Controller
+    from .loop import run_closed_loop
+    from .ocp import HeadingOCP
+    from .plants import make_plant
+    from .settings import goal_task
+
+    task = goal_task(scenario).with_engine("twin")
+    rs = dataclasses.replace(
+        settings, mass_model="angle", prediction="ring", track_from_s=task.mpc.track_from_s
+    )
+    ocp = HeadingOCP(task, rs, patch=RingPatch([model]))
+    rng = np.random.default_rng(seed)
+    runs = []
+    for i in tqdm(range(n_runs), desc="closed loops", disable=not progress):
+        factor = float(rng.uniform(*CLOSED_HEADING_RATE))
+        step = float(rng.uniform(-CLOSED_STEP_DEG, CLOSED_STEP_DEG))
+        reference = "hold" if i % 4 == 0 else f"step:{step:+.2f}"
+        plant = task.with_updates(
+            {"initial.heading_rate": task.initial.heading_rate * factor, "run.duration": duration}
+        )
+        start = make_plant("discrete", plant, rs.control_dt, b_range=ocp.band)
+        Z = [z_from_x(*start.estimated_state())]
+        start.close()
+        res = run_closed_loop(
+            plant,
+            reference,
+            "discrete",
+            settings=rs,
+            duration=duration,
+            progress=False,
+            controller=Controller(ocp),
+            uncontrolled=False,
+            on_step=lambda k, sim, ctl: Z.append(z_from_x(*sim.estimated_state())),
+        )
+        U = np.asarray(res.steps["u"], dtype=float)
+        runs.append((np.array(Z)[: len(U) + 1], U))
+    return runs
+
+
+def _fit(ocp, sets: dict, regularisation: float):
+    """K's free entries by multi-step prediction error over ``sets`` ({name: (runs, horizon,
+    window every, weight)}, every 5th run of each held out): the least-squares solution and,
+    per set, (r on the training runs, its Jacobian, r on the held-out runs, the set's scale,
+    training windows, held-out windows)."""
+    from scipy.optimize import least_squares
+
+    parts = {}
+    for name, (runs, horizon, every, weight) in sets.items():
+        train = [r for i, r in enumerate(runs) if i % 5 != 1]
+        test = [r for i, r in enumerate(runs) if i % 5 == 1]
+        r_train, j_train, w_train = _residual_function(ocp, train, horizon, every)
+        r_test, _, w_test = _residual_function(ocp, test, horizon, every)
+        scale = weight / math.sqrt(w_train * horizon)
+        parts[name] = (r_train, j_train, r_test, scale, w_train, w_test)
+    n = int(FREE.sum())
+
+    def fun(k):
+        r = [np.array(p[0](k)).ravel() * p[3] for p in parts.values()]
+        return np.concatenate([*r, regularisation * k])
+
+    def jac(k):
+        j = [np.array(p[1](k)) * p[3] for p in parts.values()]
+        return np.vstack([*j, regularisation * np.eye(n)])
+
+    return least_squares(fun, np.zeros(n), jac=jac, method="lm", max_nfev=100), parts
+
+
+def _K(k) -> np.ndarray:
+    """K (3 × len(PATCH_FEATURES)) of its free entries k (casadi's column-major vec)."""
+    return (_free_to_K() @ k).reshape(len(PATCH_FEATURES), 3).T
+
+
 def identify(
     scenario,
     settings,
@@ -433,6 +533,9 @@ def identify(
     task_weight: float = 3.0,
     task_hold_s=(0.2, 0.8),
     task_held_every: int = 4,
+    n_closed_runs: int = 0,
+    closed_horizon_steps: int = 60,
+    closed_weight: float = 3.0,
     regularisation: float = 0.01,
     progress: bool = True,
     saved_runs=None,
@@ -443,14 +546,17 @@ def identify(
     ``task_duration`` s from the scenario's own start, fitted over windows of
     ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
     windows leave to the noise), weighted ``task_weight``; all on the scenario's slope
-    (``identify_slopes`` for several).  ``saved_runs``: {"randomised": ..., "task": ...}, the
-    two sets' ``twin_runs`` made with the same arguments before (a refit without simulating)."""
+    (``identify_slopes`` for several).  With ``n_closed_runs`` > 0, a third set: that many
+    closed loops of ``task_duration`` s steered by the controller on the first fit's model
+    (``closed_runs``), over windows of ``closed_horizon_steps`` (the controller's horizon),
+    weighted ``closed_weight``, and K fitted again on all three.  ``saved_runs``: {"randomised":
+    ..., "task": ..., "closed": ...}, sets of runs made with the same arguments before (a refit
+    without simulating)."""
     import dataclasses
-
-    from scipy.optimize import least_squares
 
     from .ocp import HeadingOCP
 
+    control_settings = settings
     settings = dataclasses.replace(
         settings,
         prediction="cascade",
@@ -488,45 +594,7 @@ def identify(
             task_weight,
         ),
     }
-    parts = {}
-    for name, (runs, horizon, every, weight) in sets.items():
-        train = [r for i, r in enumerate(runs) if i % 5 != 1]
-        test = [r for i, r in enumerate(runs) if i % 5 == 1]
-        r_train, j_train, w_train = _residual_function(ocp, train, horizon, every)
-        r_test, _, w_test = _residual_function(ocp, test, horizon, every)
-        scale = weight / math.sqrt(w_train * horizon)
-        parts[name] = (r_train, j_train, r_test, scale, w_train, w_test)
-    n = int(FREE.sum())
-
-    def fun(k):
-        r = [np.array(p[0](k)).ravel() * p[3] for p in parts.values()]
-        return np.concatenate([*r, regularisation * k])
-
-    def jac(k):
-        j = [np.array(p[1](k)) * p[3] for p in parts.values()]
-        return np.vstack([*j, regularisation * np.eye(n)])
-
-    k0 = np.zeros(n)
-    sol = least_squares(fun, k0, jac=jac, method="lm", max_nfev=100)
-    K = (_free_to_K() @ sol.x).reshape(len(PATCH_FEATURES), 3).T  # casadi's column-major vec
-    fit = {
-        "regularisation": regularisation,
-        "least_squares": {"status": int(sol.status), "evaluations": int(sol.nfev)},
-    }
-    for name, (runs, horizon, every, weight) in sets.items():
-        r_train, _, r_test, _, w_train, w_test = parts[name]
-        fit[name] = {
-            "horizon_steps": horizon,
-            "window_every": every,
-            "weight": weight,
-            "windows": {"train": w_train, "held_out": w_test},
-            "rms_tilt_heading_deg_spin_rad_s": {
-                "cascade_train": _rms(r_train(k0)),
-                "cascade_held_out": _rms(r_test(k0)),
-                "ring_train": _rms(r_train(sol.x)),
-                "ring_held_out": _rms(r_test(sol.x)),
-            },
-        }
+    sol, parts = _fit(ocp, sets, regularisation)
     identified_on = {
         "engine": "twin",
         "held_out": "every 5th run of each set (i % 5 == 1)",
@@ -550,7 +618,58 @@ def identify(
         "ddb_max": IDENT_DDB_MAX,
         "scenario": scenario.to_dict(),
     }
-    return PatchModel(K.tolist(), identified_on=identified_on, fit=fit)
+    first = None
+    if n_closed_runs > 0:
+        first = sol.x
+        closed_seed = seed + CLOSED_SEED_OFFSET
+        sets["closed"] = (
+            saved_runs.get("closed")
+            or closed_runs(
+                scenario,
+                control_settings,
+                PatchModel(_K(first).tolist(), identified_on=identified_on),
+                n_closed_runs,
+                task_duration,
+                closed_seed,
+                progress,
+            ),
+            closed_horizon_steps,
+            10,
+            closed_weight,
+        )
+        identified_on["closed"] = {
+            "runs": n_closed_runs,
+            "duration_s": task_duration,
+            "seed": closed_seed,
+            "heading_rate_factor": list(CLOSED_HEADING_RATE),
+            "step_deg": [-CLOSED_STEP_DEG, CLOSED_STEP_DEG],
+            "hold_every": 4,
+            "steered_by": "the first fit (randomised and task sets)",
+        }
+        sol, parts = _fit(ocp, sets, regularisation)
+    k0 = np.zeros(int(FREE.sum()))
+    fit = {
+        "regularisation": regularisation,
+        "least_squares": {"status": int(sol.status), "evaluations": int(sol.nfev)},
+    }
+    for name, (runs, horizon, every, weight) in sets.items():
+        r_train, _, r_test, _, w_train, w_test = parts[name]
+        rms = {
+            "cascade_train": _rms(r_train(k0)),
+            "cascade_held_out": _rms(r_test(k0)),
+            "ring_train": _rms(r_train(sol.x)),
+            "ring_held_out": _rms(r_test(sol.x)),
+        }
+        if first is not None:
+            rms["first_fit_held_out"] = _rms(r_test(first))
+        fit[name] = {
+            "horizon_steps": horizon,
+            "window_every": every,
+            "weight": weight,
+            "windows": {"train": w_train, "held_out": w_test},
+            "rms_tilt_heading_deg_spin_rad_s": rms,
+        }
+    return PatchModel(_K(sol.x).tolist(), identified_on=identified_on, fit=fit)
 
 
 #: `make identify` fits one model at the scenario's slope and one at each of these offsets (deg):
@@ -590,6 +709,12 @@ def main(argv=None) -> int:
         "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
     )
     parser.add_argument(
+        "--closed-runs",
+        type=int,
+        default=0,
+        help="closed loops of 6 s steered on the first fit, then fitted again on all (0 = none)",
+    )
+    parser.add_argument(
         "--slopes",
         type=float,
         nargs="+",
@@ -604,6 +729,12 @@ def main(argv=None) -> int:
         return 2
     if args.task_runs < 5:
         print(f"error: --task-runs = {args.task_runs} must be >= 5", file=sys.stderr)
+        return 2
+    if args.closed_runs != 0 and args.closed_runs < 5:
+        print(
+            f"error: --closed-runs = {args.closed_runs} must be 0 or >= 5 (every 5th is held out)",
+            file=sys.stderr,
+        )
         return 2
     try:
         sc = Scenario.from_toml(args.scenario)
@@ -624,11 +755,17 @@ def main(argv=None) -> int:
         print(f"error: {where} {bad[0]} must be in (0, 90) deg", file=sys.stderr)
         return 2
     patch = identify_slopes(
-        sc, sc.mpc, slopes, n_runs=args.runs, n_task_runs=args.task_runs, progress=not args.quiet
+        sc,
+        sc.mpc,
+        slopes,
+        n_runs=args.runs,
+        n_task_runs=args.task_runs,
+        n_closed_runs=args.closed_runs,
+        progress=not args.quiet,
     )
     patch.save(args.out)
     for model in patch.models:
-        for name in ("randomised", "task"):
+        for name in ("randomised", "task", "closed")[: 3 if args.closed_runs else 2]:
             rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
             print(f"{model.slope_deg:g} deg", name, json.dumps(rms))
     return 0
