@@ -46,7 +46,7 @@ bench: derive
 mpc: derive
 	$(PY) -m cobra_casadi.control.demo --out $(OUT)/mpc
 
-## identify: the ring model's patch term per slope, 84 twin runs each -> generated/ring_patch.json
+## identify: the patch term per slope, 84 twin runs + 16 closed loops -> generated/ring_patch.json
 identify: derive
 	$(PY) -m cobra_casadi.control.patch
 

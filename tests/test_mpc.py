@@ -254,6 +254,30 @@ def test_rollout_guess_stays_inside_the_state_boxes(scenario):
     assert np.all(Z >= ocp.z_lb - 1e-12) and np.all(Z <= ocp.z_ub + 1e-12)
 
 
+def test_the_warm_start_nlp_is_built_once_per_ocp_and_starts_cold(scenario):
+    """Two controllers on one OCP (the robustness table's, the identification's closed loops):
+    the second reuses the first's IPOPT (10-30 s to build on the ring model), and, its warm
+    start its own, converges from the same rollout to the same plan in as many iterations."""
+    from cobra_casadi.control.settings import INIT_MAX_ITER
+    from cobra_casadi.control.solvers import _NLP_SOLVERS, NLPSolver
+
+    ocp = HeadingOCP(scenario, MPCSettings(compile=False, horizon=20))
+    z0 = z_from_x(scenario.initial_state(), 0.15, 0.0)
+    first, second = Controller(ocp), Controller(ocp)
+    first.reset(z0, reference=parse_reference("step:-10"))
+    assert list(_NLP_SOLVERS[ocp]) == [("ipopt", INIT_MAX_ITER)]
+    built = _NLP_SOLVERS[ocp]["ipopt", INIT_MAX_ITER][0]
+    second.reset(z0, reference=parse_reference("step:-10"))
+    assert list(_NLP_SOLVERS[ocp]) == [("ipopt", INIT_MAX_ITER)]
+    assert _NLP_SOLVERS[ocp]["ipopt", INIT_MAX_ITER][0] is built
+    assert first.init["iterations"] == second.init["iterations"] > 1
+    assert np.array_equal(first.w, second.w)
+    third = NLPSolver(ocp, "ipopt", max_iter=INIT_MAX_ITER)
+    assert third.solver is built and third.lam_g is None and third.lam_x is None
+    with pytest.raises(ValueError, match="valid: rti, ipopt, fatrop"):
+        NLPSolver(ocp, "snopt")
+
+
 @pytest.fixture(scope="module")
 def hold_runs(scenario):
     s = MPCSettings(**FAST)

@@ -99,7 +99,8 @@ def test_ring_model_predicts_the_patch_s_response(scenario):
 
 def test_shipped_patch_model_states_its_fit(scenario):
     """generated/ring_patch.json: one model per slope (the scenario's and 5° either side), the
-    features of the code, and held-out fits better than the cascade model's."""
+    features of the code, and held-out fits better than the cascade model's, on the closed
+    loops better than the first fit that steered them."""
     patch = RingPatch.load()
     nominal = scenario.slope.angle_deg
     assert patch.slopes_deg == [nominal + v for v in SLOPE_OFFSETS_DEG] == [10.0, 15.0, 20.0]
@@ -116,6 +117,13 @@ def test_shipped_patch_model_states_its_fit(scenario):
             rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
             assert rms["ring_held_out"][1] < factor * rms["cascade_held_out"][1], (name, rms)
             assert rms["ring_held_out"][2] < 0.7 * rms["cascade_held_out"][2], (name, rms)
+        # over 3 s of the controller's own closed loops the first fit (the open-loop sets alone)
+        # predicts the heading no better than the cascade model (measured at 15°: 3.04 against
+        # 3.00°); the refit on all three sets by more than half
+        rms = model.fit["closed"]["rms_tilt_heading_deg_spin_rad_s"]
+        assert rms["ring_held_out"][1] < 0.5 * rms["first_fit_held_out"][1], rms
+        assert rms["ring_held_out"][1] < 0.5 * rms["cascade_held_out"][1], rms
+        assert model.identified_on["closed"]["runs"] >= 16
         assert model.identified_on["scenario"]["slope"]["angle_deg"] == model.slope_deg
         assert model.identified_on["engine"] == "twin"
         assert model.identified_on["randomised"]["runs"] >= 50
@@ -175,8 +183,8 @@ def test_the_patch_interpolates_in_the_slope(scenario):
 def test_the_slope_s_own_model_predicts_a_gentler_slope_better(scenario):
     """On a 10° slope, from the paper's start with random shape moves (seeds the fit never saw),
     over 2 s windows: the 10° model predicts the twin's tilt, heading and spin rate better than
-    the 15° one would (measured on five runs of 6 s: heading 1.84 against 2.74°, spin
-    0.30 against 0.37 rad/s; the cascade model 5.65°, 1.96 rad/s)."""
+    the 15° one would (these two runs of 4 s: heading 2.56 against 3.93°, spin 0.27 against
+    0.43 rad/s; the cascade model 7.53°, 2.10 rad/s; the first fits alone 2.04 against 4.54°)."""
     from cobra_casadi.control import patch as P
 
     gentle = scenario.with_updates({"slope.angle_deg": 10.0})
@@ -281,10 +289,11 @@ def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_p
     """A small identification (10 randomised twin runs of 1 s, 5 from the start of 2 s, then 5
     closed loops of 2 s steered on that first fit) already predicts held-out runs better than
     the cascade model, in heading and in spin rate; on the closed loops' held-out windows the
-    refit predicts the heading better than the first fit that steered them."""
+    refit predicts the heading better than the first fit that steered them (the closed loops'
+    controller uncompiled: no compiler run for a K fitted moments before)."""
     model = identify(
         scenario,
-        MPCSettings(),
+        MPCSettings(compile=False),
         n_runs=10,
         duration=1.0,
         n_task_runs=5,

@@ -29,13 +29,13 @@ runs of 2.5 s from randomised heading rates, tilt rates, spin rates, headings an
 0.5 s windows (the patch's fast response after a start; a settled ring is uninformative), and
 runs of 6 s from the scenario's own start over 2 s windows (the slow drift of the heading a
 controller must hold; fitted on the 0.5 s windows alone, the model had the drift's sign but 40 %
-of its size, and the closed loop let step:−10 drift back).  A third set is optional
-(``identify``'s n_closed_runs, ``make identify``'s ``--closed-runs``, off by default): closed
-loops of the controller steering on the first fit, fitted over the controller's 3 s horizon,
-then K fitted again on all three.  The open-loop runs do not visit where the controller takes
-the ring (b held at the band's bottom for a second and more), and over 3 s of its own closed
-loops the shipped 15° model predicts the heading no better than the cascade model (held out:
-3.04° against 3.00°; refitted: 0.38°; docs/mpc.md).
+of its size, and the closed loop let step:−10 drift back).  Then a third set (``identify``'s
+n_closed_runs, ``make identify``'s ``--closed-runs``, 16 by default, 0 for the first fit alone):
+closed loops of the controller steering on the first fit, fitted over the controller's 3 s
+horizon, and K fitted again on all three.  The open-loop runs do not visit where the
+controller takes the ring (b held at the band's bottom for a second and more), and over 3 s of
+its own closed loops the first fit at 15° predicts the heading no better than the cascade
+model (held out: 3.04° against 3.00°; refitted: 0.38°; docs/mpc.md).
 
 The patch's effect changes with the slope (a slower ring on a gentler one), and one K fitted
 across slopes fits none of them well (docs/mpc.md).  So `make identify` fits one K per slope
@@ -52,7 +52,7 @@ PatchModel                      one slope's K and how it was identified.
 RingPatch                       the PatchModels by slope: .correction(ocp, z, u, params) (K
                                 interpolated in the slope), .load(path) / .save(path).
 identify(scenario, ...)         -> PatchModel: twin runs on the scenario, the multi-step fit.
-closed_runs(...)                the closed loops of identify's optional third set.
+closed_runs(...)                the closed loops of identify's third set.
 identify_slopes(scenario, ...)  -> RingPatch: one identify per slope.
 twin_runs(...), excitation(...) the identification runs and their random shape moves.
 main(argv)                      ``python -m cobra_casadi.control.patch`` (``make identify``):
@@ -533,7 +533,7 @@ def identify(
     task_weight: float = 3.0,
     task_hold_s=(0.2, 0.8),
     task_held_every: int = 4,
-    n_closed_runs: int = 0,
+    n_closed_runs: int = 16,
     closed_horizon_steps: int = 60,
     closed_weight: float = 3.0,
     regularisation: float = 0.01,
@@ -711,8 +711,9 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--closed-runs",
         type=int,
-        default=0,
-        help="closed loops of 6 s steered on the first fit, then fitted again on all (0 = none)",
+        default=16,
+        help="closed loops of 6 s steered on the first fit, then fitted again on all (0: the "
+        "first fit alone)",
     )
     parser.add_argument(
         "--slopes",

@@ -76,11 +76,16 @@ def run_robustness(
 
     nominal = scenario.with_engine(engine)
     base = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
-    rows, nominal_rms = [], {}
+    rows, nominal_rms, ocps = [], {}, {}
     for name, plant_updates, settings_updates in cases:
         plant = _plant_scenario(nominal, plant_updates)
         settings = dataclasses.replace(base, **settings_updates)
-        ocp = HeadingOCP(nominal, settings)  # the controller knows the nominal ring and slope
+        # the controller knows the nominal ring and slope: one OCP per distinct settings, not
+        # per case, so its warm-start NLP (10-30 s to build) is built once for all of them
+        key = tuple(sorted(settings_updates.items()))
+        if key not in ocps:
+            ocps[key] = HeadingOCP(nominal, settings)
+        ocp = ocps[key]
         for reference in references:
             controller = Controller(ocp)
             res = run_closed_loop(

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import enum
 import time
+import weakref
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -230,32 +231,45 @@ class RTISolver:
 HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan", 4: "inconsistent"}
 
 
+#: the NLP solvers built per OCP (10-30 s each with the ring model's expanded SX), reused by every
+#: NLPSolver on it: their warm starts live in the NLPSolver, so each still starts cold
+_NLP_SOLVERS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _nlpsol(ocp: HeadingOCP, name: str, max_iter: int):
+    """The casadi nlpsol of ``ocp``'s NLP with ``name`` (ipopt or fatrop) and its bounds."""
+    s = ocp.settings
+    nlp, lbg, ubg, eq = ocp.nlp()
+    if name == "ipopt":
+        ip = {**IPOPT_OPTIONS, "max_iter": max_iter, **s.ipopt_options}
+        if s.time_limit_s > 0:
+            ip["max_wall_time"] = s.time_limit_s
+        opts = {"expand": True, "print_time": False, "ipopt": ip}
+    elif name == "fatrop":
+        opts = {
+            "expand": True,
+            "print_time": False,
+            "structure_detection": "auto",
+            "equality": eq,
+            "fatrop": {"print_level": 0, "max_iter": max_iter, "tolerance": 1e-6},
+        }
+    else:
+        raise ValueError(f"solver = {name!r}; valid: rti, ipopt, fatrop")
+    return ca.nlpsol(f"cobra_{name}", name, nlp, opts), lbg, ubg
+
+
 class NLPSolver:
     """A full NLP solve per control step: IPOPT (exact Hessian, warm-started from the shifted
     previous primal and dual solution) or fatrop (structure-exploiting interior point)."""
 
     def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None):
         self.ocp, self.name = ocp, name
-        s = ocp.settings
-        max_iter = max_iter or s.max_iter
-        nlp, self.lbg, self.ubg, eq = ocp.nlp()
-        if name == "ipopt":
-            ip = {**IPOPT_OPTIONS, "max_iter": max_iter, **s.ipopt_options}
-            if s.time_limit_s > 0:
-                ip["max_wall_time"] = s.time_limit_s
-            opts = {"expand": True, "print_time": False, "ipopt": ip}
-        elif name == "fatrop":
-            opts = {
-                "expand": True,
-                "print_time": False,
-                "structure_detection": "auto",
-                "equality": eq,
-                "fatrop": {"print_level": 0, "max_iter": max_iter, "tolerance": 1e-6},
-            }
-        else:
-            raise ValueError(f"solver = {name!r}; valid: rti, ipopt, fatrop")
+        max_iter = max_iter or ocp.settings.max_iter
         t0 = time.perf_counter()
-        self.solver = ca.nlpsol(f"cobra_{name}", name, nlp, opts)
+        cache = _NLP_SOLVERS.setdefault(ocp, {})
+        if (name, max_iter) not in cache:
+            cache[name, max_iter] = _nlpsol(ocp, name, max_iter)
+        self.solver, self.lbg, self.ubg = cache[name, max_iter]
         self.build_s = time.perf_counter() - t0
         self.lam_g = self.lam_x = None
         self.compiled = False
