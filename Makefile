@@ -29,9 +29,10 @@ lint: $(STAMP)
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 
-## test: the whole test suite (slow tests included), one worker per core (pytest-xdist)
+## test: the whole test suite (slow tests included), one worker per core (pytest-xdist); lists
+## the 15 slowest tests, to keep it under ~10 min
 test: derive
-	$(PY) -m pytest -q -n auto --dist worksteal
+	$(PY) -m pytest -q -n auto --dist worksteal --durations=15
 
 ## test-fast: everything but the tests marked slow
 test-fast: derive

@@ -254,6 +254,64 @@ def test_rollout_guess_stays_inside_the_state_boxes(scenario):
     assert np.all(Z >= ocp.z_lb - 1e-12) and np.all(Z <= ocp.z_ub + 1e-12)
 
 
+@pytest.mark.parametrize("prediction", ["cascade", "ring"])
+def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
+    """The RTI's QP data (one Function, its subexpressions merged) against the NLP the IPOPT
+    solver gets, differentiated by CasADi on its own, at a plan with gaps, off the measured
+    state and tracking: constraint rows and bounds are the NLP's linearisation, and the
+    Hessian and gradient are half the NLP objective's (its residuals are linear in w, so the
+    Gauss-Newton Hessian is exact) but for the exact penalty's linear slack term, which the QP
+    weighs as it stands (W·slack beside ½‖r‖²: twice the NLP's, W·slack beside ‖r‖²)."""
+    import casadi as ca
+
+    from cobra_casadi.control.model import NZ
+    from cobra_casadi.control.solvers import RTISolver
+
+    s = MPCSettings(compile=False, horizon=8, ring_horizon=8, prediction=prediction)
+    ocp = HeadingOCP(scenario, s)
+    rti = RTISolver(ocp)
+    rng = np.random.default_rng(3)
+    z0 = z_from_x(scenario.initial_state(), 0.2, 0.1)
+    w = ocp.initial_guess(z0) * (1 + 1e-3 * rng.standard_normal(ocp.nw))
+    w[ocp.iu[3]] = [2.0, 0.05]  # an active slack: the linear penalty term counts
+    p = ocp.params_vector(
+        z0 * (1 + 1e-3), np.radians(np.linspace(-2, -5, ocp.N + 1)), ocp.counts(2.5)
+    )
+    H, g, A, lba, uba, lbx, ubx = (np.array(v.full()) for v in rti.qp_data(w, p, 0.0, 0.0))
+    nlp, _, _, _ = ocp.nlp()
+    x, pp = nlp["x"], nlp["p"]
+    f = ca.Function("f", [x, pp], [ca.hessian(nlp["f"], x)[0], ca.gradient(nlp["f"], x)])
+    G = ca.Function("G", [x, pp], [nlp["g"], ca.jacobian(nlp["g"], x)])
+    hess, grad = (np.array(v.full()) for v in f(w, p))
+    grad = grad.ravel()
+    gv, Jg = (np.array(v.full()) for v in G(w, p))
+    gv, Jg = gv.ravel()[NZ:], Jg[NZ:]  # z0 = z_init is a bound of the QP, not a row
+    rows = NZ + ocp.n_path
+    dyn = np.concatenate([np.arange(k * rows, k * rows + NZ) for k in range(ocp.N)])
+    path = np.setdiff1d(np.arange(ocp.N * rows), dyn)
+    assert np.allclose(A[dyn], -Jg[dyn], rtol=1e-12, atol=1e-12)
+    assert np.allclose(A[path], Jg[path], rtol=1e-12, atol=1e-12)
+    assert np.allclose(lba.ravel()[dyn], gv[dyn], atol=1e-12)
+    assert np.array_equal(lba.ravel()[dyn], uba.ravel()[dyn])
+    assert np.allclose(lba.ravel()[path], -gv[path], atol=1e-12)
+    assert np.all(np.isinf(uba.ravel()[path]))
+    assert np.max(np.abs(gv[dyn])) > 1e-4  # the plan has gaps: lba is not trivially zero
+    # no damping asked: the 1e-9 floor on the diagonal but for b̈'s (the damping itself)
+    floor = np.full(ocp.nw, 1e-9)
+    floor[ocp.iu[:, 0]] = 0.0
+    assert np.allclose(H - np.diag(floor), 0.5 * hess, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(
+        np.diag(rti.qp_data(w, p, 0.3, 0.0)[0].full())[ocp.iu[:, 0]], np.diag(H)[ocp.iu[:, 0]] + 0.3
+    )
+    penalty = np.zeros(ocp.nw)
+    for k in range(ocp.N):
+        penalty[ocp.iu[k]] = ocp.cost_linear
+    assert np.allclose(g.ravel(), 0.5 * grad + 0.5 * penalty, rtol=1e-12, atol=1e-12)
+    assert abs(grad[ocp.iu[3][1]]) > 1.0 and np.max(np.abs(grad[ocp.iz[6]])) > 1e-3
+    assert np.array_equal(lbx.ravel()[:NZ], p[:NZ] - w[:NZ])
+    assert np.array_equal(ubx.ravel()[NZ:], ocp.ubw[NZ:] - w[NZ:])
+
+
 def test_the_warm_start_nlp_is_built_once_per_ocp_and_starts_cold(scenario):
     """Two controllers on one OCP (the robustness table's, the identification's closed loops):
     the second reuses the first's IPOPT (10-30 s to build on the ring model), and, its warm

@@ -90,18 +90,19 @@ class RTISolver:
         F, h = ocp.step_path(zs, us, ds_)
         r = ocp.residual(zs, us, rs, cs)
         Jr = ca.jacobian(r, v)
-        stage = ca.Function(
-            "stage",
-            [zs, us, zn, rs, cs, ds_],
-            [
-                zn - F,
-                ca.jacobian(F, v),
-                ca.mtimes(Jr.T, Jr),
-                ca.mtimes(Jr.T, r) + ca.vertcat(ca.DM.zeros(NZ), ocp.cost_linear),
-                h,
-                ca.jacobian(h, v),
-            ],
-        )
+        stage_out = [
+            zn - F,
+            ca.jacobian(F, v),
+            ca.mtimes(Jr.T, Jr),
+            ca.mtimes(Jr.T, r) + ca.vertcat(ca.DM.zeros(NZ), ocp.cost_linear),
+            h,
+            ca.jacobian(h, v),
+        ]
+        # the RK4 stages, the path rows at the nodes and their Jacobians rebuild the same
+        # subexpressions separately: merged, the stage is 73 k instead of 131 k instructions with
+        # the ring model (the compiled QP data 1.8 -> 1.2 ms), the same bits in casadi's virtual
+        # machine and within 2e-13 compiled (gcc fuses other multiply-adds)
+        stage = ca.Function("stage", [zs, us, zn, rs, cs, ds_], ca.cse(stage_out))
         rN = ocp.terminal(zs, rs, cs)
         JN = ca.jacobian(rN, zs)
         term = ca.Function("term", [zs, rs, cs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
