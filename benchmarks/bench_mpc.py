@@ -81,12 +81,15 @@ class DoMPCController:
         err = z[1] - math.pi - ref
         lterm = (
             s.w_heading * err**2
-            + s.w_db_for(ocp.prediction) * z[6] ** 2
+            + s.weight_for("w_db", ocp.prediction) * z[6] ** 2
             + s.w_tilt_rate * z[2] ** 2
-            + s.w_ddb * u[0] ** 2
+            + s.weight_for("w_ddb", ocp.prediction) * u[0] ** 2
             + W_SLACK * (u[1] + u[1] ** 2)
         )
-        mpc.set_objective(lterm=lterm, mterm=(s.w_heading + s.w_terminal) * err**2)
+        mpc.set_objective(
+            lterm=lterm,
+            mterm=(s.w_heading + s.weight_for("w_terminal", ocp.prediction)) * err**2,
+        )
         big = 1e20
         mpc.bounds["lower", "_x", "z"] = np.where(np.isfinite(ocp.z_lb), ocp.z_lb, -big)
         mpc.bounds["upper", "_x", "z"] = np.where(np.isfinite(ocp.z_ub), ocp.z_ub, big)

@@ -210,9 +210,9 @@ class HeadingOCP:
             [
                 ca.vertcat(
                     math.sqrt(s.w_heading) * count * (z[1] - math.pi - ref),
-                    math.sqrt(s.w_db_for(self.prediction)) * z[6],
+                    math.sqrt(s.weight_for("w_db", self.prediction)) * z[6],
                     math.sqrt(s.w_tilt_rate) * z[2],
-                    math.sqrt(s.w_ddb) * u[0],
+                    math.sqrt(s.weight_for("w_ddb", self.prediction)) * u[0],
                     math.sqrt(W_SLACK) * u[1],
                 )
             ],
@@ -220,10 +220,11 @@ class HeadingOCP:
             ["r"],
         )
         self.cost_linear = np.array([0.0, W_SLACK])  # the exact-penalty part, linear in the slack
+        w_terminal = s.weight_for("w_terminal", self.prediction)
         self.terminal = ca.Function(
             "terminal",
             [z, ref, count_in],
-            [math.sqrt(s.w_heading + s.w_terminal) * count * (z[1] - math.pi - ref)],
+            [math.sqrt(s.w_heading + w_terminal) * count * (z[1] - math.pi - ref)],
             ["z", "ref", "count"],
             ["r"],
         )

@@ -27,6 +27,8 @@ SLOPE_STARTS = ("measured", "scenario")
 QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
+#: the cost weights set apart for the ring prediction model (``ring_`` + name)
+RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb")
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
 #: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
 RATE_BOX = 10.0
@@ -140,6 +142,11 @@ class MPCSettings:
         gives step:−10 0.74° and 2.38° on the 10° ring, 1e-3 0.52° and 0.67°, 1e-2 0.44° and
         0.58° but N down to 9.9 N on step:+10, below N_min (docs/mpc.md).  The ring's own
         optimum moves b slowly too (|ḃ| ≤ 0.05 m/s on the nominal step:−10).
+      ring_w_terminal, ring_w_ddb: w_terminal and w_ddb with the ring prediction model (1/rad²,
+        s⁴/m²).  On the twin (goals' task, step:−10, robustness-table style) 10 and 1e-5 leave
+        half the initial heading rate at 1.69° (2.66 × the nominal 0.64°), 30 and 3e-5 give
+        1.02° (nominal 0.59°; the worst robustness row 1.32°, from 1.69°), 100 and 1e-4 0.69°
+        but the holds' nominal falls to 0.02° and 6 hold rows miss 2 × it (docs/mpc.md).
       track_from_s: the heading error counts in the cost at nodes from this time of the run (s)
         on, earlier nodes carry the regularisation only: a task that asks for the heading from a
         deadline on (the goals' RMS counts from GOAL_RMS_FROM_S = 2 s; the whole-run optimum of
@@ -231,6 +238,8 @@ class MPCSettings:
     w_db: float = 1e-4
     ring_w_db: float = 1e-3
     w_ddb: float = 1e-5
+    ring_w_terminal: float = 30.0
+    ring_w_ddb: float = 3e-5
     w_tilt_rate: float = 1e-5
     track_from_s: float = 0.0
     noise_pose_deg: float = 0.0
@@ -300,9 +309,11 @@ class MPCSettings:
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
         for name in (
             "w_terminal",
+            "ring_w_terminal",
             "w_db",
             "ring_w_db",
             "w_ddb",
+            "ring_w_ddb",
             "w_tilt_rate",
             "rti_damping",
             "rti_state_damping",
@@ -367,9 +378,12 @@ class MPCSettings:
         """The horizon (intervals) with the ``prediction`` model: ring_horizon for "ring"."""
         return self.ring_horizon if prediction == "ring" else self.horizon
 
-    def w_db_for(self, prediction: str) -> float:
-        """The weight on ḃ² with the ``prediction`` model: ring_w_db for "ring"."""
-        return self.ring_w_db if prediction == "ring" else self.w_db
+    def weight_for(self, name: str, prediction: str) -> float:
+        """The cost weight ``name`` (w_terminal, w_db or w_ddb) with the ``prediction`` model:
+        its ring_ twin for "ring"."""
+        if name not in RING_WEIGHTS:
+            raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
+        return getattr(self, f"ring_{name}" if prediction == "ring" else name)
 
     def lookahead(self, prediction: str = "cascade") -> float:
         """The prediction horizon in seconds (with the ``prediction`` model)."""
