@@ -267,7 +267,10 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     from cobra_casadi.control.model import NZ
     from cobra_casadi.control.solvers import RTISolver
 
-    s = MPCSettings(compile=False, horizon=8, ring_horizon=8, prediction=prediction)
+    # track from 0.2 s: the first nodes of a plan made at 0 s do not count, the rest do
+    s = MPCSettings(
+        compile=False, horizon=8, ring_horizon=8, prediction=prediction, track_from_s=0.2
+    )
     ocp = HeadingOCP(scenario, s)
     rti = RTISolver(ocp)
     rng = np.random.default_rng(3)
@@ -275,7 +278,7 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     w = ocp.initial_guess(z0) * (1 + 1e-3 * rng.standard_normal(ocp.nw))
     w[ocp.iu[3]] = [2.0, 0.05]  # an active slack: the linear penalty term counts
     p = ocp.params_vector(
-        z0 * (1 + 1e-3), np.radians(np.linspace(-2, -5, ocp.N + 1)), ocp.counts(2.5)
+        z0 * (1 + 1e-3), np.radians(np.linspace(-2, -5, ocp.N + 1)), ocp.counts(0.0)
     )
     H, g, A, lba, uba, lbx, ubx = (np.array(v.full()) for v in rti.qp_data(w, p, 0.0, 0.0))
     nlp, _, _, _ = ocp.nlp()
@@ -307,8 +310,16 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     for k in range(ocp.N):
         penalty[ocp.iu[k]] = ocp.cost_linear
     assert np.allclose(g.ravel(), 0.5 * grad + 0.5 * penalty, rtol=1e-12, atol=1e-12)
-    assert abs(grad[ocp.iu[3][1]]) > 1.0 and np.max(np.abs(grad[ocp.iz[6]])) > 1e-3
+    assert abs(grad[ocp.iu[3][1]]) > 1.0 and np.max(np.abs(grad[ocp.iz[:, 1]])) > 1e-3
+    counts = ocp.counts(0.0)
+    assert 0 < counts.sum() < ocp.N + 1  # both kinds of node in the plan
+    assert np.all(grad[ocp.iz[counts == 0, 1]] == 0.0)  # heading errors that do not count
+    # the state damping on θ, ψ, θ̇, ψ̇, φ̇ of every node
+    damped = np.diag(rti.qp_data(w, p, 0.0, 0.2)[0].full()) - np.diag(H)
+    assert np.allclose(damped[ocp.iz[:, :5]], 0.2) and np.allclose(damped[ocp.iz[:, 5:]], 0.0)
     assert np.array_equal(lbx.ravel()[:NZ], p[:NZ] - w[:NZ])
+    assert np.array_equal(ubx.ravel()[:NZ], p[:NZ] - w[:NZ])
+    assert np.array_equal(lbx.ravel()[NZ:], ocp.lbw[NZ:] - w[NZ:])
     assert np.array_equal(ubx.ravel()[NZ:], ocp.ubw[NZ:] - w[NZ:])
 
 
