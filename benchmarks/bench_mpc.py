@@ -82,7 +82,7 @@ class DoMPCController:
         lterm = (
             s.w_heading * err**2
             + s.weight_for("w_db", ocp.prediction) * z[6] ** 2
-            + s.w_tilt_rate * z[2] ** 2
+            + s.weight_for("w_tilt_rate", ocp.prediction) * z[2] ** 2
             + s.weight_for("w_ddb", ocp.prediction) * u[0] ** 2
             + W_SLACK * (u[1] + u[1] ** 2)
         )

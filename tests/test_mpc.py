@@ -423,6 +423,7 @@ def test_solver_failure_is_survived(scenario):
         ({"ring_w_db": -1e-3}, r"mpc.ring_w_db = -0.001 must be >= 0"),
         ({"ring_w_ddb": -1e-4}, r"mpc.ring_w_ddb = -0.0001 must be >= 0"),
         ({"ring_w_terminal": float("inf")}, r"mpc.ring_w_terminal = inf"),
+        ({"ring_w_tilt_rate": -1e-3}, r"mpc.ring_w_tilt_rate = -0.001 must be >= 0"),
         ({"disturbance_tau_s": -0.5}, r"mpc.disturbance_tau_s = -0.5 must be >= 0"),
         ({"disturbance_tau_s": float("nan")}, r"mpc.disturbance_tau_s = nan is not finite"),
     ],

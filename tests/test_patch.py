@@ -55,9 +55,9 @@ def _rollout(ocp, z0, inputs):
 
 def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
     """ḃ's residual is √w ḃ with w = ring_w_db in the ring model's OCP and w_db in the cascade
-    model's, b̈'s with ring_w_ddb and w_ddb, the last node's heading error with w_heading +
-    ring_w_terminal and w_heading + w_terminal: the ring's weights leave the cascade plant's
-    closed loop as it was."""
+    model's, b̈'s with ring_w_ddb and w_ddb, the tilt rate's with ring_w_tilt_rate and
+    w_tilt_rate, the last node's heading error with w_heading + ring_w_terminal and w_heading +
+    w_terminal: the ring's weights leave the cascade plant's closed loop as it was."""
     settings = MPCSettings(compile=False, horizon=20, ring_horizon=20, mass_model="angle")
     settings = dataclasses.replace(
         settings,
@@ -67,20 +67,24 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
         ring_w_ddb=3e-4,
         w_terminal=10.0,
         ring_w_terminal=70.0,
+        w_tilt_rate=2e-5,
+        ring_w_tilt_rate=5e-3,
     )
-    z = np.array([math.pi / 2, math.pi, 0.0, 0.0, 6.0, 0.2, 0.5])
-    for prediction, w_db, w_ddb, w_terminal in (
-        ("cascade", 1e-4, 2e-5, 10.0),
-        ("ring", 4e-3, 3e-4, 70.0),
+    z = np.array([math.pi / 2, math.pi, 0.3, 0.0, 6.0, 0.2, 0.5])
+    for prediction, w_db, w_ddb, w_terminal, w_tilt_rate in (
+        ("cascade", 1e-4, 2e-5, 10.0, 2e-5),
+        ("ring", 4e-3, 3e-4, 70.0, 5e-3),
     ):
         ocp = HeadingOCP(scenario, dataclasses.replace(settings, prediction=prediction))
         r = np.array(ocp.residual(z, [2.0, 0.0], 0.0, 1.0)).ravel()
         assert r[1] == pytest.approx(math.sqrt(w_db) * 0.5, rel=1e-12)
+        assert r[2] == pytest.approx(math.sqrt(w_tilt_rate) * 0.3, rel=1e-12)
         assert r[3] == pytest.approx(math.sqrt(w_ddb) * 2.0, rel=1e-12)
         assert r[0] == pytest.approx(0.0, abs=1e-12)  # on the reference: the heading's row is 0
         r_end = float(ocp.terminal(z, -0.1, 1.0))
         assert r_end == pytest.approx(math.sqrt(1.0 + w_terminal) * 0.1, rel=1e-12)
-    with pytest.raises(ValueError, match="weight 'w_heading'; valid: w_terminal, w_db, w_ddb"):
+    valid = "w_terminal, w_db, w_ddb, w_tilt_rate"
+    with pytest.raises(ValueError, match=f"weight 'w_heading'; valid: {valid}"):
         settings.weight_for("w_heading", "ring")
 
 

@@ -211,7 +211,7 @@ class HeadingOCP:
                 ca.vertcat(
                     math.sqrt(s.w_heading) * count * (z[1] - math.pi - ref),
                     math.sqrt(s.weight_for("w_db", self.prediction)) * z[6],
-                    math.sqrt(s.w_tilt_rate) * z[2],
+                    math.sqrt(s.weight_for("w_tilt_rate", self.prediction)) * z[2],
                     math.sqrt(s.weight_for("w_ddb", self.prediction)) * u[0],
                     math.sqrt(W_SLACK) * u[1],
                 )

@@ -28,7 +28,7 @@ QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
 #: the cost weights set apart for the ring prediction model (``ring_`` + name)
-RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb")
+RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb", "w_tilt_rate")
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
 #: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
 RATE_BOX = 10.0
@@ -147,6 +147,13 @@ class MPCSettings:
         half the initial heading rate at 1.69° (2.66 × the nominal 0.64°), 30 and 3e-5 give
         1.02° (nominal 0.59°; the worst robustness row 1.32°, from 1.69°), 100 and 1e-4 0.69°
         but the holds' nominal falls to 0.02° and 6 hold rows miss 2 × it (docs/mpc.md).
+      ring_w_tilt_rate: w_tilt_rate with the ring prediction model (s²/rad²).  A weight on the
+        ring's wobble: on the twin (same task) 1e-5 leaves 1.5 × the initial heading rate's
+        step:−10 at 1.32° (1.5-2.5° past the reference at 2-3 s, the tilt rate swinging at
+        ~4.5 Hz since the overshoot at 0.9 s); 3e-3 gives 0.31° and the worst step:−10 row
+        0.98° (from 1.32°), but 1.5 × the heading rate's hold at 0.45° (from 0.34°, 2.6 × its
+        nominal 0.17°), as every value from 1.5e-3 to 5e-3 leaves it at 0.41-0.46°
+        (docs/mpc.md).
       track_from_s: the heading error counts in the cost at nodes from this time of the run (s)
         on, earlier nodes carry the regularisation only: a task that asks for the heading from a
         deadline on (the goals' RMS counts from GOAL_RMS_FROM_S = 2 s; the whole-run optimum of
@@ -241,6 +248,7 @@ class MPCSettings:
     ring_w_terminal: float = 30.0
     ring_w_ddb: float = 3e-5
     w_tilt_rate: float = 1e-5
+    ring_w_tilt_rate: float = 3e-3
     track_from_s: float = 0.0
     noise_pose_deg: float = 0.0
     noise_rate: float = 0.0
@@ -315,6 +323,7 @@ class MPCSettings:
             "w_ddb",
             "ring_w_ddb",
             "w_tilt_rate",
+            "ring_w_tilt_rate",
             "rti_damping",
             "rti_state_damping",
             "qp_tol",
@@ -379,8 +388,8 @@ class MPCSettings:
         return self.ring_horizon if prediction == "ring" else self.horizon
 
     def weight_for(self, name: str, prediction: str) -> float:
-        """The cost weight ``name`` (w_terminal, w_db or w_ddb) with the ``prediction`` model:
-        its ring_ twin for "ring"."""
+        """The cost weight ``name`` (w_terminal, w_db, w_ddb or w_tilt_rate) with the
+        ``prediction`` model: its ring_ twin for "ring"."""
         if name not in RING_WEIGHTS:
             raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
         return getattr(self, f"ring_{name}" if prediction == "ring" else name)

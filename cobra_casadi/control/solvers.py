@@ -13,7 +13,6 @@ make_solver(ocp, name)  the solver of that name (settings.solver by default).
 from __future__ import annotations
 
 import enum
-import time
 import weakref
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
@@ -148,10 +147,8 @@ class RTISolver:
             ["w", "p", "damping", "state_damping"],
             ["h", "g", "a", "lba", "uba", "lbx", "ubx"],
         )
-        t0 = time.perf_counter()
         self.qp_data = compile_function(qp_data, cache_dir(s)) if s.compile else qp_data
         self.compiled = self.qp_data is not qp_data
-        self.build_s = time.perf_counter() - t0
         # HPIPM's own residual tolerances (~1e-8) made 29 of 120 QPs of a step:+10 run stop at the
         # iteration limit (87-200 iterations needed); at 1e-4 they converge in 13-21 to the same
         # cost
@@ -266,12 +263,10 @@ class NLPSolver:
     def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None):
         self.ocp, self.name = ocp, name
         max_iter = max_iter or ocp.settings.max_iter
-        t0 = time.perf_counter()
         cache = _NLP_SOLVERS.setdefault(ocp, {})
         if (name, max_iter) not in cache:
             cache[name, max_iter] = _nlpsol(ocp, name, max_iter)
         self.solver, self.lbg, self.ubg = cache[name, max_iter]
-        self.build_s = time.perf_counter() - t0
         self.lam_g = self.lam_x = None
         self.compiled = False
 
