@@ -316,14 +316,8 @@ class MPCSettings:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
         for name in (
-            "w_terminal",
-            "ring_w_terminal",
-            "w_db",
-            "ring_w_db",
-            "w_ddb",
-            "ring_w_ddb",
-            "w_tilt_rate",
-            "ring_w_tilt_rate",
+            # every weight beside its ring_ twin (the same order as listed by hand before)
+            *(n for weight in RING_WEIGHTS for n in (weight, f"ring_{weight}")),
             "rti_damping",
             "rti_state_damping",
             "qp_tol",
