@@ -6,8 +6,9 @@ run() prints, on the paper pair (impulse / no input, 4 s):
     <= 0.5 deg max, tilt <= 0.5 deg RMS, speed at 4 s within 1 %), its step against half its
     step (goals: heading <= 0.1 deg at 4 s, speed <= 0.5 %) and its cost (goal <= 5 s wall per
     simulated second), beside the baseline: PyBullet's own solver contact (today's ring);
-  * PyBullet's first-order convergence in the step (0.25 / 0.125 / 0.0625 ms against the twin)
-    and its cause, measured in free flight (no contact): the ellipse's spin decays;
+  * PyBullet's convergence in the step (twice, once and half the default against the twin), b
+    held near a circle (0.25 m) at the default step and twice it, and the cause of the first-order
+    error, measured in free flight (no contact): the ellipse's spin decays;
   * the twin's sensitivity table (v_c, w, r_s, N, c, k): heading, tilt, speed at 4 s, mean
     loaded elements, pivot torque of the patch;
   * the continuum sequence: N = 150 ... 4800 with k ∝ N³ (r_s = 0, v_c = 1e-4) against the
@@ -98,6 +99,29 @@ def _engines(pair, twins) -> None:
                 f"{b['rms']:.2f}°, {b['end']:+.2f}° at 4 s, speed {100 * b['speed']:+.1f} % (the "
                 "answer the converged ring replaces)"
             )
+
+
+def _held_near_a_circle(sc: Scenario) -> None:
+    """b held at 0.25 m, where a step too coarse keeps a tilt wobble going that the twin damps:
+    PyBullet at its default step and at twice it, against the twin."""
+    held = sc.with_updates({"input.b0": 0.25, "name": "held_0.25"})
+    twin = _run(held, **{"discrete.engine": "twin"})
+    step = held.discrete.step
+    rows = []
+    for factor in (2, 1):
+        pb = _run(held, **{"discrete.time_step": factor * step})
+        late = pb.t >= 1.0
+        d = _diff(pb, twin)
+        rows.append(
+            f"{factor * step * 1e3:.4g} ms: heading RMS {d['rms']:.3f}°, max {d['max']:.3f}°, "
+            f"tilt rate after 1 s {np.ptp(pb['tilt_rate'][late]):.3f} rad/s peak to peak"
+        )
+    late = twin.t >= 1.0
+    print(
+        f"  b held at 0.25 m (no input, {held.run.duration:g} s), PyBullet against the twin: "
+        + "; ".join(rows)
+        + f" (twin {np.ptp(twin['tilt_rate'][late]):.3f} rad/s)"
+    )
 
 
 def _free_flight() -> None:
@@ -198,6 +222,7 @@ def run() -> None:
         f"elements, {twin.stats['steps']} CVODES steps"
     )
     _engines(pair, twins)
+    _held_near_a_circle(pair["no input"])
     _free_flight()
     casc = simulate(sc.with_updates({"ring.mass_model": "angle"}))
     _twin_sensitivity(sc, twin, casc)

@@ -32,11 +32,12 @@ MIN_LAW_ELEMENTS = 2 * SETTINGS["contact_windows"][0] + 2
 #: box corners use the second window (cobra_derivation.discrete)
 MIN_BOX_ELEMENTS = 2 * SETTINGS["contact_windows"][1] + 2
 #: (time_step, solver_iterations, links_per_body) of each contact where the table leaves them
-#: unset (measured in docs/discrete.md): the paper's law on 6 welded bodies of 25 at 0.125 ms
-#: and 15 iterations (the welds need them to pass a contact force on within the step; PyBullet
-#: converges at first order in the step: 0.13 deg heading RMS from the twin at 0.125 ms, 1.2 deg
-#: at 0.25 ms); PyBullet's own contact at today's 1 ms, 60 iterations, 10 bodies of 15
-SOLVER_DEFAULTS = {"paper": (1.25e-4, 15, 25), "pybullet": (1.0e-3, 60, 15)}
+#: unset (measured in docs/discrete.md): the paper's law on 6 welded bodies of 25 at 0.0625 ms
+#: and 15 iterations. At 0.125 ms PyBullet converges on the paper's run (0.13 deg heading RMS
+#: from the twin) but not with b held near a circle: a tilt wobble the twin damps in 1 s keeps
+#: going, 0.5-0.9 deg RMS at b = 0.20-0.25 m with 30 or 60 iterations (2.3 deg at 0.23 m with
+#: 15); 0.0625 ms gives 0.008-0.12 deg. PyBullet's own contact: 1 ms, 60 iterations, 10 of 15.
+SOLVER_DEFAULTS = {"paper": (6.25e-5, 15, 25), "pybullet": (1.0e-3, 60, 15)}
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,7 @@ class DiscreteSettings:
 
     PyBullet engine
     ---------------
-    time_step: physics step (s), in (0, 0.01]; unset: 0.125 ms for contact = "paper", 1 ms
+    time_step: physics step (s), in (0, 0.01]; unset: 0.0625 ms for contact = "paper", 1 ms
         for contact = "pybullet".
     solver_iterations: constraint-solver iterations per step (1..1000); the motors and the welds
         between sub-hubs go through the solver (too few, and the welds let each sub-body answer

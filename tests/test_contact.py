@@ -214,4 +214,4 @@ def test_engine_specific_bounds():
         ValueError, match=r"friction = 20.0 must lie in \(0, 10\] with contact = 'pybullet'"
     ):
         DiscreteSettings(contact="pybullet", friction=20.0)
-    assert DiscreteSettings().step == 1.25e-4 and DiscreteSettings(contact="pybullet").step == 1e-3
+    assert DiscreteSettings().step == 6.25e-5 and DiscreteSettings(contact="pybullet").step == 1e-3

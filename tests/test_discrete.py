@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from paper import circle_straight, paper, short_scenario
+from paper import SCENARIOS, circle_straight, paper, short_scenario
 
 from cobra_casadi.cli import main as cli_main
 from cobra_casadi.discrete_settings import DiscreteSettings
@@ -297,6 +297,25 @@ def test_pybullet_on_the_paper_law_agrees_with_the_twin():
     assert np.mean(pybullet["normal_force"]) == pytest.approx(
         np.mean(twin["normal_force"]), rel=0.005
     )
+
+
+@pytest.mark.slow
+def test_pybullet_agrees_with_the_twin_with_b_held_near_a_circle():
+    """b held at 0.25 m (a = 0.26 m), where the ring rolls on three to four elements: at
+    0.125 ms PyBullet kept a tilt wobble going that the twin damps (1.5 s: heading 0.98° RMS,
+    1.9° at most from the twin, tilt rate swinging 0.30 rad/s peak to peak from 1 s against the
+    twin's 0.09); the default step follows the twin (0.07° RMS, 0.15° at most, 0.097 rad/s)."""
+    sc = Scenario.from_toml(SCENARIOS / "paper_no_input.toml").with_updates(
+        {"input.b0": 0.25, "run.duration": 1.5, "run.output_dt": 0.002}
+    )
+    pybullet = simulate_discrete(sc, progress=False)
+    twin = simulate_discrete(sc.with_updates({"discrete.engine": "twin"}), progress=False)
+    dh = pybullet["heading_deg"] - twin["heading_deg"]
+    assert np.sqrt(np.mean(dh**2)) < 0.15 and np.max(np.abs(dh)) < 0.3
+    assert np.sqrt(np.mean((pybullet["tilt_deg"] - twin["tilt_deg"]) ** 2)) < 0.1
+    late = pybullet["t"] >= 1.0
+    wobble, damped = np.ptp(pybullet["tilt_rate"][late]), np.ptp(twin["tilt_rate"][late])
+    assert wobble == pytest.approx(damped, rel=0.2)
 
 
 def test_pybullets_own_contact_stays_for_comparison():
