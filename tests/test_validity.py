@@ -342,7 +342,7 @@ def test_a_pybullet_compare_point(tmp_path):
     assert r["status"] == "ok" and res.runs == 4
     # 0.3 s from the common start: the PyBullet ring and the cascade model are still together
     assert 0 < r["heading_diff_max_deg"] < 2.0 and r["ring_min_normal_force_N"] > 0
-    assert (tmp_path / "VALIDITY.md").read_text().count("the PyBullet ring (step 0.000125 s") == 1
+    assert (tmp_path / "VALIDITY.md").read_text().count("the PyBullet ring (step 6.25e-05 s") == 1
 
 
 @pytest.mark.slow
