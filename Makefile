@@ -5,7 +5,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
 OUT ?= out
 
-.PHONY: all derive validate lint test test-fast bench mpc identify sweep-demo validity example clean
+.PHONY: all derive validate lint test test-fast bench mpc robustness-pybullet identify sweep-demo \
+	validity example clean
 
 all: validate
 
@@ -46,6 +47,12 @@ bench: derive
 ## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md
 mpc: derive
 	$(PY) -m cobra_casadi.control.demo --out $(OUT)/mpc
+
+## robustness-pybullet: make mpc's robustness table on the PyBullet ring (24 closed loops,
+## ~4 min each) -> $(OUT)/robustness-pybullet/REPORT.md
+robustness-pybullet: derive
+	$(PY) -m cobra_casadi.control.demo --plants '' --references '' --unreachable '' --no-reach \
+		--robustness-engine pybullet --out $(OUT)/robustness-pybullet
 
 ## identify: the patch term per slope, 84 twin runs + 16 closed loops -> generated/ring_patch.json
 identify: derive

@@ -267,8 +267,11 @@ def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):
 
 
 @pytest.mark.slow
-def test_full_size_paper_run_tracks_the_shape_and_stays_on_the_ground():
-    """The paper scenario on the default 150-element ring (what `make validate` runs)."""
+def test_full_size_paper_run_stays_on_the_ground_and_its_first_second_is_the_twin_s():
+    """The paper scenario on the default 150-element ring (what `make validate` runs) tracks the
+    shape and stays on the ground; and the same ring, start and law in two engines, PyBullet's
+    articulated bodies, motors and welds and the twin's one-body ODE, agree over the first
+    second (before the impulse at 2 s; one PyBullet run serves both checks)."""
     sc = paper()
     traj = simulate_discrete(sc, progress=False)
     assert traj.stats["elements"] == 150 and traj.stats["bodies"] == 6  # 25 elements per body
@@ -280,15 +283,11 @@ def test_full_size_paper_run_tracks_the_shape_and_stays_on_the_ground():
     assert np.mean(traj["normal_force"][1:]) == pytest.approx(weight, rel=0.02)
     assert traj["b"].max() == pytest.approx(0.25, abs=1e-3)
     assert traj["com_x"][-1] > 5.0  # rolled down the slope
-
-
-@pytest.mark.slow
-def test_pybullet_on_the_paper_law_agrees_with_the_twin():
-    """The same ring, start and law in two engines: PyBullet's articulated bodies, motors and
-    welds, and the twin's one-body ODE (the first second of the paper run)."""
-    sc = paper(**{"run.duration": 1.0})
-    pybullet = simulate_discrete(sc, progress=False)
     twin = simulate_discrete(sc.with_updates({"discrete.engine": "twin"}), progress=False)
+    names = ("t", "heading_deg", "tilt_deg", "speed", "contacts", "normal_force")
+    pybullet, twin = ({k: run[k][run["t"] <= 1.0 + 1e-9] for k in names} for run in (traj, twin))
+    np.testing.assert_allclose(pybullet["t"], twin["t"], rtol=0, atol=1e-9)
+    assert pybullet["t"][-1] == pytest.approx(1.0)
     dh = pybullet["heading_deg"] - twin["heading_deg"]
     assert np.sqrt(np.mean(dh**2)) < 0.1 and np.max(np.abs(dh)) < 0.2
     assert np.sqrt(np.mean((pybullet["tilt_deg"] - twin["tilt_deg"]) ** 2)) < 0.1
@@ -316,6 +315,33 @@ def test_pybullet_agrees_with_the_twin_with_b_held_near_a_circle():
     late = pybullet["t"] >= 1.0
     wobble, damped = np.ptp(pybullet["tilt_rate"][late]), np.ptp(twin["tilt_rate"][late])
     assert wobble == pytest.approx(damped, rel=0.2)
+
+
+@pytest.mark.slow
+def test_the_actuators_lose_the_shape_where_the_pointed_ends_need_more_than_max_force():
+    """An element swinging round the pointed end of the ellipse moves on r(s) with
+    r'' = a (1 − a²/b²): its actuator must pull it in with m_e (a³/b²) φ̇², 182 N on a flat
+    ring (b = 0.10 m) spinning at 30 rad/s.  With max_force 25 % above that the actuators track
+    the shape exactly; 20 % below it they fall centimetres behind within a few steps (what
+    mpc.actuator_force_frac keeps the controller away from, through the safety filter)."""
+    b, spin_rate = 0.10, 30.0
+    sc = Scenario.from_toml(SCENARIOS / "paper_no_input.toml")
+    cfg = sc.discrete
+    a = load_model().semi_axis_a(b, sc.ring.perimeter)[0]
+    end_load = (sc.ring.mass - cfg.hub_mass) / cfg.elements * a**3 / b**2 * spin_rate**2
+    assert end_load == pytest.approx(182.0, abs=1.0)
+    base = {
+        "input.b0": b,
+        "initial.spin_rate": spin_rate,
+        "run.duration": 0.05,
+        "run.output_dt": 0.005,
+    }
+    strong, weak = (
+        simulate_discrete(sc.with_updates({**base, "discrete.max_force": f * end_load}), False)
+        for f in (1.25, 0.8)
+    )
+    assert strong.stats["max_tracking_error_mm"] < 0.01
+    assert weak.stats["max_tracking_error_mm"] > 5.0
 
 
 def test_pybullets_own_contact_stays_for_comparison():

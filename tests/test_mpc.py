@@ -174,6 +174,32 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
     assert checked > 500
 
 
+def test_the_shape_floor_keeps_the_pointed_ends_within_the_actuators(model, scenario):
+    """shape_floor(φ̇) is the b at which an element's actuator pulls actuator_force_frac of
+    [discrete] max_force to swing the ring's pointed end round, m_e (a³/b²) φ̇² (closed form,
+    a from semi_axis_a); the band's bottom at the paper's spin, its top beyond all reach.  A
+    b̈ that would take b below it is braked; without the limit the same b̈ passes."""
+    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    cfg, lo, hi = scenario.discrete, *ocp.band
+    element_mass = (scenario.ring.mass - cfg.hub_mass) / cfg.elements
+    allowed = ocp.settings.actuator_force_frac * cfg.max_force
+    assert ocp.safety.shape_floor(2 * math.pi) == lo  # the paper's start: 2π rad/s
+    for spin_rate in (50.0, 60.0, 90.0):
+        b = ocp.safety.shape_floor(spin_rate)
+        a = model.semi_axis_a(b, scenario.ring.perimeter)[0]
+        assert lo < b < hi
+        assert element_mass * a**3 / b**2 * spin_rate**2 == pytest.approx(allowed, rel=1e-4)
+    assert ocp.safety.shape_floor(1e3) == hi
+    floor = ocp.safety.shape_floor(60.0)  # 0.127 m
+    z = z_from_x(scenario.initial_state(), floor + 0.006, -0.2)
+    z[4] = 60.0
+    u = ocp.safety.shape_safe(z, -1.0)  # b would end the interval 5 mm below the floor
+    tau = np.linspace(0, ocp.dt, 2001)
+    assert u > -1.0 and (z[5] + z[6] * tau + 0.5 * u * tau**2).min() >= floor - 1e-9
+    off = HeadingOCP(scenario, MPCSettings(actuator_force_frac=0.0, **FAST))
+    assert off.safety.shape_floor(60.0) == lo and off.safety.shape_safe(z, -1.0) == -1.0
+
+
 def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
     """A b̈ that drives N below N_min within the interval is replaced by the closest one that
     keeps N ≥ N_min and |F_t| ≤ μ N at every point, checked here independently with CVODES
@@ -547,6 +573,10 @@ def test_demo_writes_the_report(tmp_path):
     report = (out / "REPORT.md").read_text()
     assert "| cascade | cascade, arc | hold |" in report and "| step:+90@0.2 |" in report
     assert "## Robustness on the twin ring" in report and "| mass +20 % | hold |" in report
+    assert json.loads((out / "summary.json").read_text())["robustness_engine"] == "twin"
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(tmp_path / "bad"), "--robustness-engine", "bullet", "--quiet"])
+    assert exc.value.code == 2 and not (tmp_path / "bad").exists()
     assert (out / "cascade_stepplus90_at_0.2" / "heading.png").exists()
     assert main(["--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
     assert not (tmp_path / "bad").exists()

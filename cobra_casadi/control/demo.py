@@ -4,14 +4,17 @@ twin and PyBullet, the paper's contact law), each beside the uncontrolled plant,
     python -m cobra_casadi.control.demo --out out/mpc [--duration 6]
                                     [--plants cascade,twin,pybullet]
                                     [--references hold,step:+10,step:-10]
-                                    [--unreachable step:+90@1,step:-90@1] [--no-reach] [--quiet]
+                                    [--unreachable step:+90@1,step:-90@1] [--no-reach]
+                                    [--robustness hold,step:+10,step:-10]
+                                    [--robustness-engine twin] [--quiet]
 
 Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's initial shape
 b0 = 0.15 m) on the goals' task (``goal_task``: the heading counts from 2 s on), each into
 OUT/<plant>_<reference>/ (trajectory.csv, summary.json, figures; on the ring steered.gif, the
 steered ring beside the uncontrolled one), then runs the unreachable references on the cascade
-plant (reported as such, every constraint kept), the robustness table on the twin, measures the
-reachable heading range (1, 2, 4 s) and writes OUT/REPORT.md and OUT/summary.json.
+plant (reported as such, every constraint kept), the robustness table on the twin (or on
+PyBullet: ~4 min per row), measures the reachable heading range (1, 2, 4 s) and writes
+OUT/REPORT.md and OUT/summary.json.
 main(argv) runs it; report(...) writes the Markdown.
 """
 
@@ -48,7 +51,7 @@ def _folder(plant: str, ref: str) -> str:
     return f"{plant}_{name}"
 
 
-def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
+def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_engine="twin") -> str:
     """The demo's Markdown report: settings, reach, one line per run and the unreachable cases."""
     s = scenario.mpc
     lines = [
@@ -151,7 +154,7 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=()) -> str:
         lines.append("")
     if robust:
         lines += [
-            "## Robustness on the twin ring",
+            f"## Robustness on the {'twin' if robust_engine == 'twin' else 'PyBullet'} ring",
             "",
             "The plant perturbed, the controller built for the nominal scenario (its ring model "
             "identified on it); the noise is white, on the hub's measured pose and rates.",
@@ -212,7 +215,13 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--robustness",
         default="hold,step:+10,step:-10",
-        help="references of the robustness table on the twin ring ('' = none)",
+        help="references of the robustness table ('' = none)",
+    )
+    ap.add_argument(
+        "--robustness-engine",
+        default="twin",
+        choices=("twin", "pybullet"),
+        help="the discrete ring the robustness table runs on (pybullet: ~4 min per row)",
     )
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
@@ -250,7 +259,13 @@ def main(argv=None) -> int:
             )
             robust_refs = [r for r in args.robustness.split(",") if r]
             robust = (
-                run_robustness(scenario, robust_refs, args.duration, progress=not args.quiet)
+                run_robustness(
+                    scenario,
+                    robust_refs,
+                    args.duration,
+                    engine=args.robustness_engine,
+                    progress=not args.quiet,
+                )
                 if robust_refs
                 else []
             )
@@ -258,6 +273,7 @@ def main(argv=None) -> int:
                 tmp / "summary.json",
                 {
                     "robustness": robust,
+                    "robustness_engine": args.robustness_engine,
                     "runs": [{"plant": p, "reference": r, **s} for p, r, s in rows],
                     "unreachable": [
                         {"plant": "cascade", "reference": r, **s} for r, s in unreachable
@@ -266,7 +282,15 @@ def main(argv=None) -> int:
                 },
             )
             (tmp / "REPORT.md").write_text(
-                report(rows, reach, scenario, args.duration, unreachable, robust)
+                report(
+                    rows,
+                    reach,
+                    scenario,
+                    args.duration,
+                    unreachable,
+                    robust,
+                    args.robustness_engine,
+                )
             )
     except ValueError as exc:
         print(f"cobra_casadi.control.demo: error: {exc}", file=sys.stderr)

@@ -4,7 +4,8 @@ Public entry point
 ------------------
 SafetyFilter(ocp)   .safe_input(z, b̈) (b band, |ḃ|, and N ≥ N_min, |F_t| ≤ μ N at force_checks + 1
                     points of the interval on the prediction model), .shape_safe(z, b̈),
-                    .shape_excess(z, candidates), .force_margin(z, candidates).
+                    .shape_excess(z, candidates), .force_margin(z, candidates),
+                    .shape_floor(spin) (the band's bottom the actuators allow at that spin).
 
 The OCP's rows hold at its nodes and path_checks points per interval; the filter checks the
 b̈ about to be applied over its whole interval and applies the closest one that passes.
@@ -17,9 +18,10 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..model import load_model
 from .compile import cache_dir, compile_function
 from .model import NZ, full_x, rk4
-from .settings import FORCE_BISECTIONS, FORCE_GRID, SHAPE_GRID, SHAPE_TOL
+from .settings import ACTUATOR_GRID, FORCE_BISECTIONS, FORCE_GRID, SHAPE_GRID, SHAPE_TOL
 
 
 class SafetyFilter:
@@ -42,6 +44,36 @@ class SafetyFilter:
         self._force_functions = (
             {n: self._force_function(n) for n in (1, FORCE_GRID + 1)} if s.force_checks else {}
         )
+        # the radial force an element's actuator needs at the ring's pointed ends per unit φ̇²,
+        # m_e a³/b² (N s²): the elements there move on r(s) with r'' = a (1 − a²/b²), so their
+        # radial acceleration is r'' φ̇² − a φ̇² = −(a³/b²) φ̇²; it falls as b rises (a falls)
+        self._end_load = None
+        if s.actuator_force_frac > 0:
+            cfg = ocp.scenario.discrete
+            mass, perimeter = ocp.params[0], ocp.params[1]
+            b = np.linspace(*self.band, ACTUATOR_GRID)
+            a = np.array(
+                load_model().mapped("semi_axis_a", len(b))(
+                    b[None, :], np.full((1, len(b)), perimeter)
+                )[0]
+            ).ravel()
+            element_mass = (mass - cfg.hub_mass) / cfg.elements
+            self._end_load = (b, element_mass * a**3 / b**2, s.actuator_force_frac * cfg.max_force)
+
+    def shape_floor(self, spin: float) -> float:
+        """The lowest b (m) in the band whose pointed ends the actuators carry at spin rate
+        ``spin`` (rad/s): m_e (a³/b²) φ̇² ≤ actuator_force_frac · max_force; the band's top if
+        no b in it does, its bottom without the limit."""
+        lo, hi = self.band
+        if self._end_load is None:
+            return lo
+        b, load, allowed = self._end_load
+        w2 = float(spin) ** 2
+        if w2 * load[0] <= allowed:
+            return lo
+        if w2 * load[-1] > allowed:
+            return hi
+        return float(np.interp(allowed / w2, load[::-1], b[::-1]))
 
     def shape_safe(self, z, ddb: float) -> float:
         """The b̈ closest to ``ddb`` (to 0.03 m/s²) with |b̈| ≤ ddb_max that keeps b inside its
@@ -66,10 +98,11 @@ class SafetyFilter:
 
     def shape_excess(self, z, cand) -> np.ndarray:
         """How far (m or m/s) each b̈ in ``cand`` takes b out of its band over the interval, the
-        braking reach out of it at the end or |ḃ| beyond db_max; 0 where all hold."""
+        braking reach out of it at the end or |ḃ| beyond db_max; 0 where all hold.  The band's
+        bottom is ``shape_floor`` at the measured spin."""
         s, dt = self.settings, self.dt
         b, db = float(z[5]), float(z[6])
-        lo, hi = self.band
+        lo, hi = self.shape_floor(z[4]), self.band[1]
         cand = np.asarray(cand, dtype=float)
         b_end, db_end = b + db * dt + 0.5 * cand * dt**2, db + cand * dt
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -49,6 +49,8 @@ SHAPE_GRID = 2001
 #: bisection steps from the best of them toward the plan's (to ~0.02 m/s²)
 FORCE_GRID = 61
 FORCE_BISECTIONS = 6
+#: points over the b band of the actuators' end-load table behind SafetyFilter.shape_floor
+ACTUATOR_GRID = 2001
 #: IPOPT's options for the closed loop's NLP solves (ipopt solver, and the cold start of rti):
 #: the warm start needs small bound and multiplier pushes and a small initial barrier (the
 #: default mu_init 0.1 left good guesses for worse minima; docs/mpc.md); [mpc] ipopt_options
@@ -132,6 +134,14 @@ class MPCSettings:
       n_backoff_frac: the OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that
         the plant, between nodes and under model error, stays above N_min (constraint tightening).
       friction_mu: friction ratio |F_t| / N ≤ friction_mu (the discrete ring's μ is 5).
+      actuator_force_frac: the safety filter keeps b at or above the flattest shape whose
+        pointed ends an element's actuator can carry at the measured spin: the radial force
+        there, m_e (a³/b²) φ̇² (m_e the element's mass), at most this fraction of [discrete]
+        max_force (0 = no limit).  A flat ring rolling fast swings its ends round hard: on
+        PyBullet's 20° ring, step:+10, b came down to 0.106 m at φ̇ = 55 rad/s, that force
+        passed 500 N (the actuators' limit), they stopped tracking (error 0.2 mm → 19 mm in
+        70 ms) and the ring bounced off (tilt 41°, contact lost); the twin, whose shape is
+        kinematic, showed nothing.
       tilt_max_deg: |tilt| bound (degrees).
     Cost
       w_heading: weight on (heading − reference)² (1/rad²) at every node from track_from_s on;
@@ -239,6 +249,7 @@ class MPCSettings:
     n_min_frac: float = 0.2
     n_backoff_frac: float = 0.05
     friction_mu: float = 5.0
+    actuator_force_frac: float = 0.8
     tilt_max_deg: float = 45.0
     w_heading: float = 1.0
     w_terminal: float = 10.0
@@ -326,6 +337,7 @@ class MPCSettings:
             "time_limit_s",
             "rms_from_s",
             "friction_mu",
+            "actuator_force_frac",
             "noise_pose_deg",
             "noise_rate",
             "disturbance_tau_s",
