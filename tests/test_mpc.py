@@ -538,6 +538,29 @@ def test_cli_writes_outputs(tmp_path):
 
 
 @pytest.mark.slow
+def test_the_report_of_the_robustness_table_alone_names_its_engine(scenario):
+    """`make robustness-pybullet` runs no demo runs: the report has the PyBullet table and no
+    empty runs table or figures section."""
+    from cobra_casadi.control.demo import report
+
+    row = {
+        "case": "nominal",
+        "reference": "hold",
+        "rms_heading_error_after_2s_deg": 0.17,
+        "ratio_to_nominal": 1.0,
+        "max_abs_tilt_deg": 2.0,
+        "min_normal_force_N": 35.7,
+        "n_min_N": 11.37,
+        "sustained_lift_off_s": None,
+        "slope_estimate_final_deg": 15.0,
+        "fell": False,
+        "goal_met": True,
+    }
+    text = report([], [], scenario, 6.0, (), [row], "pybullet")
+    assert "## Robustness on the PyBullet ring" in text and "| nominal | hold | 0.17 |" in text
+    assert "| plant |" not in text and "## Figures" not in text
+
+
 def test_demo_writes_the_report(tmp_path):
     """``make mpc``'s module end to end on a short run: REPORT.md with both tables and figures."""
     from pathlib import Path

@@ -89,11 +89,14 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_en
         "same plant with b held at b0. Goal on the ring: RMS within "
         f"{RING_GOAL_RATIO:g} × the cascade plant's closed loop on the same reference.",
         "",
-        "| plant | prediction model | reference | RMS err after 2 s (deg) | uncontrolled | goal | "
-        "RMS after 1 s | final err | settling (s) | max abs tilt (deg) | min N (N) | N_min (N) | "
-        "violating samples | solve median / p90 / max (ms) | failures |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    if rows:  # `make robustness-pybullet` runs the robustness table alone
+        lines += [
+            "| plant | prediction model | reference | RMS err after 2 s (deg) | uncontrolled | "
+            "goal | RMS after 1 s | final err | settling (s) | max abs tilt (deg) | min N (N) | "
+            "N_min (N) | violating samples | solve median / p90 / max (ms) | failures |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
     cascade = {ref: summ for plant, ref, summ in rows if plant == "cascade"}
     for plant, ref, summ in rows:
         base = cascade.get(ref)
@@ -118,13 +121,14 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_en
             f"{summ['n_min_N']:.2f} | {viol} | {sm['median']:.2f} / {sm['p90']:.2f} / "
             f"{sm['max']:.2f} | {summ['solver_failures']} |"
         )
-    lines += [
-        "",
-        "Violating samples: plant samples (100 Hz) below N_min, above the friction ratio, beyond "
-        "the "
-        "tilt bound, outside the b band or beyond |ḃ| (and lift-off samples on the discrete ring).",
-        "",
-    ]
+    if rows:
+        lines += [
+            "",
+            "Violating samples: plant samples (100 Hz) below N_min, above the friction ratio, "
+            "beyond the tilt bound, outside the b band or beyond |ḃ| (and lift-off samples on the "
+            "discrete ring).",
+            "",
+        ]
     if unreachable:
         lines += [
             "## Unreachable references (cascade plant)",
@@ -176,8 +180,9 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_en
         for r in reach:
             lines.append(f"| {r['time_s']:.1f} | {r['min_deg']:+.2f} | {r['max_deg']:+.2f} |")
         lines.append("")
-    lines += ["## Figures", ""]
-    for plant, ref, _ in [*rows, *(("cascade", r, u) for r, u in unreachable)]:
+    figured = [*rows, *(("cascade", r, u) for r, u in unreachable)]
+    lines += ["## Figures", ""] if figured else []
+    for plant, ref, _ in figured:
         f = _folder(plant, ref)
         lines += [
             f"### {plant}, {ref}",
