@@ -141,7 +141,8 @@ class MPCSettings:
         PyBullet's 20° ring, step:+10, b came down to 0.106 m at φ̇ = 55 rad/s, that force
         passed 500 N (the actuators' limit), they stopped tracking (error 0.2 mm → 19 mm in
         70 ms) and the ring bounced off (tilt 41°, contact lost); the twin, whose shape is
-        kinematic, showed nothing.
+        kinematic, showed nothing.  0.8 leaves a margin for what the formula leaves out (the
+        element's share of the contact force, gravity, b̈, the spin's rise over an interval).
       tilt_max_deg: |tilt| bound (degrees).
     Cost
       w_heading: weight on (heading − reference)² (1/rad²) at every node from track_from_s on;
