@@ -537,7 +537,6 @@ def test_cli_writes_outputs(tmp_path):
     assert not (tmp_path / "bad").exists()
 
 
-@pytest.mark.slow
 def test_the_report_of_the_robustness_table_alone_names_its_engine(scenario):
     """`make robustness-pybullet` runs no demo runs: the report has the PyBullet table and no
     empty runs table or figures section."""
@@ -561,6 +560,7 @@ def test_the_report_of_the_robustness_table_alone_names_its_engine(scenario):
     assert "| plant |" not in text and "## Figures" not in text
 
 
+@pytest.mark.slow
 def test_demo_writes_the_report(tmp_path):
     """``make mpc``'s module end to end on a short run: REPORT.md with both tables and figures."""
     from pathlib import Path
