@@ -141,6 +141,10 @@ class DiscreteSettings:
             else SOLVER_DEFAULTS[self.contact][2]
         )
 
+    def element_mass(self, ring_mass: float) -> float:
+        """m_e (kg): one element's share of the ring's mass (kg) without the hub."""
+        return (ring_mass - self.hub_mass) / self.elements
+
     @property
     def law(self) -> list[float]:
         """[contact_stiffness, contact_damping, transition_width, friction, critical_velocity]."""

@@ -125,7 +125,7 @@ class DiscreteRing:
             self._contact_step = self.model.function(f"ring_contact_step_{kind}w{self.window}")
         self.alpha = math.radians(scenario.slope.angle_deg)
         self.gravity = GRAVITY * np.array([math.sin(self.alpha), 0.0, -math.cos(self.alpha)])
-        self.element_mass = (ring.mass - cfg.hub_mass) / self.n
+        self.element_mass = cfg.element_mass(ring.mass)
         self.beta = 2 * math.pi * np.arange(self.n) / self.n
         self.n_bodies = -(-self.n // cfg.body_size)
         # element i goes to body i % n_bodies, as link i // n_bodies

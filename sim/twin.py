@@ -316,7 +316,7 @@ class TwinRing:
         s = 2 * math.pi * np.arange(self.n) / self.n + self.x[2]
         _, dr_ds, dr_da, dr_db = ellipse_radius(s, r["a"], self.b)
         rdot = dr_ds * r["spin_rate"] + dr_da * r["da"] + dr_db * self.db
-        element = (self.scenario.ring.mass - self.settings.hub_mass) / self.n
+        element = self.settings.element_mass(self.scenario.ring.mass)
         v = self.x[6:9]
         return float(
             0.5 * self.scenario.ring.mass * v @ v

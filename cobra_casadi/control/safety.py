@@ -57,8 +57,8 @@ class SafetyFilter:
                     b[None, :], np.full((1, len(b)), perimeter)
                 )[0]
             ).ravel()
-            element_mass = (mass - cfg.hub_mass) / cfg.elements
-            self._end_load = (b, element_mass * a**3 / b**2, s.actuator_force_frac * cfg.max_force)
+            load = cfg.element_mass(mass) * a**3 / b**2
+            self._end_load = (b, load, s.actuator_force_frac * cfg.max_force)
 
     def shape_floor(self, spin: float) -> float:
         """The lowest b (m) in the band whose pointed ends the actuators carry at spin rate
