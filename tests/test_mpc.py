@@ -1,5 +1,6 @@
 """Heading NMPC (issue 5): OCP dynamics = generated Functions, closed loop, robustness, checks."""
 
+import dataclasses
 import json
 import math
 
@@ -343,6 +344,31 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     # the state damping on θ, ψ, θ̇, ψ̇, φ̇ of every node
     damped = np.diag(rti.qp_data(w, p, 0.0, 0.2)[0].full()) - np.diag(H)
     assert np.allclose(damped[ocp.iz[:, :5]], 0.2) and np.allclose(damped[ocp.iz[:, 5:]], 0.0)
+    # each prediction model's RTI step takes its own state damping: the step is the QP's with
+    # rti_state_damping (cascade) or ring_rti_state_damping (ring), not the other's
+    cascade_damping, ring_damping = 0.4, 0.05
+    if prediction == "ring":
+        own, other = ring_damping, cascade_damping
+    else:
+        own, other = cascade_damping, ring_damping
+    damped_rti = RTISolver(
+        HeadingOCP(
+            scenario,
+            dataclasses.replace(
+                s, rti_state_damping=cascade_damping, ring_rti_state_damping=ring_damping
+            ),
+        )
+    )
+    w_next, status, _ = damped_rti.iterate(w, p)
+    assert status == "ok"
+
+    def qp_step(state_damping):
+        Hd, gd, Ad, lbad, ubad, lbxd, ubxd = damped_rti.qp_data(w, p, s.rti_damping, state_damping)
+        sol = damped_rti.qp(h=Hd, g=gd, a=Ad, lba=lbad, uba=ubad, lbx=lbxd, ubx=ubxd)
+        return np.asarray(w) + np.array(sol["x"]).ravel()
+
+    assert np.array_equal(w_next, qp_step(own))
+    assert np.max(np.abs(qp_step(other) - w_next)) > 1e-6
     assert np.array_equal(lbx.ravel()[:NZ], p[:NZ] - w[:NZ])
     assert np.array_equal(ubx.ravel()[:NZ], p[:NZ] - w[:NZ])
     assert np.array_equal(lbx.ravel()[NZ:], ocp.lbw[NZ:] - w[NZ:])
@@ -442,6 +468,7 @@ def test_solver_failure_is_survived(scenario):
         ({"db_max": -1.0}, "db_max"),
         ({"bogus": 1}, "unknown key"),
         ({"rti_state_damping": -1.0}, "rti_state_damping"),
+        ({"ring_rti_state_damping": -1e-3}, r"mpc.ring_rti_state_damping = -0.001 must be >= 0"),
         ({"path_checks": 3}, "divide mpc.rk_steps"),
         ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
         ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),

@@ -83,7 +83,7 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
         assert r[0] == pytest.approx(0.0, abs=1e-12)  # on the reference: the heading's row is 0
         r_end = float(ocp.terminal(z, -0.1, 1.0))
         assert r_end == pytest.approx(math.sqrt(1.0 + w_terminal) * 0.1, rel=1e-12)
-    valid = "w_terminal, w_db, w_ddb, w_tilt_rate"
+    valid = "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping"
     with pytest.raises(ValueError, match=f"weight 'w_heading'; valid: {valid}"):
         settings.weight_for("w_heading", "ring")
 

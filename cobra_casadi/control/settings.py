@@ -27,8 +27,9 @@ SLOPE_STARTS = ("measured", "scenario")
 QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
-#: the cost weights set apart for the ring prediction model (``ring_`` + name)
-RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb", "w_tilt_rate")
+#: the cost weights, and the RTI's weight on the states' steps, set apart for the ring prediction
+#: model (``ring_`` + name)
+RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_state_damping")
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
 #: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
 RATE_BOX = 10.0
@@ -223,6 +224,14 @@ class MPCSettings:
       rti_state_damping: Levenberg-Marquardt weight on the steps of the tumbling states
         (θ, ψ, θ̇, ψ̇, φ̇) in each RTI QP (rad², rad²/s² units; 0 = none): a trust region against the
         large excursions a linearisation over a long horizon plans.
+      ring_rti_state_damping: rti_state_damping with the ring prediction model.  It sets how
+        fast the holds close their last fraction of a degree against half the heading rate's
+        step:−10.  On the twin (goals' task, the robustness table, 2026-12-23): 3e-2 holds the
+        nominal at 0.17° and 1.5 × the heading rate at 0.45° (2.6 ×, the table's one miss);
+        1e-3 0.21° and 0.19° but half the heading rate's step:−10 at 1.63° (3.2 ×, from
+        0.76°); 1e-4 0.06° and 0.08°, every hold ≤ 0.18° but three beyond 2 × that nominal;
+        0 the nominal step:+10's N at 9.6 N, below N_min.  The term on the spin is what slows
+        the holds (docs/mpc.md).
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
       cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
     Reporting
@@ -279,6 +288,7 @@ class MPCSettings:
     qp_tol: float = 1e-4
     rti_damping: float = 1e-2
     rti_state_damping: float = 3e-2
+    ring_rti_state_damping: float = 3e-2
     sqp_iterations: int = 1
     compile: bool = True
     cache_dir: str = ""
@@ -331,7 +341,6 @@ class MPCSettings:
             # every weight beside its ring_ twin (the same order as listed by hand before)
             *(n for weight in RING_WEIGHTS for n in (weight, f"ring_{weight}")),
             "rti_damping",
-            "rti_state_damping",
             "qp_tol",
             "ref_window_deg",
             "n_backoff_frac",
@@ -395,8 +404,8 @@ class MPCSettings:
         return self.ring_horizon if prediction == "ring" else self.horizon
 
     def weight_for(self, name: str, prediction: str) -> float:
-        """The cost weight ``name`` (w_terminal, w_db, w_ddb or w_tilt_rate) with the
-        ``prediction`` model: its ring_ twin for "ring"."""
+        """The weight ``name`` (w_terminal, w_db, w_ddb, w_tilt_rate or rti_state_damping)
+        with the ``prediction`` model: its ring_ twin for "ring"."""
         if name not in RING_WEIGHTS:
             raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
         return getattr(self, f"ring_{name}" if prediction == "ring" else name)

@@ -189,7 +189,8 @@ class RTISolver:
         """One Gauss-Newton SQP step from w: (w + dw, status text, |dw|∞)."""
         s = self.ocp.settings
         damping = s.rti_damping if damping is None else damping
-        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, s.rti_state_damping)
+        state_damping = s.weight_for("rti_state_damping", self.ocp.prediction)
+        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, state_damping)
         for qp in self.qps:
             sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
             stats = qp.stats()
