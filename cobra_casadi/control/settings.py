@@ -338,7 +338,7 @@ class MPCSettings:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
         for name in (
-            # every weight beside its ring_ twin (the same order as listed by hand before)
+            # every weight beside its ring_ twin
             *(n for weight in RING_WEIGHTS for n in (weight, f"ring_{weight}")),
             "rti_damping",
             "qp_tol",
