@@ -49,15 +49,14 @@ class SafetyFilter:
         # radial acceleration is r'' φ̇² − a φ̇² = −(a³/b²) φ̇²; it falls as b rises (a falls)
         self._end_load = None
         if s.actuator_force_frac > 0:
-            cfg = ocp.scenario.discrete
-            mass, perimeter = ocp.params[0], ocp.params[1]
+            cfg, ring = ocp.scenario.discrete, ocp.scenario.ring
             b = np.linspace(*self.band, ACTUATOR_GRID)
             a = np.array(
                 load_model().mapped("semi_axis_a", len(b))(
-                    b[None, :], np.full((1, len(b)), perimeter)
+                    b[None, :], np.full((1, len(b)), ring.perimeter)
                 )[0]
             ).ravel()
-            load = cfg.element_mass(mass) * a**3 / b**2
+            load = cfg.element_mass(ring.mass) * a**3 / b**2
             self._end_load = (b, load, s.actuator_force_frac * cfg.max_force)
 
     def shape_floor(self, spin: float) -> float:
