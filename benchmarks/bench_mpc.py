@@ -65,6 +65,7 @@ class DoMPCController:
         from cobra_casadi.control.settings import W_SLACK
 
         self.ocp, self.failures = ocp, 0
+        self.last_u = 0.0  # the jerk bound's last applied b̈, as the Controller's
         self.init = {"solve_ms": 0.0, "status": "not started"}
         s = ocp.settings
         model = do_mpc.model.Model("continuous", "SX")
@@ -117,6 +118,7 @@ class DoMPCController:
         self._ref = reference
         self.mpc.x0 = np.asarray(z0, dtype=float)
         self.mpc.u0 = np.zeros(2)
+        self.last_u = 0.0
         self.mpc.set_initial_guess()
         t = time.perf_counter()
         self.mpc.make_step(np.asarray(z0, dtype=float))  # the cold first solve, before the loop
@@ -141,7 +143,8 @@ class DoMPCController:
             )
         except Exception as exc:  # noqa: BLE001
             u, status = np.zeros(2), f"error:{type(exc).__name__}"
-        u0 = self.ocp.safety.safe_input(z, float(u[0]))
+        u0 = self.ocp.safety.safe_input(z, float(u[0]), self.last_u)
+        self.last_u = u0
         ms = (time.perf_counter() - t0) * 1e3  # as ours: the solve and the safety filter
         if status != "ok":
             self.failures += 1

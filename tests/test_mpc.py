@@ -201,6 +201,58 @@ def test_the_shape_floor_keeps_the_pointed_ends_within_the_actuators(model, scen
     assert off.safety.shape_floor(60.0) == lo and off.safety.shape_safe(z, -1.0) == -1.0
 
 
+def test_jerk_bound_clips_the_applied_input_and_yields_to_the_band(scenario):
+    """With the last applied b̈ given, the filter moves b̈ by at most jerk_max · dt (here 2 m/s²)
+    toward the plan's; without it (the first interval) or with jerk_max = 0 the plan's b̈ passes.
+    Where only braking past that bound keeps b in its band, the band wins."""
+    ocp = HeadingOCP(scenario, MPCSettings(jerk_max=40.0, **FAST))
+    step = 40.0 * ocp.dt
+    assert step == pytest.approx(2.0)
+    z = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)  # b = 0.15 m at rest
+    assert ocp.safety.safe_input(z, 5.0, last=0.0) == step
+    assert ocp.safety.safe_input(z, -5.0, last=1.0) == 1.0 - step
+    assert ocp.safety.safe_input(z, 1.5, last=0.0) == 1.5  # within the bound: unchanged
+    assert ocp.safety.safe_input(z, 5.0) == 5.0
+    off = HeadingOCP(scenario, MPCSettings(**FAST))
+    assert off.safety.jerk_step == 0.0 and off.safety.safe_input(z, 5.0, last=0.0) == 5.0
+    # b 2 cm below the band's top rising at 0.3 m/s: with b̈ = +3 (the bound from +5) full
+    # braking from the interval's end would stop 19 mm past the top; b̈ = -1 m/s² keeps it in
+    z_top = z_from_x(scenario.initial_state(), ocp.band[1] - 0.02, 0.3)
+    u = ocp.safety.safe_input(z_top, 5.0, last=5.0)
+    assert u == pytest.approx(-1.0, abs=0.01) and ocp.safety.shape_excess(z_top, [u])[0] <= 1e-9
+    assert ocp.safety.shape_excess(z_top, [5.0 - step])[0] > 0.015
+
+
+def test_controller_bounds_the_jerk_of_what_it_applies(scenario):
+    """The Controller hands the filter the b̈ it applied last (0 before the first interval), on
+    ok and on fallback steps: plans whose first b̈ swings between ±5 m/s² are applied at most
+    2 m/s² apart (jerk_max 40 m/s³), the first 2 m/s² from 0."""
+    s = MPCSettings(jerk_max=40.0, **SHORT)
+    ctrl = Controller(HeadingOCP(scenario, s))
+    real = ctrl.solver.solve
+    calls = {"n": 0}
+
+    def swinging(w, p):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            return SolveResult(w, SolverStatus.FAILED, "injected:nan")
+        result = real(w, p)
+        iterate = result.iterate.copy()
+        # +5, -5, -5, +5, ...: the applied b̈ swings about 0, so ḃ stays inside its bound
+        iterate[ctrl.ocp.iu[0, 0]] = 5.0 if calls["n"] % 4 in (0, 1) else -5.0
+        return SolveResult(iterate, result.status, result.detail, result.info)
+
+    ctrl.solver.solve = swinging
+    res = run_closed_loop(
+        scenario, "hold", settings=s, duration=0.5, progress=False, controller=ctrl
+    )
+    u, planned = np.asarray(res.steps["u"]), np.asarray(res.steps["planned_u"])
+    assert res.summary["solver_failures"] == 1 and len(u) == 10
+    assert list(planned[:5]) == [5.0, -5.0, -5.0, 5.0, 5.0]
+    assert u[:5] == pytest.approx([2.0, 0.0, -2.0, 0.0, 2.0], abs=1e-12)
+    assert np.abs(np.diff(u)).max() <= 2.0 + 1e-12  # the fallback step (the sixth) too
+
+
 def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
     """A b̈ that drives N below N_min within the interval is replaced by the closest one that
     keeps N ≥ N_min and |F_t| ≤ μ N at every point, checked here independently with CVODES
@@ -469,6 +521,8 @@ def test_solver_failure_is_survived(scenario):
         ({"bogus": 1}, "unknown key"),
         ({"rti_state_damping": -1.0}, "rti_state_damping"),
         ({"ring_rti_state_damping": -1e-3}, r"mpc.ring_rti_state_damping = -0.001 must be >= 0"),
+        ({"jerk_max": -1.0}, r"mpc.jerk_max = -1.0 must be >= 0"),
+        ({"ring_jerk_max": float("nan")}, r"mpc.ring_jerk_max = nan"),
         ({"path_checks": 3}, "divide mpc.rk_steps"),
         ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
         ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),

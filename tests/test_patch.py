@@ -57,7 +57,8 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
     """ḃ's residual is √w ḃ with w = ring_w_db in the ring model's OCP and w_db in the cascade
     model's, b̈'s with ring_w_ddb and w_ddb, the tilt rate's with ring_w_tilt_rate and
     w_tilt_rate, the last node's heading error with w_heading + ring_w_terminal and w_heading +
-    w_terminal: the ring's weights leave the cascade plant's closed loop as it was."""
+    w_terminal, the safety filter's jerk bound with ring_jerk_max and jerk_max: the ring's
+    weights leave the cascade plant's closed loop as it was."""
     settings = MPCSettings(compile=False, horizon=20, ring_horizon=20, mass_model="angle")
     settings = dataclasses.replace(
         settings,
@@ -69,11 +70,13 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
         ring_w_terminal=70.0,
         w_tilt_rate=2e-5,
         ring_w_tilt_rate=5e-3,
+        jerk_max=20.0,
+        ring_jerk_max=60.0,
     )
     z = np.array([math.pi / 2, math.pi, 0.3, 0.0, 6.0, 0.2, 0.5])
-    for prediction, w_db, w_ddb, w_terminal, w_tilt_rate in (
-        ("cascade", 1e-4, 2e-5, 10.0, 2e-5),
-        ("ring", 4e-3, 3e-4, 70.0, 5e-3),
+    for prediction, w_db, w_ddb, w_terminal, w_tilt_rate, jerk in (
+        ("cascade", 1e-4, 2e-5, 10.0, 2e-5, 20.0),
+        ("ring", 4e-3, 3e-4, 70.0, 5e-3, 60.0),
     ):
         ocp = HeadingOCP(scenario, dataclasses.replace(settings, prediction=prediction))
         r = np.array(ocp.residual(z, [2.0, 0.0], 0.0, 1.0)).ravel()
@@ -83,7 +86,8 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
         assert r[0] == pytest.approx(0.0, abs=1e-12)  # on the reference: the heading's row is 0
         r_end = float(ocp.terminal(z, -0.1, 1.0))
         assert r_end == pytest.approx(math.sqrt(1.0 + w_terminal) * 0.1, rel=1e-12)
-    valid = "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping"
+        assert ocp.safety.jerk_step == pytest.approx(jerk * ocp.dt, rel=1e-12)
+    valid = "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping, jerk_max"
     with pytest.raises(ValueError, match=f"weight 'w_heading'; valid: {valid}"):
         settings.weight_for("w_heading", "ring")
 
@@ -356,6 +360,36 @@ def test_robustness_perturbs_the_plant_only(scenario):
     assert rows[0]["ratio_to_nominal"] == 1.0 and len(set(rms)) == 3
     assert all(not r["fell"] for r in rows)
     assert len(robustness_table(rows)) == 2 + len(rows)
+
+
+@pytest.mark.slow
+def test_the_jerk_bound_keeps_the_normal_force_on_the_steep_step(scenario):
+    """The robustness row whose plans drove the twin's N lowest: step:+10 on a 20° slope under
+    the nominal controller.  Without the jerk bound (ring_jerk_max 0) its b̈ ran bang-bang near
+    the band's top from 1 to 3 s and the 10 ms-mean N fell to 7.6 N at 2.6 s (N_min 11.4 N;
+    6 s, compiled, 2026-12-24); with the default bound every applied b̈ is within 5 m/s² of the
+    last and N stays above N_min (13.4 N at 2.9 s)."""
+    from cobra_casadi.control import Controller, goal_task
+    from cobra_casadi.control.robustness import _plant_scenario
+
+    nominal = goal_task(scenario).with_updates({"mpc.compile": False}).with_engine("twin")
+    settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
+    assert settings.ring_jerk_max == 100.0
+    ocp = HeadingOCP(nominal, settings)
+    res = run_closed_loop(
+        _plant_scenario(nominal, {"slope.angle_deg": 20.0}),
+        "step:+10",
+        "discrete",
+        settings=settings,
+        duration=3.2,
+        progress=False,
+        controller=Controller(ocp),
+        uncontrolled=False,
+    )
+    u = np.asarray(res.steps["u"])
+    assert np.abs(np.diff(u)).max() <= 5.0 + 1e-12 and np.abs(u).max() > 4.0
+    s = res.summary
+    assert s["min_normal_force_N"] >= s["n_min_N"] and s["sustained_lift_off_s"] is None
 
 
 @pytest.mark.slow

@@ -160,7 +160,9 @@ class Controller:
         plan = guess if fallback else w  # on failure: the shifted previous plan
         planned_u = float(ocp.split(plan)[1][0, 0])
         planned_u = planned_u if math.isfinite(planned_u) else 0.0
-        u = ocp.safety.safe_input(z, planned_u)
+        # the jerk bound's last input: b̈ = 0 before the first interval (the shape starts at rest)
+        last = 0.0 if self.u_applied is None else self.u_applied
+        u = ocp.safety.safe_input(z, planned_u, last)
         self.u_applied = u
         # measurement to applied input: the solve and the safety filter (what follows prepares
         # the next step, after the input is out)

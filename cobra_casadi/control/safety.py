@@ -2,8 +2,9 @@
 
 Public entry point
 ------------------
-SafetyFilter(ocp)   .safe_input(z, b̈) (b band, |ḃ|, and N ≥ N_min, |F_t| ≤ μ N at force_checks + 1
-                    points of the interval on the prediction model), .shape_safe(z, b̈),
+SafetyFilter(ocp)   .safe_input(z, b̈, last=None) (the jerk bound from the last applied b̈,
+                    b band, |ḃ|, and N ≥ N_min, |F_t| ≤ μ N at force_checks + 1 points of the
+                    interval on the prediction model), .shape_safe(z, b̈),
                     .shape_excess(z, candidates), .force_margin(z, candidates),
                     .shape_floor(spin) (the band's bottom the actuators allow at that spin).
 
@@ -30,6 +31,8 @@ class SafetyFilter:
     def __init__(self, ocp):
         self.settings = s = ocp.settings
         self.band, self.n_min, self.dt = ocp.band, ocp.n_min, ocp.dt
+        #: the largest change of the applied b̈ from one interval to the next (m/s²; 0 = none)
+        self.jerk_step = s.weight_for("jerk_max", ocp.prediction) * ocp.dt
         # the filter's model: RK4 substeps of dt/force_checks and the contact forces
         zf, uf = ca.SX.sym("z", NZ), ca.SX.sym("u")
         self.rk4 = ca.Function(
@@ -160,12 +163,18 @@ class SafetyFilter:
         shape_ok = excess <= SHAPE_TOL
         return shape_ok & (margin >= 0), shape_ok, excess, margin
 
-    def safe_input(self, z, ddb: float) -> float:
-        """The input actually applied: the b̈ closest to ``ddb`` (to ~0.02 m/s²) that passes
-        shape_safe's checks and keeps, on the prediction model over the whole interval
-        (force_checks + 1 points), N ≥ N_min and |F_t| ≤ μ N: a safety filter behind the OCP,
-        whose rows hold at path_checks points per interval only.  ``ddb`` itself when it
-        passes.  If no b̈ passes: the shape-safe one with the largest force margin."""
+    def safe_input(self, z, ddb: float, last: float | None = None) -> float:
+        """The input actually applied.  ``ddb`` (the plan's b̈, m/s²) is first clipped to
+        last ± jerk_step (the jerk bound; ``last`` is the b̈ applied over the previous interval,
+        None for no bound): the ring model overestimates N after a jump of b̈.  Then the b̈
+        closest to it (to ~0.02 m/s²) that passes shape_safe's checks and keeps, on the
+        prediction model over the whole interval (force_checks + 1 points), N ≥ N_min and
+        |F_t| ≤ μ N: a safety filter behind the OCP, whose rows hold at path_checks points per
+        interval only.  The clipped b̈ itself when it passes.  If no b̈ passes: the shape-safe
+        one with the largest force margin.  Where the clipped b̈ fails, the b̈ that passes may
+        lie outside the jerk bound: the checks come first."""
+        if last is not None and self.jerk_step > 0:
+            ddb = min(max(ddb, last - self.jerk_step), last + self.jerk_step)
         u = self.shape_safe(z, ddb)
         if self.settings.force_checks == 0 or self.force_margin(z, [u]).min() >= 0:
             return u

@@ -27,9 +27,9 @@ SLOPE_STARTS = ("measured", "scenario")
 QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
-#: the cost weights, and the RTI's weight on the states' steps, set apart for the ring prediction
-#: model (``ring_`` + name)
-RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_state_damping")
+#: the cost weights, the RTI's weight on the states' steps and the applied input's jerk bound, set
+#: apart for the ring prediction model (``ring_`` + name)
+RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_state_damping", "jerk_max")
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
 #: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
 RATE_BOX = 10.0
@@ -131,6 +131,18 @@ class MPCSettings:
       ddb_max: |b̈| bound (m/s²), the input, 5: the paper's input peaks at 5.0 m/s²; at
         10 m/s² the twin's 10 ms-mean normal force fell to 2 N on both steps (the first ring
         model, N = 100; docs/mpc.md).
+      jerk_max: bound on the applied b̈'s change from one interval to the next, |Δb̈| ≤
+        jerk_max · control_dt (m/s³; 0 = none), from b̈ = 0 before the first interval.  The
+        safety filter clips the plan's b̈ to it before its own checks; where the clipped b̈
+        fails them, the b̈ that passes may lie outside the bound.  The OCP does not see it.
+      ring_jerk_max: jerk_max with the ring prediction model, 100 (5 m/s² per 50 ms, half the
+        b̈ range).  Without it the plans' b̈ runs bang-bang (±5 m/s², ~5 Hz) near the band's top
+        on step:+10, the ring model's N is optimistic after a jump of b̈ (by 17 N after jumps
+        above 6 m/s²), and the twin's N fell to 7.6 N on the 20° slope (N_min 11.4 N).  With
+        it (twin, goals' task, the robustness table, 2026-12-24): every row's N ≥ 13.4 N, the
+        step:+10 rows up to 0.28° worse (9.07 → 9.35° on the 10° slope), the holds and
+        step:−10 rows unchanged (the bound does not bind there); 80 gave N ≥ 16.1 N but step:+10
+        up to 0.55° worse (docs/mpc.md).
       n_min_frac: normal force N ≥ n_min_frac · m g cos α (must be in [0, 1)).
       n_backoff_frac: the OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that
         the plant, between nodes and under model error, stays above N_min (constraint tightening).
@@ -256,6 +268,8 @@ class MPCSettings:
     b_max_frac: float = 0.75
     db_max: float = 0.5
     ddb_max: float = 5.0
+    jerk_max: float = 0.0
+    ring_jerk_max: float = 100.0
     n_min_frac: float = 0.2
     n_backoff_frac: float = 0.05
     friction_mu: float = 5.0
@@ -404,8 +418,8 @@ class MPCSettings:
         return self.ring_horizon if prediction == "ring" else self.horizon
 
     def weight_for(self, name: str, prediction: str) -> float:
-        """The weight ``name`` (w_terminal, w_db, w_ddb, w_tilt_rate or rti_state_damping)
-        with the ``prediction`` model: its ring_ twin for "ring"."""
+        """The weight ``name`` (w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping or
+        jerk_max) with the ``prediction`` model: its ring_ twin for "ring"."""
         if name not in RING_WEIGHTS:
             raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
         return getattr(self, f"ring_{name}" if prediction == "ring" else name)
