@@ -421,6 +421,34 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
 
     assert np.array_equal(w_next, qp_step(own))
     assert np.max(np.abs(qp_step(other) - w_next)) > 1e-6
+    # the adaptive trust region: the trial QP's step (its own model's rti_trial_damping) when
+    # no node's spin moves by more than its own rti_spin_step_max, else the step above
+    own_trial, other_trial = (1e-3, 0.02) if prediction == "ring" else (0.02, 1e-3)
+    tiny, huge = 1e-12, 1e6
+
+    def trial_settings(own_max, other_max):
+        cascade_max, ring_max = (
+            (other_max, own_max) if prediction == "ring" else (own_max, other_max)
+        )
+        return dataclasses.replace(
+            damped_rti.ocp.settings,
+            rti_trial_damping=own_trial if prediction == "cascade" else other_trial,
+            ring_rti_trial_damping=own_trial if prediction == "ring" else other_trial,
+            rti_spin_step_max=cascade_max,
+            ring_rti_spin_step_max=ring_max,
+        )
+
+    heavy = damped_rti.ocp.settings
+    damped_rti.ocp.settings = trial_settings(tiny, huge)  # its own bound rejects the trial
+    assert np.array_equal(damped_rti.iterate(w, p)[0], qp_step(own))
+    damped_rti.ocp.settings = trial_settings(huge, tiny)  # its own bound takes it
+    w_trial, status, _ = damped_rti.iterate(w, p)
+    assert status == "ok" and np.array_equal(w_trial, qp_step(own_trial))
+    assert np.max(np.abs(qp_step(other_trial) - w_trial)) > 1e-6
+    assert np.max(np.abs(w_trial - w_next)) > 1e-6
+    spin = (w_trial - w)[ocp.iz[: ocp.N, 4]]
+    assert np.max(np.abs(spin)) > 1e-6  # the tiny bound had something to reject
+    damped_rti.ocp.settings = heavy
     assert np.array_equal(lbx.ravel()[:NZ], p[:NZ] - w[:NZ])
     assert np.array_equal(ubx.ravel()[:NZ], p[:NZ] - w[:NZ])
     assert np.array_equal(lbx.ravel()[NZ:], ocp.lbw[NZ:] - w[NZ:])

@@ -87,7 +87,10 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
         r_end = float(ocp.terminal(z, -0.1, 1.0))
         assert r_end == pytest.approx(math.sqrt(1.0 + w_terminal) * 0.1, rel=1e-12)
         assert ocp.safety.jerk_step == pytest.approx(jerk * ocp.dt, rel=1e-12)
-    valid = "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping, jerk_max"
+    valid = (
+        "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping, rti_trial_damping, "
+        "rti_spin_step_max, jerk_max"
+    )
     with pytest.raises(ValueError, match=f"weight 'w_heading'; valid: {valid}"):
         settings.weight_for("w_heading", "ring")
 

@@ -27,9 +27,18 @@ SLOPE_STARTS = ("measured", "scenario")
 QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
-#: the cost weights, the RTI's weight on the states' steps and the applied input's jerk bound, set
-#: apart for the ring prediction model (``ring_`` + name)
-RING_WEIGHTS = ("w_terminal", "w_db", "w_ddb", "w_tilt_rate", "rti_state_damping", "jerk_max")
+#: the cost weights, the RTI's weights on the states' steps (and its trial's) and the applied
+#: input's jerk bound, set apart for the ring prediction model (``ring_`` + name)
+RING_WEIGHTS = (
+    "w_terminal",
+    "w_db",
+    "w_ddb",
+    "w_tilt_rate",
+    "rti_state_damping",
+    "rti_trial_damping",
+    "rti_spin_step_max",
+    "jerk_max",
+)
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
 #: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
 RATE_BOX = 10.0
@@ -244,6 +253,16 @@ class MPCSettings:
         0.76°); 1e-4 0.06° and 0.08°, every hold ≤ 0.18° but three beyond 2 × that nominal;
         0 the nominal step:+10's N at 9.6 N, below N_min.  The term on the spin is what slows
         the holds (docs/mpc.md).
+      rti_spin_step_max, rti_trial_damping: an adaptive trust region (rad/s, rad²/s²-units as
+        rti_state_damping; 0 = off, the default).  Each step first solves the QP with the
+        lighter state damping rti_trial_damping and takes its step unless it moves some node's
+        spin φ̇ by more than rti_spin_step_max; then the QP with rti_state_damping.
+      ring_rti_spin_step_max, ring_rti_trial_damping: the same with the ring model.  On the
+        twin (goals' task, the robustness table, 2026-12-24, one-off) 0.3 and 5e-4 met all 24
+        rows within 2 × (1.5 × the heading rate's hold 0.11°, from 0.45°; worst hold 0.26°,
+        worst step:−10 1.05°, no N below N_min).  Off by default for its solve time: the
+        second QP, on a third of the steps, took step:−10's median from 3.8 to 6.9 ms (the
+        goal 5 ms; docs/mpc.md).
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
       cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
     Reporting
@@ -303,6 +322,10 @@ class MPCSettings:
     rti_damping: float = 1e-2
     rti_state_damping: float = 3e-2
     ring_rti_state_damping: float = 3e-2
+    rti_trial_damping: float = 5e-4
+    ring_rti_trial_damping: float = 5e-4
+    rti_spin_step_max: float = 0.0
+    ring_rti_spin_step_max: float = 0.0
     sqp_iterations: int = 1
     compile: bool = True
     cache_dir: str = ""
@@ -418,8 +441,8 @@ class MPCSettings:
         return self.ring_horizon if prediction == "ring" else self.horizon
 
     def weight_for(self, name: str, prediction: str) -> float:
-        """The weight ``name`` (w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping or
-        jerk_max) with the ``prediction`` model: its ring_ twin for "ring"."""
+        """The weight ``name`` (one of RING_WEIGHTS) with the ``prediction`` model: its ring_
+        twin for "ring"."""
         if name not in RING_WEIGHTS:
             raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
         return getattr(self, f"ring_{name}" if prediction == "ring" else name)

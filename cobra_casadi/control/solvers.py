@@ -186,28 +186,34 @@ class RTISolver:
             self.qps = [self.qp]
 
     def iterate(self, w, p, damping=None):
-        """One Gauss-Newton SQP step from w: (w + dw, status text, |dw|∞)."""
-        s = self.ocp.settings
+        """One Gauss-Newton SQP step from w: (w + dw, status text, |dw|∞).  With
+        rti_spin_step_max > 0 the QP with the lighter rti_trial_damping on the states is tried
+        first, and its step taken unless it moves some node's spin by more than that."""
+        s, prediction = self.ocp.settings, self.ocp.prediction
         damping = s.rti_damping if damping is None else damping
-        state_damping = s.weight_for("rti_state_damping", self.ocp.prediction)
+        spin_max = s.weight_for("rti_spin_step_max", prediction)
+        if spin_max > 0:
+            dw, _ = self._qp_step(w, p, damping, s.weight_for("rti_trial_damping", prediction))
+            if dw is not None:
+                spin = dw[: self.ocp.N * (NZ + NU)].reshape(self.ocp.N, NZ + NU)[:, 4]
+                if np.max(np.abs(spin)) <= spin_max:
+                    return np.asarray(w) + dw, "ok", float(np.max(np.abs(dw)))
+        dw, stats = self._qp_step(w, p, damping, s.weight_for("rti_state_damping", prediction))
+        if dw is None:
+            code = stats.get("return_status")
+            return np.asarray(w), f"qp:{HPIPM_STATUS.get(code, code)}", np.inf
+        return np.asarray(w) + dw, "ok", float(np.max(np.abs(dw)))
+
+    def _qp_step(self, w, p, damping, state_damping):
+        """The QP's step dw from w (None if HPIPM fails in both modes) and its last stats."""
         H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, state_damping)
         for qp in self.qps:
             sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
             stats = qp.stats()
             dw = np.array(sol["x"]).ravel()
-            ok = bool(stats.get("success", False)) and np.all(np.isfinite(dw))
-            if ok:
-                break
-        status = (
-            "ok"
-            if ok
-            else f"qp:{HPIPM_STATUS.get(stats.get('return_status'), stats.get('return_status'))}"
-        )
-        return (
-            (np.asarray(w) + dw if ok else np.asarray(w)),
-            status,
-            float(np.max(np.abs(dw))) if ok else np.inf,
-        )
+            if bool(stats.get("success", False)) and np.all(np.isfinite(dw)):
+                return dw, stats
+        return None, stats
 
     def solve(self, w, p) -> SolveResult:
         """sqp_iterations Gauss-Newton steps from w; a failed QP after a successful one ends the
