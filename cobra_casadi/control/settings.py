@@ -253,10 +253,11 @@ class MPCSettings:
         0.76°); 1e-4 0.06° and 0.08°, every hold ≤ 0.18° but three beyond 2 × that nominal;
         0 the nominal step:+10's N at 9.6 N, below N_min.  The term on the spin is what slows
         the holds (docs/mpc.md).
-      rti_spin_step_max, rti_trial_damping: an adaptive trust region (rad/s, rad²/s²-units as
-        rti_state_damping; 0 = off, the default).  Each step first solves the QP with the
-        lighter state damping rti_trial_damping and takes its step unless it moves some node's
-        spin φ̇ by more than rti_spin_step_max; then the QP with rti_state_damping.
+      rti_spin_step_max, rti_trial_damping: an adaptive trust region (rti_spin_step_max in
+        rad/s, 0 = off, the default; rti_trial_damping in rti_state_damping's units).  Each
+        step first solves the QP with the lighter state damping rti_trial_damping and takes its
+        step unless it moves some node's spin φ̇ by more than rti_spin_step_max; otherwise the
+        QP with rti_state_damping.
       ring_rti_spin_step_max, ring_rti_trial_damping: the same with the ring model.  On the
         twin (goals' task, the robustness table, 2026-12-24, one-off) 0.3 and 5e-4 met all 24
         rows within 2 × (1.5 × the heading rate's hold 0.11°, from 0.45°; worst hold 0.26°,

@@ -195,6 +195,7 @@ class RTISolver:
         if spin_max > 0:
             dw, _ = self._qp_step(w, p, damping, s.weight_for("rti_trial_damping", prediction))
             if dw is not None:
+                # the spin φ̇ (state 4) of nodes 0 … N−1: the steps the heavy damping is for
                 spin = dw[: self.ocp.N * (NZ + NU)].reshape(self.ocp.N, NZ + NU)[:, 4]
                 if np.max(np.abs(spin)) <= spin_max:
                     return np.asarray(w) + dw, "ok", float(np.max(np.abs(dw)))
