@@ -192,17 +192,17 @@ class RTISolver:
         s, prediction = self.ocp.settings, self.ocp.prediction
         damping = s.rti_damping if damping is None else damping
         spin_max = s.weight_for("rti_spin_step_max", prediction)
+        dw = None
         if spin_max > 0:
             dw, _ = self._qp_step(w, p, damping, s.weight_for("rti_trial_damping", prediction))
-            if dw is not None:
-                # the spin φ̇ (state 4) of nodes 0 … N−1: the steps the heavy damping is for
-                spin = dw[: self.ocp.N * (NZ + NU)].reshape(self.ocp.N, NZ + NU)[:, 4]
-                if np.max(np.abs(spin)) <= spin_max:
-                    return np.asarray(w) + dw, "ok", float(np.max(np.abs(dw)))
-        dw, stats = self._qp_step(w, p, damping, s.weight_for("rti_state_damping", prediction))
+            # the spin φ̇ (state 4) of nodes 0 … N−1: the steps the heavy damping is for
+            if dw is not None and np.max(np.abs(self.ocp.split(dw)[0][:-1, 4])) > spin_max:
+                dw = None
         if dw is None:
-            code = stats.get("return_status")
-            return np.asarray(w), f"qp:{HPIPM_STATUS.get(code, code)}", np.inf
+            dw, stats = self._qp_step(w, p, damping, s.weight_for("rti_state_damping", prediction))
+            if dw is None:
+                code = stats.get("return_status")
+                return np.asarray(w), f"qp:{HPIPM_STATUS.get(code, code)}", np.inf
         return np.asarray(w) + dw, "ok", float(np.max(np.abs(dw)))
 
     def _qp_step(self, w, p, damping, state_damping):
