@@ -283,7 +283,9 @@ def test_full_size_paper_run_stays_on_the_ground_and_its_first_second_is_the_twi
     assert np.mean(traj["normal_force"][1:]) == pytest.approx(weight, rel=0.02)
     assert traj["b"].max() == pytest.approx(0.25, abs=1e-3)
     assert traj["com_x"][-1] > 5.0  # rolled down the slope
-    twin = simulate_discrete(sc.with_updates({"discrete.engine": "twin"}), progress=False)
+    # the twin's first second only: the comparison ends there
+    twin_sc = sc.with_updates({"discrete.engine": "twin", "run.duration": 1.0})
+    twin = simulate_discrete(twin_sc, progress=False)
     names = ("t", "heading_deg", "tilt_deg", "speed", "contacts", "normal_force")
     pybullet, twin = ({k: run[k][run["t"] <= 1.0 + 1e-9] for k in names} for run in (traj, twin))
     np.testing.assert_allclose(pybullet["t"], twin["t"], rtol=0, atol=1e-9)

@@ -106,14 +106,15 @@ def test_the_optimum_improves_on_its_start_inside_the_envelope(scenario, setting
 
 @pytest.mark.slow
 def test_cli_writes_the_record_and_figures(tmp_path):
-    """A 2.1 s run with one IPOPT iteration: the JSON names the closed loop and the optimum,
-    the b̈ table has both, and the figures are PNGs."""
+    """A 2.1 s run with one IPOPT iteration on a plant of 50 elements (the controller knows the
+    nominal ring of 150; an integer field through --set): the JSON names the closed loop and
+    the optimum, the b̈ table has both, and the figures are PNGs."""
     out = tmp_path / "opt"
-    assert (
-        main([SCENARIO, "--duration", "2.1", "--max-iter", "1", "--out", str(out), "--quiet"]) == 0
-    )
+    args = ["--duration", "2.1", "--max-iter", "1", "--set", "discrete.elements=50"]
+    assert main([SCENARIO, *args, "--out", str(out), "--quiet"]) == 0
     rec = json.loads((out / "optimum.json").read_text())
-    assert rec["reference"] == "step:-10" and rec["twin"]["elements"] == 150
+    assert rec["reference"] == "step:-10" and rec["twin"]["elements"] == 50
+    assert rec["plant_updates"] == {"discrete.elements": 50}
     cl, opt = rec["closed_loop"], rec["optimum"]
     assert math.isfinite(cl["rms_heading_error_after_2s_deg"])
     assert opt["rms_at_interval_ends_deg"] <= opt["warm_rms_at_interval_ends_deg"] + 1e-9
@@ -129,6 +130,8 @@ def test_cli_writes_the_record_and_figures(tmp_path):
         (["--max-iter", "0"], "--max-iter = 0 must be >= 1"),
         (["--set", "slope.steepness=3"], "unknown scenario field 'slope.steepness'"),
         (["--set", "slope.angle_deg"], "expected FIELD=VALUE"),
+        (["--set", "slope.angle_deg=steep"], "'steep' is not a number"),
+        (["--set", "discrete.elements=50.5"], "discrete.elements = 50.5 must be an integer"),
         (["--duration", "0.07"], "--duration = 0.07 s must be a positive multiple"),
         (["--reference", "turn"], "reference 'turn'"),
     ],

@@ -297,6 +297,16 @@ def _figures(out: Path, closed_loop, optimum: RingOptimum, reference: Reference)
     save_figure(fig, out / "optimum_history.png")
 
 
+def _number(text: str, item: str):
+    """``--set``'s value: an int where it is one (discrete.elements), else a float."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    raise ValueError(f"--set {item!r}: {text!r} is not a number")
+
+
 def main(argv=None) -> int:
     """``python -m cobra_casadi.control.optimum``: the ring controller's closed loop on the twin,
     then the twin's whole-run optimum warm-started from it (exit status 2 on bad input)."""
@@ -320,7 +330,8 @@ def main(argv=None) -> int:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="a scenario field of the plant, e.g. slope.angle_deg=10 (repeatable)",
+        help="a numeric scenario field of the plant, e.g. slope.angle_deg=10 or "
+        "discrete.elements=60 (repeatable)",
     )
     ap.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (~1 min each)")
     ap.add_argument("--out", default="out/optimum")
@@ -337,7 +348,7 @@ def main(argv=None) -> int:
             key, sep, value = item.partition("=")
             if not sep:
                 raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
-            updates[key] = float(value)
+            updates[key] = _number(value, item)
         plant = nominal.with_updates(updates) if updates else nominal
         settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
         dt = settings.control_dt
