@@ -86,6 +86,8 @@ def test_every_solver_keeps_the_solver_protocol(name):
     assert np.allclose(Z[0], z0, atol=1e-6)  # the plan starts at the measured state
     assert np.all(np.abs(U[:, 0]) <= ocp.settings.ddb_max + 1e-6)
     solver.shift()  # the solver's own memory moves on with the plan
+    solver.reset()  # and is forgotten when a run starts: the first solve again, to the bit
+    assert np.array_equal(solver.solve(w0, p).iterate, result.iterate)
     failed = SolveResult(w0, SolverStatus.FAILED, "qp:max_iter")
     assert (
         not failed.ok

@@ -407,7 +407,11 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
         HeadingOCP(
             scenario,
             dataclasses.replace(
-                s, rti_state_damping=cascade_damping, ring_rti_state_damping=ring_damping
+                s,
+                rti_state_damping=cascade_damping,
+                ring_rti_state_damping=ring_damping,
+                rti_spin_step_max=0.0,  # the heavy QP alone, whichever model
+                ring_rti_spin_step_max=0.0,
             ),
         )
     )
@@ -448,6 +452,29 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     assert np.max(np.abs(w_trial - w_next)) > 1e-6
     spin = (w_trial - w)[ocp.iz[: ocp.N, 4]]
     assert np.max(np.abs(spin)) > 1e-6  # the tiny bound had something to reject
+    # a rejected trial makes the next rti_trial_skip solves (its own model's: 2, the other's 5)
+    # take the heavy QP alone, even where the trial would now be taken; then it is tried again
+    own_skip, other_skip = 2, 5
+
+    def skip_settings(own_max, other_max):
+        return dataclasses.replace(
+            trial_settings(own_max, other_max),
+            rti_trial_skip=own_skip if prediction == "cascade" else other_skip,
+            ring_rti_trial_skip=own_skip if prediction == "ring" else other_skip,
+        )
+
+    damped_rti.ocp.settings = skip_settings(tiny, huge)
+    damped_rti.reset()
+    assert np.array_equal(damped_rti.solve(w, p).iterate, qp_step(own))
+    assert damped_rti.trial_rejected and damped_rti.trial_skip_left == own_skip
+    damped_rti.ocp.settings = skip_settings(huge, tiny)
+    for left in range(own_skip - 1, -1, -1):
+        assert np.array_equal(damped_rti.solve(w, p).iterate, qp_step(own))
+        assert not damped_rti.trial_rejected and damped_rti.trial_skip_left == left
+    assert np.array_equal(damped_rti.solve(w, p).iterate, qp_step(own_trial))
+    damped_rti.trial_skip_left = 3
+    damped_rti.reset()  # a run starts: the trial is tried at once
+    assert damped_rti.trial_skip_left == 0
     damped_rti.ocp.settings = heavy
     assert np.array_equal(lbx.ravel()[:NZ], p[:NZ] - w[:NZ])
     assert np.array_equal(ubx.ravel()[:NZ], p[:NZ] - w[:NZ])
@@ -551,6 +578,7 @@ def test_solver_failure_is_survived(scenario):
         ({"ring_rti_state_damping": -1e-3}, r"mpc.ring_rti_state_damping = -0.001 must be >= 0"),
         ({"jerk_max": -1.0}, r"mpc.jerk_max = -1.0 must be >= 0"),
         ({"ring_jerk_max": float("nan")}, r"mpc.ring_jerk_max = nan"),
+        ({"ring_rti_trial_skip": -1}, r"mpc.ring_rti_trial_skip = -1 must be >= 0"),
         ({"path_checks": 3}, "divide mpc.rk_steps"),
         ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
         ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),

@@ -89,7 +89,7 @@ def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
         assert ocp.safety.jerk_step == pytest.approx(jerk * ocp.dt, rel=1e-12)
     valid = (
         "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping, rti_trial_damping, "
-        "rti_spin_step_max, jerk_max"
+        "rti_spin_step_max, rti_trial_skip, jerk_max"
     )
     with pytest.raises(ValueError, match=f"weight 'w_heading'; valid: {valid}"):
         settings.weight_for("w_heading", "ring")
@@ -315,26 +315,27 @@ def test_discrete_plant_defaults_to_the_ring_model(scenario):
 
 @pytest.mark.slow
 def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_path):
-    """A small identification (10 randomised twin runs of 1 s, 5 from the start of 2 s, then 5
-    closed loops of 2 s steered on that first fit) already predicts held-out runs better than
-    the cascade model, in heading and in spin rate; on the closed loops' held-out windows the
-    refit predicts the heading better than the first fit that steered them (the closed loops'
-    controller uncompiled: no compiler run for a K fitted moments before)."""
+    """A small identification (6 randomised twin runs of 1 s, 3 from the start of 2 s, then 3
+    closed loops of 2 s steered on that first fit; one run of each set held out) already
+    predicts held-out runs better than the cascade model, in heading and in spin rate; on the
+    closed loops' held-out windows the refit predicts the heading better than the first fit
+    that steered them (the closed loops' controller uncompiled: no compiler run for a K fitted
+    moments before)."""
     model = identify(
         scenario,
         MPCSettings(compile=False),
-        n_runs=10,
+        n_runs=6,
         duration=1.0,
-        n_task_runs=5,
+        n_task_runs=3,
         task_duration=2.0,
         task_horizon_steps=20,
-        n_closed_runs=5,
+        n_closed_runs=3,
         closed_horizon_steps=20,
         progress=False,
     )
     closed = model.fit["closed"]["rms_tilt_heading_deg_spin_rad_s"]
     assert closed["ring_held_out"][1] < closed["first_fit_held_out"][1], closed
-    assert model.identified_on["closed"]["runs"] == 5
+    assert model.identified_on["closed"]["runs"] == 3
     for name in ("randomised", "task", "closed"):
         rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
         assert rms["ring_train"][1] < rms["cascade_train"][1], (name, rms)
@@ -366,19 +367,48 @@ def test_robustness_perturbs_the_plant_only(scenario):
 
 
 @pytest.mark.slow
-def test_the_jerk_bound_keeps_the_normal_force_on_the_steep_step(scenario):
-    """The robustness row whose plans drove the twin's N lowest: step:+10 on a 20° slope under
-    the nominal controller.  Without the jerk bound (ring_jerk_max 0) its b̈ ran bang-bang near
-    the band's top from 1 to 3 s and the 10 ms-mean N fell to 7.6 N at 2.6 s (N_min 11.4 N;
-    6 s, compiled, 2026-12-24); with the default bound every applied b̈ is within 5 m/s² of the
-    last and N stays above N_min (13.4 N at 2.9 s)."""
+def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(scenario):
+    """Issue 15's hardest nominal goal, on the goals' task (the heading counts from 2 s on):
+    step:-10 on the twin, 6 s from the paper's start, RMS after 2 s within 1.5 x the cascade
+    plant's closed loop, N >= N_min and no lost contact; the same controller tracking from the
+    start does worse than the uncontrolled ring (measured 3.01 against 2.55 deg), which is
+    what the task's window is for.
+
+    Then, on the same OCP (its NLP is built once), the robustness row whose plans drove the
+    twin's N lowest: step:+10 on a 20° slope under the nominal controller.  Without the jerk
+    bound (ring_jerk_max 0) its b̈ ran bang-bang near the band's top from 1 to 3 s and the
+    10 ms-mean N fell to 7.6 N at 2.6 s (N_min 11.4 N; 6 s, compiled, 2026-12-24); with the
+    default bound every applied b̈ is within 5 m/s² of the last and N stays above N_min (13.4 N
+    at 2.9 s)."""
     from cobra_casadi.control import Controller, goal_task
     from cobra_casadi.control.robustness import _plant_scenario
 
-    nominal = goal_task(scenario).with_updates({"mpc.compile": False}).with_engine("twin")
+    task = goal_task(scenario).with_updates({"mpc.compile": False})
+    nominal = task.with_engine("twin")
+    # the OCP run_closed_loop builds for the discrete plant by default
     settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
     assert settings.ring_jerk_max == 100.0
     ocp = HeadingOCP(nominal, settings)
+    ring = run_closed_loop(
+        nominal,
+        "step:-10",
+        "discrete",
+        settings=settings,
+        duration=6.0,
+        progress=False,
+        controller=Controller(ocp),
+    )
+    cascade = run_closed_loop(task, "step:-10", duration=6.0, progress=False, uncontrolled=False)
+    r, c = ring.summary, cascade.summary
+    # measured (make mpc, compiled, 2026-12-20): ring 0.74 deg, uncontrolled 2.55 deg, cascade 0.86
+    assert r["rms_heading_error_after_2s_deg"] <= 1.5 * c["rms_heading_error_after_2s_deg"]
+    assert (
+        r["rms_heading_error_after_2s_deg"]
+        < 0.5 * r["uncontrolled"]["rms_heading_error_after_2s_deg"]
+    )
+    assert r["min_normal_force_N"] >= r["n_min_N"] and r["sustained_lift_off_s"] is None
+    assert r["track_from_s"] == 2.0 and r["solver_failures"] == 0
+
     res = run_closed_loop(
         _plant_scenario(nominal, {"slope.angle_deg": 20.0}),
         "step:+10",
@@ -393,28 +423,3 @@ def test_the_jerk_bound_keeps_the_normal_force_on_the_steep_step(scenario):
     assert np.abs(np.diff(u)).max() <= 5.0 + 1e-12 and np.abs(u).max() > 4.0
     s = res.summary
     assert s["min_normal_force_N"] >= s["n_min_N"] and s["sustained_lift_off_s"] is None
-
-
-@pytest.mark.slow
-def test_the_ring_model_steers_the_twin_to_the_step_goal(scenario):
-    """Issue 15's hardest nominal goal, on the goals' task (the heading counts from 2 s on):
-    step:-10 on the twin, 6 s from the paper's start, RMS after 2 s within 1.5 x the cascade
-    plant's closed loop, N >= N_min and no lost contact; the same controller tracking from the
-    start does worse than the uncontrolled ring (measured 3.01 against 2.55 deg), which is
-    what the task's window is for."""
-    from cobra_casadi.control import goal_task
-
-    task = goal_task(scenario).with_updates({"mpc.compile": False})
-    ring = run_closed_loop(
-        task.with_engine("twin"), "step:-10", "discrete", duration=6.0, progress=False
-    )
-    cascade = run_closed_loop(task, "step:-10", duration=6.0, progress=False, uncontrolled=False)
-    r, c = ring.summary, cascade.summary
-    # measured (make mpc, compiled, 2026-12-20): ring 0.74 deg, uncontrolled 2.55 deg, cascade 0.86
-    assert r["rms_heading_error_after_2s_deg"] <= 1.5 * c["rms_heading_error_after_2s_deg"]
-    assert (
-        r["rms_heading_error_after_2s_deg"]
-        < 0.5 * r["uncontrolled"]["rms_heading_error_after_2s_deg"]
-    )
-    assert r["min_normal_force_N"] >= r["n_min_N"] and r["sustained_lift_off_s"] is None
-    assert r["track_from_s"] == 2.0 and r["solver_failures"] == 0

@@ -98,6 +98,7 @@ class Controller:
         before the run (rad), where the slope estimate starts (None: the model's).  Sets
         ``init`` (time, iterations, status, the slope estimate's start in deg)."""
         self.w = self.ocp.initial_guess(z0)
+        self.solver.reset()
         self.observer.reset(slope)
         self.u_applied = None
         self.failures = 0

@@ -37,6 +37,7 @@ RING_WEIGHTS = (
     "rti_state_damping",
     "rti_trial_damping",
     "rti_spin_step_max",
+    "rti_trial_skip",
     "jerk_max",
 )
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
@@ -253,17 +254,19 @@ class MPCSettings:
         0.76°); 1e-4 0.06° and 0.08°, every hold ≤ 0.18° but three beyond 2 × that nominal;
         0 the nominal step:+10's N at 9.6 N, below N_min.  The term on the spin is what slows
         the holds (docs/mpc.md).
-      rti_spin_step_max, rti_trial_damping: an adaptive trust region (rti_spin_step_max in
-        rad/s, 0 = off, the default; rti_trial_damping in rti_state_damping's units).  Each
-        step first solves the QP with the lighter state damping rti_trial_damping and takes its
-        step unless it moves some node's spin φ̇ by more than rti_spin_step_max; otherwise the
-        QP with rti_state_damping.
-      ring_rti_spin_step_max, ring_rti_trial_damping: the same with the ring model.  On the
-        twin (goals' task, the robustness table, 2026-12-24, one-off) 0.3 and 5e-4 met all 24
-        rows within 2 × (1.5 × the heading rate's hold 0.11°, from 0.45°; worst hold 0.26°,
-        worst step:−10 1.05°, no N below N_min).  Off by default for its solve time: the
-        second QP, on a third of the steps, took step:−10's median from 3.8 to 6.9 ms (the
-        goal 5 ms; docs/mpc.md).
+      rti_spin_step_max, rti_trial_damping, rti_trial_skip: an adaptive trust region
+        (rti_spin_step_max in rad/s, 0 = off, the cascade model's default; rti_trial_damping in
+        rti_state_damping's units; rti_trial_skip in control steps).  Each step first solves
+        the QP with the lighter state damping rti_trial_damping and takes its step unless it
+        moves some node's spin φ̇ by more than rti_spin_step_max; otherwise it takes the QP with
+        rti_state_damping, and the next rti_trial_skip steps take that QP alone.
+      ring_rti_spin_step_max, ring_rti_trial_damping, ring_rti_trial_skip: the same with the
+        ring model, on by default: 0.3, 5e-4, 4.  On the twin (goals' task, the robustness
+        table, 2026-12-24, one-off) they meet all 24 rows within 2 × (1.5 × the heading rate's
+        hold 0.11°, from 0.45° with the region off; worst ratio 1.58 ×, no N below N_min), and
+        the nominal runs' solve medians are 4.0-4.2 ms (3.5-4.0 off).  Without the skip (0)
+        the rejected trials of step:−10 cost a second QP on nearly every step: median 6.9 ms
+        (docs/mpc.md).
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
       cache_dir: folder of compiled solver functions ("" = ~/.cache/cobra-casadi).
     Reporting
@@ -326,7 +329,9 @@ class MPCSettings:
     rti_trial_damping: float = 5e-4
     ring_rti_trial_damping: float = 5e-4
     rti_spin_step_max: float = 0.0
-    ring_rti_spin_step_max: float = 0.0
+    ring_rti_spin_step_max: float = 0.3
+    rti_trial_skip: int = 0
+    ring_rti_trial_skip: int = 4
     sqp_iterations: int = 1
     compile: bool = True
     cache_dir: str = ""
@@ -404,6 +409,8 @@ class MPCSettings:
             ("max_iter", 1),
             ("qp_iter_max", 1),
             ("sqp_iterations", 1),
+            ("rti_trial_skip", 0),
+            ("ring_rti_trial_skip", 0),
         ):
             if getattr(self, name) < lo:
                 raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")

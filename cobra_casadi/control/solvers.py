@@ -70,6 +70,10 @@ class Solver(Protocol):
     def shift(self) -> None:
         """Shift the solver's own memory (multipliers) one stage, like the primal guess."""
 
+    def reset(self) -> None:
+        """Forget the earlier solves (a run starts): the next solve from a guess is a new
+        solver's."""
+
 
 class RTISolver:
     """Real-time iteration: one Gauss-Newton SQP step per control step, the QP solved by HPIPM.
@@ -82,6 +86,9 @@ class RTISolver:
 
     def __init__(self, ocp: HeadingOCP):
         self.ocp = ocp
+        #: control steps left that skip the trial QP (rti_trial_skip after a rejected one), and
+        #: whether the last iterate's trial was rejected
+        self.trial_skip_left, self.trial_rejected = 0, False
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
         cs, ds_ = ca.SX.sym("c"), ca.SX.sym("d", ND)
@@ -185,19 +192,20 @@ class RTISolver:
         else:
             self.qps = [self.qp]
 
-    def iterate(self, w, p, damping=None):
+    def iterate(self, w, p, damping=None, trial=True):
         """One Gauss-Newton SQP step from w: (w + dw, status text, |dw|∞).  With
-        rti_spin_step_max > 0 the QP with the lighter rti_trial_damping on the states is tried
-        first, and its step taken unless it moves some node's spin by more than that."""
+        rti_spin_step_max > 0 and ``trial`` the QP with the lighter rti_trial_damping on the
+        states is tried first, and its step taken unless it moves some node's spin by more than
+        that; ``trial_rejected`` says whether it was tried and not taken."""
         s, prediction = self.ocp.settings, self.ocp.prediction
         damping = s.rti_damping if damping is None else damping
         spin_max = s.weight_for("rti_spin_step_max", prediction)
-        dw = None
-        if spin_max > 0:
+        dw, self.trial_rejected = None, False
+        if spin_max > 0 and trial:
             dw, _ = self._qp_step(w, p, damping, s.weight_for("rti_trial_damping", prediction))
             # the spin φ̇ (state 4) of nodes 0 … N−1: the steps the heavy damping is for
             if dw is not None and np.max(np.abs(self.ocp.split(dw)[0][:-1, 4])) > spin_max:
-                dw = None
+                dw, self.trial_rejected = None, True
         if dw is None:
             dw, stats = self._qp_step(w, p, damping, s.weight_for("rti_state_damping", prediction))
             if dw is None:
@@ -218,11 +226,21 @@ class RTISolver:
 
     def solve(self, w, p) -> SolveResult:
         """sqp_iterations Gauss-Newton steps from w; a failed QP after a successful one ends the
-        iterations and keeps the last successful iterate (status ok)."""
+        iterations and keeps the last successful iterate (status ok).  A rejected trial QP
+        (rti_spin_step_max) makes this and the next rti_trial_skip solves take the heavy QP
+        alone."""
         s = self.ocp.settings
+        trial = self.trial_skip_left == 0
+        self.trial_skip_left = max(self.trial_skip_left - 1, 0)
         done = 0
         for _ in range(s.sqp_iterations):
-            w_new, status, _ = self.iterate(w, p)
+            w_new, status, _ = self.iterate(w, p, trial=trial)
+            if self.trial_rejected:
+                # the steps that need the heavy damping come in runs (the twin's step:−10:
+                # every trial from 0.25 s on moves a spin 0.3-1.05 rad/s): one QP per step
+                # there, not two
+                self.trial_skip_left = s.weight_for("rti_trial_skip", self.ocp.prediction)
+                trial = False
             if status != "ok":
                 break
             w, done = w_new, done + 1
@@ -232,6 +250,10 @@ class RTISolver:
 
     def shift(self) -> None:
         """Nothing to shift: a Gauss-Newton step keeps no multipliers between steps."""
+
+    def reset(self) -> None:
+        """The trial QP is tried at the next solve."""
+        self.trial_skip_left = 0
 
 
 HPIPM_STATUS = {0: "success", 1: "max_iter", 2: "min_step", 3: "nan", 4: "inconsistent"}
@@ -289,6 +311,10 @@ class NLPSolver:
             lx = self.lam_x.copy()
             lx[:-nv] = self.lam_x[nv:]
             self.lam_x = lx
+
+    def reset(self) -> None:
+        """No warm start from the multipliers of an earlier run."""
+        self.lam_g = self.lam_x = None
 
     def solve(self, w, p):
         args = {
