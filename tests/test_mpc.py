@@ -579,6 +579,7 @@ def test_solver_failure_is_survived(scenario):
         ({"jerk_max": -1.0}, r"mpc.jerk_max = -1.0 must be >= 0"),
         ({"ring_jerk_max": float("nan")}, r"mpc.ring_jerk_max = nan"),
         ({"ring_rti_trial_skip": -1}, r"mpc.ring_rti_trial_skip = -1 must be >= 0"),
+        ({"ring_rti_trial_skip": 2.5}, r"mpc.ring_rti_trial_skip = 2.5 must be an integer"),
         ({"path_checks": 3}, "divide mpc.rk_steps"),
         ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
         ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),
@@ -595,6 +596,16 @@ def test_infeasible_settings_are_rejected(table, match):
     data = {"name": "x", "mpc": table}
     with pytest.raises(ValueError, match=match):
         Scenario.from_dict(data)
+
+
+def test_integer_settings_are_checked_in_python_too():
+    """TOML and --set check the types; MPCSettings itself rejects a non-integer count too
+    (2.5 steps would skip 3)."""
+    with pytest.raises(ValueError, match=r"mpc.ring_rti_trial_skip = 2.5 must be an integer"):
+        MPCSettings(ring_rti_trial_skip=2.5)
+    with pytest.raises(ValueError, match=r"mpc.horizon = True must be an integer"):
+        MPCSettings(horizon=True)
+    assert MPCSettings(ring_rti_trial_skip=np.int64(3)).ring_rti_trial_skip == 3
 
 
 def test_settings_checked_against_the_scenario(scenario):

@@ -400,7 +400,7 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(sce
     )
     cascade = run_closed_loop(task, "step:-10", duration=6.0, progress=False, uncontrolled=False)
     r, c = ring.summary, cascade.summary
-    # measured (make mpc, compiled, 2026-12-20): ring 0.74 deg, uncontrolled 2.55 deg, cascade 0.86
+    # measured (bench_ring, compiled, 2026-12-24): ring 0.70, uncontrolled 2.55, cascade 0.86 deg
     assert r["rms_heading_error_after_2s_deg"] <= 1.5 * c["rms_heading_error_after_2s_deg"]
     assert (
         r["rms_heading_error_after_2s_deg"]

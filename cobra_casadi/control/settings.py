@@ -13,6 +13,7 @@ m g cos α, ...) before anything runs.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 from cobra_build import MASS_MODELS
@@ -249,7 +250,8 @@ class MPCSettings:
       ring_rti_state_damping: rti_state_damping with the ring prediction model.  It sets how
         fast the holds close their last fraction of a degree against half the heading rate's
         step:−10.  On the twin (goals' task, the robustness table, 2026-12-23): 3e-2 holds the
-        nominal at 0.17° and 1.5 × the heading rate at 0.45° (2.6 ×, the table's one miss);
+        nominal at 0.17° and 1.5 × the heading rate at 0.45° (2.6 ×, the table's one miss
+        without the adaptive trust region);
         1e-3 0.21° and 0.19° but half the heading rate's step:−10 at 1.63° (3.2 ×, from
         0.76°); 1e-4 0.06° and 0.08°, every hold ≤ 0.18° but three beyond 2 × that nominal;
         0 the nominal step:+10's N at 9.6 N, below N_min.  The term on the spin is what slows
@@ -412,8 +414,11 @@ class MPCSettings:
             ("rti_trial_skip", 0),
             ("ring_rti_trial_skip", 0),
         ):
-            if getattr(self, name) < lo:
-                raise ValueError(f"mpc.{name} = {getattr(self, name)} must be >= {lo}")
+            v = getattr(self, name)
+            if not isinstance(v, numbers.Integral) or isinstance(v, bool):
+                raise ValueError(f"mpc.{name} = {v!r} must be an integer")
+            if v < lo:
+                raise ValueError(f"mpc.{name} = {v} must be >= {lo}")
         if self.path_checks < 1 or self.rk_steps % self.path_checks:
             raise ValueError(
                 f"mpc.path_checks = {self.path_checks} must be >= 1 and divide mpc.rk_steps = "

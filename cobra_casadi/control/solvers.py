@@ -2,7 +2,8 @@
 
 Public entry points
 -------------------
-Solver                  protocol: .name, .compiled, .solve(w, p) -> SolveResult, .shift().
+Solver                  protocol: .name, .compiled, .solve(w, p) -> SolveResult, .shift(),
+                        .reset().
 SolveResult, SolverStatus   the iterate, a status (OK, FAILED, TIMEOUT, ERROR) and its detail,
                         and solver information (iterations).
 RTISolver(ocp)          real-time iteration: Gauss-Newton SQP steps, QPs by HPIPM (compiled data).
@@ -86,8 +87,9 @@ class RTISolver:
 
     def __init__(self, ocp: HeadingOCP):
         self.ocp = ocp
-        #: control steps left that skip the trial QP (rti_trial_skip after a rejected one), and
-        #: whether the last iterate's trial was rejected
+        #: control steps left that skip the trial QP (rti_trial_skip after a rejected one, set
+        #: even if the heavy QP then fails), and whether the last iterate's trial was rejected
+        #: (with sqp_iterations > 1: of the step's last iteration)
         self.trial_skip_left, self.trial_rejected = 0, False
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
@@ -237,7 +239,7 @@ class RTISolver:
             w_new, status, _ = self.iterate(w, p, trial=trial)
             if self.trial_rejected:
                 # the steps that need the heavy damping come in runs (the twin's step:−10:
-                # every trial from 0.25 s on moves a spin 0.3-1.05 rad/s): one QP per step
+                # every trial from 0.25 s on moves a spin 0.32-1.05 rad/s): one QP per step
                 # there, not two
                 self.trial_skip_left = s.weight_for("rti_trial_skip", self.ocp.prediction)
                 trial = False
