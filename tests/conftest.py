@@ -12,3 +12,23 @@ def model():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compile_cache(tmp_path_factory):
+    """The controller's compiled libraries go to this run's temporary folder, not the user's
+    ~/.cache: shared by the xdist workers of one run (their base folders' parent), so each
+    library is compiled once per run, and a stale library from another checkout is never
+    loaded."""
+    import os
+
+    base = tmp_path_factory.getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "cobra-cache"
+    folder.mkdir(exist_ok=True)
+    old = os.environ.get("COBRA_CACHE_DIR")
+    os.environ["COBRA_CACHE_DIR"] = str(folder)
+    yield folder
+    if old is None:
+        del os.environ["COBRA_CACHE_DIR"]
+    else:
+        os.environ["COBRA_CACHE_DIR"] = old

@@ -56,3 +56,19 @@ def short_pair(folder, duration: float = 0.6, t0: float = 0.3, elements: int | N
         short_scenario(folder, name, duration, t0, elements)
         for name in ("paper_impulse", "paper_no_input")
     ]
+
+
+def squeeze_lift_off_time(amplitude: float, sharpness: float, t0: float, slope_deg=15.0):
+    """When a fast impulse of b lifts an upright ring off the plane, in closed form: the normal
+    force of a ring whose contact is b below its CoM is N = m (g cos α + b̈) while it rolls
+    upright, so it lifts off where b̈(t) first falls below −g cos α.  With
+    b = b0 + 4 b′ σ(1 − σ), σ = σ(γ (t − t0)): b̈ = 4 b′ γ² [σ(1 − σ)(1 − 2σ)² − 2 σ²(1 − σ)²]
+    (s)."""
+    import numpy as np
+
+    t = np.linspace(t0 - 8.0 / sharpness, t0, 400_001)
+    s = 1.0 / (1.0 + np.exp(-sharpness * (t - t0)))
+    f = s * (1 - s)
+    ddb = 4 * amplitude * sharpness**2 * (f * (1 - 2 * s) ** 2 - 2 * f**2)
+    below = np.nonzero(ddb < -G * math.cos(math.radians(slope_deg)))[0]
+    return float(t[below[0]])

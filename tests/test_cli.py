@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from paper import squeeze_lift_off_time
 
 from cobra_build import REPO
 from cobra_casadi.cli import main
@@ -181,4 +182,6 @@ def test_contact_loss_is_reported(tmp_path, capsys):
     assert main(["simulate", str(path), "--out", str(tmp_path / "o")]) == 0
     assert "contact lost (normal force <= 0) at t = " in capsys.readouterr().out
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert 0.5 < s["contact_loss_time_s"] < 2.0
+    # where b̈ falls below −g cos α (tests/paper.py; measured 0.9544 against 0.9545 s)
+    expected = squeeze_lift_off_time(amplitude=0.2, sharpness=25.0, t0=1.0)
+    assert s["contact_loss_time_s"] == pytest.approx(expected, abs=5e-3)

@@ -58,7 +58,12 @@ def test_every_plant_keeps_the_plant_protocol(label):
         assert b1 == pytest.approx(sc.input.b0 + 0.5 * 2.0 * DT**2) and db1 == pytest.approx(
             2.0 * DT
         )
-        assert x1[1] != x[1]  # the ring moved
+        # the ring turns left at its initial heading rate, slowed as it falls into a right
+        # lean (ψ̈ < 0 from t = 0 on) and, on the rings, by the patch's pivot torque; nothing
+        # reverses it in 50 ms. Measured Δψ / (ψ̇₀ dt): cascade 0.95, twin 0.67, PyBullet 0.66
+        turn = (x1[1] - x[1]) / (x[4] * DT)
+        assert x[4] == pytest.approx(sc.initial.heading_rate, rel=1e-9)
+        assert 0.5 < turn < 1.0, turn
         now = plant.measure()
         assert now["t"][0] == pytest.approx(DT) and now["b"][0] == pytest.approx(b1)
         with pytest.raises(ValueError, match="not one control interval"):
@@ -85,13 +90,18 @@ def test_every_solver_keeps_the_solver_protocol(name):
     Z, U = ocp.split(result.iterate)
     assert np.allclose(Z[0], z0, atol=1e-6)  # the plan starts at the measured state
     assert np.all(np.abs(U[:, 0]) <= ocp.settings.ddb_max + 1e-6)
+    # the plan is the model's: IPOPT and fatrop close the shooting gaps to their tolerance
+    # (measured 2e-7, 1e-10); one RTI step from the simulated guess leaves gaps second order
+    # in its step (measured 7.5e-3)
+    gaps = max(
+        np.abs(np.asarray(ocp.step(Z[k], U[k])).ravel() - Z[k + 1]).max() for k in range(ocp.N)
+    )
+    assert gaps < (2e-2 if name == "rti" else 1e-5), gaps
+    # and it turns toward the reference (hold 0°) from the uncontrolled guess's -4.91° at the
+    # horizon's end: measured -4.46° (rti), -1.97° (ipopt, fatrop)
+    guess_end = abs(math.degrees(ocp.split(w0)[0][-1, 1] - math.pi))
+    plan_end = abs(math.degrees(Z[-1, 1] - math.pi))
+    assert plan_end < guess_end - (0.2 if name == "rti" else 2.0), (plan_end, guess_end)
     solver.shift()  # the solver's own memory moves on with the plan
     solver.reset()  # and is forgotten when a run starts: the first solve again, to the bit
     assert np.array_equal(solver.solve(w0, p).iterate, result.iterate)
-    failed = SolveResult(w0, SolverStatus.FAILED, "qp:max_iter")
-    assert (
-        not failed.ok
-        and str(failed) == "qp:max_iter"
-        and str(SolveResult(w0, SolverStatus.TIMEOUT)) == "timeout"
-    )
-    assert math.isfinite(float(np.max(np.abs(result.iterate))))

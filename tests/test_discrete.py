@@ -230,7 +230,12 @@ def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
         with pytest.raises(ValueError, match="commanded b = 0.5 m is outside the feasible band"):
             ring.step_to(0.05, lambda t: (0.5, 0.0, 0.0))
         x = ring.estimated_state()
-        assert np.all(np.isfinite(x)) and abs(x[6]) > 0  # rolled down the slope
+        assert np.all(np.isfinite(x))
+        # rolled down the slope at the spheres' rolling speed, φ̇₀ (b₀ + r_s) = 1.005 m/s
+        # (measured 1.017 m/s over these 0.6 ms: the 24-gon's lowest vertex leads a little)
+        v = x[6] / ring.t
+        roll = sc.initial.spin_rate * (sc.input.b0 + sc.discrete.sphere_radius)
+        assert v == pytest.approx(roll, rel=0.03) and abs(x[7]) < 1e-4
 
 
 def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):

@@ -521,7 +521,13 @@ def test_hold_reduces_heading_error(hold_runs):
     t, h = free.t, free["heading_deg"]
     rms_free = float(np.sqrt(np.mean(h[t >= 1.0] ** 2)))
     rms_ctrl = controlled.summary["rms_heading_error_deg"]
-    assert rms_ctrl < 0.8 * rms_free, (rms_ctrl, rms_free)
+    # measured 6.94 against 8.76 deg (0.79): in the first 2 s the ring can barely turn left
+    # (reachable at 1 s: [-15.4, -0.4] deg, test_reachability_...), so the controller buys
+    # ~20 %; 0.85 leaves 7 % of margin and still fails a cost of the wrong sign (> 1)
+    assert rms_ctrl < 0.85 * rms_free, (rms_ctrl, rms_free)
+    assert controlled.summary["uncontrolled"]["rms_heading_error_deg"] == pytest.approx(
+        rms_free, rel=1e-6
+    )  # the uncontrolled run beside it is the no-input simulation
     c = controlled.columns
     for name in (
         "heading_ref_deg",
@@ -558,8 +564,10 @@ def test_solver_failure_is_survived(scenario):
         scenario, "hold", settings=s, duration=0.8, progress=False, controller=ctrl
     )
     st = res.summary
-    assert st["solver_failures"] >= 3
+    # exactly the three injected: two raised, one returned failed; every real solve succeeds
+    assert st["solver_failures"] == 3
     assert st["solver_status_counts"].get("error:RuntimeError") == 2
+    assert st["solver_status_counts"].get("injected:nan") == 1
     assert len(res.steps["u"]) == 16 and np.all(np.isfinite(res.steps["u"]))
     assert np.any(res.steps["status"][9:] == "ok")  # recovered after the injected failures
 
@@ -631,6 +639,27 @@ def test_references(tmp_path):
         parse_reference(str(f))
 
 
+def test_the_compiled_rti_qp_is_the_virtual_machine_s(scenario):
+    """The RTI's QP data as the controller runs it by default (C, -O3 -march=native, cached)
+    against the same Function in CasADi's virtual machine, at a perturbed plan (N = 8, the ring
+    model: its correction's terms too): every matrix to 1e-12 of its scale (the stage's merged
+    subexpressions compile to the same arithmetic up to rounding)."""
+    from cobra_casadi.control.solvers import RTISolver
+
+    s = MPCSettings(compile=False, horizon=8, ring_horizon=8, prediction="ring")
+    vm = RTISolver(HeadingOCP(scenario, s))
+    c = RTISolver(HeadingOCP(scenario, dataclasses.replace(s, compile=True)))
+    assert c.compiled and not vm.compiled
+    rng = np.random.default_rng(4)
+    z0 = z_from_x(scenario.initial_state(), 0.2, 0.1)
+    w = vm.ocp.initial_guess(z0) * (1 + 1e-3 * rng.standard_normal(vm.ocp.nw))
+    p = vm.ocp.params_vector(z0, np.radians(np.linspace(-2, -5, vm.ocp.N + 1)))
+    for a, b in zip(vm.qp_data(w, p, 0.0, 0.0), c.qp_data(w, p, 0.0, 0.0)):
+        a, b = np.array(a.full()), np.array(b.full())
+        scale = max(1.0, float(np.nanmax(np.abs(np.where(np.isfinite(a), a, 0.0)))))
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+
+
 def test_compiled_functions_are_cached(tmp_path):
     import casadi as ca
 
@@ -681,6 +710,24 @@ def test_cli_writes_outputs(tmp_path):
         "solve_time.png",
     ):
         assert (out / name).exists(), name
+    # what the files say is the run: the step reference, b̈ within its bound, the summary's
+    # numbers those of the trajectory
+    cols = read_csv(out / "trajectory.csv")
+    summary = json.loads((out / "summary.json").read_text())
+    t, ref = cols["t"], cols["heading_ref_deg"]
+    assert np.all(ref[t < 0.2 - 1e-9] == 0.0) and np.all(ref[t >= 0.2 + 1e-9] == -10.0)
+    limits = MPCSettings()  # the file sets the horizon and compile only
+    assert np.abs(cols["u"]).max() <= limits.ddb_max + 1e-9
+    assert summary["max_abs_db_m_s"] <= limits.db_max + 1e-9
+    assert summary["final_heading_deg"] == pytest.approx(cols["heading_deg"][-1], abs=1e-9)
+    assert summary["final_heading_error_deg"] == pytest.approx(
+        cols["heading_deg"][-1] + 10.0, abs=1e-9
+    )
+    assert np.all(cols["solver_status"] == 0.0) and summary["solver_failures"] == 0  # 1: fallback
+    # and it steers to the step: measured +0.42 deg from -10 at 0.5 s, the ring with b held
+    # +3.11 deg from it
+    free_error = summary["uncontrolled"]["final_heading_deg"] + 10.0
+    assert abs(summary["final_heading_error_deg"]) < 0.5 * abs(free_error), (summary, free_error)
     assert main(["mpc", SCENARIO, "--reference", "step:x", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
 
@@ -709,7 +756,7 @@ def test_the_report_of_the_robustness_table_alone_names_its_engine(scenario):
 
 
 @pytest.mark.slow
-def test_demo_writes_the_report(tmp_path):
+def test_demo_writes_the_report(tmp_path, capsys):
     """``make mpc``'s module end to end on a short run: REPORT.md with both tables and figures."""
     from pathlib import Path
 
@@ -736,6 +783,8 @@ def test_demo_writes_the_report(tmp_path):
             "step:+90@0.2",
             "--robustness",
             "hold",
+            "--robustness-cases",
+            "nominal,mass +20 %",
             "--no-reach",
             "--quiet",
         ]
@@ -744,7 +793,13 @@ def test_demo_writes_the_report(tmp_path):
     report = (out / "REPORT.md").read_text()
     assert "| cascade | cascade, arc | hold |" in report and "| step:+90@0.2 |" in report
     assert "## Robustness on the twin ring" in report and "| mass +20 % | hold |" in report
-    assert json.loads((out / "summary.json").read_text())["robustness_engine"] == "twin"
+    assert "| slope 10° |" not in report  # the cases asked for, not all eight
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["robustness_engine"] == "twin"
+    assert [r["case"] for r in summary["robustness"]] == ["nominal", "mass +20 %"]
+    bad_case = ["--out", str(tmp_path / "bad"), "--robustness-cases", "mass +30 %", "--quiet"]
+    assert main(bad_case) == 2 and not (tmp_path / "bad").exists()
+    assert "--robustness-cases mass +30 %: valid: nominal, mass -20 %" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         main(["--out", str(tmp_path / "bad"), "--robustness-engine", "bullet", "--quiet"])
     assert exc.value.code == 2 and not (tmp_path / "bad").exists()
@@ -769,8 +824,9 @@ def test_demo_writes_the_report(tmp_path):
 
 
 @pytest.mark.slow
-def test_discrete_plant_loop_runs(scenario):
-    pytest.importorskip("pybullet")
+def test_discrete_plant_loop_steers_the_pybullet_ring(scenario):
+    """The controller on a coarse PyBullet ring (24 elements, 1 ms): it steers, against the same
+    ring uncontrolled beside it."""
     sc = scenario.with_updates({"discrete.elements": 24, "discrete.time_step": 1 / 1000})
     res = run_closed_loop(
         sc, "hold", plant="discrete", settings=MPCSettings(**SHORT), duration=1.0, progress=False
@@ -779,7 +835,13 @@ def test_discrete_plant_loop_runs(scenario):
     assert c["t"][-1] == pytest.approx(1.0)
     assert "lift_off" in c and "contacts" in c
     assert np.all(np.isfinite(res.steps["u"]))
-    assert res.summary["solve_ms"]["steps"] == 20
+    assert res.summary["solve_ms"]["steps"] == 20 and res.summary["solver_failures"] == 0
+    s = res.summary
+    # measured 5.72 against 12.15 deg uncontrolled (0.47); 0.7 leaves a third of margin and
+    # fails a controller that does not steer (1) or steers the wrong way (> 1)
+    rms, free = s["rms_heading_error_deg"], s["uncontrolled"]["rms_heading_error_deg"]
+    assert rms < 0.7 * free, (rms, free)
+    assert s["plant"] == "discrete" and s["uncontrolled"]["final_heading_deg"] < -5.0
 
 
 @pytest.mark.slow
@@ -788,7 +850,12 @@ def test_reachability_brackets_the_uncontrolled_heading(scenario):
 
     rows = reachable_headings(scenario, times=(1.0,), settings=MPCSettings(rk_steps=2, **FAST))
     free = simulate(scenario.with_updates({"run.duration": 1.0}))["heading_deg"][-1]
-    assert rows[0]["min_deg"] <= free + 0.5 and rows[0]["max_deg"] >= free - 0.5
+    lo, hi = rows[0]["min_deg"], rows[0]["max_deg"]
+    # measured [-15.4, -0.37] deg around the uncontrolled -4.91 deg: the bracket is strict
+    # (b moves the heading both ways within 1 s) and its top stays below 0, the asymmetry of
+    # the paper's start (docs/mpc.md: the ring falls into a right lean, turning left is hard)
+    assert lo < free - 5.0 and free + 2.0 < hi < 0.0, (lo, free, hi)
+    assert rows[0]["min_status"] == rows[0]["max_status"] == "Solve_Succeeded"
 
 
 @pytest.mark.slow
@@ -852,9 +919,22 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path):
     cols = read_csv(out / "trajectory.csv")
     assert cols["t"][-1] == pytest.approx(0.5) and np.all(cols["contacts"] >= 1)
     assert np.all(cols["tracking_error_mm"] == 0)  # the twin's radii are exact
-    # the uncontrolled ring beside it, in the summary and the animation
+    # the uncontrolled ring beside it, in the summary and the animation: the twin's own run with
+    # b held (the loop restarts CVODES every output, so they agree to its tolerance: measured
+    # 6e-4 deg at rtol 1e-5)
+    from cobra_sim.ring import simulate_discrete
+
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["prediction"] == "ring" and summary["uncontrolled"]["final_heading_deg"] != 0
+    held = Scenario.from_toml(toml).with_updates(
+        {"discrete.engine": "twin", "run.duration": 0.5, "input.kind": "constant"}
+    )
+    free = simulate_discrete(held, progress=False)["heading_deg"][-1]
+    assert summary["prediction"] == "ring"
+    assert summary["uncontrolled"]["final_heading_deg"] == pytest.approx(free, abs=5e-3)
+    # the controller already holds the heading nearer 0 than the free ring (measured -2.30
+    # against -4.41 deg at 0.5 s: 0.52)
+    assert summary["final_heading_deg"] == pytest.approx(cols["heading_deg"][-1], abs=1e-9)
+    assert abs(summary["final_heading_deg"]) < 0.7 * abs(free)
     assert (out / "steered.gif").stat().st_size > 10_000
 
 

@@ -5,6 +5,7 @@ and IPOPT on it must improve on its start inside the shape envelope."""
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -110,8 +111,11 @@ def test_cli_writes_the_record_and_figures(tmp_path):
     nominal ring of 150; an integer field through --set): the JSON names the closed loop and
     the optimum, the b̈ table has both, and the figures are PNGs."""
     out = tmp_path / "opt"
+    # the controller uncompiled: the RTI's C would take most of the test's time to build
+    toml = tmp_path / "s.toml"
+    toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\ncompile = false\n")
     args = ["--duration", "2.1", "--max-iter", "1", "--set", "discrete.elements=50"]
-    assert main([SCENARIO, *args, "--out", str(out), "--quiet"]) == 0
+    assert main([str(toml), *args, "--out", str(out), "--quiet"]) == 0
     rec = json.loads((out / "optimum.json").read_text())
     assert rec["reference"] == "step:-10" and rec["twin"]["elements"] == 50
     assert rec["plant_updates"] == {"discrete.elements": 50}

@@ -5,10 +5,12 @@ sign, where the cascade model predicts the opposite, and beat the cascade model 
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
+from test_plancheck import PLAN_CHECK_AT_S, assert_plans_follow_the_twin
 
 from cobra_build import generated_dir
 from cobra_casadi.control import HeadingOCP, MPCSettings, run_closed_loop
@@ -119,8 +121,9 @@ def test_ring_model_predicts_the_patch_s_response(scenario):
     effects = {name: effect(*r) for name, r in runs.items()}
     assert twin_effect > 2.0, twin_effect
     assert effects["cascade"] < 0, effects  # the reversal the ring model exists for
-    # measured: twin +4.8°, cascade −6.9°, ring +1.1°
-    assert effects["ring"] > 0.15 * twin_effect, (effects, twin_effect)
+    # measured: twin +4.78°, cascade −6.9°, ring +4.97°: the ring model has the twin's sign and
+    # size; 30 % is the patch model's goal for the input's effect (issue 36)
+    assert effects["ring"] == pytest.approx(twin_effect, rel=0.3), (effects, twin_effect)
     for i, twin in enumerate((twin_moved, twin_held)):
         err = {name: abs(math.degrees(r[i][-1, 1] - twin[-1, 1])) for name, r in runs.items()}
         assert err["ring"] < err["cascade"], (i, err)
@@ -138,14 +141,13 @@ def test_shipped_patch_model_states_its_fit(scenario):
         assert model.K.shape == (3, len(PATCH_FEATURES))
         # the mirror symmetry: θ̈, ψ̈ on the odd features only, φ̈ on the even ones
         assert np.all(model.K[~FREE] == 0.0) and np.all(model.K[FREE] != 0.0)
-        # heading and spin rate better than the cascade model's on held-out runs; at the
-        # scenario's slope the heading by 30 % (measured at 10°: 0.89 against 1.06° on the
-        # randomised windows; the slower ring's patch is harder to fit)
-        factor = 0.7 if model.slope_deg == nominal else 1.0
+        # tilt, heading and spin rate better than the cascade model's on held-out runs, on
+        # every slope (ring / cascade, worst of the three slopes and two sets: tilt 0.47,
+        # heading 0.74 (10°, randomised: the slower ring's patch is harder to fit), spin 0.38)
         for name in ("randomised", "task"):
             rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
-            assert rms["ring_held_out"][1] < factor * rms["cascade_held_out"][1], (name, rms)
-            assert rms["ring_held_out"][2] < 0.7 * rms["cascade_held_out"][2], (name, rms)
+            ratio = np.array(rms["ring_held_out"]) / np.array(rms["cascade_held_out"])
+            assert np.all(ratio < [0.55, 0.8, 0.45]), (model.slope_deg, name, ratio)
         # over 3 s of the controller's own closed loops the first fit (the open-loop sets alone)
         # predicts the heading no better than the cascade model (measured at 15°: 3.04 against
         # 3.00°); the refit on all three sets by more than half
@@ -158,6 +160,68 @@ def test_shipped_patch_model_states_its_fit(scenario):
         assert model.identified_on["randomised"]["runs"] >= 50
     # the same runs' seeds on every slope
     assert len({json.dumps(m.identified_on["randomised"]) for m in patch.models}) == 1
+
+
+def test_the_shipped_patch_file_is_stamped_with_what_it_was_fitted_from(tmp_path, monkeypatch):
+    """generated/ring_patch.json carries the stamp of the twin's sources, the contact law's
+    defaults, the generated model and the identification's constants it was fitted from: the
+    shipped file's is today's (load() refuses any other, naming `make identify`), its runs are
+    `make identify`'s on today's scenario, and the stamp moves with each of its inputs."""
+    import cobra_sim.twin
+    from cobra_casadi.control import patch as patch_module
+
+    path = generated_dir() / "ring_patch.json"
+    data = json.loads(path.read_text())
+    now = patch_module.identification_stamp()
+    assert data["stamp"] == now, "generated/ring_patch.json is stale: run `make identify`"
+    # the runs: make identify's defaults on the scenario it starts from, at each slope.  The
+    # controller that steered the closed set is recorded but not compared: it chooses where
+    # the data lie, not what the twin does there (its later defaults added fields only)
+    default = Scenario.from_toml(SCENARIO)
+    for m in RingPatch.load().models:
+        on = m.identified_on
+        want = default.with_updates({"slope.angle_deg": m.slope_deg}).to_dict()
+        assert {k: v for k, v in on["scenario"].items() if k != "mpc"} == {
+            k: v for k, v in want.items() if k != "mpc"
+        }
+        assert (on["randomised"]["runs"], on["task"]["runs"], on["closed"]["runs"]) == (60, 24, 16)
+    # a file with another stamp is an error that names the remedy
+    stale = tmp_path / "ring_patch.json"
+    stale.write_text(json.dumps({**data, "stamp": "0" * 64}))
+    with pytest.raises(ValueError, match=r"is stale.*run `make identify`"):
+        RingPatch.load(stale)
+    stale.write_text(json.dumps({"models": data["models"]}))  # no stamp at all
+    with pytest.raises(ValueError, match="is stale"):
+        RingPatch.load(stale)
+    # the stamp moves with the twin's source and with an identification constant
+    twin = tmp_path / "twin.py"
+    twin.write_text(Path(cobra_sim.twin.__file__).read_text() + "\n# edited\n")
+    monkeypatch.setattr(cobra_sim.twin, "__file__", str(twin))
+    assert patch_module.identification_stamp() != now
+    monkeypatch.undo()
+    monkeypatch.setattr(patch_module, "SLOPE_OFFSETS_DEG", (-4.0, 0.0, 5.0))
+    assert patch_module.identification_stamp() != now
+    # and save() writes today's stamp
+    monkeypatch.undo()
+    RingPatch.load().save(tmp_path / "saved.json")
+    assert json.loads((tmp_path / "saved.json").read_text())["stamp"] == now
+
+
+@pytest.mark.slow
+def test_the_shipped_fit_is_what_its_coefficients_give():
+    """The scenario's slope's model: its 12 held-out randomised runs made again on the twin
+    from their seeds and rolled out with the file's K and with K = 0 give the held-out RMS the
+    file states (measured: the same to the bit), so neither a coefficient nor the twin nor the
+    cascade model can change without this test failing."""
+    from cobra_casadi.control.patch import held_out_rms
+
+    model = next(m for m in RingPatch.load().models if m.slope_deg == 15.0)
+    scenario = Scenario.from_dict(model.identified_on["scenario"])
+    got = held_out_rms(scenario, model, "randomised")
+    stated = model.fit["randomised"]["rms_tilt_heading_deg_spin_rad_s"]
+    for key, value in got.items():
+        # a little room for another CPU's libm; a coefficient changed by 1 % moves them more
+        np.testing.assert_allclose(value, stated[key], rtol=1e-6, err_msg=key)
 
 
 def test_the_patch_interpolates_in_the_slope(scenario):
@@ -360,9 +424,20 @@ def test_robustness_perturbs_the_plant_only(scenario):
     assert [r["case"] for r in rows] == [c[0] for c in cases]
     nominal_n_min = 0.2 * 6.0 * 9.81 * math.cos(math.radians(15.0))
     assert all(r["n_min_N"] == pytest.approx(nominal_n_min) for r in rows)
-    rms = [r["rms_heading_error_after_2s_deg"] for r in rows]
-    assert rows[0]["ratio_to_nominal"] == 1.0 and len(set(rms)) == 3
-    assert all(not r["fell"] for r in rows)
+    nominal, heavy, noisy = rows
+    assert nominal["ratio_to_nominal"] == 1.0 and all(not r["fell"] for r in rows)
+    assert all(r["ratio_to_nominal"] <= 2.0 for r in rows)  # the robustness goal
+    # the heavier plant: the same motion presses 20 % harder (measured 28.15 against 23.39 N,
+    # 1.204: the ground's k and c are not scaled with the mass)
+    assert heavy["min_normal_force_N"] == pytest.approx(
+        1.2 * nominal["min_normal_force_N"], rel=0.03
+    )
+    assert heavy["rms_heading_error_after_2s_deg"] != nominal["rms_heading_error_after_2s_deg"]
+    # the noisy run: the same plant (N within 2 %: measured 23.56 N), but the slope the
+    # controller reads is off by the noise (measured 15.05°; σ = 0.5°)
+    assert noisy["min_normal_force_N"] == pytest.approx(nominal["min_normal_force_N"], rel=0.02)
+    assert nominal["slope_estimate_final_deg"] == 15.0
+    assert 0.0 < abs(noisy["slope_estimate_final_deg"] - 15.0) < 0.5
     assert len(robustness_table(rows)) == 2 + len(rows)
 
 
@@ -381,6 +456,7 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(sce
     default bound every applied b̈ is within 5 m/s² of the last and N stays above N_min (13.4 N
     at 2.9 s)."""
     from cobra_casadi.control import Controller, goal_task
+    from cobra_casadi.control.plancheck import plan_check
     from cobra_casadi.control.robustness import _plant_scenario
 
     task = goal_task(scenario).with_updates({"mpc.compile": False})
@@ -389,15 +465,20 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(sce
     settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
     assert settings.ring_jerk_max == 100.0
     ocp = HeadingOCP(nominal, settings)
-    ring = run_closed_loop(
+    # the closed loop once, with the plan check's replays at 1.0 and 1.5 s on copies of the twin
+    # (tests/test_plancheck.py checks them: the same run)
+    check = plan_check(
         nominal,
         "step:-10",
-        "discrete",
-        settings=settings,
+        PLAN_CHECK_AT_S,
+        settings,
         duration=6.0,
-        progress=False,
         controller=Controller(ocp),
+        progress=False,
+        uncontrolled=True,
     )
+    ring = check.result
+    assert_plans_follow_the_twin(check)
     cascade = run_closed_loop(task, "step:-10", duration=6.0, progress=False, uncontrolled=False)
     r, c = ring.summary, cascade.summary
     # measured (bench_ring, compiled, 2026-12-24): ring 0.70, uncontrolled 2.55, cascade 0.86 deg

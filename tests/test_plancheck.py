@@ -49,15 +49,19 @@ def test_a_copy_of_the_twin_steps_as_the_twin_bit_for_bit(scenario, settings):
     plant.close()
 
 
-@pytest.mark.slow
-def test_the_ring_model_predicts_its_own_plans_over_its_fitted_window(scenario, settings):
-    """The nominal step:−10: each replay starts at the closed loop's heading at its time
-    exactly; the plan's first interval is the model's one-step prediction (within 0.1°); and
-    0.5 s ahead, the window the model was fitted on (held-out RMS 0.42°), the twin under the
-    plan is within 0.5° of it.  The summary's look-aheads are the nodes at LEADS_S."""
-    check = plan_check(scenario, "step:-10", (1.0, 1.5), settings, duration=2.0, progress=False)
+#: the check times of the ring model's nominal step:−10 (tests/test_patch.py runs it once, for
+#: its goal and for these replays)
+PLAN_CHECK_AT_S = (1.0, 1.5)
+
+
+def assert_plans_follow_the_twin(check) -> None:
+    """The ring model's plans on its nominal step:−10 (``check``: ``plan_check`` at
+    PLAN_CHECK_AT_S): each replay starts at the closed loop's heading at its time exactly; the
+    plan's first interval is the model's one-step prediction (within 0.1°); and 0.5 s ahead,
+    the window the model was fitted on (held-out RMS 0.42°), the twin under the plan is within
+    0.5° of it.  The summary's look-aheads are the nodes at LEADS_S."""
     columns = check.result.columns
-    assert [row["t_s"] for row in check.rows] == [1.0, 1.5]
+    assert [row["t_s"] for row in check.rows] == list(PLAN_CHECK_AT_S)
     for row in check.rows:
         k = int(np.argmin(np.abs(columns["t"] - row["t_s"])))
         assert columns["t"][k] == pytest.approx(row["t_s"], abs=1e-9)

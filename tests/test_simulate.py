@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from paper import R_CIRCLE
+from paper import R_CIRCLE, squeeze_lift_off_time
 
 from cobra_build import REPO
 from cobra_casadi import Scenario, SimulationError, simulate
@@ -91,7 +91,10 @@ def losing_contact():
 
 def test_contact_loss_stops_the_run_where_the_normal_force_crosses_zero():
     tr = simulate(losing_contact())
-    assert tr.contact_loss_time is not None and 0.5 < tr.contact_loss_time < 2.0
+    # the closed form of an upright ring, N = m (g cos α + b̈), gives 0.9545 s (measured
+    # 0.9544 s: the wobble's share of N is small); the squeeze peaks at t0 = 1.0 s
+    expected = squeeze_lift_off_time(amplitude=0.2, sharpness=25.0, t0=1.0)
+    assert tr.contact_loss_time == pytest.approx(expected, abs=5e-3)
     assert tr.t[-1] == pytest.approx(tr.contact_loss_time)
     assert np.all(tr["normal_force"][:-1] > 0)
     assert abs(tr["normal_force"][-1]) < 1e-3

@@ -1,6 +1,7 @@
 """Parameter sweeps: the sweep file, one point against simulate(), a small grid end to end,
 identical results from local processes and a real Dask LocalCluster, resume after a kill."""
 
+import math
 import os
 import signal
 import subprocess
@@ -13,6 +14,7 @@ import numpy as np
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
+from paper import MASS, G, squeeze_lift_off_time
 
 from cobra_build import REPO
 from cobra_casadi import Scenario, simulate
@@ -210,7 +212,10 @@ def test_small_grid_end_to_end(tmp_path, capsys):
             assert "outside the feasible band" in r["reason"] and "0.396" in r["reason"]
             assert r["heading_effect_deg"] is None
         elif r["input.sharpness"] == 60.0:
-            assert r["status"] == "contact_loss" and 1.5 < r["contact_loss_time_s"] < 2.5
+            # the closed form of the upright ring's lift-off (tests/paper.py), before t0 = 2 s
+            lift = squeeze_lift_off_time(r["input.amplitude"], 60.0, 2.0)
+            assert r["status"] == "contact_loss"
+            assert r["contact_loss_time_s"] == pytest.approx(lift, abs=0.01), (r, lift)
             assert "input run: normal force <= 0" in r["reason"]
             assert r["heading_effect_deg"] is None  # the run stops at contact loss
             assert r["heading_effect_deg_t2"] is None or r["contact_loss_time_s"] > 2.0
@@ -218,12 +223,16 @@ def test_small_grid_end_to_end(tmp_path, capsys):
         else:
             assert r["status"] == "ok" and r["reason"] == "" and r["contact_loss_time_s"] is None
             assert r["heading_effect_deg"] == r["heading_deg"] - r["baseline_heading_deg"]
-            assert r["min_normal_force_N"] > 0 and r["steps"] > 0 and r["wall_time_s"] > 0
+            # the impulse unloads the ring below its weight's normal part without lifting it
+            weight = MASS * G * math.cos(math.radians(15.0))
+            assert 0 < r["min_normal_force_N"] < weight - 1.0, r
+            assert r["steps"] > 0 and r["wall_time_s"] > 0
     # the paper point, against two simulate() runs
     paper = next(r for r in rows if r["input.amplitude"] == 0.10 and r["input.sharpness"] == 10.0)
     with_in = simulate(Scenario.from_toml(PAPER)).columns
     without = simulate(Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")).columns
     assert paper["heading_effect_deg"] == with_in["heading_deg"][-1] - without["heading_deg"][-1]
+    assert paper["min_normal_force_N"] == pytest.approx(with_in["normal_force"].min(), rel=1e-9)
     assert paper["tilt_effect_deg_t3"] == with_in["tilt_deg"][300] - without["tilt_deg"][300]
     # CSV: same table, empty cells where Parquet has nulls
     csv = pacsv.read_csv(out / "results.csv")

@@ -5,17 +5,24 @@ full-size comparison is `make validate`."""
 from __future__ import annotations
 
 import json
+import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 from paper import short_pair
 
 from cobra_casadi.cli import main as cli_main
+from cobra_casadi.output import read_csv
 from cobra_casadi.validation import (
     DEFAULT_THRESHOLDS,
     Threshold,
     check_thresholds,
     load_thresholds,
 )
+
+#: the short run's own thresholds (its ring is a 26-gon that hops, not the paper's ring)
+SHORT_THRESHOLDS = Path(__file__).with_name("validation_short.toml")
 
 FIGURES = (
     "snapshots.png",
@@ -105,7 +112,19 @@ def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path
     assert data["passed"] is False
     metrics = data["metrics"]
     assert 0 <= metrics["with_input.discrete.max_tracking_error_mm"] < 1.0
-    assert metrics["with_input.angle.heading_rms_deg"] > 0
+    # the metric is the RMS of the written trajectories' heading difference over their span
+    ring = read_csv(out / "paper_impulse_discrete" / "trajectory.csv")
+    cascade = read_csv(out / "paper_impulse_cascade_angle" / "trajectory.csv")
+    t = cascade["t"][cascade["t"] <= metrics["with_input.angle.compared_until_s"] + 1e-9]
+    dh = np.interp(t, ring["t"], ring["heading_deg"]) - np.interp(
+        t, cascade["t"], cascade["heading_deg"]
+    )
+    assert metrics["with_input.angle.heading_rms_deg"] == pytest.approx(
+        math.sqrt(np.mean(dh**2)), rel=1e-6
+    )
+    # the short run's own thresholds hold on both engines (the twin alone: below)
+    short = check_thresholds(metrics, load_thresholds(SHORT_THRESHOLDS))
+    assert [r["threshold"] for r in short if not r["pass"]] == [] and len(short) == 18
     assert isinstance(metrics["effect.sign_agree_angle.heading_effect_mean_deg"], bool)
     assert "convergence.heading_max_deg" in metrics
     # every threshold of the repo's validation.toml names a metric the run produces
@@ -128,14 +147,30 @@ def test_validate_rejects_a_pair_in_the_wrong_order(tmp_path):
 def test_validate_on_the_twin_alone_reports_the_pybullet_thresholds_as_not_run(tmp_path):
     pair = short_pair(tmp_path)
     out = tmp_path / "out"
-    code = cli_main(["validate", *pair, "--out", str(out), "--engine", "twin", "--quiet"])
-    assert code in (0, 1)
+    args = ["validate", *pair, "--out", str(out), "--engine", "twin", "--quiet"]
+    assert cli_main([*args, "--thresholds", str(SHORT_THRESHOLDS)]) == 0
     data = json.loads((out / "metrics.json").read_text())
-    assert data["engines"] == ["twin"]
+    assert data["engines"] == ["twin"] and data["passed"] is True
     rows = {r["threshold"]: r for r in data["thresholds"]}
     assert rows["tracking_with_input"].get("not_run") and rows["tracking_with_input"]["pass"]
+    assert sum(not r.get("not_run") for r in rows.values()) == 11
     assert not rows["twin_convergence_heading"].get("not_run")
     assert "with_input.twin_angle.heading_rms_deg" in data["metrics"]
     assert not any(k.startswith("with_input.discrete.") for k in data["metrics"])
     assert (out / "explain.png").exists() and not (out / "engines.png").exists()
     assert "not run" in (out / "REPORT.md").read_text()
+
+
+@pytest.mark.slow
+def test_the_repository_thresholds_hold_on_the_twin(tmp_path):
+    """`make validate`'s own thresholds (validation.toml) on the full-size paper pair, on the
+    twin alone (15 s; `.ci/run` runs the whole `make validate`, PyBullet included): every
+    threshold of the twin and of the cascade model holds, and the PyBullet ones are not run."""
+    out = tmp_path / "out"
+    assert cli_main(["validate", "--out", str(out), "--engine", "twin", "--quiet"]) == 0
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["passed"] is True and data["engines"] == ["twin"]
+    rows = data["thresholds"]
+    ran = [r["threshold"] for r in rows if not r.get("not_run")]
+    assert len(ran) == 11 and "twin_heading_at_end_with_input" in ran
+    assert all(r["pass"] for r in rows)

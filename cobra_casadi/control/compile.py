@@ -24,8 +24,13 @@ from .settings import MPCSettings
 
 
 def cache_dir(settings: MPCSettings) -> Path:
-    """The folder compiled controller libraries are cached in (created if missing)."""
-    d = Path(settings.cache_dir) if settings.cache_dir else Path.home() / ".cache" / "cobra-casadi"
+    """The folder compiled controller libraries are cached in (created if missing):
+    ``settings.cache_dir``, else $COBRA_CACHE_DIR, else ~/.cache/cobra-casadi."""
+    d = Path(
+        settings.cache_dir
+        or os.environ.get("COBRA_CACHE_DIR")
+        or Path.home() / ".cache" / "cobra-casadi"
+    )
     d.mkdir(parents=True, exist_ok=True)
     return d
 

@@ -6,7 +6,8 @@ twin and PyBullet, the paper's contact law), each beside the uncontrolled plant,
                                     [--references hold,step:+10,step:-10]
                                     [--unreachable step:+90@1,step:-90@1] [--no-reach]
                                     [--robustness hold,step:+10,step:-10]
-                                    [--robustness-engine twin] [--quiet]
+                                    [--robustness-engine twin]
+                                    [--robustness-cases "nominal,mass +20 %"] [--quiet]
 
 Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's initial shape
 b0 = 0.15 m) on the goals' task (``goal_task``: the heading counts from 2 s on), each into
@@ -31,7 +32,7 @@ from ..scenario import Scenario
 from .loop import run_closed_loop
 from .reach import reachable_headings
 from .report import format_summary, write_outputs
-from .robustness import robustness_table, run_robustness
+from .robustness import CASES, robustness_table, run_robustness
 from .settings import goal_task
 
 #: the demo's plants: (plant, engine) of run_closed_loop
@@ -228,6 +229,11 @@ def main(argv=None) -> int:
         choices=("twin", "pybullet"),
         help="the discrete ring the robustness table runs on (pybullet: ~4 min per row)",
     )
+    ap.add_argument(
+        "--robustness-cases",
+        default=",".join(name for name, _, _ in CASES),
+        help="the robustness table's cases, by name (default: all)",
+    )
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
@@ -239,6 +245,12 @@ def main(argv=None) -> int:
         if unknown:
             raise ValueError(f"--plants {','.join(unknown)}: valid: {', '.join(PLANTS)}")
         refs = [r for r in args.references.split(",") if r]
+        by_name = {case[0]: case for case in CASES}
+        names = [c for c in args.robustness_cases.split(",") if c]
+        unknown = [c for c in names if c not in by_name]
+        if unknown:
+            raise ValueError(f"--robustness-cases {','.join(unknown)}: valid: {', '.join(by_name)}")
+        cases = [by_name[c] for c in names]
         with atomic_output(args.out) as tmp:
 
             def run(name, ref):
@@ -270,6 +282,7 @@ def main(argv=None) -> int:
                     args.duration,
                     engine=args.robustness_engine,
                     progress=not args.quiet,
+                    cases=cases,
                 )
                 if robust_refs
                 else []

@@ -51,6 +51,10 @@ patch_correction(ocp, z, u, K)  the correction of ż: K f(z, u) on the θ̈, ψ�
 PatchModel                      one slope's K and how it was identified.
 RingPatch                       the PatchModels by slope: .correction(ocp, z, u, params) (K
                                 interpolated in the slope), .load(path) / .save(path).
+identification_stamp()          the hash of what a patch file is fitted from (STAMP_INPUTS):
+                                save() writes it, load() refuses a file with another.
+held_out_rms(scenario, model)   a model's held-out fit recomputed from its coefficients.
+identification_settings(s)      the settings of the identification's runs and fit.
 identify(scenario, ...)         -> PatchModel: twin runs on the scenario, the multi-step fit.
 closed_runs(...)                the closed loops of identify's third set.
 identify_slopes(scenario, ...)  -> RingPatch: one identify per slope.
@@ -254,6 +258,10 @@ class RingPatch:
 
     @classmethod
     def load(cls, path=None) -> "RingPatch":
+        """The patch models of ``path`` (default generated/ring_patch.json).  FileNotFoundError
+        if it is missing; ValueError if it is malformed or stale: its ``stamp`` is not
+        ``identification_stamp()``, so it was fitted from another twin, contact law, model or
+        identification (both name `make identify`)."""
         path = Path(path) if path is not None else generated_dir() / PATCH_FILE
         if not path.exists():
             raise FileNotFoundError(
@@ -269,13 +277,77 @@ class RingPatch:
         slopes = [m.slope_deg for m in models]
         if slopes != sorted(set(slopes)):
             raise ValueError(f"{path}: slopes_deg {slopes} must increase")
+        now = identification_stamp()
+        if data.get("stamp") != now:
+            raise ValueError(
+                f"{path} is stale: fitted from other sources or settings (stamp "
+                f"{str(data.get('stamp'))[:12]}, now {now[:12]}: {', '.join(STAMP_INPUTS)}); "
+                "run `make identify` (or set [mpc] prediction = 'cascade')"
+            )
         return cls(models)
 
     def save(self, path) -> None:
+        """Write the models to ``path`` atomically, stamped with ``identification_stamp()``."""
         path = Path(path)
         tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps({"models": [asdict(m) for m in self.models]}, indent=1) + "\n")
+        data = {"stamp": identification_stamp(), "models": [asdict(m) for m in self.models]}
+        tmp.write_text(json.dumps(data, indent=1) + "\n")
         tmp.replace(path)
+
+
+#: what a patch model's stamp covers (identification_stamp), in the stale file's error
+STAMP_INPUTS = (
+    "sim/twin.py",
+    "sim/contact.py",
+    "the contact law's defaults",
+    "the generated model's source hash",
+    "the identification's constants and defaults",
+)
+
+
+def identification_stamp() -> str:
+    """SHA-256 of what a patch model is fitted from, besides the runs' settings that its
+    ``identified_on`` records (the scenario, its controller settings, the run counts and
+    seeds): the twin's sources (sim/twin.py, sim/contact.py: the ring the runs are made on),
+    the contact law's and the ring's defaults (DiscreteSettings), the generated model's source
+    hash (generated/manifest.json: the cascade model the correction is added to, and the twin's
+    equations), and the identification's constants (the features, the randomised starts, the
+    shape envelope, the fit's target and weights, the closed loops' draws, the slopes, and
+    ``identify``'s defaults).  ``make identify`` writes it into generated/ring_patch.json and
+    ``RingPatch.load`` refuses a file whose stamp differs."""
+    import hashlib
+    import inspect
+
+    import cobra_sim.contact
+    import cobra_sim.twin
+
+    from ..discrete_settings import DiscreteSettings
+    from ..model import load_model
+
+    h = hashlib.sha256()
+    for module in (cobra_sim.twin, cobra_sim.contact):
+        path = Path(module.__file__)
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    defaults = {
+        name: p.default
+        for name, p in inspect.signature(identify).parameters.items()
+        if p.default is not inspect.Parameter.empty and name not in ("progress", "saved_runs")
+    }
+    constants = {
+        "contact_defaults": asdict(DiscreteSettings()),
+        "model_source_hash": load_model().manifest["source_hash"],
+        "features": PATCH_FEATURES,
+        "free": FREE.tolist(),
+        "randomised": RANDOMISED,
+        "band": [IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX],
+        "target": [TARGET, TARGET_SCALE.tolist(), SPIN_SCALE, B_REF, N_CLIP],
+        "closed": [CLOSED_HEADING_RATE, CLOSED_STEP_DEG, CLOSED_SEED_OFFSET],
+        "slopes": SLOPE_OFFSETS_DEG,
+        "identify": defaults,
+    }
+    h.update(json.dumps(constants, sort_keys=True, default=list).encode())
+    return h.hexdigest()
 
 
 # --- identification -----------------------------------------------------------------------------
@@ -324,12 +396,15 @@ def twin_runs(
     randomise: bool = True,
     hold=(0.2, 0.8),
     held_every: int = 4,
+    indices=None,
 ):
     """``n_runs`` twin runs inside the band and control interval of ``settings``, from
     randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every
     ``held_every``-th with b held (0 = none), the rest with random shape moves held ``hold`` s
     (``excitation``): [(Z, U), ...] with Z the controller's state z at every control step (from
-    the hub's estimated state) and U the applied b̈ (m/s²)."""
+    the hub's estimated state) and U the applied b̈ (m/s²).  Run i draws from seed + i;
+    ``indices`` (default all of range(n_runs)) makes those runs of the set alone (the held-out
+    ones, say), each the same as in the whole set."""
     from tqdm import tqdm
 
     from .plants import make_plant
@@ -337,7 +412,8 @@ def twin_runs(
     dt, band = settings.control_dt, settings.band(scenario.ring.perimeter)
     n = int(round(duration / dt))
     runs = []
-    for i in tqdm(range(n_runs), desc="twin runs", disable=not progress):
+    todo = range(n_runs) if indices is None else indices
+    for i in tqdm(todo, desc="twin runs", disable=not progress):
         rng = np.random.default_rng(seed + i)
         updates = {"run.duration": duration}
         if randomise:
@@ -520,6 +596,59 @@ def _K(k) -> np.ndarray:
     return (_free_to_K() @ k).reshape(len(PATCH_FEATURES), 3).T
 
 
+def identification_settings(settings):
+    """The settings the identification's open-loop runs and its fit use: ``settings`` with the
+    cascade prediction, the angle mass model and the identification's wider shape envelope
+    (IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX)."""
+    import dataclasses
+
+    return dataclasses.replace(
+        settings,
+        prediction="cascade",
+        mass_model="angle",
+        b_min_frac=IDENT_BAND_FRAC[0],
+        b_max_frac=IDENT_BAND_FRAC[1],
+        db_max=IDENT_DB_MAX,
+        ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
+    )
+
+
+def held_out_rms(scenario, model, name: str = "randomised", progress: bool = False) -> dict:
+    """The held-out fit of ``model`` (a PatchModel) recomputed from its coefficients: the
+    held-out runs of its set ``name`` ("randomised" or "task") made again on the twin from
+    ``model.identified_on`` (seeds, durations) on ``scenario`` (the one it was identified on),
+    rolled out over the set's windows with K and with K = 0 (the cascade model).  Returns
+    {"ring_held_out": [tilt, heading (deg), spin rate (rad/s)], "cascade_held_out": [...]},
+    which ``model.fit[name]`` states: a changed coefficient, twin or cascade model shows as a
+    difference."""
+    from .ocp import HeadingOCP
+
+    settings = identification_settings(scenario.mpc)
+    rec, fit = model.identified_on[name], model.fit[name]
+    held = [i for i in range(rec["runs"]) if i % 5 == 1]
+    if name == "randomised":
+        runs = twin_runs(
+            scenario, settings, rec["runs"], rec["duration_s"], rec["seed"], progress, indices=held
+        )
+    else:
+        runs = twin_runs(
+            scenario,
+            settings,
+            rec["runs"],
+            rec["duration_s"],
+            rec["seed"],
+            progress,
+            False,
+            tuple(rec["hold_s"]),
+            rec["b_held_every"],
+            indices=held,
+        )
+    ocp = HeadingOCP(scenario, settings)
+    r, _, _ = _residual_function(ocp, runs, fit["horizon_steps"], fit["window_every"])
+    k = model.K.T.ravel()[FREE.T.ravel()]  # _K's inverse: the free entries, column-major
+    return {"ring_held_out": _rms(r(k)), "cascade_held_out": _rms(r(np.zeros_like(k)))}
+
+
 def identify(
     scenario,
     settings,
@@ -552,20 +681,10 @@ def identify(
     weighted ``closed_weight``, and K fitted again on all three.  ``saved_runs``: {"randomised":
     ..., "task": ..., "closed": ...}, sets of runs made with the same arguments before (a refit
     without simulating)."""
-    import dataclasses
-
     from .ocp import HeadingOCP
 
     control_settings = settings
-    settings = dataclasses.replace(
-        settings,
-        prediction="cascade",
-        mass_model="angle",
-        b_min_frac=IDENT_BAND_FRAC[0],
-        b_max_frac=IDENT_BAND_FRAC[1],
-        db_max=IDENT_DB_MAX,
-        ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
-    )
+    settings = identification_settings(settings)
     ocp = HeadingOCP(scenario, settings)
     saved_runs = saved_runs or {}
     sets = {

@@ -101,10 +101,12 @@ def plan_check(
     duration: float = 6.0,
     controller=None,
     progress: bool = True,
+    uncontrolled: bool = False,
 ) -> PlanCheck:
-    """The closed loop on ``scenario``'s twin (``run_closed_loop``'s ``settings``, ``duration``
-    and ``controller``: pass one built for another scenario to check the plans of a controller
-    that does not know the plant, as in the robustness table), and at each time of ``at_s`` (s,
+    """The closed loop on ``scenario``'s twin (``run_closed_loop``'s ``settings``, ``duration``,
+    ``controller`` and ``uncontrolled``: pass a controller built for another scenario to check
+    the plans of a controller that does not know the plant, as in the robustness table; the
+    replays leave the closed loop as it is without them), and at each time of ``at_s`` (s,
     multiples of the control interval inside the run) the held plan replayed on a copy of the
     twin.  ValueError, before the run, if a time is outside (0, duration) or not a multiple of
     the control interval, or the engine is not the twin."""
@@ -159,7 +161,7 @@ def plan_check(
         duration=duration,
         progress=progress,
         controller=controller,
-        uncontrolled=False,
+        uncontrolled=uncontrolled,
         on_step=on_step,
     )
     return check
