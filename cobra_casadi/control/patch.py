@@ -66,6 +66,7 @@ main(argv)                      ``python -m cobra_casadi.control.patch`` (``make
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -300,18 +301,57 @@ STAMP_INPUTS = (
     "sim/twin.py",
     "sim/contact.py",
     "the contact law's defaults",
-    "the generated model's source hash",
+    "the generated cascade and twin functions",
     "the identification's constants and defaults",
 )
+#: the generated Functions a patch file depends on: the cascade model the OCP predicts with and
+#: the discrete ring the twin integrates.  Named, so that a model added to the derivation
+#: later (its own Functions) leaves the fitted file valid; a change to any of these does not.
+STAMPED_FUNCTIONS = (
+    "cascade_ode_angle",
+    "cascade_outputs_angle",
+    "cascade_rhs_angle",
+    "center_of_mass",
+    "contact_force",
+    "contact_law",
+    "energy",
+    "inertia_angle",
+    "lattice_inertia",
+    "perimeter",
+    "posture_angle",
+    "posture_matrices",
+    "semi_axis_a",
+    "shape_signal",
+    "tumbling_mass_matrix",
+    "tumbling_rhs",
+    *(f"twin_{kind}_w{w}" for kind in ("outputs", "rhs") for w in (8, 12, 24, 48)),
+)
+
+
+@functools.lru_cache(maxsize=4)
+def _functions_hash(path: Path, mtime_ns: int) -> str:
+    """SHA-256 of the serialized STAMPED_FUNCTIONS in ``path`` (generated/functions.json)."""
+    import hashlib
+
+    functions = json.loads(path.read_text())
+    missing = [name for name in STAMPED_FUNCTIONS if name not in functions]
+    if missing:
+        raise ValueError(f"{path}: no generated {', '.join(missing)}: run `make derive`")
+    h = hashlib.sha256()
+    for name in STAMPED_FUNCTIONS:
+        h.update(name.encode())
+        h.update(functions[name].encode())
+    return h.hexdigest()
 
 
 def identification_stamp() -> str:
     """SHA-256 of what a patch model is fitted from, besides the runs' settings that its
     ``identified_on`` records (the scenario, its controller settings, the run counts and
     seeds): the twin's sources (sim/twin.py, sim/contact.py: the ring the runs are made on),
-    the contact law's and the ring's defaults (DiscreteSettings), the generated model's source
-    hash (generated/manifest.json: the cascade model the correction is added to, and the twin's
-    equations), and the identification's constants (the features, the randomised starts, the
+    the contact law's and the ring's defaults (DiscreteSettings), the generated Functions the
+    cascade model the correction is added to and the twin's equations are made of
+    (STAMPED_FUNCTIONS, serialized in generated/functions.json), and the identification's
+    constants (the features, the randomised starts, the
     shape envelope, the fit's target and weights, the closed loops' draws, the slopes, and
     ``identify``'s defaults).  ``make identify`` writes it into generated/ring_patch.json and
     ``RingPatch.load`` refuses a file whose stamp differs."""
@@ -322,8 +362,8 @@ def identification_stamp() -> str:
     import cobra_sim.twin
 
     from ..discrete_settings import DiscreteSettings
-    from ..model import load_model
 
+    functions = generated_dir() / "functions.json"
     h = hashlib.sha256()
     for module in (cobra_sim.twin, cobra_sim.contact):
         path = Path(module.__file__)
@@ -336,7 +376,7 @@ def identification_stamp() -> str:
     }
     constants = {
         "contact_defaults": asdict(DiscreteSettings()),
-        "model_source_hash": load_model().manifest["source_hash"],
+        "functions": _functions_hash(functions, functions.stat().st_mtime_ns),
         "features": PATCH_FEATURES,
         "free": FREE.tolist(),
         "randomised": RANDOMISED,
