@@ -6,7 +6,13 @@ CasADi import.
 
 Public entry points
 -------------------
-REPO, GENERATED           the repository root and generated/ (COBRA_GENERATED_DIR overrides it).
+REPO, IN_CHECKOUT         the repository root (site-packages when installed); whether it is a
+                          checkout (pyproject.toml and derivation/ beside the packages).
+data_dir(name)            generated/, scenarios/ or sweeps/: the checkout's own folder, or the
+                          installed package's copy (cobra_casadi/_data/NAME, package data).
+generated_dir()           where the generated code is (COBRA_GENERATED_DIR overrides it).
+cache_root()              the per-user cache folder ($COBRA_CACHE_DIR, else the platform's).
+package_version()         the installed distribution's version (pyproject.toml's in a checkout).
 SETTINGS                  the derivation's settings (AGM and Newton steps, the contact windows).
 MASS_MODELS, FEASIBLE_FRACTION   the two mass models; the supported band of b (fractions of P/4).
 source_hash()             what generated/manifest.json records: a sha256 of the derivation's
@@ -26,7 +32,13 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-DERIVATION = REPO / "derivation"
+#: a checkout (the repository's work tree) or an installed package (site-packages): in a
+#: checkout the data folders are the repository's own and `make derive` writes generated/
+IN_CHECKOUT = (REPO / "pyproject.toml").is_file() and (REPO / "derivation").is_dir()
+#: the derivation's sources: derivation/ in a checkout, the installed cobra_derivation package
+DERIVATION = REPO / ("derivation" if IN_CHECKOUT else "cobra_derivation")
+#: the shipped data folders, mapped into the package as cobra_casadi/_data/NAME (pyproject.toml)
+DATA_FOLDERS = ("generated", "scenarios", "sweeps")
 MASS_MODELS = ("arc", "angle")
 #: Iterations of the arithmetic–geometric mean in P(a, b); six reach machine precision for
 #: b/a (or a/b) down to 1e-3.  Newton steps on u = a² for a = A(b): four reach machine
@@ -49,9 +61,49 @@ LIBRARY_STEMS = ("cobra_model", "cobra_discrete", "cobra_twin")
 FEASIBLE_FRACTION = (0.01, 0.99)
 
 
+def data_dir(name: str) -> Path:
+    """The shipped folder ``name`` (one of DATA_FOLDERS): the repository's own in a checkout,
+    the installed package's copy otherwise (never written to there)."""
+    if name not in DATA_FOLDERS:
+        raise ValueError(f"data folder {name!r}; valid: {', '.join(DATA_FOLDERS)}")
+    return REPO / name if IN_CHECKOUT else REPO / "cobra_casadi" / "_data" / name
+
+
 def generated_dir() -> Path:
-    """generated/, or the folder COBRA_GENERATED_DIR names."""
-    return Path(os.environ.get("COBRA_GENERATED_DIR", REPO / "generated"))
+    """generated/ (``data_dir``), or the folder COBRA_GENERATED_DIR names."""
+    env = os.environ.get("COBRA_GENERATED_DIR")
+    return Path(env) if env else data_dir("generated")
+
+
+def cache_root() -> Path:
+    """The per-user cache folder of compiled libraries (not created): $COBRA_CACHE_DIR, else
+    the platform's cache folder ($XDG_CACHE_HOME or ~/.cache on Linux, ~/Library/Caches on
+    macOS, %LOCALAPPDATA% on Windows) / cobra-casadi."""
+    import sys
+
+    env = os.environ.get("COBRA_CACHE_DIR")
+    if env:
+        return Path(env)
+    if sys.platform == "darwin":
+        base = Path.home() / "Library" / "Caches"
+    elif os.name == "nt":
+        base = Path(os.environ.get("LOCALAPPDATA", Path.home() / "AppData" / "Local"))
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "cobra-casadi"
+
+
+def package_version() -> str:
+    """The version of the cobra-casadi distribution: its installed metadata, else (a checkout
+    run without installing) pyproject.toml's."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("cobra-casadi")
+    except metadata.PackageNotFoundError:
+        import tomllib
+
+        return tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["version"]
 
 
 def source_hash() -> str:
@@ -95,15 +147,19 @@ def compile_library(c_path: Path, out_path: Path, flags=("-O3",)) -> None:
             tmp.unlink()
 
 
-def compile_libraries(directory: Path, manifest: dict, reuse: Path | None = None) -> dict:
-    """Compile every library of ``manifest`` missing from ``directory`` from its C there, as many
-    at a time as there are cores; a library already built in ``reuse`` from the same C (its name
-    carries the C's hash) is copied instead.  Returns {stem: path of the library}."""
+def compile_libraries(
+    directory: Path, manifest: dict, reuse: Path | None = None, out: Path | None = None
+) -> dict:
+    """Compile every library of ``manifest`` missing from ``out`` (default ``directory``) from
+    its C in ``directory``, as many at a time as there are cores; a library already built in
+    ``reuse`` from the same C (its name carries the C's hash) is copied instead.  Returns
+    {stem: path of the library}."""
     import shutil
 
+    out = directory if out is None else out
     todo, paths = [], {}
     for stem, lib in manifest["libraries"].items():
-        paths[stem] = directory / lib["library"]
+        paths[stem] = out / lib["library"]
         if paths[stem].exists():
             continue
         if reuse is not None and (reuse / lib["library"]).exists():

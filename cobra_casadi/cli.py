@@ -6,6 +6,11 @@
   cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR
             [--engine pybullet|twin]
   cobra sweep SWEEP.toml --out DIR
+  cobra scenarios [NAME [--out FILE]]
+  cobra --version
+
+A scenario or a sweep is a TOML file, or a shipped one by name (``cobra simulate paper_impulse``:
+``cobra scenarios`` lists them, ``cobra scenarios NAME --out FILE`` writes a copy to edit).
 
 Errors print one line ``cobra: error: ...`` and exit with status 2, leaving no output files.
 
@@ -108,17 +113,49 @@ def _sweep(args) -> int:
     return main_sweep(args)
 
 
+def _scenarios(args) -> int:
+    from .settings import shipped
+
+    files = shipped("scenario")
+    if args.name is None:
+        for name, path in files.items():
+            first = next((ln for ln in path.read_text().splitlines() if ln.startswith("#")), "#")
+            print(f"{name:20s} {first.lstrip('# ').strip()}")
+        print(f"(shipped sweeps: {', '.join(shipped('sweep'))})")
+        return 0
+    name = args.name.removesuffix(".toml")
+    if name not in files:
+        raise CommandError(f"no shipped scenario {args.name!r}; shipped: {', '.join(files)}")
+    text = files[name].read_text()
+    if args.out is None:
+        print(text, end="")
+        return 0
+    if args.out.exists():
+        raise CommandError(f"{args.out} exists: name a new file to write the copy to")
+    from .output import write_atomic
+
+    write_atomic(args.out, lambda tmp: tmp.write_text(text))
+    print(f"wrote {args.out} (a copy of the shipped {name}: edit it, then run it by its path)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``cobra`` argument parser: one sub-command per verb, each bound to its handler."""
+    from cobra_build import package_version
+
     ap = argparse.ArgumentParser(
         prog="cobra", description="COBRA tumbling-ring model: simulate, validate, control, sweep."
     )
+    ap.add_argument("--version", action="version", version=f"cobra-casadi {package_version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     sp = sub.add_parser(
         "simulate", help="integrate scenarios (cascade model with CVODES, or the discrete ring)"
     )
     sp.add_argument(
-        "scenarios", nargs="+", type=Path, help="scenario TOML files (several: overlaid figures)"
+        "scenarios",
+        nargs="+",
+        type=Path,
+        help="scenario TOML files or shipped scenarios by name (several: overlaid figures)",
     )
     sp.add_argument("--out", required=True, type=Path, help="output folder")
     sp.add_argument("--model", choices=("cascade", "discrete"), default="cascade")
@@ -134,7 +171,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     vp.add_argument("--out", required=True, type=Path)
     vp.add_argument(
-        "--thresholds", type=Path, default=None, help="validation.toml (default: the repo's)"
+        "--thresholds",
+        type=Path,
+        default=None,
+        help="thresholds file (default: the shipped cobra_casadi/validation/validation.toml)",
     )
     vp.add_argument("--quiet", action="store_true")
     _add_engine(vp, "run only this engine's ring (default: both, PyBullet and the twin)")
@@ -166,6 +206,13 @@ def build_parser() -> argparse.ArgumentParser:
     wp.add_argument("--yes", action="store_true", help="allow more points than max_points")
     wp.add_argument("--quiet", action="store_true")
     wp.set_defaults(func=_sweep)
+
+    cp = sub.add_parser(
+        "scenarios", help="list the shipped scenarios, print one, or write a copy to edit"
+    )
+    cp.add_argument("name", nargs="?", default=None, help="a shipped scenario (default: list)")
+    cp.add_argument("--out", type=Path, default=None, help="write a copy here (a new file)")
+    cp.set_defaults(func=_scenarios)
     return ap
 
 

@@ -11,6 +11,7 @@ check_shape(), check_physical(), check_params(), check_finite()   the input chec
                       entry point runs first.
 shape_band(perimeter)  the supported shape range (b_min, b_max) in m.
 ModelOutOfDate        raised when generated/ does not match derivation/.
+library_dir(gen, manifest)   where the compiled libraries of gen's C live.
 
 generated/ must match derivation/: a manifest whose source hash differs is refused with an
 error that says to run ``make derive``; missing libraries are compiled from the committed C
@@ -32,9 +33,12 @@ import numpy as np
 
 from cobra_build import (
     FEASIBLE_FRACTION,
+    IN_CHECKOUT,
     MASS_MODELS,
     BuildLock,
+    cache_root,
     compile_libraries,
+    data_dir,
     generated_dir,
     source_hash,
 )
@@ -209,19 +213,39 @@ _CACHE: dict[Path, Model] = {}
 _WARNED = False
 
 
+def library_dir(gen: Path, manifest: dict) -> Path:
+    """Where the libraries of ``gen``'s C are compiled: ``gen`` itself in a checkout or a folder
+    named by COBRA_GENERATED_DIR or load_model; for the installed package's generated code,
+    which is never written to, the per-user cache keyed by the manifest's C hash
+    (cache_root()/models/<hash>)."""
+    if IN_CHECKOUT or gen.resolve() != data_dir("generated").resolve():
+        return gen
+    return cache_root() / "models" / manifest["c_sha256"][:16]
+
+
 def _compile_missing(gen: Path, manifest: dict) -> dict | None:
     """Compile the committed C into the libraries the manifest names; None if that fails."""
     global _WARNED
+    out = library_dir(gen, manifest)
     try:
-        if all((gen / lib["library"]).exists() for lib in manifest["libraries"].values()):
-            return {stem: gen / lib["library"] for stem, lib in manifest["libraries"].items()}
-        with BuildLock(gen):
-            return compile_libraries(gen, manifest)
+        if all((out / lib["library"]).exists() for lib in manifest["libraries"].values()):
+            return {stem: out / lib["library"] for stem, lib in manifest["libraries"].items()}
+        if out != gen:
+            import sys
+
+            print(
+                f"cobra-casadi: compiling the generated C into {out} (first use, once per "
+                "version: about a minute on 2 cores)",
+                file=sys.stderr,
+                flush=True,
+            )
+        with BuildLock(out):
+            return compile_libraries(gen, manifest, out=out)
     except Exception as exc:  # no compiler, or it failed: fall back, once, loudly
         if not _WARNED:
             warnings.warn(
                 f"cobra_casadi: could not compile the C of {gen} ({exc}); using the serialized SX "
-                "functions (slower). Install a C compiler and run `make derive`.",
+                "functions (slower). Install a C compiler (in a checkout, then run `make derive`).",
                 RuntimeWarning,
                 stacklevel=3,
             )

@@ -1,7 +1,7 @@
 """Writing results: atomic output folders, trajectory.csv and summary.json.
 
 Public entry points: atomic_output(out_dir), write_atomic(path, write), write_csv(path, columns,
-order), write_json(path, obj), read_csv(path).
+order), write_json(path, obj), write_summary(path, summary), read_csv(path).
 Everything a command writes goes to a temporary folder beside ``out_dir`` first and is moved
 into place only when the whole command succeeded, so a failed run leaves no partial files.
 """
@@ -38,6 +38,13 @@ def atomic_output(out_dir):
                 os.replace(item, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_summary(path, summary: dict) -> None:
+    """summary.json: ``summary`` with the package's version first (which code made it)."""
+    from cobra_build import package_version
+
+    write_json(path, {"package_version": package_version(), **summary})
 
 
 def write_atomic(path: Path, write) -> None:

@@ -1,6 +1,7 @@
 """Small helpers for settings dataclasses read from TOML tables.
 
-``read_toml(path, what)`` parses a TOML file with errors that name it.
+``read_toml(path, what)`` parses a TOML file with errors that name it; ``resolve_path`` and
+``shipped`` find the shipped scenarios and sweeps by name.
 ``from_table(cls, table, where)`` builds a dataclass from a dict, rejecting unknown keys (the
 message lists the valid ones), wrong types and non-finite numbers.  Every settings table of a
 scenario ([ring], [run], [discrete], [mpc], ...) goes through it.  ``coerce(value, tp, where)``
@@ -72,16 +73,43 @@ def from_table(cls, table, where: str):
     return cls(**kwargs)
 
 
-def read_toml(path, what: str) -> dict:
-    """Parse the TOML file ``path``; a ValueError names the ``what`` file and the problem."""
-    import tomllib
+#: the shipped folder of each kind of file that can be named instead of given as a path
+SHIPPED = {"scenario": "scenarios", "sweep": "sweeps"}
+
+
+def shipped(what: str) -> dict:
+    """The shipped ``what`` files ("scenario" or "sweep") by name: {name: path}, sorted."""
+    from cobra_build import data_dir
+
+    folder = data_dir(SHIPPED[what])
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_path(path, what: str):
+    """``path`` as given when it names a file; else, when it is a bare name of a shipped
+    ``what`` (``paper_impulse``, or ``paper_impulse.toml``), that file: the shipped scenarios
+    and sweeps are reachable by name from any folder."""
     from pathlib import Path
 
     path = Path(path)
+    if what in SHIPPED and not path.exists() and len(path.parts) == 1:
+        found = shipped(what).get(path.stem if path.suffix == ".toml" else path.name)
+        if found is not None:
+            return found
+    return path
+
+
+def read_toml(path, what: str) -> dict:
+    """Parse the TOML file ``path`` (or the shipped ``what`` of that name, ``resolve_path``);
+    a ValueError names the ``what`` file and the problem."""
+    import tomllib
+
+    path = resolve_path(path, what)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ValueError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+        known = f" (shipped: {', '.join(shipped(what))})" if what in SHIPPED else ""
+        raise ValueError(f"cannot read {what} {path}: {exc.strerror or exc}{known}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

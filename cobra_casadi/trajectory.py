@@ -143,9 +143,9 @@ class Trajectory:
     def write(self, folder) -> None:
         """trajectory.csv (CSV_COLUMNS, EXTRA_COLUMNS, then any others) and summary.json into
         ``folder`` (created if missing)."""
-        from .output import write_csv, write_json
+        from .output import write_csv, write_summary
 
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         write_csv(folder / "trajectory.csv", self.columns, [*CSV_COLUMNS, *EXTRA_COLUMNS])
-        write_json(folder / "summary.json", self.summary())
+        write_summary(folder / "summary.json", self.summary())

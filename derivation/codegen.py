@@ -37,6 +37,7 @@ from cobra_build import (
     compile_libraries,
     library_name,
     library_of,
+    package_version,
     source_hash,
 )
 
@@ -490,6 +491,7 @@ def write_sources(out_dir: Path, funcs=None) -> dict:
     (out_dir / "functions.json").write_text(json.dumps(serialized, indent=0, sort_keys=True) + "\n")
     manifest = {
         "source_hash": source_hash(),
+        "package_version": package_version(),  # which release of cobra-casadi derived it
         "settings": SETTINGS,
         "casadi_version": ca.__version__,
         "sympy_version": sp.__version__,

@@ -18,19 +18,16 @@ from pathlib import Path
 
 import casadi as ca
 
-from cobra_build import compile_library
+from cobra_build import cache_root, compile_library
 
 from .settings import MPCSettings
 
 
 def cache_dir(settings: MPCSettings) -> Path:
     """The folder compiled controller libraries are cached in (created if missing):
-    ``settings.cache_dir``, else $COBRA_CACHE_DIR, else ~/.cache/cobra-casadi."""
-    d = Path(
-        settings.cache_dir
-        or os.environ.get("COBRA_CACHE_DIR")
-        or Path.home() / ".cache" / "cobra-casadi"
-    )
+    ``settings.cache_dir``, else the per-user cache (cobra_build.cache_root: $COBRA_CACHE_DIR,
+    else the platform's, e.g. ~/.cache/cobra-casadi)."""
+    d = Path(settings.cache_dir) if settings.cache_dir else cache_root()
     d.mkdir(parents=True, exist_ok=True)
     return d
 

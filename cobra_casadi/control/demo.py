@@ -25,8 +25,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from cobra_build import REPO
-
 from ..output import atomic_output, write_json
 from ..scenario import Scenario
 from .loop import run_closed_loop
@@ -203,7 +201,7 @@ def main(argv=None) -> int:
         prog="python -m cobra_casadi.control.demo", description=__doc__.splitlines()[0]
     )
     ap.add_argument("--out", type=Path, default=Path("out/mpc"))
-    ap.add_argument("--scenario", type=Path, default=REPO / "scenarios" / "paper_no_input.toml")
+    ap.add_argument("--scenario", type=Path, default=Path("paper_no_input"))
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument(
         "--plants",

@@ -322,7 +322,7 @@ def main(argv=None) -> int:
         description="The whole-run optimum of the heading on the twin ring (IPOPT through its "
         "CVODES), beside the ring controller's closed loop it starts from.",
     )
-    ap.add_argument("scenario", nargs="?", default="scenarios/paper_no_input.toml")
+    ap.add_argument("scenario", nargs="?", default="paper_no_input")
     ap.add_argument("--reference", default="step:-10")
     ap.add_argument("--duration", type=float, default=6.0)
     ap.add_argument(

@@ -861,7 +861,7 @@ def main(argv=None) -> int:
         prog="python -m cobra_casadi.control.patch",
         description="Identify the ring prediction model's patch correction from twin runs.",
     )
-    parser.add_argument("scenario", nargs="?", default="scenarios/paper_no_input.toml")
+    parser.add_argument("scenario", nargs="?", default="paper_no_input")
     parser.add_argument("--out", default=str(generated_dir() / PATCH_FILE))
     parser.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
     parser.add_argument(

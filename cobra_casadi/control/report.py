@@ -25,13 +25,13 @@ MPC_COLUMNS = ("heading_ref_deg", "u", "solve_ms", "solver_status", "mpc_step")
 def write_outputs(result: MPCResult, out_dir) -> None:
     """trajectory.csv, summary.json and the figures into the (existing) folder out_dir."""
     from ..figures.control import plot_result
-    from ..output import write_csv, write_json
+    from ..output import write_csv, write_summary
     from ..trajectory import CSV_COLUMNS
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     write_csv(out_dir / "trajectory.csv", result.columns, list(CSV_COLUMNS) + list(MPC_COLUMNS))
-    write_json(out_dir / "summary.json", result.summary)
+    write_summary(out_dir / "summary.json", result.summary)
     plot_result(result, out_dir)
     if result.plant == "discrete" and result.uncontrolled is not None:
         from ..figures.ring import steered_gif

@@ -270,8 +270,8 @@ class MPCSettings:
         the rejected trials of step:−10 cost a second QP on nearly every step: median 6.9 ms
         (docs/mpc.md).
       compile: compile the RTI functions with the C compiler (cached under cache_dir).
-      cache_dir: folder of compiled solver functions ("" = $COBRA_CACHE_DIR, else
-        ~/.cache/cobra-casadi).
+      cache_dir: folder of compiled solver functions ("" = $COBRA_CACHE_DIR, else the
+        platform's cache folder, ~/.cache/cobra-casadi on Linux).
     Reporting
       rms_from_s: RMS heading error is taken over t ≥ rms_from_s (s); the goals use
         GOAL_RMS_FROM_S (summary.json reports both).

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..scenario import Scenario, field_names
-from ..settings import coerce, read_toml
+from ..settings import coerce, read_toml, resolve_path
 
 #: Tables whose fields change a cascade run (discrete/mpc fields do not).
 SWEEPABLE_TABLES = ("ring", "slope", "initial", "input", "run")
@@ -415,7 +415,8 @@ def grid_index(grid: np.ndarray, t: float):
 
 
 def load_sweep(path) -> Sweep:
-    """Read and check a sweep TOML file (a relative ``base`` path is relative to the file)."""
-    path = Path(path)
+    """Read and check a sweep TOML file, or a shipped sweep by name (a relative ``base`` path is
+    relative to the file)."""
+    path = resolve_path(path, "sweep")
     data = read_toml(path, "sweep")
     return Sweep.from_dict(data, where=str(path), root=path.resolve().parent)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+from cobra_build import package_version
+
 from ..discrete_settings import ENGINES
 from ..figures.ring import animation_gif, comparison_figure, snapshot_figure
 from ..figures.runs import plot_runs
@@ -139,6 +141,7 @@ def main_validate(args) -> int:
         write_json(
             tmp / "metrics.json",
             {
+                "package_version": package_version(),
                 "metrics": metrics,
                 "thresholds": rows,
                 "engines": list(engines),

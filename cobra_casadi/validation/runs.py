@@ -13,7 +13,7 @@ RING_KEYS, TALL_B, CONTINUUM_ELEMENTS, DEFAULT_SCENARIOS
 
 from __future__ import annotations
 
-from cobra_build import REPO
+from cobra_build import data_dir
 
 from ..discrete_settings import ENGINES
 from ..figures.ring import GIF_DT
@@ -23,8 +23,8 @@ from ..trajectory import Trajectory
 from .metrics import REFERENCE_MASS_MODEL, flat_metrics
 
 DEFAULT_SCENARIOS = (
-    REPO / "scenarios" / "paper_impulse.toml",
-    REPO / "scenarios" / "paper_no_input.toml",
+    data_dir("scenarios") / "paper_impulse.toml",
+    data_dir("scenarios") / "paper_no_input.toml",
 )
 
 #: the model keys of the two rings in runs[role] and in the metric names

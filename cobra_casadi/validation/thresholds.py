@@ -5,7 +5,7 @@ Public entry points
 Threshold                       one bound on one metric (max, min or equals) and why it has it.
 load_thresholds(path)           validation.toml as {name: Threshold} (errors name the file).
 check_thresholds(metrics, thresholds, engines)   one row per threshold.
-DEFAULT_THRESHOLDS              the repository's validation.toml.
+DEFAULT_THRESHOLDS              the shipped thresholds, cobra_casadi/validation/validation.toml.
 """
 
 from __future__ import annotations
@@ -15,11 +15,9 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from cobra_build import REPO
-
 from ..discrete_settings import ENGINES
 
-DEFAULT_THRESHOLDS = REPO / "validation.toml"
+DEFAULT_THRESHOLDS = Path(__file__).with_name("validation.toml")
 
 
 @dataclass(frozen=True)
