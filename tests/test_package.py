@@ -89,7 +89,8 @@ def _run(cmd, cwd, env, timeout=600):
 def test_the_wheel_runs_outside_the_checkout(tmp_path):
     """`pip wheel .` and an install into a fresh virtual environment: from a folder outside the
     checkout, `cobra simulate` on a shipped scenario by name and on a copied file gives the
-    checkout's trajectory to 1e-12, and `cobra validate --engine twin` passes its thresholds.
+    checkout's trajectory to 1e-12, and `cobra validate --engine twin` holds the repository's
+    thresholds (the test of validation.toml on the full-size pair, run from the wheel).
     The first use compiles the generated C into the user's cache with one line of progress
     (the model's library; the two large ones of the discrete ring, ~85 s of gcc, are the
     checkout's, copied in under the same C hash), and the installed package is never written
@@ -179,6 +180,14 @@ def test_the_wheel_runs_outside_the_checkout(tmp_path):
     assert set(got.files) == set(ref)
     for name in got.files:
         np.testing.assert_allclose(got[name], ref[name], rtol=0, atol=1e-12, err_msg=name)
+    # `make validate`'s own thresholds (the shipped validation.toml) on the full-size paper
+    # pair, on the twin alone (15 s; `.ci/run` runs the whole `make validate`, PyBullet
+    # included): every threshold of the twin and of the cascade model holds, exit status 0
     _run([*cobra, "validate", "--engine", "twin", "--out", "validate", "--quiet"], user, env)
-    assert json.loads((user / "validate" / "metrics.json").read_text())["passed"] is True
+    data = json.loads((user / "validate" / "metrics.json").read_text())
+    assert data["passed"] is True and data["engines"] == ["twin"]
+    ran = [r["threshold"] for r in data["thresholds"] if not r.get("not_run")]
+    assert len(ran) == 11 and "twin_heading_at_end_with_input" in ran
+    assert all(r["pass"] for r in data["thresholds"])
+    assert data["package_version"] == package_version()
     assert _files(installed) == before  # nothing written into the installed package

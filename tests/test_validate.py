@@ -159,18 +159,3 @@ def test_validate_on_the_twin_alone_reports_the_pybullet_thresholds_as_not_run(t
     assert not any(k.startswith("with_input.discrete.") for k in data["metrics"])
     assert (out / "explain.png").exists() and not (out / "engines.png").exists()
     assert "not run" in (out / "REPORT.md").read_text()
-
-
-@pytest.mark.slow
-def test_the_repository_thresholds_hold_on_the_twin(tmp_path):
-    """`make validate`'s own thresholds (validation.toml) on the full-size paper pair, on the
-    twin alone (15 s; `.ci/run` runs the whole `make validate`, PyBullet included): every
-    threshold of the twin and of the cascade model holds, and the PyBullet ones are not run."""
-    out = tmp_path / "out"
-    assert cli_main(["validate", "--out", str(out), "--engine", "twin", "--quiet"]) == 0
-    data = json.loads((out / "metrics.json").read_text())
-    assert data["passed"] is True and data["engines"] == ["twin"]
-    rows = data["thresholds"]
-    ran = [r["threshold"] for r in rows if not r.get("not_run")]
-    assert len(ran) == 11 and "twin_heading_at_end_with_input" in ran
-    assert all(r["pass"] for r in rows)
