@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -95,9 +96,19 @@ def test_the_wheel_runs_outside_the_checkout(tmp_path):
     (the model's library; the two large ones of the discrete ring, ~85 s of gcc, are the
     checkout's, copied in under the same C hash), and the installed package is never written
     to."""
+    # from a copy of the work tree: setuptools builds in place, and a build/ left by an earlier
+    # build would leak its files into the wheel
+    src = tmp_path / "src"
+    shutil.copytree(
+        REPO,
+        src,
+        ignore=shutil.ignore_patterns(
+            ".git", ".venv", "build", "out", "*.egg-info", "__pycache__", "*.so", ".lock"
+        ),
+    )
     wheels = tmp_path / "wheels"
     _run(
-        [sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "-q", "-w", str(wheels)],
+        [sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "-q", "-w", str(wheels)],
         tmp_path,
         {k: v for k, v in os.environ.items() if k != "PYTHONPATH"},
     )
