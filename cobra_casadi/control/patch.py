@@ -351,10 +351,10 @@ def identification_stamp() -> str:
     the contact law's and the ring's defaults (DiscreteSettings), the generated Functions the
     cascade model the correction is added to and the twin's equations are made of
     (STAMPED_FUNCTIONS, serialized in generated/functions.json), and the identification's
-    constants (the features, the randomised starts, the
-    shape envelope, the fit's target and weights, the closed loops' draws, the slopes, and
-    ``identify``'s defaults).  ``make identify`` writes it into generated/ring_patch.json and
-    ``RingPatch.load`` refuses a file whose stamp differs."""
+    constants (the features, the randomised starts, the shape envelope, the fit's target and
+    weights, the closed loops' draws, the slopes, and ``identify``'s defaults).  ``make
+    identify`` writes it into generated/ring_patch.json and ``RingPatch.load`` refuses a file
+    whose stamp differs."""
     import hashlib
     import inspect
 
@@ -666,23 +666,20 @@ def held_out_rms(scenario, model, name: str = "randomised", progress: bool = Fal
     settings = identification_settings(scenario.mpc)
     rec, fit = model.identified_on[name], model.fit[name]
     held = [i for i in range(rec["runs"]) if i % 5 == 1]
-    if name == "randomised":
-        runs = twin_runs(
-            scenario, settings, rec["runs"], rec["duration_s"], rec["seed"], progress, indices=held
-        )
-    else:
-        runs = twin_runs(
-            scenario,
-            settings,
-            rec["runs"],
-            rec["duration_s"],
-            rec["seed"],
-            progress,
-            False,
-            tuple(rec["hold_s"]),
-            rec["b_held_every"],
-            indices=held,
-        )
+    # the task set starts from the scenario's own state, as identify makes it
+    task = {}
+    if name != "randomised":
+        task = {"randomise": False, "hold": tuple(rec["hold_s"]), "held_every": rec["b_held_every"]}
+    runs = twin_runs(
+        scenario,
+        settings,
+        rec["runs"],
+        rec["duration_s"],
+        rec["seed"],
+        progress,
+        indices=held,
+        **task,
+    )
     ocp = HeadingOCP(scenario, settings)
     r, _, _ = _residual_function(ocp, runs, fit["horizon_steps"], fit["window_every"])
     k = model.K.T.ravel()[FREE.T.ravel()]  # _K's inverse: the free entries, column-major
