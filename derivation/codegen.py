@@ -41,7 +41,7 @@ from cobra_build import (
     source_hash,
 )
 
-from . import discrete, posture, signal, tumbling
+from . import discrete, patch, posture, signal, tumbling
 
 NEWTON_STEPS = SETTINGS["newton_steps"]
 PARAM_NAMES = ("mass", "perimeter", "gravity", "slope")
@@ -320,6 +320,9 @@ def build_functions():
         "Energy of the ring; conserved for a rigid circular ring.",
     )
 
+    funcs.update(_torus_functions(x_sx, y_sx, par_sx, ddb_sx))
+    funcs.update(patch.build_functions(_fn))
+
     # --- input signal ----------------------------------------------------------------------------
     t_s, sig_syms, sig_exprs = signal.shape_signal()
     t_sx, sig_sx = ca.SX.sym("t"), ca.SX.sym("signal", len(signal.SIGNAL_NAMES))
@@ -439,6 +442,84 @@ def build_functions():
     return funcs
 
 
+TORUS_DOC = "sphere radius r_s (m): the tube radius of the torus the ring's contact spheres make"
+COUPLE_DOC = "patch couple about the contact [tilt, pivot, rolling] (N m, gimbal-frame components)"
+
+
+def _torus_functions(x_sx, y_sx, par_sx, ddb_sx):
+    """The tumbling model of the ring as a torus of tube radius r_s with a patch couple
+    (``derive_tumbling(tube=True)``): its right-hand side, contact force, CoM and energy."""
+    tm = tumbling.derive_tumbling(tube=True)
+    rs_sx, couple_sx = ca.SX.sym("sphere_radius"), ca.SX.sym("couple", 3)
+    syms = list(tm.x) + list(tm.y) + list(tm.params) + [tm.ddb] + list(tm.couple)
+    vals = (
+        [x_sx[i] for i in range(8)]
+        + [y_sx[i] for i in range(8)]
+        + [par_sx[0], par_sx[2], par_sx[3], rs_sx, ddb_sx]
+        + [couple_sx[i] for i in range(3)]
+    )
+    M3 = ca.reshape(ca.vertcat(*sx_of(list(tm.mass_matrix[3:6, 3:6].T), syms, vals)), 3, 3)
+    N = ca.vertcat(*sx_of(list(tm.forcing), syms, vals))
+    # M3 is full with r_s > 0 (the offset couples the rows) and well conditioned: an SX solve
+    qdd = ca.solve(M3, N[3:6])
+    xdot = ca.vertcat(N[0:3], qdd, N[6:8])
+    F = ca.vertcat(
+        *sx_of(list(tm.contact_force), syms + list(tm.qdd), vals + [qdd[i] for i in range(3)])
+    )
+    pos = ca.vertcat(*sx_of(list(tm.com_position), syms, vals))
+    vel = ca.vertcat(*sx_of(list(tm.com_velocity), syms, vals))
+    ke, pe = sx_of([tm.kinetic_energy, tm.potential_energy], syms, vals)
+    common = [
+        ("x", x_sx, STATE_DOC),
+        ("y", y_sx, POSTURE_Y_DOC),
+        ("ddb", ddb_sx, "d2b/dt2 (m/s^2)"),
+        ("couple", couple_sx, COUPLE_DOC),
+        ("params", par_sx, PARAMS_DOC),
+        ("sphere_radius", rs_sx, TORUS_DOC),
+    ]
+    no_dynamics = [common[0], common[1], common[4], common[5]]
+    return {
+        "torus_rhs": _fn(
+            "torus_rhs",
+            common,
+            [("xdot", xdot, "dx/dt, the state's rate")],
+            "Tumbling of the ring as a torus: the no-slip contact at the sphere's lowest point "
+            "r_c = -b g2 - r_s e_z, with the patch couple about it (M3 qdd = N3 + couple).",
+        ),
+        "torus_contact_force": _fn(
+            "torus_contact_force",
+            common,
+            [
+                (
+                    "force",
+                    F,
+                    "contact force on the ring in the plane frame [Fx, Fy (friction), Fz "
+                    "(normal)] (N)",
+                )
+            ],
+            "Contact force F = m (a_cm - g) of the torus, with its accelerations.",
+        ),
+        "torus_center_of_mass": _fn(
+            "torus_center_of_mass",
+            no_dynamics,
+            [
+                ("position", pos, "CoM in the plane frame (m): p_c + b g2 + r_s e_z"),
+                ("velocity", vel, "CoM velocity (m/s)"),
+            ],
+            "Centre of mass of the torus and its velocity under rolling without slip.",
+        ),
+        "torus_energy": _fn(
+            "torus_energy",
+            no_dynamics,
+            [
+                ("kinetic", ke, "1/2 m |v|^2 + 1/2 w^T I w (J)"),
+                ("potential", pe, "-m g . p_cm (J), zero at the plane origin"),
+            ],
+            "Energy of the torus; conserved for a rigid circular ring without couple.",
+        ),
+    }
+
+
 def _signature(f):
     return {
         "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
@@ -449,7 +530,7 @@ def _signature(f):
 #: Functions that CVODES differentiates through casadi.external get their Jacobian compiled too.
 WITH_JACOBIAN = (
     tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS)
-    + ("tumbling_rhs",)
+    + ("tumbling_rhs", "torus_rhs")
     + tuple(f"twin_rhs_w{w}" for w in SETTINGS["contact_windows"])
 )
 

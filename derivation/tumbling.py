@@ -14,6 +14,14 @@ I₃).
 3. Linear momentum: F = m (a_cm − g) eliminates the contact force F.
 4. Angular momentum about the CoM with H = I(t) ω (radial shape change carries none):
    dH/dt|_G + Ω_G × H = r_c × F.  Linear in (θ̈, ψ̈, φ̈): M₃ q̈ = N₃.
+
+``derive_tumbling(tube=True)`` is the same derivation for the ring of the discrete model, whose
+lumps touch the plane with spheres of radius r_s: a torus of tube radius r_s.  The contact (the
+no-slip point and the point where F acts) is the sphere's lowest point, r_c = −b e₂ − r_s e_z
+with e_z = (0, sin θ, cos θ) the plane normal in G; the sphere turns with its lump, so that
+point's velocity is v + ω × r_c + ḃ(−e₂).  The contact patch adds a couple C (G components) to
+the balance of step 4: dH/dt|_G + Ω_G × H = r_c × F + C.  With r_s > 0, M₃ is full and N₃
+depends on b̈ (the CoM's acceleration along e₂ has the lever r_s cos θ about the contact).
 Newton–Euler rather than Kane's method because the model's one non-standard ingredient,
 H = I(t) ω with a time-varying inertia and a contact point that moves through the material,
 is a direct statement of the momentum balance; with Kane's method it would have to be
@@ -36,6 +44,10 @@ STATE_NAMES = ("theta", "psi", "phi", "dtheta", "dpsi", "dphi", "pc_x", "pc_y")
 POSTURE_OUTPUT_NAMES = ("I1", "I2", "I3", "dI1", "dI2", "dI3", "b", "db")
 #: Physical parameters [m (kg), g (m/s²), α (rad)].
 PARAMETER_NAMES = ("mass", "gravity", "slope")
+#: With ``tube=True``: the sphere radius r_s (m) and the patch couple C about the contact (N·m,
+#: G components: tilt, pivot, rolling).
+TUBE_NAMES = ("sphere_radius",)
+COUPLE_NAMES = ("couple_1", "couple_2", "couple_3")
 
 
 @dataclass
@@ -45,16 +57,19 @@ class TumblingModel:
     x: sp.Matrix  # state symbols (8)
     y: sp.Matrix  # posture outputs (8)
     ddb: sp.Symbol  # b̈ (m/s²)
-    params: sp.Matrix  # [m, g, α]
+    params: sp.Matrix  # [m, g, α], with tube=True [m, g, α, r_s]
     qdd: sp.Matrix  # symbols of (θ̈, ψ̈, φ̈)
     mass_matrix: sp.Matrix  # M (8×8) of M ẋ = N
-    forcing: sp.Matrix  # N (8)
-    accelerations: sp.Matrix  # (θ̈, ψ̈, φ̈) = M₃⁻¹ N₃ (M₃ is triangular: solved exactly)
+    forcing: sp.Matrix  # N (8); with tube=True it depends on b̈ and the couple too
+    # (θ̈, ψ̈, φ̈) = M₃⁻¹ N₃ (M₃ is triangular: solved exactly); None with tube=True (M₃ is
+    # full: solved numerically by the generated code)
+    accelerations: sp.Matrix | None
     contact_force: sp.Matrix  # F on the ring in C (3), in terms of x, y, b̈ and qdd
     com_position: sp.Matrix  # CoM in C (3)
     com_velocity: sp.Matrix  # CoM velocity in C (3)
     kinetic_energy: sp.Expr  # ½ m|v|² + ½ ωᵀ I ω
     potential_energy: sp.Expr  # −m g·p_cm, zero at the plane's origin
+    couple: sp.Matrix | None = None  # with tube=True: the couple's symbols (3, G components)
 
 
 def rot_x(q):
@@ -69,8 +84,9 @@ def rot_z(q):
     return sp.Matrix([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-def derive_tumbling() -> TumblingModel:
-    """Derive Σ_tbl (steps 1–4 above): M ẋ = N, the accelerations and the contact force."""
+def derive_tumbling(tube: bool = False) -> TumblingModel:
+    """Derive Σ_tbl (steps 1–4 above): M ẋ = N, the accelerations and the contact force; with
+    ``tube``, for the torus of tube radius r_s with a patch couple (see the module's docstring)."""
     t = sp.symbols("t")
     th, ps, ph, b = (sp.Function(n)(t) for n in ("theta", "psi", "phi", "b"))
     I = [sp.Function(f"I{k}")(t) for k in (1, 2, 3)]
@@ -89,10 +105,15 @@ def derive_tumbling() -> TumblingModel:
     dr_dsig, dr_da, dr_db = (sp.simplify(r.diff(v).subs(at_contact)) for v in (sig, a_s, b_s))
     assert (dr_dsig, dr_da, dr_db) == (0, 0, 1), (dr_dsig, dr_da, dr_db)
     r_c = -b * e2
+    if tube:
+        r_s = sp.symbols("sphere_radius", nonnegative=True)
+        couple = sp.Matrix(sp.symbols(" ".join(COUPLE_NAMES), real=True))
+        r_c = r_c - r_s * sp.Matrix([0, sp.sin(th), sp.cos(th)])
     v_rel = b.diff(t) * (-e2)  # outward along the contact ray at ḃ
     v_cm_rolling = -(omega.cross(r_c)) - v_rel  # G components, from zero contact velocity
     vcx, vcy = sp.symbols("vcx vcy")
     v_contact_C = sp.Matrix([vcx, vcy, 0])
+    # p = p_c + b e₂ (+ r_s e_z with the tube, a constant in C)
     v_cm_kinematic = R.T * v_contact_C + b.diff(t) * e2 + b * Omega.cross(e2)
     gap = sp.simplify(R * (v_cm_kinematic - v_cm_rolling))
     sol = sp.solve([gap[0], gap[1]], [vcx, vcy], dict=True)[0]
@@ -108,6 +129,8 @@ def derive_tumbling() -> TumblingModel:
     # Angular momentum about the CoM.
     H = sp.Matrix([I[k] * omega[k] for k in range(3)])
     balance = H.diff(t) + Omega.cross(H) - r_c.cross(F_G)
+    if tube:
+        balance = balance - couple
 
     # Replace functions of time by plain symbols.
     x = sp.Matrix(sp.symbols("theta psi phi dtheta dpsi dphi pc_x pc_y", real=True))
@@ -134,9 +157,12 @@ def derive_tumbling() -> TumblingModel:
     N3 = (-(balance - M3 * qdd)).expand().applyfunc(sp.simplify)
     assert all(sp.simplify(sp.diff(N3[i], q)) == 0 for i in range(3) for q in qdd)
 
-    # M₃ is lower triangular (only the ψ̈ column couples rows), so the solve stays small.
-    assert all(M3[i, j] == 0 for i in range(3) for j in range(i + 1, 3)), M3
-    accelerations = M3.LUsolve(N3).applyfunc(sp.simplify)
+    if tube:
+        accelerations = None
+    else:
+        # M₃ is lower triangular (only the ψ̈ column couples rows), so the solve stays small.
+        assert all(M3[i, j] == 0 for i in range(3) for j in range(i + 1, 3)), M3
+        accelerations = M3.LUsolve(N3).applyfunc(sp.simplify)
     M = sp.eye(8)
     M[3:6, 3:6] = M3
     N = sp.Matrix([x[3], x[4], x[5], *N3, *plain(pc_rate)])
@@ -146,6 +172,8 @@ def derive_tumbling() -> TumblingModel:
     p_cm = sp.Matrix([sp.Symbol("pc_x", real=True), sp.Symbol("pc_y", real=True), 0]) + plain(
         b * R * e2
     )
+    if tube:
+        p_cm = p_cm + sp.Matrix([0, 0, r_s])
     v_cm = plain(R * v_G)
     omega_plain = plain(omega)
     kinetic = sp.Rational(1, 2) * m * (v_cm.T * v_cm)[0] + sp.Rational(1, 2) * sum(
@@ -157,7 +185,7 @@ def derive_tumbling() -> TumblingModel:
         x=x,
         y=y,
         ddb=ddb,
-        params=sp.Matrix([m, g, alpha]),
+        params=sp.Matrix([m, g, alpha, r_s] if tube else [m, g, alpha]),
         qdd=qdd,
         mass_matrix=M,
         forcing=N,
@@ -167,4 +195,5 @@ def derive_tumbling() -> TumblingModel:
         com_velocity=v_cm,
         kinetic_energy=kinetic,
         potential_energy=potential,
+        couple=couple if tube else None,
     )

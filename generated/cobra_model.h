@@ -251,6 +251,132 @@ int energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw,
 #define energy_SZ_RES 2
 #define energy_SZ_IW 0
 #define energy_SZ_W 0
+int torus_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int torus_rhs_checkout(void);
+void torus_rhs_release(int mem);
+void torus_rhs_incref(void);
+void torus_rhs_decref(void);
+casadi_int torus_rhs_n_in(void);
+casadi_int torus_rhs_n_out(void);
+casadi_real torus_rhs_default_in(casadi_int i);
+const char* torus_rhs_name_in(casadi_int i);
+const char* torus_rhs_name_out(casadi_int i);
+const casadi_int* torus_rhs_sparsity_in(casadi_int i);
+const casadi_int* torus_rhs_sparsity_out(casadi_int i);
+int torus_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int torus_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define torus_rhs_SZ_ARG 6
+#define torus_rhs_SZ_RES 1
+#define torus_rhs_SZ_IW 0
+#define torus_rhs_SZ_W 0
+int jac_torus_rhs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int jac_torus_rhs_checkout(void);
+void jac_torus_rhs_release(int mem);
+void jac_torus_rhs_incref(void);
+void jac_torus_rhs_decref(void);
+casadi_int jac_torus_rhs_n_in(void);
+casadi_int jac_torus_rhs_n_out(void);
+casadi_real jac_torus_rhs_default_in(casadi_int i);
+const char* jac_torus_rhs_name_in(casadi_int i);
+const char* jac_torus_rhs_name_out(casadi_int i);
+const casadi_int* jac_torus_rhs_sparsity_in(casadi_int i);
+const casadi_int* jac_torus_rhs_sparsity_out(casadi_int i);
+int jac_torus_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int jac_torus_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define jac_torus_rhs_SZ_ARG 7
+#define jac_torus_rhs_SZ_RES 6
+#define jac_torus_rhs_SZ_IW 0
+#define jac_torus_rhs_SZ_W 0
+int torus_contact_force(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int torus_contact_force_checkout(void);
+void torus_contact_force_release(int mem);
+void torus_contact_force_incref(void);
+void torus_contact_force_decref(void);
+casadi_int torus_contact_force_n_in(void);
+casadi_int torus_contact_force_n_out(void);
+casadi_real torus_contact_force_default_in(casadi_int i);
+const char* torus_contact_force_name_in(casadi_int i);
+const char* torus_contact_force_name_out(casadi_int i);
+const casadi_int* torus_contact_force_sparsity_in(casadi_int i);
+const casadi_int* torus_contact_force_sparsity_out(casadi_int i);
+int torus_contact_force_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int torus_contact_force_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define torus_contact_force_SZ_ARG 6
+#define torus_contact_force_SZ_RES 1
+#define torus_contact_force_SZ_IW 0
+#define torus_contact_force_SZ_W 0
+int torus_center_of_mass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int torus_center_of_mass_checkout(void);
+void torus_center_of_mass_release(int mem);
+void torus_center_of_mass_incref(void);
+void torus_center_of_mass_decref(void);
+casadi_int torus_center_of_mass_n_in(void);
+casadi_int torus_center_of_mass_n_out(void);
+casadi_real torus_center_of_mass_default_in(casadi_int i);
+const char* torus_center_of_mass_name_in(casadi_int i);
+const char* torus_center_of_mass_name_out(casadi_int i);
+const casadi_int* torus_center_of_mass_sparsity_in(casadi_int i);
+const casadi_int* torus_center_of_mass_sparsity_out(casadi_int i);
+int torus_center_of_mass_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int torus_center_of_mass_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define torus_center_of_mass_SZ_ARG 4
+#define torus_center_of_mass_SZ_RES 2
+#define torus_center_of_mass_SZ_IW 0
+#define torus_center_of_mass_SZ_W 0
+int torus_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int torus_energy_checkout(void);
+void torus_energy_release(int mem);
+void torus_energy_incref(void);
+void torus_energy_decref(void);
+casadi_int torus_energy_n_in(void);
+casadi_int torus_energy_n_out(void);
+casadi_real torus_energy_default_in(casadi_int i);
+const char* torus_energy_name_in(casadi_int i);
+const char* torus_energy_name_out(casadi_int i);
+const casadi_int* torus_energy_sparsity_in(casadi_int i);
+const casadi_int* torus_energy_sparsity_out(casadi_int i);
+int torus_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int torus_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define torus_energy_SZ_ARG 4
+#define torus_energy_SZ_RES 2
+#define torus_energy_SZ_IW 0
+#define torus_energy_SZ_W 0
+int patch_bed(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_bed_checkout(void);
+void patch_bed_release(int mem);
+void patch_bed_incref(void);
+void patch_bed_decref(void);
+casadi_int patch_bed_n_in(void);
+casadi_int patch_bed_n_out(void);
+casadi_real patch_bed_default_in(casadi_int i);
+const char* patch_bed_name_in(casadi_int i);
+const char* patch_bed_name_out(casadi_int i);
+const casadi_int* patch_bed_sparsity_in(casadi_int i);
+const casadi_int* patch_bed_sparsity_out(casadi_int i);
+int patch_bed_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_bed_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_bed_SZ_ARG 19
+#define patch_bed_SZ_RES 8
+#define patch_bed_SZ_IW 0
+#define patch_bed_SZ_W 1814
+int patch_rolling_resistance(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_rolling_resistance_checkout(void);
+void patch_rolling_resistance_release(int mem);
+void patch_rolling_resistance_incref(void);
+void patch_rolling_resistance_decref(void);
+casadi_int patch_rolling_resistance_n_in(void);
+casadi_int patch_rolling_resistance_n_out(void);
+casadi_real patch_rolling_resistance_default_in(casadi_int i);
+const char* patch_rolling_resistance_name_in(casadi_int i);
+const char* patch_rolling_resistance_name_out(casadi_int i);
+const casadi_int* patch_rolling_resistance_sparsity_in(casadi_int i);
+const casadi_int* patch_rolling_resistance_sparsity_out(casadi_int i);
+int patch_rolling_resistance_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_rolling_resistance_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_rolling_resistance_SZ_ARG 31
+#define patch_rolling_resistance_SZ_RES 11
+#define patch_rolling_resistance_SZ_IW 0
+#define patch_rolling_resistance_SZ_W 1827
 int shape_signal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int shape_signal_checkout(void);
 void shape_signal_release(int mem);
