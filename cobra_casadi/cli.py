@@ -1,6 +1,6 @@
 """The ``cobra`` command line (also ``python -m cobra_casadi``).
 
-  cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|discrete]
+  cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|patch|discrete]
                  [--engine pybullet|twin]
   cobra validate [SCENARIOS ...] --out DIR [--engine pybullet|twin]
   cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR
@@ -50,7 +50,7 @@ def _simulate(args) -> int:
 
                 traj = simulate_discrete(sc, progress=not args.quiet)
             else:
-                traj = simulate(sc)
+                traj = simulate(sc, args.model)
         except SimulationError as exc:
             raise CommandError(str(exc)) from None
         runs.append(traj)
@@ -158,7 +158,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="scenario TOML files or shipped scenarios by name (several: overlaid figures)",
     )
     sp.add_argument("--out", required=True, type=Path, help="output folder")
-    sp.add_argument("--model", choices=("cascade", "discrete"), default="cascade")
+    sp.add_argument(
+        "--model",
+        choices=("cascade", "patch", "discrete"),
+        default="cascade",
+        help="cascade: the paper's model; patch: the ring as a torus with its contact patch "
+        "(the [discrete] table's contact law); discrete: the ring of elements (--engine)",
+    )
     _add_engine(sp, "the discrete ring's engine: PyBullet or the engine-free twin")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_simulate)

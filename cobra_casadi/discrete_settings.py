@@ -146,6 +146,12 @@ class DiscreteSettings:
         return (ring_mass - self.hub_mass) / self.elements
 
     @property
+    def vector(self) -> list[float]:
+        """[elements, sphere_radius, hub_mass, *law]: the generated Functions' ``discrete``
+        argument (the twin's and the patch model's)."""
+        return [float(self.elements), self.sphere_radius, self.hub_mass, *self.law]
+
+    @property
     def law(self) -> list[float]:
         """[contact_stiffness, contact_damping, transition_width, friction, critical_velocity]."""
         return [

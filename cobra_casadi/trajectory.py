@@ -87,6 +87,14 @@ UNITS = {
     "I3": "kg m^2",
     "kinetic_energy": "J",
     "potential_energy": "J",
+    # the patch model's own columns
+    "sink": "m",
+    "cop_offset": "m",
+    "couple_tilt": "N m",
+    "couple_pivot": "N m",
+    "couple_rolling": "N m",
+    "slip_1": "m/s",
+    "slip_lateral": "m/s",
 }
 STATE_NAMES = ("theta", "psi", "phi", "dtheta", "dpsi", "dphi", "pc_x", "pc_y")
 

@@ -433,6 +433,19 @@ def build_functions():
             "(0 = down the slope), tilt = theta - pi/2 (positive: CoM left of the contact).",
         )
 
+    # --- the patch model: the torus with the patch couple ----------------------------------------
+    couple_fn = patch.couple_function(
+        funcs["torus_contact_force"][0],
+        funcs["patch_rolling_resistance"][0],
+        funcs["patch_pivot"][0],
+    )
+    for model in MASS_MODELS:
+        funcs.update(
+            _patch_model_functions(
+                model, posture_fns[model], shape_fn, couple_fn, funcs, (x_sx, par_sx)
+            )
+        )
+
     # --- the discrete ring: contact law, twin, PyBullet contact step --------------------------
     funcs.update(
         discrete.build_functions(
@@ -520,6 +533,91 @@ def _torus_functions(x_sx, y_sx, par_sx, ddb_sx):
     }
 
 
+def _patch_model_functions(model, posture_fn, shape_fn, couple_fn, funcs, sx):
+    """patch_ode_<model> and patch_outputs_<model>: the torus driven by the posture subsystem,
+    with the patch couple of the scenario's contact law (MX: they call the SX pieces)."""
+    torus_rhs = funcs["torus_rhs"][0]
+    com_fn, energy_fn = funcs["torus_center_of_mass"][0], funcs["torus_energy"][0]
+    x, params = ca.MX.sym("x", 8), ca.MX.sym("params", 4)
+    disc = ca.MX.sym("discrete", 8)
+    t, sig = ca.MX.sym("t"), ca.MX.sym("signal", len(signal.SIGNAL_NAMES))
+
+    def state(b, db):
+        a, da, inertia, rate = posture_fn(b, db, params[0], params[1])
+        return ca.vertcat(inertia, rate, b, db), a, da, inertia
+
+    b, db, ddb = shape_fn(t, sig)
+    y, a, da, _ = state(b, db)
+    couple = couple_fn(x, y, ddb, a, da, params, disc)[0]
+    xdot = torus_rhs(x, y, ddb, couple, params, disc[1])
+    ode = _fn(
+        f"patch_ode_{model}",
+        [
+            ("t", t, "time (s)"),
+            ("x", x, STATE_DOC),
+            ("signal", sig, "shape_signal parameters"),
+            ("params", params, PARAMS_DOC),
+            ("discrete", disc, patch.DISCRETE_DOC),
+        ],
+        [("xdot", xdot, "dx/dt")],
+        f"Patch model ODE (mass model '{model}'): the ring as a torus with the patch couple "
+        "of its contact law, driven by b(t); what CVODES integrates.",
+    )
+    shape = ca.MX.sym("shape", 3)
+    y, a, da, inertia = state(shape[0], shape[1])
+    couple, force, sink, offset, slip = couple_fn(x, y, shape[2], a, da, params, disc)
+    pos, vel = com_fn(x, y, params, disc[1])
+    ke, pe = energy_fn(x, y, params, disc[1])
+    psi = x[1]
+    travel = ca.vertcat(-ca.cos(psi), -ca.sin(psi), 0)
+    outs = ca.vertcat(
+        psi - np.pi,
+        x[0] - np.pi / 2,
+        x[5],
+        x[4],
+        x[3],
+        pos,
+        x[6],
+        x[7],
+        ca.dot(vel, travel),
+        a,
+        shape[0],
+        force[2],
+        force[0],
+        force[1],
+        ca.sqrt(force[0] ** 2 + force[1] ** 2) / force[2],
+        da,
+        shape[1],
+        inertia,
+        ke,
+        pe,
+        sink,
+        offset,
+        couple,
+        slip,
+    )
+    columns = OUTPUT_COLUMNS + patch.PATCH_COLUMNS
+    outputs = _fn(
+        f"patch_outputs_{model}",
+        [
+            ("x", x, STATE_DOC),
+            ("shape", shape, "[b (m), db (m/s), ddb (m/s^2)]"),
+            ("params", params, PARAMS_DOC),
+            ("discrete", disc, patch.DISCRETE_DOC),
+        ],
+        [
+            (
+                "outputs",
+                outs,
+                "[" + ", ".join(columns) + "] in SI units (rad, rad/s, m, m/s, N, N m, J)",
+            )
+        ],
+        f"User-facing outputs of the patch model (mass model '{model}'): the cascade model's "
+        "columns, then the sink, centre-of-pressure offset, patch couple (G) and slip.",
+    )
+    return {f"patch_ode_{model}": ode, f"patch_outputs_{model}": outputs}
+
+
 def _signature(f):
     return {
         "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
@@ -580,6 +678,7 @@ def write_sources(out_dir: Path, funcs=None) -> dict:
         "libraries": libraries,
         "parameters": list(PARAM_NAMES),
         "output_columns": list(OUTPUT_COLUMNS),
+        "patch_columns": list(patch.PATCH_COLUMNS),
         "twin_output_columns": list(discrete.TWIN_OUTPUT_COLUMNS),
         "functions": {
             name: {**_signature(f), "doc": doc, "library": library_of(name)}

@@ -377,6 +377,24 @@ int patch_rolling_resistance_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define patch_rolling_resistance_SZ_RES 11
 #define patch_rolling_resistance_SZ_IW 0
 #define patch_rolling_resistance_SZ_W 1827
+int patch_pivot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_pivot_checkout(void);
+void patch_pivot_release(int mem);
+void patch_pivot_incref(void);
+void patch_pivot_decref(void);
+casadi_int patch_pivot_n_in(void);
+casadi_int patch_pivot_n_out(void);
+casadi_real patch_pivot_default_in(casadi_int i);
+const char* patch_pivot_name_in(casadi_int i);
+const char* patch_pivot_name_out(casadi_int i);
+const casadi_int* patch_pivot_sparsity_in(casadi_int i);
+const casadi_int* patch_pivot_sparsity_out(casadi_int i);
+int patch_pivot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_pivot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_pivot_SZ_ARG 56
+#define patch_pivot_SZ_RES 8
+#define patch_pivot_SZ_IW 0
+#define patch_pivot_SZ_W 758
 int shape_signal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int shape_signal_checkout(void);
 void shape_signal_release(int mem);
@@ -575,6 +593,78 @@ int cascade_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define cascade_outputs_angle_SZ_RES 1
 #define cascade_outputs_angle_SZ_IW 0
 #define cascade_outputs_angle_SZ_W 0
+int patch_ode_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_ode_arc_checkout(void);
+void patch_ode_arc_release(int mem);
+void patch_ode_arc_incref(void);
+void patch_ode_arc_decref(void);
+casadi_int patch_ode_arc_n_in(void);
+casadi_int patch_ode_arc_n_out(void);
+casadi_real patch_ode_arc_default_in(casadi_int i);
+const char* patch_ode_arc_name_in(casadi_int i);
+const char* patch_ode_arc_name_out(casadi_int i);
+const casadi_int* patch_ode_arc_sparsity_in(casadi_int i);
+const casadi_int* patch_ode_arc_sparsity_out(casadi_int i);
+int patch_ode_arc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_ode_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_ode_arc_SZ_ARG 68
+#define patch_ode_arc_SZ_RES 17
+#define patch_ode_arc_SZ_IW 0
+#define patch_ode_arc_SZ_W 1954
+int patch_outputs_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_outputs_arc_checkout(void);
+void patch_outputs_arc_release(int mem);
+void patch_outputs_arc_incref(void);
+void patch_outputs_arc_decref(void);
+casadi_int patch_outputs_arc_n_in(void);
+casadi_int patch_outputs_arc_n_out(void);
+casadi_real patch_outputs_arc_default_in(casadi_int i);
+const char* patch_outputs_arc_name_in(casadi_int i);
+const char* patch_outputs_arc_name_out(casadi_int i);
+const casadi_int* patch_outputs_arc_sparsity_in(casadi_int i);
+const casadi_int* patch_outputs_arc_sparsity_out(casadi_int i);
+int patch_outputs_arc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_outputs_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_outputs_arc_SZ_ARG 67
+#define patch_outputs_arc_SZ_RES 17
+#define patch_outputs_arc_SZ_IW 0
+#define patch_outputs_arc_SZ_W 1949
+int patch_ode_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_ode_angle_checkout(void);
+void patch_ode_angle_release(int mem);
+void patch_ode_angle_incref(void);
+void patch_ode_angle_decref(void);
+casadi_int patch_ode_angle_n_in(void);
+casadi_int patch_ode_angle_n_out(void);
+casadi_real patch_ode_angle_default_in(casadi_int i);
+const char* patch_ode_angle_name_in(casadi_int i);
+const char* patch_ode_angle_name_out(casadi_int i);
+const casadi_int* patch_ode_angle_sparsity_in(casadi_int i);
+const casadi_int* patch_ode_angle_sparsity_out(casadi_int i);
+int patch_ode_angle_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_ode_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_ode_angle_SZ_ARG 68
+#define patch_ode_angle_SZ_RES 17
+#define patch_ode_angle_SZ_IW 0
+#define patch_ode_angle_SZ_W 1954
+int patch_outputs_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_outputs_angle_checkout(void);
+void patch_outputs_angle_release(int mem);
+void patch_outputs_angle_incref(void);
+void patch_outputs_angle_decref(void);
+casadi_int patch_outputs_angle_n_in(void);
+casadi_int patch_outputs_angle_n_out(void);
+casadi_real patch_outputs_angle_default_in(casadi_int i);
+const char* patch_outputs_angle_name_in(casadi_int i);
+const char* patch_outputs_angle_name_out(casadi_int i);
+const casadi_int* patch_outputs_angle_sparsity_in(casadi_int i);
+const casadi_int* patch_outputs_angle_sparsity_out(casadi_int i);
+int patch_outputs_angle_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_outputs_angle_SZ_ARG 67
+#define patch_outputs_angle_SZ_RES 17
+#define patch_outputs_angle_SZ_IW 0
+#define patch_outputs_angle_SZ_W 1949
 int contact_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int contact_law_checkout(void);
 void contact_law_release(int mem);
