@@ -8,6 +8,9 @@
 3. CVODES on the 4 s paper scenario (model loaded, integrator built) against
    scipy.integrate.solve_ivp (RK45, same tolerances) on the SymPy-lambdified cascade RHS.
 4. A whole `cobra simulate` process on the paper scenario, figures included.
+5. The patch model's 4 s paper run (`simulate(..., model="patch")`) beside the cascade model's and
+   the twin's (the ring it predicts), at the scenario's rtol 1e-8 and at 1e-6 (the patch model's
+   heading at 4 s moves by < 1e-4 deg between them, docs/model.md); goal: at most 3x the cascade.
 """
 
 from __future__ import annotations
@@ -262,12 +265,50 @@ def bench_cli():
     )
 
 
+def bench_patch():
+    from cobra_casadi import Scenario
+    from cobra_casadi.simulate import simulate
+    from cobra_sim.ring import simulate_discrete
+
+    sc = Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(
+        {"ring.mass_model": "angle"}
+    )
+    loose = sc.with_updates({"run.rtol": 1e-6, "run.atol": 1e-8})
+    simulate(sc)  # the integrators built and cached
+    simulate(sc, "patch")
+    simulate(loose, "patch")
+    t_cascade = _median_time(lambda: simulate(sc), repeat=7)
+    t_patch = _median_time(lambda: simulate(sc, "patch"), repeat=3)
+    t_loose = _median_time(lambda: simulate(loose, "patch"), repeat=3)
+    t0 = time.perf_counter()
+    twin = simulate_discrete(sc.with_engine("twin"), progress=False)
+    t_twin = time.perf_counter() - t0
+    heading = {
+        k: float(tr["heading_deg"][-1])
+        for k, tr in (("8", simulate(sc, "patch")), ("6", simulate(loose, "patch")))
+    }
+    print(f"cascade model, paper run 4 s (angle, rtol 1e-8):   {t_cascade * 1e3:8.1f} ms")
+    for rtol, t in (("1e-8", t_patch), ("1e-6", t_loose)):
+        ok = "meets" if t <= 3 * t_cascade else "MISSES"
+        print(
+            f"patch model, the same run at rtol {rtol}:          {t * 1e3:8.0f} ms "
+            f"({t / t_cascade:.0f}x the cascade model: {ok} the 3x goal)"
+        )
+    print(
+        f"twin, 150 elements, the same run:                  {t_twin * 1e3:8.0f} ms "
+        f"({t_twin / t_loose:.1f}x the patch model at rtol 1e-6); heading at 4 s: twin "
+        f"{float(twin['heading_deg'][-1]):+.3f} deg, patch {heading['8']:+.4f} (1e-8) / "
+        f"{heading['6']:+.4f} (1e-6) deg"
+    )
+
+
 def run():
     print("== derive and simulate ==")
     bench_derive()
     bench_rhs()
     bench_cvodes()
     bench_cli()
+    bench_patch()
 
 
 if __name__ == "__main__":

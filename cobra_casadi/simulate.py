@@ -26,6 +26,9 @@ from .trajectory import CSV_COLUMNS, STATE_NAMES, SimulationError, Trajectory
 
 #: The prediction models simulate() integrates.
 MODELS = ("cascade", "patch")
+#: |tilt| (deg) beyond which a patch-model failure is reported as the ring lying down (the
+#: twin's contact window is exceeded near 80 deg on the same runs)
+LYING_TILT_DEG = 75.0
 
 
 def _params(scenario: Scenario, model: str = "cascade"):
@@ -257,9 +260,15 @@ def simulate(scenario: Scenario, model: str = "cascade") -> Trajectory:
             stacklevel=2,
         )
     if failure is not None:
+        lying = ""
+        if model == "patch" and abs(cols["tilt_deg"][-1]) > LYING_TILT_DEG:
+            lying = (
+                f" (tilt {cols['tilt_deg'][-1]:.1f} deg: the ring lies down, where the patch's "
+                "curvature radius a^2/(b sin theta) diverges and the model ends)"
+            )
         raise SimulationError(
             f"{scenario.name}: CVODES failed after t = {failure[0]:.6g} s of "
-            f"{scenario.run.duration} s: {failure[1]}",
+            f"{scenario.run.duration} s{lying}: {failure[1]}",
             failure[0],
         )
     solver = {

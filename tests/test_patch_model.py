@@ -109,3 +109,36 @@ def _short_toml() -> str:
 
     text = (REPO / "scenarios" / "paper_impulse.toml").read_text()
     return text.replace("duration = 4.0", "duration = 0.5")
+
+
+def test_an_effect_sweep_of_the_patch_model_reads_each_points_contact_law(tmp_path):
+    """model = "patch" in a sweep: each point is simulate(point, "patch") to the last bit, and the
+    swept [discrete] damping reaches the model (the rolling resistance grows with it)."""
+    from cobra_casadi.sweep import Execution, Sweep, run_sweep
+
+    short = {"run": {"duration": 1.0}, "input": {"t0": 0.5}, "ring": {"mass_model": "angle"}}
+    sw = Sweep.from_dict(
+        {
+            "name": "patch_damping",
+            "base": short,
+            "model": "patch",
+            "grid": {"discrete.contact_damping": [300.0, 1000.0]},
+        }
+    )
+    res = run_sweep(sw, tmp_path, Execution(workers=1, figures=False, progress=False))
+    rows = res.table.to_pylist()
+    speeds = []
+    for r in rows:
+        sc = paper(
+            **{
+                "run.duration": 1.0,
+                "input.t0": 0.5,
+                "ring.mass_model": "angle",
+                "discrete.contact_damping": r["discrete.contact_damping"],
+            }
+        )
+        tr = simulate(sc, "patch")
+        assert r["status"] == "ok" and r["heading_deg"] == tr["heading_deg"][-1]
+        assert r["min_normal_force_N"] == float(np.min(tr["normal_force"])) > 0
+        speeds.append(tr["speed"][-1])
+    assert speeds[1] < speeds[0]  # more damping, more rolling resistance, slower

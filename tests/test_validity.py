@@ -3,6 +3,8 @@ bad input, one compare point against cobra validate's metrics of the same runs, 
 VALIDITY.md against the table, local processes and Dask giving identical tables, the shipped
 validity sweeps."""
 
+import math
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -54,7 +56,7 @@ def test_ring_sweeps_offer_the_discrete_fields_and_refuse_bad_ones():
     assert not any(f.startswith("discrete.") for f in sweepable_fields("cascade"))
     sw = compare_sweep({"discrete.contact_damping": [100.0, 1000.0]})
     assert sw.base.discrete.engine == "twin" and sw.model == "twin" and sw.tolerance_deg == 2.0
-    with pytest.raises(ValueError, match='need model = "twin" or "pybullet"'):
+    with pytest.raises(ValueError, match='need model = "patch", "twin" or "pybullet"'):
         Sweep.from_dict({"base": PAPER, "grid": {"discrete.friction": [1.0, 2.0]}})
     with pytest.raises(ValueError, match=r"discrete.elements = 151: .*even"):
         compare_sweep({"discrete.elements": [150, 151]})
@@ -62,10 +64,40 @@ def test_ring_sweeps_offer_the_discrete_fields_and_refuse_bad_ones():
         compare_sweep({"discrete.contact_damping": [-1.0, 10.0]})
     with pytest.raises(ValueError, match=r"discrete.friction = 0.0"):
         compare_sweep({"discrete.friction": [0.0]})
-    with pytest.raises(ValueError, match=r"model = 'ode'; valid: cascade, twin, pybullet"):
+    with pytest.raises(ValueError, match=r"model = 'ode'; valid: cascade, patch, twin, pybullet"):
         compare_sweep({"input.t0": [0.4]}, model="ode")
-    with pytest.raises(ValueError, match="compare = true compares the cascade model with a ring"):
-        compare_sweep({"input.t0": [0.4]}, model="cascade")
+    for reduced in ("cascade", "patch"):
+        with pytest.raises(
+            ValueError, match=f"compare = true compares a reduced-order .*{reduced}"
+        ):
+            compare_sweep({"input.t0": [0.4]}, model=reduced)
+    with pytest.raises(ValueError, match=r"prediction = 'ring'; valid: cascade, patch"):
+        compare_sweep({"input.t0": [0.4]}, prediction="ring")
+    with pytest.raises(ValueError, match="prediction applies to compare sweeps"):
+        Sweep.from_dict({"base": PAPER, "prediction": "patch", "grid": {"input.t0": [1.0]}})
+    # the patch model reads the contact law from [discrete], not a ring's numerics
+    assert "discrete.contact_damping" in sweepable_fields("patch")
+    assert "discrete.links_per_body" not in sweepable_fields("patch")
+    assert not any(
+        f.startswith("discrete.")
+        for f in set(sweepable_fields("patch"))
+        - {
+            f"discrete.{k}"
+            for k in (
+                "elements",
+                "sphere_radius",
+                "contact_stiffness",
+                "contact_damping",
+                "transition_width",
+                "friction",
+                "critical_velocity",
+            )
+        }
+    )
+    with pytest.raises(ValueError, match="the patch model reads only its contact law"):
+        Sweep.from_dict(
+            {"base": PAPER, "model": "patch", "grid": {"discrete.links_per_body": [10, 20]}}
+        )
     with pytest.raises(ValueError, match="tolerance_deg = 0.0 must be > 0"):
         compare_sweep({"input.t0": [0.4]}, tolerance_deg=0.0)
     with pytest.raises(ValueError, match="tolerance_deg applies to compare sweeps"):
@@ -385,3 +417,68 @@ def test_the_shipped_validity_sweeps_load():
     spins = large.axes[1].values
     assert spins[0] == pytest.approx(2 * np.pi) and spins[-1] == pytest.approx(8 * np.pi)
     assert large.axes[0].values[0] == 5.0 and large.axes[0].values[-1] == 25.0
+
+
+# --- the patch model in the prediction's place ---------------------------------------------------
+def test_a_patch_compare_point_is_the_patch_models_runs_against_the_ring(tmp_path):
+    sw = compare_sweep({"input.amplitude": [0.1]}, prediction="patch", tolerance_deg=5.0)
+    assert sw.prediction == "patch" and sw.spec()["prediction"] == "patch"
+    # the cascade sweep's fingerprint is what it was before the prediction key existed
+    assert "prediction" not in compare_sweep({"input.amplitude": [0.1]}).spec()
+    res = run_sweep(sw, tmp_path, Execution(workers=1, **QUIET))
+    assert res.runs == 4  # patch + twin, with input and without
+    (r,) = res.table.to_pylist()
+    assert "patch_heading_effect_deg" in r and "cascade_heading_effect_deg" not in r
+    sc = paper(
+        **{
+            "run.duration": 1.0,
+            "input.t0": 0.5,
+            "ring.mass_model": "angle",
+            "discrete.engine": "twin",
+            "input.amplitude": 0.1,
+        }
+    )
+    base = sc.with_updates({"input.kind": "constant"})
+    patch, ring = simulate(sc, "patch"), simulate_discrete(sc, progress=False)
+    base_patch, base_ring = simulate(base, "patch"), simulate_discrete(base, progress=False)
+    d = compare(ring, patch)
+    assert r["status"] == "ok"
+    assert r["heading_diff_rms_deg"] == d["heading_rms_deg"]
+    assert r["speed_diff_final_rel"] == d["speed_final_rel"]
+    assert (
+        r["patch_heading_effect_deg"]
+        == (input_effect(patch, base_patch)["heading_effect_mean_deg"])
+    )
+    assert r["patch_min_normal_force_N"] == float(np.nanmin(patch["normal_force"])) > 0
+    assert r["baseline_heading_diff_rms_deg"] == compare(base_ring, base_patch)["heading_rms_deg"]
+    # the patch model's prediction differs from the cascade model's on the same point
+    cascade = simulate(sc)
+    assert abs(compare(ring, cascade)["heading_rms_deg"] - d["heading_rms_deg"]) > 1e-3
+    text = (tmp_path / "VALIDITY.md").read_text()
+    assert "patch model" in text and "cascade model" not in text.split("##")[0]
+
+
+def test_where_the_ring_lies_down_the_patch_model_ends_there_too(tmp_path):
+    """Slope 5 deg at 1 rev/s: the twin falls (its window is exceeded near -80 deg of tilt) and
+    so does the patch model, whose curvature radius a^2/(b sin theta) diverges as it lies down;
+    the cascade model rolls on upright.  The point is the ring's window_exceeded."""
+    from cobra_casadi.trajectory import SimulationError
+
+    slow = {"slope.angle_deg": 5.0, "initial.spin_rate": 2 * math.pi, "ring.mass_model": "angle"}
+    with pytest.raises(SimulationError, match=r"tilt -[89]\d\.\d deg: the ring lies down"):
+        simulate(paper(**slow, **{"run.rtol": 1e-6, "run.atol": 1e-8}), "patch")
+    sw = Sweep.from_dict(
+        {
+            "name": "fall",
+            "base": {"ring": {"mass_model": "angle"}, "run": {"rtol": 1e-6, "atol": 1e-8}},
+            "model": "twin",
+            "compare": True,
+            "prediction": "patch",
+            "grid": {"slope.angle_deg": [5.0], "initial.spin_rate": [2 * math.pi]},
+        }
+    )
+    res = run_sweep(sw, tmp_path, Execution(workers=1, figures=False, **QUIET))
+    (r,) = res.table.to_pylist()
+    assert r["status"] == "window_exceeded" and res.runs == 2
+    assert r["reason"].startswith("input run; the patch model failed too (")
+    assert "the ring lies down" in r["reason"] and "25-element contact window" in r["reason"]

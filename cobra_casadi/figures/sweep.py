@@ -81,7 +81,7 @@ def _plain_log_ticks(axis) -> None:
 def _legend_handles(sweep: Sweep, hatched_only: bool = False):
     from matplotlib.patches import Patch
 
-    ring = sweep.model != "cascade"
+    ring = sweep.model not in ("cascade", "patch")
     handles = [
         Patch(
             facecolor="none",

@@ -1,4 +1,4 @@
-"""Figures of a compare sweep: where the cascade model agrees with the discrete ring.
+"""Figures of a compare sweep: where the cascade (or the patch) model agrees with the ring.
 
 Public entry point: plot_compare(sweep, rows, out) -> the written paths; PANELS (the difference
 maps drawn) and CLASS_COLOURS (a verdict's colour).
@@ -27,16 +27,16 @@ from .sweep import LABELS, fixed_title, hatch_cells, heat_grid, set_axes, varyin
 
 #: the difference maps: column, colour-bar label, diverging (centred on 0), scale
 PANELS = (
-    ("heading_diff_final_deg", "heading at the end, ring − cascade (deg)", True, 1.0),
+    ("heading_diff_final_deg", "heading at the end, ring − {who} (deg)", True, 1.0),
     ("heading_diff_max_deg", "largest |heading difference| (deg)", False, 1.0),
     ("heading_diff_rms_deg", "heading RMS difference (deg)", False, 1.0),
     ("agreement_time_s", "heading within tolerance until (s)", False, 1.0),
     ("tilt_diff_rms_deg", "tilt RMS difference (deg)", False, 1.0),
     ("com_deviation_final_rel", "CoM deviation at the end / path length (%)", False, 100.0),
-    ("speed_diff_final_rel", "speed at the end, ring vs cascade (%)", True, 100.0),
+    ("speed_diff_final_rel", "speed at the end, ring vs {who} (%)", True, 100.0),
     (
         "baseline_heading_diff_final_deg",
-        "no input: heading at the end, ring − cascade (deg)",
+        "no input: heading at the end, ring − {who} (deg)",
         True,
         1.0,
     ),
@@ -106,7 +106,8 @@ def _validity_map(sweep, rows, ax_x, ax_y, fixed, path) -> Path:
                 ax.text(xc[c], yc[r], text, ha="center", va="center", fontsize=6)
     set_axes(ax, ax_x, ax_y, x, y)
     title = (
-        f"{sweep.name}: cascade model vs {sweep.model} ring, tolerance {sweep.tolerance_deg:g}°"
+        f"{sweep.name}: {sweep.prediction} model vs {sweep.model} ring, "
+        f"tolerance {sweep.tolerance_deg:g}°"
         "\n(cell: largest |heading difference|; time the heading stays within the tolerance)"
     )
     if fixed:
@@ -136,8 +137,11 @@ def _validity_map(sweep, rows, ax_x, ax_y, fixed, path) -> Path:
 def _compare_maps(sweep, rows, ax_x, ax_y, fixed, path) -> Path:
     fig, axs = plt.subplots(2, 4, figsize=(21, 9))
     for ax, (column, label, diverging, scale) in zip(axs.flat, PANELS):
+        label = label.format(who=sweep.prediction)
         _map(fig, ax, rows, ax_x, ax_y, fixed, column, label, diverging, scale)
-    title = f"{sweep.name}: {sweep.model} ring minus cascade model (hatched: contact lost)"
+    title = (
+        f"{sweep.name}: {sweep.model} ring minus {sweep.prediction} model (hatched: contact lost)"
+    )
     if fixed:
         title += "; " + fixed_title(fixed)
     fig.suptitle(title, fontsize=11)
@@ -146,15 +150,12 @@ def _compare_maps(sweep, rows, ax_x, ax_y, fixed, path) -> Path:
 
 def _effect_maps(sweep, rows, ax_x, ax_y, fixed, path) -> Path:
     fig, axs = plt.subplots(1, 2, figsize=(13, 5.2))
-    both = [
-        v
-        for c in ("cascade_heading_effect_deg", "ring_heading_effect_deg")
-        for v in rows[c]
-        if v is not None
-    ]
+    model = f"{sweep.prediction}_heading_effect_deg"
+    both = [v for c in (model, "ring_heading_effect_deg") for v in rows[c] if v is not None]
     vmax = (max(abs(v) for v in both) if both else 1.0) or 1.0
-    for ax, who in zip(axs, ("cascade", sweep.model)):
-        column = "cascade_heading_effect_deg" if who == "cascade" else "ring_heading_effect_deg"
+    for ax, who, column in zip(
+        axs, (sweep.prediction, sweep.model), (model, "ring_heading_effect_deg")
+    ):
         _map(
             fig,
             ax,
@@ -189,10 +190,10 @@ def _compare_lines(sweep, rows, axis: Axis, path) -> Path:
     a1.plot(x, col("heading_diff_final_deg"), ".:", label="at the end")
     a1.axhline(sweep.tolerance_deg, color="g", lw=1, label=f"tolerance {sweep.tolerance_deg:g}°")
     a1.set(
-        ylabel="heading, ring − cascade (deg)",
-        title=f"{sweep.name}: {sweep.model} ring vs cascade model",
+        ylabel=f"heading, ring − {sweep.prediction} (deg)",
+        title=f"{sweep.name}: {sweep.model} ring vs {sweep.prediction} model",
     )
-    a2.plot(x, col("cascade_heading_effect_deg"), "o-", label="cascade")
+    a2.plot(x, col(f"{sweep.prediction}_heading_effect_deg"), "o-", label=sweep.prediction)
     a2.plot(x, col("ring_heading_effect_deg"), "s--", label=sweep.model)
     a2.axhline(0, color="k", lw=0.8)
     a2.set(ylabel="input's heading effect (deg)")

@@ -177,7 +177,7 @@ def main_sweep(args) -> int:
 
         agree = classes(res.table, sweep.tolerance_deg).count("agrees")
         print(
-            f"the cascade model agrees with the {sweep.model} ring (heading within "
+            f"the {sweep.prediction} model agrees with the {sweep.model} ring (heading within "
             f"{sweep.tolerance_deg:g} deg, effect of the same sign) at {agree} of "
             f"{sweep.n_points} points: {Path(args.out) / 'VALIDITY.md'}"
         )

@@ -4,7 +4,7 @@ Public entry points
 -------------------
 load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/sweep.md).
 Sweep.from_dict(data, where, root)   the same from a dict (``root``: folder for a relative base).
-Axis, sweepable_fields(model), SWEEPABLE_TABLES, STATUSES, MODELS
+Axis, sweepable_fields(model), SWEEPABLE_TABLES, STATUSES, MODELS, PREDICTIONS, PATCH_FIELDS
 field_type(base, name)               the Python type of a swept field.
 PYBULLET_MAX_POINTS                  PyBullet sweeps with more points need ``--yes``.
 DEFAULT_TOLERANCE_DEG                a compare sweep's heading tolerance unless it sets one.
@@ -29,13 +29,31 @@ from ..settings import coerce, read_toml, resolve_path
 
 #: Tables whose fields change a cascade run (discrete/mpc fields do not).
 SWEEPABLE_TABLES = ("ring", "slope", "initial", "input", "run")
-#: what a sweep runs: the cascade model, or one of the discrete rings (its [discrete] engine)
-MODELS = ("cascade", "twin", "pybullet")
+#: what a sweep runs: a reduced-order model (the cascade model, the patch model) or one of the
+#: discrete rings (its [discrete] engine)
+MODELS = ("cascade", "patch", "twin", "pybullet")
+#: the reduced-order models a compare sweep sets against its ring (the sweep's ``prediction``)
+PREDICTIONS = ("cascade", "patch")
+#: the [discrete] fields the patch model reads (its contact law, elements and spheres); the rest
+#: of that table describe a ring's numerics and are not sweepable with model = "patch"
+PATCH_FIELDS = tuple(
+    f"discrete.{k}"
+    for k in (
+        "elements",
+        "sphere_radius",
+        "contact_stiffness",
+        "contact_damping",
+        "transition_width",
+        "friction",
+        "critical_velocity",
+    )
+)
 SWEEP_KEYS = (
     "name",
     "base",
     "model",
     "compare",
+    "prediction",
     "tolerance_deg",
     "grid",
     "points",
@@ -56,9 +74,16 @@ DEFAULT_TOLERANCE_DEG = 2.0
 
 def sweepable_fields(model: str = "cascade") -> list[str]:
     """Dotted scenario fields a sweep of ``model`` may vary: every field of the tables in
-    SWEEPABLE_TABLES, and for a ring the [discrete] table's too (but its engine, the model)."""
+    SWEEPABLE_TABLES; for a ring the [discrete] table's too (but its engine, the model); for the
+    patch model the [discrete] fields it reads (PATCH_FIELDS)."""
     tables = SWEEPABLE_TABLES if model == "cascade" else (*SWEEPABLE_TABLES, "discrete")
-    return [f for f in field_names() if f.partition(".")[0] in tables and f != "discrete.engine"]
+    return [
+        f
+        for f in field_names()
+        if f.partition(".")[0] in tables
+        and f != "discrete.engine"
+        and (model != "patch" or not f.startswith("discrete.") or f in PATCH_FIELDS)
+    ]
 
 
 def field_type(base: Scenario, name: str):
@@ -75,8 +100,10 @@ def _base_value(base: Scenario, name: str):
 def _check_field(name: str, where: str, model: str) -> None:
     if name not in sweepable_fields(model):
         hint = (
-            ' ([discrete] fields need model = "twin" or "pybullet")'
+            ' ([discrete] fields need model = "patch", "twin" or "pybullet")'
             if name.startswith("discrete.") and model == "cascade"
+            else " (the patch model reads only its contact law from [discrete])"
+            if name.startswith("discrete.") and model == "patch"
             else ""
         )
         raise ValueError(
@@ -193,10 +220,13 @@ class Sweep:
     axes: the grid's axes (the grid is their product, the last axis varying fastest), or None
       when the sweep lists explicit ``points``.
     explicit: the explicit points (tuples of values in ``fields`` order), or () for a grid.
-    model: "cascade" (the cascade model), "twin" or "pybullet" (the discrete ring on that
-      engine: the base's [discrete] table with engine = model).
-    compare: run the cascade model *and* the ring on every point and tabulate their differences
+    model: "cascade" (the cascade model), "patch" (the patch model, its contact law from the
+      base's [discrete] table), "twin" or "pybullet" (the discrete ring on that engine: the
+      base's [discrete] table with engine = model).
+    compare: run the prediction *and* the ring on every point and tabulate their differences
       (model must be a ring); VALIDITY.md states where they agree.
+    prediction: the reduced-order model a compare sweep sets against the ring: "cascade" or
+      "patch" (its columns are named after it: cascade_heading_effect_deg, patch_...).
     tolerance_deg: heading tolerance (deg) of a compare sweep: its agreement_time_s column and
       VALIDITY.md's region of agreement.
     times: fixed times (s), on the base's output grid, at which the effects are also reported.
@@ -211,6 +241,7 @@ class Sweep:
     explicit: tuple = ()
     model: str = "cascade"
     compare: bool = False
+    prediction: str = "cascade"
     tolerance_deg: float = DEFAULT_TOLERANCE_DEG
     times: tuple = ()
     chunk_size: int = 1
@@ -232,10 +263,21 @@ class Sweep:
         compare = data.get("compare", False)
         if not isinstance(compare, bool):
             raise ValueError(f"{where}: compare = {compare!r} must be true or false")
-        if compare and model == "cascade":
+        if compare and model in PREDICTIONS:
             raise ValueError(
-                f"{where}: compare = true compares the cascade model with a ring: set model = "
-                '"twin" or "pybullet"'
+                f"{where}: compare = true compares a reduced-order model (prediction = "
+                f'"cascade" or "patch") with a ring: set model = "twin" or "pybullet", not '
+                f"{model!r}"
+            )
+        prediction = data.get("prediction", "cascade")
+        if prediction not in PREDICTIONS:
+            raise ValueError(
+                f"{where}: prediction = {prediction!r}; valid: {', '.join(PREDICTIONS)}"
+            )
+        if "prediction" in data and not compare:
+            raise ValueError(
+                f"{where}: prediction applies to compare sweeps (compare = true); an effect "
+                'sweep of the patch model is model = "patch"'
             )
         tolerance = coerce(
             data.get("tolerance_deg", DEFAULT_TOLERANCE_DEG), float, f"{where}: tolerance_deg"
@@ -257,7 +299,7 @@ class Sweep:
                 f'{where}: needs base = "scenario.toml" (a path) or a [base] table of scenario '
                 "tables"
             )
-        if model != "cascade":
+        if model not in PREDICTIONS:
             base = base.with_engine(model)
         if ("grid" in data) == ("points" in data):
             raise ValueError(
@@ -344,6 +386,7 @@ class Sweep:
             explicit=explicit,
             model=model,
             compare=compare,
+            prediction=prediction,
             tolerance_deg=tolerance,
             times=tuple(sorted(times)),
             chunk_size=chunk_size,
@@ -398,6 +441,8 @@ class Sweep:
             spec["sweep_model"] = self.model
         if self.compare:
             spec.update(compare=True, tolerance_deg=self.tolerance_deg)
+            if self.prediction != "cascade":
+                spec["prediction"] = self.prediction
         return json.loads(json.dumps(spec, default=list))
 
     def fingerprint(self) -> str:

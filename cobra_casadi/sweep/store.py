@@ -39,7 +39,7 @@ def schema(sweep: Sweep):
     pytype = {float: pa.float64(), int: pa.int64(), str: pa.string(), bool: pa.bool_()}
     for f in sweep.fields:
         types[f] = pytype[field_type(sweep.base, f)]
-    names = columns(sweep.fields, sweep.times, sweep.compare)
+    names = columns(sweep.fields, sweep.times, sweep.compare, sweep.prediction)
     return pa.schema([(c, types.get(c, pa.float64())) for c in names])
 
 
@@ -55,6 +55,7 @@ def task(sweep: Sweep, k: int, fingerprint: str) -> dict:
         "times": list(sweep.times),
         "sweep_model": sweep.model,
         "compare": sweep.compare,
+        "prediction": sweep.prediction,
         "tolerance_deg": sweep.tolerance_deg,
         "first": k * sweep.chunk_size,
         "points": sweep.chunk_points(k),

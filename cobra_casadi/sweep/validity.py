@@ -1,4 +1,4 @@
-"""Where the cascade model holds: the verdict of each point of a compare sweep, and VALIDITY.md.
+"""Where a reduced-order model holds: the verdict of each point of a compare sweep, VALIDITY.md.
 
 Public entry points
 -------------------
@@ -8,9 +8,10 @@ write_validity(sweep, table, out, figures) -> Path   the sweep's one-page VALIDI
 CLASSES, TOLERANCES_DEG
 
 A point's *agreement time* is how long the ring's heading stays within the tolerance of the
-cascade model's (agreement_time_s).  A point *agrees* when that is the whole run (until either
-model loses contact: there is none at an agreeing point) and the input's heading effect (with
-minus without input, wobble-averaged over the last second) has the same sign in both models.
+prediction's (the cascade or the patch model: agreement_time_s).  A point *agrees* when that
+is the whole run (until either model loses contact: there is none at an agreeing point) and the
+input's heading effect (with minus without input, wobble-averaged over the last second) has the
+same sign in both models.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ CLASSES = {
     "heading": "heading differs by more than the tolerance",
     "sign": "the input's heading effect has the opposite sign",
     "both": "heading differs and the effect's sign is opposite",
-    "contact_loss": "contact lost (cascade N <= 0 or ring lift-off)",
+    "contact_loss": "contact lost (the model's N <= 0 or ring lift-off)",
     "window_exceeded": "ring left its contact window (lies down)",
     "infeasible": "infeasible shape",
     "solver_failed": "solver failed",
@@ -103,16 +104,17 @@ def write_validity(sweep: Sweep, table, out, figures=()) -> Path:
     n = len(rows)
     ok = [r for r, c in zip(rows, verdict) if c in ("agrees", "heading", "sign", "both")]
     agree = verdict.count("agrees")
+    who = sweep.prediction
     lines = [
-        f"# Where the cascade model holds: {sweep.name}",
+        f"# Where the {who} model holds: {sweep.name}",
         "",
-        f"The cascade model (`{sweep.base.ring.mass_model}` mass model) against "
+        f"The {who} model (`{sweep.base.ring.mass_model}` mass model) against "
         f"{_ring_settings(sweep)}. Base scenario: slope {sweep.base.slope.angle_deg:g}°, spin "
         f"{sweep.base.initial.spin_rate:g} rad/s, input `{sweep.base.input.kind}` (b0 "
         f"{sweep.base.input.b0:g} m, amplitude {sweep.base.input.amplitude:g} m, t0 "
         f"{sweep.base.input.t0:g} s), {sweep.base.run.duration:g} s from the rings' common start.",
         "",
-        f"**Agreement** at a point: the ring's heading within **{tol:g}°** of the cascade "
+        f"**Agreement** at a point: the ring's heading within **{tol:g}°** of the {who} "
         "model's at every output time, and the input's heading effect (with minus without "
         "input, averaged over the last second) of the same sign in both.",
         "",
@@ -163,16 +165,16 @@ def write_validity(sweep: Sweep, table, out, figures=()) -> Path:
             "",
             f"Over the {len(ok)} points where both models keep contact:",
             "",
-            f"- largest heading difference |ring − cascade|: median {np.median(hmax):.2f}°, "
+            f"- largest heading difference |ring − {who}|: median {np.median(hmax):.2f}°, "
             f"smallest {hmax.min():.2f}° ({_point(sweep, best)}), largest {hmax.max():.2f}° "
             f"({_point(sweep, worst)});",
-            f"- the ring's heading stays within {tol:g}° of the cascade model's for "
+            f"- the ring's heading stays within {tol:g}° of the {who} model's for "
             f"{horizon.min():.2f} s at least, {np.median(horizon):.2f} s at the median, "
             f"{horizon.max():.2f} s at most ({_point(sweep, longest)});",
             f"- heading difference at the end: {min(r['heading_diff_final_deg'] for r in ok):+.2f}"
             f" to {max(r['heading_diff_final_deg'] for r in ok):+.2f}°; RMS median "
             f"{np.median([r['heading_diff_rms_deg'] for r in ok]):.2f}°;",
-            f"- speed at the end, ring vs cascade: {100 * speed.min():+.1f} to "
+            f"- speed at the end, ring vs {who}: {100 * speed.min():+.1f} to "
             f"{100 * speed.max():+.1f} % (median {100 * np.median(speed):+.1f} %);",
             f"- the input's heading effect has the same sign at {sign} of {len(ok)} points, its "
             f"lateral effect (CoM y, with minus without) at {lateral}.",

@@ -3,9 +3,11 @@
 Public entry points
 -------------------
 run_chunk(task) -> columns    run one chunk (a plain dict: picklable for processes and Dask).
-point_metrics(scenario, times)   the numbers one cascade run contributes (equal to simulate()'s).
+point_metrics(scenario, times, model)   the numbers one run of a reduced-order model (cascade,
+                              patch) contributes (equal to simulate()'s).
 ring_point_metrics(scenario, times)   the same numbers from a run of the discrete ring.
-columns(fields, times, compare)   the results table's columns, in order; COMPARE_COLUMNS.
+columns(fields, times, compare, prediction)   the results table's columns, in order;
+                              compare_columns(prediction).
 trajectory_metrics(t, heading, ...)   those numbers from arrays (the grid run or simulate()).
 suffix(t)                     the column-name suffix of output time t (_t2, _t2.5).
 
@@ -13,9 +15,10 @@ Each point is the base scenario with the swept fields replaced; it runs twice: a
 its no-input baseline (the same scenario with ``input.kind = "constant"``; the baseline's
 amplitude, t0 and sharpness, which a constant b ignores, are reset to the base's so that points
 differing only in them share one baseline run, cached per process).  A compare sweep runs both
-in the cascade model and on the ring (four runs, the two baselines shared) and tabulates the
-ring minus the cascade model (``cobra_casadi.validation.metrics``' compare and input_effect, the
-numbers ``cobra validate`` reports for the paper's pair).
+in the sweep's prediction (the cascade or the patch model) and on the ring (four runs, the two
+baselines shared) and tabulates the ring minus the prediction (``cobra_casadi.validation.
+metrics``' compare and input_effect, the numbers ``cobra validate`` reports for the paper's
+pair).
 """
 
 from __future__ import annotations
@@ -79,8 +82,9 @@ def trajectory_metrics(t, heading, tilt, normal, friction, contact_loss, steps, 
     return out
 
 
-def point_metrics(scenario: Scenario, times) -> dict:
-    """Run ``scenario`` and return its metrics at the output-grid times ``times`` (s).
+def point_metrics(scenario: Scenario, times, model: str = "cascade") -> dict:
+    """Run ``scenario`` in ``model`` ("cascade" or "patch") and return its metrics at the
+    output-grid times ``times`` (s).
 
     Equal, to the last bit, to the same numbers taken from ``simulate(scenario)``: the run is
     the same CVODES integration on the same output grid; only the four output columns needed
@@ -92,11 +96,11 @@ def point_metrics(scenario: Scenario, times) -> dict:
 
     grid = scenario.output_times()
     try:
-        x, stats = integrate_grid(scenario, grid)
+        x, stats = integrate_grid(scenario, grid, model)
     except RuntimeError:
         x = None
     if x is not None:
-        out = output_matrix(x, grid, scenario)
+        out = output_matrix(x, grid, scenario, model=model)
         col = load_model().output_columns.index
         normal = out[col("normal_force")]
         if not np.any(normal <= 0):
@@ -111,7 +115,7 @@ def point_metrics(scenario: Scenario, times) -> dict:
                 int(stats.get("nfevals", 0)),
                 times,
             )
-    return _metrics_of(_cascade_run(scenario), times)
+    return _metrics_of(_reduced_run(scenario, model), times)
 
 
 def ring_point_metrics(scenario: Scenario, times) -> dict:
@@ -145,17 +149,18 @@ def _metrics_of(tr, times) -> dict:
     )
 
 
-def _cascade_run(scenario: Scenario):
+def _reduced_run(scenario: Scenario, model: str = "cascade"):
+    """simulate() of ``scenario`` in the reduced-order ``model`` (cascade or patch)."""
     from ..simulate import simulate
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # on_contact_loss = "warn"
-        return simulate(scenario)
+        return simulate(scenario, model)
 
 
-def _pair_run(scenario: Scenario):
-    """(cascade trajectory, ring trajectory) of ``scenario``, for a compare sweep."""
-    return _cascade_run(scenario), _ring_run(scenario)
+def _pair_run(scenario: Scenario, prediction: str = "cascade"):
+    """(prediction's trajectory, ring trajectory) of ``scenario``, for a compare sweep."""
+    return _reduced_run(scenario, prediction), _ring_run(scenario)
 
 
 #: per-process caches: the no-input baselines points share, and the base scenarios of the sweeps
@@ -235,7 +240,7 @@ def run_chunk(task: dict) -> dict:
                 runs += ran
             row["wall_time_s"] = time.perf_counter() - t0
             rows.append(row)
-        names = columns(task["fields"], times, task["compare"])
+        names = columns(task["fields"], times, task["compare"], task.get("prediction", "cascade"))
         cols = {name: [r.get(name) for r in rows] for name in names}
         cols["_runs"], cols["_wall"] = runs, time.perf_counter() - t_chunk
         cols["_cpu"] = time.process_time() - cpu_chunk
@@ -248,37 +253,65 @@ def _effect_point(row: dict, sc: Scenario, base: Scenario, want, times, task: di
     from cobra_sim.contact import WindowTooSmall
 
     model = task["sweep_model"]
-    metrics = point_metrics if model == "cascade" else ring_point_metrics
+    reduced = model in ("cascade", "patch")
+
+    def metrics(s, want):
+        return point_metrics(s, want, model) if reduced else ring_point_metrics(s, want)
+
     try:
         m = metrics(sc, want)
     except (SimulationError, WindowTooSmall) as exc:
         row.update(_failure(exc, "input run"))
         return 1
     bm, ran = _baseline(sc, base, lambda s: metrics(s, want), (model, want), _BASELINES)
-    row.update(_row(m, bm, times, "normal force <= 0" if model == "cascade" else "lift-off"))
+    row.update(_row(m, bm, times, "normal force <= 0" if reduced else "lift-off"))
     return 1 + ran
 
 
 def _compare_point(row: dict, sc: Scenario, base: Scenario, want, times, task: dict) -> int:
-    """Fill ``row`` with the ring minus the cascade model at point ``sc``; returns the runs done
-    (a cascade run and a ring run count one each)."""
+    """Fill ``row`` with the ring minus the sweep's prediction at point ``sc``; returns the runs
+    done (a prediction run and a ring run count one each)."""
     from cobra_sim.contact import WindowTooSmall
 
-    runs = 0
+    prediction = task.get("prediction", "cascade")
     try:
-        cascade = _cascade_run(sc)
-        runs += 1
+        cascade = _reduced_run(sc, prediction)
+    except SimulationError as exc:
+        # the ring decides the class: where it lies down too (the patch model follows it down
+        # to where its patch ends), the point is the ring's window_exceeded, not a solver failure
+        try:
+            _ring_run(sc)
+        except WindowTooSmall as ring_exc:
+            row.update(_failure(ring_exc, f"input run; the {prediction} model failed too ({exc})"))
+        else:
+            row.update(_failure(exc, "input run"))
+        return 2
+    try:
         ring = _ring_run(sc)
-        runs += 1
     except (SimulationError, WindowTooSmall) as exc:
         row.update(_failure(exc, "input run"))
-        return runs + 1
-    pair, ran = _baseline(sc, base, _pair_run, (task["sweep_model"], "pair"), _PAIR_BASELINES)
-    row.update(_compare_row(cascade, ring, pair, times, task["tolerance_deg"]))
-    return runs + 2 * ran
+        return 2
+    pair, ran = _baseline(
+        sc,
+        base,
+        lambda s: _pair_run(s, prediction),
+        (task["sweep_model"], prediction, "pair"),
+        _PAIR_BASELINES,
+    )
+    row.update(_compare_row(cascade, ring, pair, times, task["tolerance_deg"], prediction))
+    return 2 + 2 * ran
 
 
-def _compare_row(cascade, ring, baseline, times, tolerance) -> dict:
+def _compare_row(cascade, ring, baseline, times, tolerance, prediction="cascade") -> dict:
+    """The compare row of a point; ``cascade`` is the prediction's trajectory (the cascade or the
+    patch model), its columns named after ``prediction``."""
+    row = _compare_values(cascade, ring, baseline, times, tolerance, prediction)
+    if prediction == "cascade":
+        return row
+    return {k.replace("cascade", prediction, 1): v for k, v in row.items()}
+
+
+def _compare_values(cascade, ring, baseline, times, tolerance, prediction) -> dict:
     from ..validation.metrics import agreement_time, compare, input_effect
 
     row = {"status": "ok", "reason": ""}
@@ -311,7 +344,7 @@ def _compare_row(cascade, ring, baseline, times, tolerance) -> dict:
     reasons = [
         f"{who}: {what} at t = {tc:.6g} s"
         for who, tr, what in (
-            ("cascade", cascade, "normal force <= 0"),
+            (prediction, cascade, "normal force <= 0"),
             ("ring", ring, "lift-off"),
         )
         if (tc := tr.contact_loss_time) is not None
@@ -323,7 +356,7 @@ def _compare_row(cascade, ring, baseline, times, tolerance) -> dict:
     reasons += [
         f"baseline {who}: {what} at t = {tc:.6g} s"
         for who, tr, what in (
-            ("cascade", base_cascade, "normal force <= 0"),
+            (prediction, base_cascade, "normal force <= 0"),
             ("ring", base_ring, "lift-off"),
         )
         if (tc := tr.contact_loss_time) is not None
@@ -394,7 +427,8 @@ def suffix(t: float) -> str:
     return f"_t{t:g}"
 
 
-#: the columns of a compare sweep after the swept fields, status and reason (docs/sweep.md)
+#: the columns of a compare sweep after the swept fields, status and reason (docs/sweep.md), for
+#: the cascade model as its prediction (compare_columns: any prediction)
 COMPARE_COLUMNS = (
     "heading_diff_final_deg",
     "heading_diff_rms_deg",
@@ -424,18 +458,25 @@ COMPARE_COLUMNS = (
 )
 
 
-def columns(fields, times, compare: bool = False) -> list[str]:
-    """The results table's columns, in order (an effect sweep's, or a compare sweep's)."""
+def compare_columns(prediction: str = "cascade") -> tuple:
+    """COMPARE_COLUMNS with the prediction's columns named after it (cascade_..., patch_...)."""
+    return tuple(c.replace("cascade", prediction, 1) for c in COMPARE_COLUMNS)
+
+
+def columns(fields, times, compare: bool = False, prediction: str = "cascade") -> list[str]:
+    """The results table's columns, in order (an effect sweep's, or a compare sweep's with
+    ``prediction`` against the ring)."""
     if compare:
         at = [f"heading_diff_deg{suffix(t)}" for t in times]
+        cc = compare_columns(prediction)
         return [
             "point",
             *fields,
             "status",
             "reason",
-            *COMPARE_COLUMNS[:4],
+            *cc[:4],
             *at,
-            *COMPARE_COLUMNS[4:],
+            *cc[4:],
         ]
     eff = [f"heading_effect_deg{s}" for s in ["", *map(suffix, times)]]
     eff += [f"tilt_effect_deg{s}" for s in ["", *map(suffix, times)]]

@@ -35,20 +35,15 @@ def main_validate(args) -> int:
     for role in ("with_input", "without_input"):
         for model, traj in runs[role].items():
             if traj.contact_loss_time is not None:
-                kind = "N < 0" if model in ("arc", "angle") else "lift-off"
+                kind = "lift-off" if model in RING_LABELS else "N < 0"
                 marks.append((traj.contact_loss_time, f"{kind}: {pair[role].name} ({model})"))
     with atomic_output(args.out) as tmp:
         labelled = []
         for role in ("with_input", "without_input"):
             for model, traj in runs[role].items():
-                ring = model in RING_LABELS
-                traj.write(tmp / f"{pair[role].name}_{model if ring else 'cascade_' + model}")
-                labelled.append(
-                    (
-                        f"{pair[role].name}, {RING_LABELS[model] if ring else 'cascade ' + model}",
-                        traj.columns,
-                    )
-                )
+                tag = model if model in (*RING_LABELS, "patch") else f"cascade_{model}"
+                traj.write(tmp / f"{pair[role].name}_{tag}")
+                labelled.append((f"{pair[role].name}, {_label(model)}", traj.columns))
         for key, traj in extra.items():
             if key != "tall":
                 traj.write(tmp / traj.scenario.name)
@@ -65,6 +60,13 @@ def main_validate(args) -> int:
                 ("heading_deg", "tilt_deg", "speed", "normal_force"),
                 marks,
             )
+        comparison_figure(
+            tmp / "patch.png",
+            [(_label(k), w[k]) for k in ("angle", "patch", *rings)],
+            f"{pair['with_input'].name}: the patch model and the cascade model against the rings",
+            ("heading_deg", "tilt_deg", "speed", "normal_force"),
+            marks,
+        )
         conv = []
         if "half_step" in extra:
             conv += [
@@ -172,3 +174,10 @@ def main_validate(args) -> int:
         f"{time.perf_counter() - wall:.0f} s)"
     )
     return 1 if failed else 0
+
+
+def _label(model: str) -> str:
+    """A run's name in the figures: a ring's, "patch model", or "cascade <mass model>"."""
+    if model in RING_LABELS:
+        return RING_LABELS[model]
+    return "patch model" if model == "patch" else f"cascade {model}"

@@ -6,7 +6,7 @@ compare(ring, cascade)              heading, tilt, CoM and speed differences ove
 agreement_time(ring, cascade, tolerance_deg)   how long the headings stay within a tolerance.
 input_effect(with_input, without)   what the input changes, at the end and over the last second.
 flat_metrics(result)                every metric under a dotted name (docs/validation.md).
-REFERENCE_MASS_MODEL, FINAL_WINDOW
+REFERENCE_MASS_MODEL, REDUCED_MODELS, FINAL_WINDOW
 RING_LABELS, rings_of(runs), ring_tag(ring, mass_model)   which rings ran, and their names.
 """
 
@@ -19,6 +19,9 @@ import numpy as np
 from ..trajectory import Trajectory
 
 REFERENCE_MASS_MODEL = "angle"
+#: the reduced-order runs in runs[role]: the cascade model in its two mass models and the patch
+#: model (in the reference mass model, on the rings' contact law); the rings are compared with each
+REDUCED_MODELS = ("arc", "angle", "patch")
 FINAL_WINDOW = 1.0  # s: input effects are wobble-averaged over the run's last second
 #: the rings' keys in runs[role] and in the metric names ("discrete": the PyBullet ring), in
 #: engine order, and their names in the report and the figures
@@ -33,9 +36,9 @@ def rings_of(runs: dict) -> list[str]:
 
 
 def ring_tag(ring: str, mass_model: str) -> str:
-    """The metric-name part of ``ring`` against the cascade ``mass_model``: the mass model
-    itself for the PyBullet ring (the names it had before the twin), twin_<mass model> for the
-    twin."""
+    """The metric-name part of ``ring`` against the reduced-order run ``mass_model`` (a cascade
+    mass model, or "patch"): the name itself for the PyBullet ring (the names it had before the
+    twin), twin_<name> for the twin."""
     return mass_model if ring == "discrete" else f"twin_{mass_model}"
 
 
@@ -154,27 +157,28 @@ def flat_metrics(result: dict) -> dict:
     runs = result["runs"]
     m = {}
     rings = rings_of(runs)
+    reduced = [mm for mm in REDUCED_MODELS if mm in runs["with_input"]]
     for role in ("with_input", "without_input"):
         for ring in rings:
-            for mm in ("arc", "angle"):
+            for mm in reduced:
                 for k, v in compare(runs[role][ring], runs[role][mm]).items():
                     m[f"{role}.{ring_tag(ring, mm)}.{k}"] = v
             m.update(_ring_metrics(f"{role}.{ring}", runs[role][ring]))
         if len(rings) == 2:
             for k, v in compare(runs[role]["discrete"], runs[role]["twin"]).items():
                 m[f"{role}.engines.{k}"] = v
-        for model in ("arc", "angle", *rings):
+        for model in (*reduced, *rings):
             m[f"{role}.{model}.min_normal_force_N"] = float(
                 np.nanmin(runs[role][model]["normal_force"])
             )
         m[f"{role}.cascade.contact_loss_time_s"] = runs[role][
             REFERENCE_MASS_MODEL
         ].contact_loss_time
-    for model in ("arc", "angle", *rings):
+    for model in (*reduced, *rings):
         for k, v in input_effect(runs["with_input"][model], runs["without_input"][model]).items():
             m[f"effect.{model}.{k}"] = v
     for ring in rings:
-        for mm in ("arc", "angle"):
+        for mm in reduced:
             _sign_agree(m, ring, mm, ring_tag(ring, mm))
     extra = result["extra"]
     if "half_step" in extra:

@@ -41,6 +41,7 @@ FIGURES = (
     ("speed.png", "CoM speed along the direction of travel"),
     ("normal_force.png", "Contact normal force"),
     ("engines.png", "The two rings on the paper's law: PyBullet and the engine-free twin"),
+    ("patch.png", "The patch model and the cascade model against the rings (with input)"),
     (
         "convergence.png",
         "Convergence: PyBullet at its step and half of it, the twin at its tolerance and 1/100 of "
@@ -146,17 +147,24 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
     )
     L += ["## What the rings and the cascade model agree on, and where they part", ""]
     L += [_explanation(m, rings), ""]
-    L += ["## Agreement (ring minus cascade model, common span before any contact loss)", ""]
+    L += [
+        "## Agreement (ring minus the reduced-order model, common span before any contact loss)",
+        "",
+        "The cascade model in its two mass models, and the patch model (`cobra simulate --model "
+        "patch`: the ring as a torus with its contact patch, on the rings' law, `angle` mass "
+        "model; docs/model.md).",
+        "",
+    ]
     table = []
     for role in ("with_input", "without_input"):
         for ring in rings:
-            for mm in ("angle", "arc"):
+            for mm in ("angle", "arc", "patch"):
                 p = f"{role}.{ring_tag(ring, mm)}."
                 table.append(
                     (
                         pair[role].name,
                         RING_LABELS[ring],
-                        mm,
+                        "patch" if mm == "patch" else f"cascade {mm}",
                         *(
                             m[p + k]
                             for k in (
@@ -175,7 +183,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
         [
             "run",
             "ring",
-            "cascade",
+            "model",
             "heading RMS (deg)",
             "heading max (deg)",
             "heading at end (deg)",
@@ -252,7 +260,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
                 m.get(f"{role}.{k}.max_tracking_error_mm", "-"),
             )
             for role in ("with_input", "without_input")
-            for k in ("arc", "angle", *rings)
+            for k in ("arc", "angle", "patch", *rings)
         ],
     )
     L += [
@@ -273,6 +281,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
             (
                 {
                     **RING_LABELS,
+                    "patch": "patch model",
                     "twin_continuum": f"twin, continuum limit (N = {CONTINUUM_ELEMENTS})",
                 }.get(k, f"cascade {k}"),
                 *(
@@ -288,6 +297,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
             for k in (
                 "arc",
                 "angle",
+                "patch",
                 *rings,
                 *(
                     ["twin_continuum"]

@@ -1,6 +1,6 @@
-"""The runs of ``cobra validate``: the pair in the cascade model and on both rings, and the runs
-that say why they agree or part (convergence, point contacts, the continuum limit, boxes, the tall
-shape).
+"""The runs of ``cobra validate``: the pair in the cascade model, in the patch model and on both
+rings, and the runs that say why they agree or part (convergence, point contacts, the continuum
+limit, boxes, the tall shape).
 
 Public entry points
 -------------------
@@ -102,8 +102,9 @@ def continuum_scenario(scenario: Scenario, elements: int = CONTINUUM_ELEMENTS) -
 
 
 def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dict:
-    """Run the pair in both cascade mass models and on the rings of ``engines``, plus the
-    convergence, explanation, box and tall-shape runs of the input scenario."""
+    """Run the pair in both cascade mass models, in the patch model (``angle``) and on the rings
+    of ``engines``, plus the convergence, explanation, box and tall-shape runs of the input
+    scenario."""
     from cobra_sim.ring import simulate_discrete
 
     pair = dict(zip(("with_input", "without_input"), scenario_pair(paths)))
@@ -112,6 +113,10 @@ def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dic
         runs[role] = {
             mm: simulate(sc.with_updates({"ring.mass_model": mm})) for mm in ("arc", "angle")
         }
+        # the patch model in the rings' own mass distribution, on their [discrete] contact law
+        runs[role]["patch"] = simulate(
+            sc.with_updates({"ring.mass_model": REFERENCE_MASS_MODEL}), model="patch"
+        )
         recorders[role] = (
             FrameRecorder() if frames and role == "with_input" and "pybullet" in engines else None
         )
