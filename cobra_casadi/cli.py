@@ -38,7 +38,7 @@ def _simulate(args) -> int:
     from .simulate import simulate
     from .trajectory import SimulationError
 
-    scenarios = [Scenario.from_toml(p).with_engine(args.engine) for p in args.scenarios]
+    scenarios = [Scenario.from_toml(p, engine=args.engine) for p in args.scenarios]
     names = [s.name for s in scenarios]
     if len(set(names)) != len(names):
         raise CommandError(f"scenario names must differ to share --out, got {', '.join(names)}")

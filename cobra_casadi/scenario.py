@@ -133,9 +133,18 @@ class Scenario:
 
     # --- construction -------------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: dict, where: str = "scenario") -> "Scenario":
+    def from_dict(
+        cls, data: dict, where: str = "scenario", engine: str | None = None
+    ) -> "Scenario":
+        """Build and validate; ``engine`` (the ``--engine`` option, None: as the table says)
+        replaces [discrete] engine *before* the table is checked, so that its bounds are that
+        engine's (the twin takes more elements than PyBullet)."""
         if not isinstance(data, dict):
             raise ValueError(f"{where}: a scenario must be a table")
+        if engine is not None:
+            discrete = data.get("discrete", {})
+            if isinstance(discrete, dict):
+                data = {**data, "discrete": {**discrete, "engine": engine}}
         valid = {"name", *_TABLES, *_LAZY_TABLES}
         unknown = sorted(set(data) - valid)
         if unknown:
@@ -155,8 +164,8 @@ class Scenario:
             raise ValueError(f"{where}: {exc}") from None
 
     @classmethod
-    def from_toml(cls, path) -> "Scenario":
-        return cls.from_dict(read_toml(path, "scenario"), where=str(path))
+    def from_toml(cls, path, engine: str | None = None) -> "Scenario":
+        return cls.from_dict(read_toml(path, "scenario"), where=str(path), engine=engine)
 
     def to_dict(self) -> dict:
         out = {"name": self.name}

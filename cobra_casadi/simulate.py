@@ -29,6 +29,10 @@ MODELS = ("cascade", "patch")
 #: |tilt| (deg) beyond which a patch-model failure is reported as the ring lying down (the
 #: twin's contact window is exceeded near 80 deg on the same runs)
 LYING_TILT_DEG = 75.0
+#: CVODES steps the patch model may take per output interval: ~4 per 10 ms on the paper run at
+#: rtol 1e-8; functional iteration grinds in tiny steps as a falling ring lies down, and this
+#: makes it fail there in seconds instead of minutes
+PATCH_MAX_STEPS = 5000
 
 
 def _params(scenario: Scenario, model: str = "cascade"):
@@ -135,10 +139,13 @@ def integrator(
     outputs at ``times``; ``times=None`` gives the interval integrator (p = [signal, params,
     (discrete,) t_start, h], s in [0, 1]).
 
-    Adams (non-stiff) with Newton iterations: for the cascade model with the compiled Jacobian,
-    measured fastest on the paper scenario (BDF took twice the right-hand-side evaluations); the
-    patch model is not stiff either (Adams 6.8 s, BDF 7.1 s on the paper run at rtol 1e-8, the
-    same heading to 1e-5 deg; docs/model.md).
+    Adams (non-stiff) with Newton iterations for the cascade model with its compiled Jacobian:
+    measured fastest on the paper scenario (BDF took twice the right-hand-side evaluations).  The
+    patch model is not stiff either, and has no compiled Jacobian: Adams with functional
+    (fixed-point) iteration needs none, and took 2.0 s against Newton's 11.2 s on the paper run
+    at rtol 1e-8 (its finite-difference Jacobian costs 16 evaluations of the right-hand side),
+    3 s against 148 s on the ground k 1e5, c 1e2, with the same heading at 4 s to 2e-6 deg
+    (docs/model.md).
     """
     key = (model, mass_model, times, rtol, atol)
     if key not in _INTEGRATORS:
@@ -146,7 +153,8 @@ def integrator(
             "abstol": atol,
             "reltol": rtol,
             "linear_multistep_method": "adams",
-            "max_num_steps": 200000,
+            "nonlinear_solver_iteration": "functional" if model == "patch" else "newton",
+            "max_num_steps": PATCH_MAX_STEPS if model == "patch" else 200000,
             "disable_internal_warnings": True,
         }
         t0, tout = (0.0, [1.0]) if times is None else (times[0], list(times[1:]))

@@ -42,6 +42,7 @@ from cobra_build import (
 )
 
 from . import discrete, patch, posture, signal, tumbling
+from .sx import sx_of
 
 NEWTON_STEPS = SETTINGS["newton_steps"]
 PARAM_NAMES = ("mass", "perimeter", "gravity", "slope")
@@ -73,24 +74,6 @@ OUTPUT_COLUMNS = (
     "kinetic_energy",
     "potential_energy",
 )
-
-_CASADI_NS = {
-    "sin": ca.sin,
-    "cos": ca.cos,
-    "tan": ca.tan,
-    "exp": ca.exp,
-    "sqrt": ca.sqrt,
-    "log": ca.log,
-    "Abs": ca.fabs,
-    "pi": np.pi,
-    "atan2": ca.atan2,
-}
-
-
-def sx_of(exprs, symbols, values):
-    """Evaluate SymPy ``exprs`` (a flat list) as CasADi SX with ``symbols`` bound to ``values``."""
-    f = sp.lambdify(list(symbols), list(exprs), modules=[_CASADI_NS], cse=True)
-    return [ca.SX(v) if not isinstance(v, ca.SX) else v for v in f(*values)]
 
 
 def _fn(name, inputs, outputs, doc):

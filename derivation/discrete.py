@@ -31,6 +31,7 @@ import numpy as np
 import sympy as sp
 
 from .posture import radius_on_ellipse
+from .sx import sx_of
 
 #: [contact_stiffness (N/m), contact_damping (N s/m), transition_width (m), friction (1),
 #: critical_velocity (m/s)]
@@ -151,8 +152,6 @@ def lattice_inertia(a, b, phi, n, mass):
 
 def _radius_functions():
     """r(s; a, b) and (∂r/∂s, ∂r/∂a, ∂r/∂b) from the SymPy ellipse, as one SX Function."""
-    from .codegen import sx_of
-
     s_, a_, b_ = sp.symbols("s a b", real=True)
     s, a, b = ca.SX.sym("s"), ca.SX.sym("a"), ca.SX.sym("b")
     (r,) = sx_of([radius_on_ellipse(s_, a_, b_)], [s_, a_, b_], [s, a, b])

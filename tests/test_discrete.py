@@ -51,6 +51,27 @@ def test_settings_reject_out_of_range_values_naming_the_bound(field, value, word
     assert f"discrete.{field}" in str(err.value) and words in str(err.value)
 
 
+def test_the_engine_option_sets_the_bounds_the_table_is_checked_against(tmp_path, capsys):
+    """--engine twin on a file that names no engine: the twin's bounds, not PyBullet's."""
+    from cobra_casadi.cli import main
+
+    f = tmp_path / "many.toml"
+    f.write_text("[discrete]\nelements = 2000\n")
+    with pytest.raises(ValueError, match=r"2000 must be an integer in \[4, 1200\] on the pybullet"):
+        Scenario.from_toml(f)
+    assert Scenario.from_toml(f, engine="twin").discrete.elements == 2000
+    f.write_text("[discrete]\nelements = 2\n")
+    out = tmp_path / "out"
+    assert (
+        main(["simulate", str(f), "--model", "discrete", "--engine", "twin", "--out", str(out)])
+        == 2
+    )
+    assert "discrete.elements = 2 must be an integer in [4, 100000] on the twin engine" in (
+        capsys.readouterr().err
+    )
+    assert not out.exists()
+
+
 def test_scenario_rejects_unknown_discrete_key_listing_valid_ones():
     with pytest.raises(ValueError, match="unknown key.*elemnts.*valid keys: .*elements"):
         Scenario.from_dict({"discrete": {"elemnts": 24}})

@@ -77,3 +77,89 @@ print("LOADED", loaded)
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=600
     )
     assert "LOADED []" in out.stdout, out.stdout + out.stderr
+
+
+#: the packages whose modules may not import each other in a circle (issue 37), and their roots
+PACKAGES = {
+    "cobra_casadi": REPO / "cobra_casadi",
+    "cobra_sim": REPO / "sim",
+    "cobra_build": REPO / "cobra_build",
+    "cobra_derivation": REPO / "derivation",
+}
+#: the one cycle left, to go when identification leaves control/ (issue 37): the fitted ring
+#: model (control/patch.py) is read by the OCP and itself runs closed loops to identify
+KNOWN_CYCLES = [
+    [
+        "cobra_casadi.control.controller",
+        "cobra_casadi.control.loop",
+        "cobra_casadi.control.ocp",
+        "cobra_casadi.control.patch",
+        "cobra_casadi.control.solvers",
+    ]
+]
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the modules it imports (at module level or inside functions), for PACKAGES."""
+    modules = {}
+    for package, root in PACKAGES.items():
+        for path in root.rglob("*.py"):
+            parts = [package, *path.relative_to(root).with_suffix("").parts]
+            modules[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+
+    def known(name):
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name
+
+    graph = {}
+    for name, path in modules.items():
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                deps |= {known(a.name) for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    here = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+                    here = here[: len(here) - node.level + 1]
+                    base = ".".join([*here, *([node.module] if node.module else [])])
+                for a in node.names:  # `from . import x` imports the module x
+                    deps.add(
+                        known(f"{base}.{a.name}") if f"{base}.{a.name}" in modules else known(base)
+                    )
+        graph[name] = {d for d in deps if d and d != name}
+    return graph
+
+
+def cycles(graph) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index, low, stack, found = {}, {}, [], []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while not component or component[-1] != v:
+                component.append(stack.pop())
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+def test_no_import_cycle_but_the_one_issue_37_removes():
+    graph = import_graph()
+    assert "cobra_derivation.sx" in graph["cobra_derivation.discrete"]  # the graph sees imports
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles(graph) == KNOWN_CYCLES

@@ -99,7 +99,7 @@ def main_mpc(args) -> int:
     [--duration T]``."""
     from ..output import atomic_output
 
-    scenario = Scenario.from_toml(args.scenario).with_engine(getattr(args, "engine", None))
+    scenario = Scenario.from_toml(args.scenario, engine=getattr(args, "engine", None))
     settings = scenario.mpc
     if getattr(args, "solver", None):
         settings = dataclasses.replace(settings, solver=args.solver)

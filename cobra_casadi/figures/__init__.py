@@ -8,7 +8,7 @@ figures.runs        plot_runs(runs, out_dir, marks): heading, tilt, speed, norma
 figures.ring        the discrete ring beside the cascade model: draw_cascade, snapshot_figure,
                     animation_gif, comparison_figure (cobra validate).
 figures.control     plot_result(result, out_dir): a closed-loop run (cobra mpc).
-figures.sweep       plot_sweep(sweep, table, out): heat maps and line plots (cobra sweep).
+figures.sweep       plot_sweep(sweep, table, out): an effect sweep's heat maps and line plots.
 """
 
 from __future__ import annotations

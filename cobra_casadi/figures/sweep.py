@@ -3,7 +3,7 @@ and line plots for one swept parameter.
 
 Public entry points
 -------------------
-plot_sweep(sweep, table, out) -> the written paths (a compare sweep's: figures.validity).
+plot_sweep(sweep, table, out) -> the written paths of an effect sweep (compare: figures.validity).
 heat_grid, hatch_cells, set_axes, fixed_title, varying_axes, STATUS_PATCHES   the heat maps'
 parts, shared with figures.validity.
 """
@@ -260,15 +260,12 @@ def varying_axes(sweep: Sweep) -> list[Axis]:
 
 
 def plot_sweep(sweep: Sweep, table, out) -> list[Path]:
-    """PNG figures in ``out``: for a grid, a heat map of the heading effect for every pair of
-    axes (the other axes at their middle value), hatched where contact was lost, or line plots
-    when one axis varies; for explicit points, the line plot of a single varying field."""
+    """PNG figures in ``out`` of an effect sweep (a compare sweep's: figures.validity's
+    plot_compare): for a grid, a heat map of the heading effect for every pair of axes (the other
+    axes at their middle value), hatched where contact was lost, or line plots when one axis
+    varies; for explicit points, the line plot of a single varying field."""
     out = Path(out)
     rows = table.to_pydict()
-    if sweep.compare:
-        from .validity import plot_compare
-
-        return plot_compare(sweep, rows, out)
     axes = varying_axes(sweep)
     paths = []
     if len(axes) == 1:

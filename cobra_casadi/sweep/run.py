@@ -122,8 +122,12 @@ def run_sweep(sweep: Sweep, out, execution: Execution = Execution()) -> SweepRes
                     bar.close()
     wall = time.perf_counter() - t_start
     table = assemble(out, sweep, table_schema)
-    if execution.figures:
-        from ..figures.sweep import plot_sweep  # pyplot is not loaded into the workers
+    if execution.figures and sweep.compare:
+        from ..figures.validity import plot_compare  # pyplot is not loaded into the workers
+
+        figures = plot_compare(sweep, table.to_pydict(), out)
+    elif execution.figures:
+        from ..figures.sweep import plot_sweep
 
         figures = plot_sweep(sweep, table, out)
     else:

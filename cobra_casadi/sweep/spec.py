@@ -287,20 +287,21 @@ class Sweep:
         if "tolerance_deg" in data and not compare:
             raise ValueError(f"{where}: tolerance_deg applies to compare sweeps (compare = true)")
         base = data.get("base")
+        ring = None if model in PREDICTIONS else model  # the engine whose bounds apply
         if isinstance(base, str):
             path = Path(base)
             if not path.is_absolute():
                 path = (root or Path.cwd()) / path
-            base = Scenario.from_toml(path)
+            base = Scenario.from_toml(path, engine=ring)
         elif isinstance(base, dict):
-            base = Scenario.from_dict({"name": f"{name}_base", **base}, where=f"{where}: [base]")
+            base = Scenario.from_dict(
+                {"name": f"{name}_base", **base}, where=f"{where}: [base]", engine=ring
+            )
         else:
             raise ValueError(
                 f'{where}: needs base = "scenario.toml" (a path) or a [base] table of scenario '
                 "tables"
             )
-        if model not in PREDICTIONS:
-            base = base.with_engine(model)
         if ("grid" in data) == ("points" in data):
             raise ValueError(
                 f"{where}: give either a [grid] table or [[points]], not "
