@@ -417,6 +417,13 @@ def test_the_shipped_validity_sweeps_load():
     spins = large.axes[1].values
     assert spins[0] == pytest.approx(2 * np.pi) and spins[-1] == pytest.approx(8 * np.pi)
     assert large.axes[0].values[0] == 5.0 and large.axes[0].values[-1] == 25.0
+    # the patch model's maps: the same grids and ring, the patch model as the prediction
+    for sw, name in ((small, "validity_b0_amplitude_patch"), (large, "validity_slope_spin_patch")):
+        patch = load_sweep(REPO / "sweeps" / f"{name}.toml")
+        assert patch.prediction == "patch" and sw.prediction == "cascade"
+        assert patch.axes == sw.axes and patch.base.discrete == sw.base.discrete
+        assert patch.base.ring == sw.base.ring and patch.tolerance_deg == sw.tolerance_deg
+        assert patch.base.run.rtol == 1e-6 and patch.fingerprint() != sw.fingerprint()
 
 
 # --- the patch model in the prediction's place ---------------------------------------------------
