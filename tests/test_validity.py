@@ -469,11 +469,8 @@ def test_where_the_ring_lies_down_the_patch_model_ends_there_too(tmp_path):
     """Slope 5 deg at 1 rev/s: the twin falls (its window is exceeded near -80 deg of tilt) and
     so does the patch model, whose curvature radius a^2/(b sin theta) diverges as it lies down;
     the cascade model rolls on upright.  The point is the ring's window_exceeded."""
-    from cobra_casadi.trajectory import SimulationError
+    import re
 
-    slow = {"slope.angle_deg": 5.0, "initial.spin_rate": 2 * math.pi, "ring.mass_model": "angle"}
-    with pytest.raises(SimulationError, match=r"tilt -[89]\d\.\d deg: the ring lies down"):
-        simulate(paper(**slow, **{"run.rtol": 1e-6, "run.atol": 1e-8}), "patch")
     sw = Sweep.from_dict(
         {
             "name": "fall",
@@ -488,4 +485,7 @@ def test_where_the_ring_lies_down_the_patch_model_ends_there_too(tmp_path):
     (r,) = res.table.to_pylist()
     assert r["status"] == "window_exceeded" and res.runs == 2
     assert r["reason"].startswith("input run; the patch model failed too (")
-    assert "the ring lies down" in r["reason"] and "25-element contact window" in r["reason"]
+    assert "25-element contact window" in r["reason"]
+    # the patch model's own error (simulate's SimulationError) names the tilt it reached
+    tilt = re.search(r"tilt (-[\d.]+) deg: the ring lies down", r["reason"]).group(1)
+    assert -90.5 < float(tilt) < -80.0
