@@ -27,6 +27,14 @@ MAX_PYBULLET_FRICTION = 10.0
 MAX_LINKS_PER_BODY = 120
 MAX_PYBULLET_ELEMENTS = 1200
 MAX_TWIN_ELEMENTS = 100_000
+#: the contact law's fields, in the order of the generated Functions' ``discrete`` vector
+LAW_FIELDS = (
+    "contact_stiffness",
+    "contact_damping",
+    "transition_width",
+    "friction",
+    "critical_velocity",
+)
 #: the paper's law sums over a window of 2W + 1 distinct elements around the lowest point
 MIN_LAW_ELEMENTS = 2 * SETTINGS["contact_windows"][0] + 2
 #: box corners use the second window (cobra_derivation.discrete)
@@ -153,14 +161,8 @@ class DiscreteSettings:
 
     @property
     def law(self) -> list[float]:
-        """[contact_stiffness, contact_damping, transition_width, friction, critical_velocity]."""
-        return [
-            self.contact_stiffness,
-            self.contact_damping,
-            self.transition_width,
-            self.friction,
-            self.critical_velocity,
-        ]
+        """The LAW_FIELDS' values, in that order."""
+        return [getattr(self, name) for name in LAW_FIELDS]
 
     def __post_init__(self):
         def need(ok: bool, what: str, bound: str):
@@ -184,11 +186,7 @@ class DiscreteSettings:
         )
         for name in (
             "sphere_radius",
-            "contact_stiffness",
-            "contact_damping",
-            "transition_width",
-            "friction",
-            "critical_velocity",
+            *LAW_FIELDS,
             "hub_mass",
             "drop_height",
             "lift_off_duration",

@@ -14,6 +14,7 @@ from paper import paper
 from cobra_build import REPO
 from cobra_casadi import simulate
 from cobra_casadi.cli import main
+from cobra_casadi.discrete_settings import LAW_FIELDS
 from cobra_casadi.sweep import (
     Execution,
     Sweep,
@@ -78,22 +79,16 @@ def test_ring_sweeps_offer_the_discrete_fields_and_refuse_bad_ones():
     # the patch model reads the contact law from [discrete], not a ring's numerics
     assert "discrete.contact_damping" in sweepable_fields("patch")
     assert "discrete.links_per_body" not in sweepable_fields("patch")
-    assert not any(
-        f.startswith("discrete.")
-        for f in set(sweepable_fields("patch"))
-        - {
-            f"discrete.{k}"
-            for k in (
-                "elements",
-                "sphere_radius",
-                "contact_stiffness",
-                "contact_damping",
-                "transition_width",
-                "friction",
-                "critical_velocity",
-            )
-        }
-    )
+    # exactly what the patch model's `discrete` argument carries (but its unused hub_mass)
+    d = paper().discrete
+    assert d.vector == [
+        d.elements,
+        d.sphere_radius,
+        d.hub_mass,
+        *(getattr(d, k) for k in LAW_FIELDS),
+    ]
+    swept = {f for f in sweepable_fields("patch") if f.startswith("discrete.")}
+    assert swept == {f"discrete.{k}" for k in ("elements", "sphere_radius", *LAW_FIELDS)}
     with pytest.raises(ValueError, match="the patch model reads only its contact law"):
         Sweep.from_dict(
             {"base": PAPER, "model": "patch", "grid": {"discrete.links_per_body": [10, 20]}}

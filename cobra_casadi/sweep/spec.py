@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..discrete_settings import LAW_FIELDS
 from ..scenario import Scenario, field_names
 from ..settings import coerce, read_toml, resolve_path
 
@@ -36,18 +37,7 @@ MODELS = ("cascade", "patch", "twin", "pybullet")
 PREDICTIONS = ("cascade", "patch")
 #: the [discrete] fields the patch model reads (its contact law, elements and spheres); the rest
 #: of that table describe a ring's numerics and are not sweepable with model = "patch"
-PATCH_FIELDS = tuple(
-    f"discrete.{k}"
-    for k in (
-        "elements",
-        "sphere_radius",
-        "contact_stiffness",
-        "contact_damping",
-        "transition_width",
-        "friction",
-        "critical_velocity",
-    )
-)
+PATCH_FIELDS = tuple(f"discrete.{k}" for k in ("elements", "sphere_radius", *LAW_FIELDS))
 SWEEP_KEYS = (
     "name",
     "base",
