@@ -35,6 +35,14 @@ QUIET = dict(progress=False)
 #: the paper's run shortened to 1 s, the impulse at 0.5 s (a twin run costs ~0.3 s)
 SHORT = {"duration": 1.0}
 SHORT_INPUT = {"t0": 0.5}
+#: compare_sweep's point at amplitude 0.1, as a scenario
+SHORT_POINT = {
+    "run.duration": 1.0,
+    "input.t0": 0.5,
+    "ring.mass_model": "angle",
+    "discrete.engine": "twin",
+    "input.amplitude": 0.1,
+}
 
 
 def compare_sweep(grid, model="twin", **kw) -> Sweep:
@@ -137,15 +145,7 @@ def test_a_compare_point_equals_validates_comparison_of_the_same_runs(tmp_path):
     res = run_sweep(sw, tmp_path, Execution(workers=1, **QUIET))
     assert res.runs == 2 * 2 + 2  # cascade + twin per point, one shared pair of baselines
     rows = res.table.to_pylist()
-    sc = paper(
-        **{
-            "run.duration": 1.0,
-            "input.t0": 0.5,
-            "ring.mass_model": "angle",
-            "discrete.engine": "twin",
-            "input.amplitude": 0.1,
-        }
-    )
+    sc = paper(**SHORT_POINT)
     base = sc.with_updates({"input.kind": "constant"})
     cascade, ring = simulate(sc), simulate_discrete(sc, progress=False)
     base_cascade, base_ring = simulate(base), simulate_discrete(base, progress=False)
@@ -431,15 +431,7 @@ def test_a_patch_compare_point_is_the_patch_models_runs_against_the_ring(tmp_pat
     assert res.runs == 4  # patch + twin, with input and without
     (r,) = res.table.to_pylist()
     assert "patch_heading_effect_deg" in r and "cascade_heading_effect_deg" not in r
-    sc = paper(
-        **{
-            "run.duration": 1.0,
-            "input.t0": 0.5,
-            "ring.mass_model": "angle",
-            "discrete.engine": "twin",
-            "input.amplitude": 0.1,
-        }
-    )
+    sc = paper(**SHORT_POINT)
     base = sc.with_updates({"input.kind": "constant"})
     patch, ring = simulate(sc, "patch"), simulate_discrete(sc, progress=False)
     base_patch, base_ring = simulate(base, "patch"), simulate_discrete(base, progress=False)
