@@ -245,7 +245,7 @@ def pivot_function() -> ca.Function:
         dv1.append(dv[0])
         dvl.append(ca.dot(dv, lateral))
         d = delta - x * x / (2 * R)
-        load.append(ca.fmax(_smoothing(d, w) * (kp * d + cp * u * x / R), 0) * half * weights[k])
+        load.append(ca.fmax(_smoothing(d, w) * (kp * d + cp * u * (-x) / R), 0) * half * weights[k])
         xs.append(x)
     xs, dv1, dvl, load = (ca.vertcat(*q) for q in (xs, dv1, dvl, load))
 
@@ -310,9 +310,18 @@ DISCRETE_DOC = (
 COUPLE_PASSES = 3
 
 
-def couple_function(torus_force, rolling_resistance, pivot) -> ca.Function:
+#: The patch couple's terms; ``couple_function(terms=...)`` leaves some out for the ablation.
+COUPLE_TERMS = ("rolling_resistance", "pivot")
+
+
+def couple_function(torus_force, rolling_resistance, pivot, terms=COUPLE_TERMS) -> ca.Function:
     """patch_couple(x, y, ddb, a, da, params, discrete) -> (couple, force, sink, cop_offset,
-    slip): the patch couple about the torus's contact, consistent with its contact force."""
+    slip): the patch couple about the torus's contact, consistent with its contact force.
+    ``terms`` (a subset of COUPLE_TERMS) is what the couple sums; the generated model has both,
+    the ablation (docs/results/patch-study/ablation_model.py) leaves them out one at a time."""
+    unknown = set(terms) - set(COUPLE_TERMS)
+    if unknown:
+        raise ValueError(f"unknown couple terms {sorted(unknown)}; valid: {COUPLE_TERMS}")
     x, y, params, disc = (
         ca.MX.sym(n, k) for n, k in (("x", 8), ("y", 8), ("params", 4), ("discrete", 8))
     )
@@ -355,7 +364,8 @@ def couple_function(torus_force, rolling_resistance, pivot) -> ca.Function:
             mu,
             vc,
         )
-        couple = rr + pv
+        parts = [v for name, v in zip(COUPLE_TERMS, (rr, pv)) if name in terms]
+        couple = sum(parts[1:], parts[0]) if parts else ca.MX.zeros(3)
     force = torus_force(x, y, ddb, couple, params, rs)
     return ca.Function(
         "patch_couple",

@@ -26803,7 +26803,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a015=(a013*a014);
   a015=(a015*a002);
   a015=(a015/a003);
-  a005=(a005+a015);
+  a005=(a005-a015);
   a011=(a011*a005);
   a011=casadi_fmax(a011,a009);
   a011=(a011*a004);
@@ -26924,7 +26924,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a038=(a013*a014);
   a038=(a038*a033);
   a038=(a038/a003);
-  a032=(a032+a038);
+  a032=(a032-a038);
   a030=(a030*a032);
   a030=casadi_fmax(a030,a009);
   a030=(a030*a004);
@@ -26999,7 +26999,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a044=(a013*a014);
   a044=(a044*a040);
   a044=(a044/a003);
-  a047=(a047+a044);
+  a047=(a047-a044);
   a045=(a045*a047);
   a045=casadi_fmax(a045,a009);
   a045=(a045*a004);
@@ -27074,7 +27074,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a050=(a013*a014);
   a050=(a050*a043);
   a050=(a050/a003);
-  a053=(a053+a050);
+  a053=(a053-a050);
   a051=(a051*a053);
   a051=casadi_fmax(a051,a009);
   a051=(a051*a004);
@@ -27149,7 +27149,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a056=(a013*a014);
   a056=(a056*a049);
   a056=(a056/a003);
-  a059=(a059+a056);
+  a059=(a059-a056);
   a057=(a057*a059);
   a057=casadi_fmax(a057,a009);
   a057=(a057*a004);
@@ -27224,7 +27224,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a062=(a013*a014);
   a062=(a062*a055);
   a062=(a062/a003);
-  a065=(a065+a062);
+  a065=(a065-a062);
   a063=(a063*a065);
   a063=casadi_fmax(a063,a009);
   a063=(a063*a004);
@@ -27299,7 +27299,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a068=(a013*a014);
   a068=(a068*a061);
   a068=(a068/a003);
-  a071=(a071+a068);
+  a071=(a071-a068);
   a069=(a069*a071);
   a069=casadi_fmax(a069,a009);
   a069=(a069*a004);
@@ -27374,7 +27374,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a074=(a013*a014);
   a074=(a074*a067);
   a074=(a074/a003);
-  a077=(a077+a074);
+  a077=(a077-a074);
   a075=(a075*a077);
   a075=casadi_fmax(a075,a009);
   a075=(a075*a004);
@@ -27449,7 +27449,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a080=(a013*a014);
   a080=(a080*a073);
   a080=(a080/a003);
-  a083=(a083+a080);
+  a083=(a083-a080);
   a081=(a081*a083);
   a081=casadi_fmax(a081,a009);
   a081=(a081*a004);
@@ -27524,7 +27524,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a086=(a013*a014);
   a086=(a086*a079);
   a086=(a086/a003);
-  a089=(a089+a086);
+  a089=(a089-a086);
   a087=(a087*a089);
   a087=casadi_fmax(a087,a009);
   a087=(a087*a004);
@@ -27599,7 +27599,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a092=(a013*a014);
   a092=(a092*a085);
   a092=(a092/a003);
-  a095=(a095+a092);
+  a095=(a095-a092);
   a093=(a093*a095);
   a093=casadi_fmax(a093,a009);
   a093=(a093*a004);
@@ -27674,7 +27674,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a098=(a013*a014);
   a098=(a098*a091);
   a098=(a098/a003);
-  a101=(a101+a098);
+  a101=(a101-a098);
   a099=(a099*a101);
   a099=casadi_fmax(a099,a009);
   a099=(a099*a004);
@@ -27749,7 +27749,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a104=(a013*a014);
   a104=(a104*a097);
   a104=(a104/a003);
-  a107=(a107+a104);
+  a107=(a107-a104);
   a105=(a105*a107);
   a105=casadi_fmax(a105,a009);
   a105=(a105*a004);
@@ -27824,7 +27824,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a110=(a013*a014);
   a110=(a110*a103);
   a110=(a110/a003);
-  a113=(a113+a110);
+  a113=(a113-a110);
   a111=(a111*a113);
   a111=casadi_fmax(a111,a009);
   a111=(a111*a004);
@@ -27899,7 +27899,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a116=(a013*a014);
   a116=(a116*a109);
   a116=(a116/a003);
-  a119=(a119+a116);
+  a119=(a119-a116);
   a117=(a117*a119);
   a117=casadi_fmax(a117,a009);
   a117=(a117*a004);
@@ -27974,7 +27974,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a122=(a013*a014);
   a122=(a122*a115);
   a122=(a122/a003);
-  a125=(a125+a122);
+  a125=(a125-a122);
   a123=(a123*a125);
   a123=casadi_fmax(a123,a009);
   a123=(a123*a004);
@@ -28049,7 +28049,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a128=(a013*a014);
   a128=(a128*a121);
   a128=(a128/a003);
-  a131=(a131+a128);
+  a131=(a131-a128);
   a129=(a129*a131);
   a129=casadi_fmax(a129,a009);
   a129=(a129*a004);
@@ -28124,7 +28124,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a134=(a013*a014);
   a134=(a134*a127);
   a134=(a134/a003);
-  a137=(a137+a134);
+  a137=(a137-a134);
   a135=(a135*a137);
   a135=casadi_fmax(a135,a009);
   a135=(a135*a004);
@@ -28199,7 +28199,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a140=(a013*a014);
   a140=(a140*a133);
   a140=(a140/a003);
-  a143=(a143+a140);
+  a143=(a143-a140);
   a141=(a141*a143);
   a141=casadi_fmax(a141,a009);
   a141=(a141*a004);
@@ -28274,7 +28274,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a146=(a013*a014);
   a146=(a146*a139);
   a146=(a146/a003);
-  a149=(a149+a146);
+  a149=(a149-a146);
   a147=(a147*a149);
   a147=casadi_fmax(a147,a009);
   a147=(a147*a004);
@@ -28349,7 +28349,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a152=(a013*a014);
   a152=(a152*a145);
   a152=(a152/a003);
-  a155=(a155+a152);
+  a155=(a155-a152);
   a153=(a153*a155);
   a153=casadi_fmax(a153,a009);
   a153=(a153*a004);
@@ -28424,7 +28424,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a158=(a013*a014);
   a158=(a158*a151);
   a158=(a158/a003);
-  a161=(a161+a158);
+  a161=(a161-a158);
   a159=(a159*a161);
   a159=casadi_fmax(a159,a009);
   a159=(a159*a004);
@@ -28499,7 +28499,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a164=(a013*a014);
   a164=(a164*a157);
   a164=(a164/a003);
-  a167=(a167+a164);
+  a167=(a167-a164);
   a165=(a165*a167);
   a165=casadi_fmax(a165,a009);
   a165=(a165*a004);
@@ -28574,7 +28574,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a170=(a013*a014);
   a170=(a170*a163);
   a170=(a170/a003);
-  a173=(a173+a170);
+  a173=(a173-a170);
   a171=(a171*a173);
   a171=casadi_fmax(a171,a009);
   a171=(a171*a004);
@@ -28649,7 +28649,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a176=(a013*a014);
   a176=(a176*a169);
   a176=(a176/a003);
-  a179=(a179+a176);
+  a179=(a179-a176);
   a177=(a177*a179);
   a177=casadi_fmax(a177,a009);
   a177=(a177*a004);
@@ -28724,7 +28724,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a182=(a013*a014);
   a182=(a182*a175);
   a182=(a182/a003);
-  a185=(a185+a182);
+  a185=(a185-a182);
   a183=(a183*a185);
   a183=casadi_fmax(a183,a009);
   a183=(a183*a004);
@@ -28799,7 +28799,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a188=(a013*a014);
   a188=(a188*a181);
   a188=(a188/a003);
-  a191=(a191+a188);
+  a191=(a191-a188);
   a189=(a189*a191);
   a189=casadi_fmax(a189,a009);
   a189=(a189*a004);
@@ -28874,7 +28874,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a194=(a013*a014);
   a194=(a194*a187);
   a194=(a194/a003);
-  a197=(a197+a194);
+  a197=(a197-a194);
   a195=(a195*a197);
   a195=casadi_fmax(a195,a009);
   a195=(a195*a004);
@@ -28949,7 +28949,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a200=(a013*a014);
   a200=(a200*a193);
   a200=(a200/a003);
-  a203=(a203+a200);
+  a203=(a203-a200);
   a201=(a201*a203);
   a201=casadi_fmax(a201,a009);
   a201=(a201*a004);
@@ -29024,7 +29024,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a206=(a013*a014);
   a206=(a206*a199);
   a206=(a206/a003);
-  a209=(a209+a206);
+  a209=(a209-a206);
   a207=(a207*a209);
   a207=casadi_fmax(a207,a009);
   a207=(a207*a004);
@@ -29099,7 +29099,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a212=(a013*a014);
   a212=(a212*a205);
   a212=(a212/a003);
-  a215=(a215+a212);
+  a215=(a215-a212);
   a213=(a213*a215);
   a213=casadi_fmax(a213,a009);
   a213=(a213*a004);
@@ -29174,7 +29174,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a218=(a013*a014);
   a218=(a218*a211);
   a218=(a218/a003);
-  a221=(a221+a218);
+  a221=(a221-a218);
   a219=(a219*a221);
   a219=casadi_fmax(a219,a009);
   a219=(a219*a004);
@@ -29249,7 +29249,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a224=(a013*a014);
   a224=(a224*a217);
   a224=(a224/a003);
-  a227=(a227+a224);
+  a227=(a227-a224);
   a225=(a225*a227);
   a225=casadi_fmax(a225,a009);
   a225=(a225*a004);
@@ -29324,7 +29324,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a230=(a013*a014);
   a230=(a230*a223);
   a230=(a230/a003);
-  a233=(a233+a230);
+  a233=(a233-a230);
   a231=(a231*a233);
   a231=casadi_fmax(a231,a009);
   a231=(a231*a004);
@@ -29399,7 +29399,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a236=(a013*a014);
   a236=(a236*a229);
   a236=(a236/a003);
-  a239=(a239+a236);
+  a239=(a239-a236);
   a237=(a237*a239);
   a237=casadi_fmax(a237,a009);
   a237=(a237*a004);
@@ -29474,7 +29474,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a242=(a013*a014);
   a242=(a242*a235);
   a242=(a242/a003);
-  a245=(a245+a242);
+  a245=(a245-a242);
   a243=(a243*a245);
   a243=casadi_fmax(a243,a009);
   a243=(a243*a004);
@@ -29549,7 +29549,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a248=(a013*a014);
   a248=(a248*a241);
   a248=(a248/a003);
-  a251=(a251+a248);
+  a251=(a251-a248);
   a249=(a249*a251);
   a249=casadi_fmax(a249,a009);
   a249=(a249*a004);
@@ -29624,7 +29624,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a254=(a013*a014);
   a254=(a254*a247);
   a254=(a254/a003);
-  a257=(a257+a254);
+  a257=(a257-a254);
   a255=(a255*a257);
   a255=casadi_fmax(a255,a009);
   a255=(a255*a004);
@@ -29699,7 +29699,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a260=(a013*a014);
   a260=(a260*a253);
   a260=(a260/a003);
-  a263=(a263+a260);
+  a263=(a263-a260);
   a261=(a261*a263);
   a261=casadi_fmax(a261,a009);
   a261=(a261*a004);
@@ -29774,7 +29774,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a266=(a013*a014);
   a266=(a266*a259);
   a266=(a266/a003);
-  a269=(a269+a266);
+  a269=(a269-a266);
   a267=(a267*a269);
   a267=casadi_fmax(a267,a009);
   a267=(a267*a004);
@@ -29849,7 +29849,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a272=(a013*a014);
   a272=(a272*a265);
   a272=(a272/a003);
-  a275=(a275+a272);
+  a275=(a275-a272);
   a273=(a273*a275);
   a273=casadi_fmax(a273,a009);
   a273=(a273*a004);
@@ -29924,7 +29924,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a278=(a013*a014);
   a278=(a278*a271);
   a278=(a278/a003);
-  a281=(a281+a278);
+  a281=(a281-a278);
   a279=(a279*a281);
   a279=casadi_fmax(a279,a009);
   a279=(a279*a004);
@@ -29999,7 +29999,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a284=(a013*a014);
   a284=(a284*a277);
   a284=(a284/a003);
-  a287=(a287+a284);
+  a287=(a287-a284);
   a285=(a285*a287);
   a285=casadi_fmax(a285,a009);
   a285=(a285*a004);
@@ -30074,7 +30074,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a290=(a013*a014);
   a290=(a290*a283);
   a290=(a290/a003);
-  a293=(a293+a290);
+  a293=(a293-a290);
   a291=(a291*a293);
   a291=casadi_fmax(a291,a009);
   a291=(a291*a004);
@@ -30149,7 +30149,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a296=(a013*a014);
   a296=(a296*a289);
   a296=(a296/a003);
-  a299=(a299+a296);
+  a299=(a299-a296);
   a297=(a297*a299);
   a297=casadi_fmax(a297,a009);
   a297=(a297*a004);
@@ -30224,7 +30224,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a302=(a013*a014);
   a302=(a302*a295);
   a302=(a302/a003);
-  a305=(a305+a302);
+  a305=(a305-a302);
   a303=(a303*a305);
   a303=casadi_fmax(a303,a009);
   a303=(a303*a004);
@@ -30299,7 +30299,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a308=(a013*a014);
   a308=(a308*a301);
   a308=(a308/a003);
-  a311=(a311+a308);
+  a311=(a311-a308);
   a309=(a309*a311);
   a309=casadi_fmax(a309,a009);
   a309=(a309*a004);
@@ -30374,7 +30374,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a314=(a013*a014);
   a314=(a314*a307);
   a314=(a314/a003);
-  a317=(a317+a314);
+  a317=(a317-a314);
   a315=(a315*a317);
   a315=casadi_fmax(a315,a009);
   a315=(a315*a004);
@@ -30449,7 +30449,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a320=(a013*a014);
   a320=(a320*a313);
   a320=(a320/a003);
-  a323=(a323+a320);
+  a323=(a323-a320);
   a321=(a321*a323);
   a321=casadi_fmax(a321,a009);
   a321=(a321*a004);
@@ -30571,7 +30571,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a037=(a013*a014);
   a037=(a037*a041);
   a037=(a037/a003);
-  a325=(a325+a037);
+  a325=(a325-a037);
   a031=(a031*a325);
   a031=casadi_fmax(a031,a009);
   a031=(a031*a004);
@@ -30646,7 +30646,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a331=(a013*a014);
   a331=(a331*a332);
   a331=(a331/a003);
-  a335=(a335+a331);
+  a335=(a335-a331);
   a333=(a333*a335);
   a333=casadi_fmax(a333,a009);
   a333=(a333*a004);
@@ -30721,7 +30721,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a338=(a013*a014);
   a338=(a338*a327);
   a338=(a338/a003);
-  a341=(a341+a338);
+  a341=(a341-a338);
   a339=(a339*a341);
   a339=casadi_fmax(a339,a009);
   a339=(a339*a004);
@@ -30796,7 +30796,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a344=(a013*a014);
   a344=(a344*a337);
   a344=(a344/a003);
-  a347=(a347+a344);
+  a347=(a347-a344);
   a345=(a345*a347);
   a345=casadi_fmax(a345,a009);
   a345=(a345*a004);
@@ -30871,7 +30871,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a350=(a013*a014);
   a350=(a350*a343);
   a350=(a350/a003);
-  a353=(a353+a350);
+  a353=(a353-a350);
   a351=(a351*a353);
   a351=casadi_fmax(a351,a009);
   a351=(a351*a004);
@@ -30946,7 +30946,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a356=(a013*a014);
   a356=(a356*a349);
   a356=(a356/a003);
-  a359=(a359+a356);
+  a359=(a359-a356);
   a357=(a357*a359);
   a357=casadi_fmax(a357,a009);
   a357=(a357*a004);
@@ -31021,7 +31021,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a362=(a013*a014);
   a362=(a362*a355);
   a362=(a362/a003);
-  a365=(a365+a362);
+  a365=(a365-a362);
   a363=(a363*a365);
   a363=casadi_fmax(a363,a009);
   a363=(a363*a004);
@@ -31096,7 +31096,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a368=(a013*a014);
   a368=(a368*a361);
   a368=(a368/a003);
-  a371=(a371+a368);
+  a371=(a371-a368);
   a369=(a369*a371);
   a369=casadi_fmax(a369,a009);
   a369=(a369*a004);
@@ -31171,7 +31171,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a374=(a013*a014);
   a374=(a374*a367);
   a374=(a374/a003);
-  a377=(a377+a374);
+  a377=(a377-a374);
   a375=(a375*a377);
   a375=casadi_fmax(a375,a009);
   a375=(a375*a004);
@@ -31246,7 +31246,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a380=(a013*a014);
   a380=(a380*a373);
   a380=(a380/a003);
-  a383=(a383+a380);
+  a383=(a383-a380);
   a381=(a381*a383);
   a381=casadi_fmax(a381,a009);
   a381=(a381*a004);
@@ -31321,7 +31321,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a386=(a013*a014);
   a386=(a386*a379);
   a386=(a386/a003);
-  a389=(a389+a386);
+  a389=(a389-a386);
   a387=(a387*a389);
   a387=casadi_fmax(a387,a009);
   a387=(a387*a004);
@@ -31396,7 +31396,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a392=(a013*a014);
   a392=(a392*a385);
   a392=(a392/a003);
-  a395=(a395+a392);
+  a395=(a395-a392);
   a393=(a393*a395);
   a393=casadi_fmax(a393,a009);
   a393=(a393*a004);
@@ -31471,7 +31471,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a398=(a013*a014);
   a398=(a398*a391);
   a398=(a398/a003);
-  a401=(a401+a398);
+  a401=(a401-a398);
   a399=(a399*a401);
   a399=casadi_fmax(a399,a009);
   a399=(a399*a004);
@@ -31546,7 +31546,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a404=(a013*a014);
   a404=(a404*a397);
   a404=(a404/a003);
-  a407=(a407+a404);
+  a407=(a407-a404);
   a405=(a405*a407);
   a405=casadi_fmax(a405,a009);
   a405=(a405*a004);
@@ -31621,7 +31621,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a410=(a013*a014);
   a410=(a410*a403);
   a410=(a410/a003);
-  a413=(a413+a410);
+  a413=(a413-a410);
   a411=(a411*a413);
   a411=casadi_fmax(a411,a009);
   a411=(a411*a004);
@@ -31696,7 +31696,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a416=(a013*a014);
   a416=(a416*a409);
   a416=(a416/a003);
-  a419=(a419+a416);
+  a419=(a419-a416);
   a417=(a417*a419);
   a417=casadi_fmax(a417,a009);
   a417=(a417*a004);
@@ -31771,7 +31771,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a422=(a013*a014);
   a422=(a422*a415);
   a422=(a422/a003);
-  a425=(a425+a422);
+  a425=(a425-a422);
   a423=(a423*a425);
   a423=casadi_fmax(a423,a009);
   a423=(a423*a004);
@@ -31846,7 +31846,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a428=(a013*a014);
   a428=(a428*a421);
   a428=(a428/a003);
-  a431=(a431+a428);
+  a431=(a431-a428);
   a429=(a429*a431);
   a429=casadi_fmax(a429,a009);
   a429=(a429*a004);
@@ -31921,7 +31921,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a434=(a013*a014);
   a434=(a434*a427);
   a434=(a434/a003);
-  a437=(a437+a434);
+  a437=(a437-a434);
   a435=(a435*a437);
   a435=casadi_fmax(a435,a009);
   a435=(a435*a004);
@@ -31996,7 +31996,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a440=(a013*a014);
   a440=(a440*a433);
   a440=(a440/a003);
-  a443=(a443+a440);
+  a443=(a443-a440);
   a441=(a441*a443);
   a441=casadi_fmax(a441,a009);
   a441=(a441*a004);
@@ -32071,7 +32071,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a446=(a013*a014);
   a446=(a446*a439);
   a446=(a446/a003);
-  a449=(a449+a446);
+  a449=(a449-a446);
   a447=(a447*a449);
   a447=casadi_fmax(a447,a009);
   a447=(a447*a004);
@@ -32146,7 +32146,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a452=(a013*a014);
   a452=(a452*a445);
   a452=(a452/a003);
-  a455=(a455+a452);
+  a455=(a455-a452);
   a453=(a453*a455);
   a453=casadi_fmax(a453,a009);
   a453=(a453*a004);
@@ -32221,7 +32221,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a458=(a013*a014);
   a458=(a458*a451);
   a458=(a458/a003);
-  a461=(a461+a458);
+  a461=(a461-a458);
   a459=(a459*a461);
   a459=casadi_fmax(a459,a009);
   a459=(a459*a004);
@@ -32296,7 +32296,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a464=(a013*a014);
   a464=(a464*a457);
   a464=(a464/a003);
-  a467=(a467+a464);
+  a467=(a467-a464);
   a465=(a465*a467);
   a465=casadi_fmax(a465,a009);
   a465=(a465*a004);
@@ -32371,7 +32371,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a470=(a013*a014);
   a470=(a470*a463);
   a470=(a470/a003);
-  a473=(a473+a470);
+  a473=(a473-a470);
   a471=(a471*a473);
   a471=casadi_fmax(a471,a009);
   a471=(a471*a004);
@@ -32446,7 +32446,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a476=(a013*a014);
   a476=(a476*a469);
   a476=(a476/a003);
-  a479=(a479+a476);
+  a479=(a479-a476);
   a477=(a477*a479);
   a477=casadi_fmax(a477,a009);
   a477=(a477*a004);
@@ -32521,7 +32521,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a482=(a013*a014);
   a482=(a482*a475);
   a482=(a482/a003);
-  a485=(a485+a482);
+  a485=(a485-a482);
   a483=(a483*a485);
   a483=casadi_fmax(a483,a009);
   a483=(a483*a004);
@@ -32596,7 +32596,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a488=(a013*a014);
   a488=(a488*a481);
   a488=(a488/a003);
-  a491=(a491+a488);
+  a491=(a491-a488);
   a489=(a489*a491);
   a489=casadi_fmax(a489,a009);
   a489=(a489*a004);
@@ -32671,7 +32671,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a494=(a013*a014);
   a494=(a494*a487);
   a494=(a494/a003);
-  a497=(a497+a494);
+  a497=(a497-a494);
   a495=(a495*a497);
   a495=casadi_fmax(a495,a009);
   a495=(a495*a004);
@@ -32746,7 +32746,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a500=(a013*a014);
   a500=(a500*a493);
   a500=(a500/a003);
-  a503=(a503+a500);
+  a503=(a503-a500);
   a501=(a501*a503);
   a501=casadi_fmax(a501,a009);
   a501=(a501*a004);
@@ -32821,7 +32821,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a506=(a013*a014);
   a506=(a506*a499);
   a506=(a506/a003);
-  a509=(a509+a506);
+  a509=(a509-a506);
   a507=(a507*a509);
   a507=casadi_fmax(a507,a009);
   a507=(a507*a004);
@@ -32896,7 +32896,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a512=(a013*a014);
   a512=(a512*a505);
   a512=(a512/a003);
-  a515=(a515+a512);
+  a515=(a515-a512);
   a513=(a513*a515);
   a513=casadi_fmax(a513,a009);
   a513=(a513*a004);
@@ -32971,7 +32971,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a518=(a013*a014);
   a518=(a518*a511);
   a518=(a518/a003);
-  a521=(a521+a518);
+  a521=(a521-a518);
   a519=(a519*a521);
   a519=casadi_fmax(a519,a009);
   a519=(a519*a004);
@@ -33046,7 +33046,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a524=(a013*a014);
   a524=(a524*a517);
   a524=(a524/a003);
-  a527=(a527+a524);
+  a527=(a527-a524);
   a525=(a525*a527);
   a525=casadi_fmax(a525,a009);
   a525=(a525*a004);
@@ -33121,7 +33121,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a530=(a013*a014);
   a530=(a530*a523);
   a530=(a530/a003);
-  a533=(a533+a530);
+  a533=(a533-a530);
   a531=(a531*a533);
   a531=casadi_fmax(a531,a009);
   a531=(a531*a004);
@@ -33196,7 +33196,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a536=(a013*a014);
   a536=(a536*a529);
   a536=(a536/a003);
-  a539=(a539+a536);
+  a539=(a539-a536);
   a537=(a537*a539);
   a537=casadi_fmax(a537,a009);
   a537=(a537*a004);
@@ -33271,7 +33271,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a542=(a013*a014);
   a542=(a542*a535);
   a542=(a542/a003);
-  a545=(a545+a542);
+  a545=(a545-a542);
   a543=(a543*a545);
   a543=casadi_fmax(a543,a009);
   a543=(a543*a004);
@@ -33346,7 +33346,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a548=(a013*a014);
   a548=(a548*a541);
   a548=(a548/a003);
-  a551=(a551+a548);
+  a551=(a551-a548);
   a549=(a549*a551);
   a549=casadi_fmax(a549,a009);
   a549=(a549*a004);
@@ -33421,7 +33421,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a554=(a013*a014);
   a554=(a554*a547);
   a554=(a554/a003);
-  a557=(a557+a554);
+  a557=(a557-a554);
   a555=(a555*a557);
   a555=casadi_fmax(a555,a009);
   a555=(a555*a004);
@@ -33496,7 +33496,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a560=(a013*a014);
   a560=(a560*a553);
   a560=(a560/a003);
-  a563=(a563+a560);
+  a563=(a563-a560);
   a561=(a561*a563);
   a561=casadi_fmax(a561,a009);
   a561=(a561*a004);
@@ -33571,7 +33571,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a566=(a013*a014);
   a566=(a566*a559);
   a566=(a566/a003);
-  a569=(a569+a566);
+  a569=(a569-a566);
   a567=(a567*a569);
   a567=casadi_fmax(a567,a009);
   a567=(a567*a004);
@@ -33646,7 +33646,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a572=(a013*a014);
   a572=(a572*a565);
   a572=(a572/a003);
-  a575=(a575+a572);
+  a575=(a575-a572);
   a573=(a573*a575);
   a573=casadi_fmax(a573,a009);
   a573=(a573*a004);
@@ -33721,7 +33721,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a578=(a013*a014);
   a578=(a578*a571);
   a578=(a578/a003);
-  a581=(a581+a578);
+  a581=(a581-a578);
   a579=(a579*a581);
   a579=casadi_fmax(a579,a009);
   a579=(a579*a004);
@@ -33796,7 +33796,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a584=(a013*a014);
   a584=(a584*a577);
   a584=(a584/a003);
-  a587=(a587+a584);
+  a587=(a587-a584);
   a585=(a585*a587);
   a585=casadi_fmax(a585,a009);
   a585=(a585*a004);
@@ -33871,7 +33871,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a590=(a013*a014);
   a590=(a590*a583);
   a590=(a590/a003);
-  a593=(a593+a590);
+  a593=(a593-a590);
   a591=(a591*a593);
   a591=casadi_fmax(a591,a009);
   a591=(a591*a004);
@@ -33946,7 +33946,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a596=(a013*a014);
   a596=(a596*a589);
   a596=(a596/a003);
-  a599=(a599+a596);
+  a599=(a599-a596);
   a597=(a597*a599);
   a597=casadi_fmax(a597,a009);
   a597=(a597*a004);
@@ -34021,7 +34021,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a602=(a013*a014);
   a602=(a602*a595);
   a602=(a602/a003);
-  a605=(a605+a602);
+  a605=(a605-a602);
   a603=(a603*a605);
   a603=casadi_fmax(a603,a009);
   a603=(a603*a004);
@@ -34096,7 +34096,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a608=(a013*a014);
   a608=(a608*a601);
   a608=(a608/a003);
-  a611=(a611+a608);
+  a611=(a611-a608);
   a609=(a609*a611);
   a609=casadi_fmax(a609,a009);
   a609=(a609*a004);
@@ -34171,7 +34171,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a013=(a013*a014);
   a013=(a013*a607);
   a013=(a013/a003);
-  a008=(a008+a013);
+  a008=(a008-a013);
   a010=(a010*a008);
   a010=casadi_fmax(a010,a009);
   a010=(a010*a004);
@@ -35839,7 +35839,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a017=(a015*a016);
   a017=(a017*a004);
   a017=(a017/a005);
-  a007=(a007+a017);
+  a007=(a007-a017);
   a013=(a013*a007);
   a013=casadi_fmax(a013,a011);
   a013=(a013*a006);
@@ -36004,7 +36004,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a045=(a015*a016);
   a045=(a045*a043);
   a045=(a045/a005);
-  a044=(a044+a045);
+  a044=(a044-a045);
   a046=(a046*a044);
   a046=casadi_fmax(a046,a011);
   a046=(a046*a006);
@@ -36111,7 +36111,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a052=(a015*a016);
   a052=(a052*a043);
   a052=(a052/a005);
-  a051=(a051+a052);
+  a051=(a051-a052);
   a050=(a050*a051);
   a050=casadi_fmax(a050,a011);
   a050=(a050*a006);
@@ -36218,7 +36218,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a059=(a015*a016);
   a059=(a059*a043);
   a059=(a059/a005);
-  a058=(a058+a059);
+  a058=(a058-a059);
   a057=(a057*a058);
   a057=casadi_fmax(a057,a011);
   a057=(a057*a006);
@@ -36325,7 +36325,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a066=(a015*a016);
   a066=(a066*a043);
   a066=(a066/a005);
-  a065=(a065+a066);
+  a065=(a065-a066);
   a064=(a064*a065);
   a064=casadi_fmax(a064,a011);
   a064=(a064*a006);
@@ -36432,7 +36432,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a073=(a015*a016);
   a073=(a073*a043);
   a073=(a073/a005);
-  a072=(a072+a073);
+  a072=(a072-a073);
   a071=(a071*a072);
   a071=casadi_fmax(a071,a011);
   a071=(a071*a006);
@@ -36539,7 +36539,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a080=(a015*a016);
   a080=(a080*a043);
   a080=(a080/a005);
-  a079=(a079+a080);
+  a079=(a079-a080);
   a078=(a078*a079);
   a078=casadi_fmax(a078,a011);
   a078=(a078*a006);
@@ -36646,7 +36646,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a087=(a015*a016);
   a087=(a087*a043);
   a087=(a087/a005);
-  a086=(a086+a087);
+  a086=(a086-a087);
   a085=(a085*a086);
   a085=casadi_fmax(a085,a011);
   a085=(a085*a006);
@@ -36753,7 +36753,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a094=(a015*a016);
   a094=(a094*a043);
   a094=(a094/a005);
-  a093=(a093+a094);
+  a093=(a093-a094);
   a092=(a092*a093);
   a092=casadi_fmax(a092,a011);
   a092=(a092*a006);
@@ -36860,7 +36860,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a101=(a015*a016);
   a101=(a101*a043);
   a101=(a101/a005);
-  a100=(a100+a101);
+  a100=(a100-a101);
   a099=(a099*a100);
   a099=casadi_fmax(a099,a011);
   a099=(a099*a006);
@@ -36967,7 +36967,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a108=(a015*a016);
   a108=(a108*a043);
   a108=(a108/a005);
-  a107=(a107+a108);
+  a107=(a107-a108);
   a106=(a106*a107);
   a106=casadi_fmax(a106,a011);
   a106=(a106*a006);
@@ -37074,7 +37074,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a115=(a015*a016);
   a115=(a115*a043);
   a115=(a115/a005);
-  a114=(a114+a115);
+  a114=(a114-a115);
   a113=(a113*a114);
   a113=casadi_fmax(a113,a011);
   a113=(a113*a006);
@@ -37181,7 +37181,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a122=(a015*a016);
   a122=(a122*a043);
   a122=(a122/a005);
-  a121=(a121+a122);
+  a121=(a121-a122);
   a120=(a120*a121);
   a120=casadi_fmax(a120,a011);
   a120=(a120*a006);
@@ -37288,7 +37288,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a129=(a015*a016);
   a129=(a129*a043);
   a129=(a129/a005);
-  a128=(a128+a129);
+  a128=(a128-a129);
   a127=(a127*a128);
   a127=casadi_fmax(a127,a011);
   a127=(a127*a006);
@@ -37395,7 +37395,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a136=(a015*a016);
   a136=(a136*a043);
   a136=(a136/a005);
-  a135=(a135+a136);
+  a135=(a135-a136);
   a134=(a134*a135);
   a134=casadi_fmax(a134,a011);
   a134=(a134*a006);
@@ -37502,7 +37502,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a143=(a015*a016);
   a143=(a143*a043);
   a143=(a143/a005);
-  a142=(a142+a143);
+  a142=(a142-a143);
   a141=(a141*a142);
   a141=casadi_fmax(a141,a011);
   a141=(a141*a006);
@@ -37609,7 +37609,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a150=(a015*a016);
   a150=(a150*a043);
   a150=(a150/a005);
-  a149=(a149+a150);
+  a149=(a149-a150);
   a148=(a148*a149);
   a148=casadi_fmax(a148,a011);
   a148=(a148*a006);
@@ -37716,7 +37716,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a157=(a015*a016);
   a157=(a157*a043);
   a157=(a157/a005);
-  a156=(a156+a157);
+  a156=(a156-a157);
   a155=(a155*a156);
   a155=casadi_fmax(a155,a011);
   a155=(a155*a006);
@@ -37823,7 +37823,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a164=(a015*a016);
   a164=(a164*a043);
   a164=(a164/a005);
-  a163=(a163+a164);
+  a163=(a163-a164);
   a162=(a162*a163);
   a162=casadi_fmax(a162,a011);
   a162=(a162*a006);
@@ -37930,7 +37930,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a171=(a015*a016);
   a171=(a171*a043);
   a171=(a171/a005);
-  a170=(a170+a171);
+  a170=(a170-a171);
   a169=(a169*a170);
   a169=casadi_fmax(a169,a011);
   a169=(a169*a006);
@@ -38037,7 +38037,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a178=(a015*a016);
   a178=(a178*a043);
   a178=(a178/a005);
-  a177=(a177+a178);
+  a177=(a177-a178);
   a176=(a176*a177);
   a176=casadi_fmax(a176,a011);
   a176=(a176*a006);
@@ -38144,7 +38144,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a185=(a015*a016);
   a185=(a185*a043);
   a185=(a185/a005);
-  a184=(a184+a185);
+  a184=(a184-a185);
   a183=(a183*a184);
   a183=casadi_fmax(a183,a011);
   a183=(a183*a006);
@@ -38251,7 +38251,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a192=(a015*a016);
   a192=(a192*a043);
   a192=(a192/a005);
-  a191=(a191+a192);
+  a191=(a191-a192);
   a190=(a190*a191);
   a190=casadi_fmax(a190,a011);
   a190=(a190*a006);
@@ -38358,7 +38358,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a199=(a015*a016);
   a199=(a199*a043);
   a199=(a199/a005);
-  a198=(a198+a199);
+  a198=(a198-a199);
   a197=(a197*a198);
   a197=casadi_fmax(a197,a011);
   a197=(a197*a006);
@@ -38465,7 +38465,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a206=(a015*a016);
   a206=(a206*a043);
   a206=(a206/a005);
-  a205=(a205+a206);
+  a205=(a205-a206);
   a204=(a204*a205);
   a204=casadi_fmax(a204,a011);
   a204=(a204*a006);
@@ -38572,7 +38572,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a213=(a015*a016);
   a213=(a213*a043);
   a213=(a213/a005);
-  a212=(a212+a213);
+  a212=(a212-a213);
   a211=(a211*a212);
   a211=casadi_fmax(a211,a011);
   a211=(a211*a006);
@@ -38679,7 +38679,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a220=(a015*a016);
   a220=(a220*a043);
   a220=(a220/a005);
-  a219=(a219+a220);
+  a219=(a219-a220);
   a218=(a218*a219);
   a218=casadi_fmax(a218,a011);
   a218=(a218*a006);
@@ -38786,7 +38786,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a227=(a015*a016);
   a227=(a227*a043);
   a227=(a227/a005);
-  a226=(a226+a227);
+  a226=(a226-a227);
   a225=(a225*a226);
   a225=casadi_fmax(a225,a011);
   a225=(a225*a006);
@@ -38893,7 +38893,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a234=(a015*a016);
   a234=(a234*a043);
   a234=(a234/a005);
-  a233=(a233+a234);
+  a233=(a233-a234);
   a232=(a232*a233);
   a232=casadi_fmax(a232,a011);
   a232=(a232*a006);
@@ -39000,7 +39000,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a241=(a015*a016);
   a241=(a241*a043);
   a241=(a241/a005);
-  a240=(a240+a241);
+  a240=(a240-a241);
   a239=(a239*a240);
   a239=casadi_fmax(a239,a011);
   a239=(a239*a006);
@@ -39107,7 +39107,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a248=(a015*a016);
   a248=(a248*a043);
   a248=(a248/a005);
-  a247=(a247+a248);
+  a247=(a247-a248);
   a246=(a246*a247);
   a246=casadi_fmax(a246,a011);
   a246=(a246*a006);
@@ -39214,7 +39214,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a255=(a015*a016);
   a255=(a255*a043);
   a255=(a255/a005);
-  a254=(a254+a255);
+  a254=(a254-a255);
   a253=(a253*a254);
   a253=casadi_fmax(a253,a011);
   a253=(a253*a006);
@@ -39321,7 +39321,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a262=(a015*a016);
   a262=(a262*a043);
   a262=(a262/a005);
-  a261=(a261+a262);
+  a261=(a261-a262);
   a260=(a260*a261);
   a260=casadi_fmax(a260,a011);
   a260=(a260*a006);
@@ -39428,7 +39428,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a269=(a015*a016);
   a269=(a269*a043);
   a269=(a269/a005);
-  a268=(a268+a269);
+  a268=(a268-a269);
   a267=(a267*a268);
   a267=casadi_fmax(a267,a011);
   a267=(a267*a006);
@@ -39535,7 +39535,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a276=(a015*a016);
   a276=(a276*a043);
   a276=(a276/a005);
-  a275=(a275+a276);
+  a275=(a275-a276);
   a274=(a274*a275);
   a274=casadi_fmax(a274,a011);
   a274=(a274*a006);
@@ -39642,7 +39642,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a283=(a015*a016);
   a283=(a283*a043);
   a283=(a283/a005);
-  a282=(a282+a283);
+  a282=(a282-a283);
   a281=(a281*a282);
   a281=casadi_fmax(a281,a011);
   a281=(a281*a006);
@@ -39749,7 +39749,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a290=(a015*a016);
   a290=(a290*a043);
   a290=(a290/a005);
-  a289=(a289+a290);
+  a289=(a289-a290);
   a288=(a288*a289);
   a288=casadi_fmax(a288,a011);
   a288=(a288*a006);
@@ -39856,7 +39856,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a297=(a015*a016);
   a297=(a297*a043);
   a297=(a297/a005);
-  a296=(a296+a297);
+  a296=(a296-a297);
   a295=(a295*a296);
   a295=casadi_fmax(a295,a011);
   a295=(a295*a006);
@@ -39963,7 +39963,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a304=(a015*a016);
   a304=(a304*a043);
   a304=(a304/a005);
-  a303=(a303+a304);
+  a303=(a303-a304);
   a302=(a302*a303);
   a302=casadi_fmax(a302,a011);
   a302=(a302*a006);
@@ -40070,7 +40070,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a311=(a015*a016);
   a311=(a311*a043);
   a311=(a311/a005);
-  a310=(a310+a311);
+  a310=(a310-a311);
   a309=(a309*a310);
   a309=casadi_fmax(a309,a011);
   a309=(a309*a006);
@@ -40177,7 +40177,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a318=(a015*a016);
   a318=(a318*a043);
   a318=(a318/a005);
-  a317=(a317+a318);
+  a317=(a317-a318);
   a316=(a316*a317);
   a316=casadi_fmax(a316,a011);
   a316=(a316*a006);
@@ -40284,7 +40284,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a325=(a015*a016);
   a325=(a325*a043);
   a325=(a325/a005);
-  a324=(a324+a325);
+  a324=(a324-a325);
   a323=(a323*a324);
   a323=casadi_fmax(a323,a011);
   a323=(a323*a006);
@@ -40391,7 +40391,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a332=(a015*a016);
   a332=(a332*a043);
   a332=(a332/a005);
-  a331=(a331+a332);
+  a331=(a331-a332);
   a330=(a330*a331);
   a330=casadi_fmax(a330,a011);
   a330=(a330*a006);
@@ -40498,7 +40498,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a339=(a015*a016);
   a339=(a339*a043);
   a339=(a339/a005);
-  a338=(a338+a339);
+  a338=(a338-a339);
   a337=(a337*a338);
   a337=casadi_fmax(a337,a011);
   a337=(a337*a006);
@@ -40605,7 +40605,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a346=(a015*a016);
   a346=(a346*a043);
   a346=(a346/a005);
-  a345=(a345+a346);
+  a345=(a345-a346);
   a344=(a344*a345);
   a344=casadi_fmax(a344,a011);
   a344=(a344*a006);
@@ -40712,7 +40712,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a353=(a015*a016);
   a353=(a353*a043);
   a353=(a353/a005);
-  a352=(a352+a353);
+  a352=(a352-a353);
   a351=(a351*a352);
   a351=casadi_fmax(a351,a011);
   a351=(a351*a006);
@@ -40819,7 +40819,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a360=(a015*a016);
   a360=(a360*a043);
   a360=(a360/a005);
-  a359=(a359+a360);
+  a359=(a359-a360);
   a358=(a358*a359);
   a358=casadi_fmax(a358,a011);
   a358=(a358*a006);
@@ -40926,7 +40926,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a367=(a015*a016);
   a367=(a367*a043);
   a367=(a367/a005);
-  a366=(a366+a367);
+  a366=(a366-a367);
   a365=(a365*a366);
   a365=casadi_fmax(a365,a011);
   a365=(a365*a006);
@@ -41033,7 +41033,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a374=(a015*a016);
   a374=(a374*a043);
   a374=(a374/a005);
-  a373=(a373+a374);
+  a373=(a373-a374);
   a372=(a372*a373);
   a372=casadi_fmax(a372,a011);
   a372=(a372*a006);
@@ -41218,7 +41218,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a041=(a015*a016);
   a041=(a041*a033);
   a041=(a041/a005);
-  a387=(a387+a041);
+  a387=(a387-a041);
   a381=(a381*a387);
   a381=casadi_fmax(a381,a011);
   a381=(a381*a006);
@@ -41325,7 +41325,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a391=(a015*a016);
   a391=(a391*a033);
   a391=(a391/a005);
-  a390=(a390+a391);
+  a390=(a390-a391);
   a389=(a389*a390);
   a389=casadi_fmax(a389,a011);
   a389=(a389*a006);
@@ -41432,7 +41432,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a398=(a015*a016);
   a398=(a398*a033);
   a398=(a398/a005);
-  a397=(a397+a398);
+  a397=(a397-a398);
   a396=(a396*a397);
   a396=casadi_fmax(a396,a011);
   a396=(a396*a006);
@@ -41539,7 +41539,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a405=(a015*a016);
   a405=(a405*a033);
   a405=(a405/a005);
-  a404=(a404+a405);
+  a404=(a404-a405);
   a403=(a403*a404);
   a403=casadi_fmax(a403,a011);
   a403=(a403*a006);
@@ -41646,7 +41646,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a412=(a015*a016);
   a412=(a412*a033);
   a412=(a412/a005);
-  a411=(a411+a412);
+  a411=(a411-a412);
   a410=(a410*a411);
   a410=casadi_fmax(a410,a011);
   a410=(a410*a006);
@@ -41753,7 +41753,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a419=(a015*a016);
   a419=(a419*a033);
   a419=(a419/a005);
-  a418=(a418+a419);
+  a418=(a418-a419);
   a417=(a417*a418);
   a417=casadi_fmax(a417,a011);
   a417=(a417*a006);
@@ -41860,7 +41860,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a426=(a015*a016);
   a426=(a426*a033);
   a426=(a426/a005);
-  a425=(a425+a426);
+  a425=(a425-a426);
   a424=(a424*a425);
   a424=casadi_fmax(a424,a011);
   a424=(a424*a006);
@@ -41967,7 +41967,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a433=(a015*a016);
   a433=(a433*a033);
   a433=(a433/a005);
-  a432=(a432+a433);
+  a432=(a432-a433);
   a431=(a431*a432);
   a431=casadi_fmax(a431,a011);
   a431=(a431*a006);
@@ -42074,7 +42074,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a440=(a015*a016);
   a440=(a440*a033);
   a440=(a440/a005);
-  a439=(a439+a440);
+  a439=(a439-a440);
   a438=(a438*a439);
   a438=casadi_fmax(a438,a011);
   a438=(a438*a006);
@@ -42181,7 +42181,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a447=(a015*a016);
   a447=(a447*a033);
   a447=(a447/a005);
-  a446=(a446+a447);
+  a446=(a446-a447);
   a445=(a445*a446);
   a445=casadi_fmax(a445,a011);
   a445=(a445*a006);
@@ -42288,7 +42288,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a454=(a015*a016);
   a454=(a454*a033);
   a454=(a454/a005);
-  a453=(a453+a454);
+  a453=(a453-a454);
   a452=(a452*a453);
   a452=casadi_fmax(a452,a011);
   a452=(a452*a006);
@@ -42395,7 +42395,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a461=(a015*a016);
   a461=(a461*a033);
   a461=(a461/a005);
-  a460=(a460+a461);
+  a460=(a460-a461);
   a459=(a459*a460);
   a459=casadi_fmax(a459,a011);
   a459=(a459*a006);
@@ -42502,7 +42502,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a468=(a015*a016);
   a468=(a468*a033);
   a468=(a468/a005);
-  a467=(a467+a468);
+  a467=(a467-a468);
   a466=(a466*a467);
   a466=casadi_fmax(a466,a011);
   a466=(a466*a006);
@@ -42609,7 +42609,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a475=(a015*a016);
   a475=(a475*a033);
   a475=(a475/a005);
-  a474=(a474+a475);
+  a474=(a474-a475);
   a473=(a473*a474);
   a473=casadi_fmax(a473,a011);
   a473=(a473*a006);
@@ -42716,7 +42716,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a482=(a015*a016);
   a482=(a482*a033);
   a482=(a482/a005);
-  a481=(a481+a482);
+  a481=(a481-a482);
   a480=(a480*a481);
   a480=casadi_fmax(a480,a011);
   a480=(a480*a006);
@@ -42823,7 +42823,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a489=(a015*a016);
   a489=(a489*a033);
   a489=(a489/a005);
-  a488=(a488+a489);
+  a488=(a488-a489);
   a487=(a487*a488);
   a487=casadi_fmax(a487,a011);
   a487=(a487*a006);
@@ -42930,7 +42930,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a496=(a015*a016);
   a496=(a496*a033);
   a496=(a496/a005);
-  a495=(a495+a496);
+  a495=(a495-a496);
   a494=(a494*a495);
   a494=casadi_fmax(a494,a011);
   a494=(a494*a006);
@@ -43037,7 +43037,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a503=(a015*a016);
   a503=(a503*a033);
   a503=(a503/a005);
-  a502=(a502+a503);
+  a502=(a502-a503);
   a501=(a501*a502);
   a501=casadi_fmax(a501,a011);
   a501=(a501*a006);
@@ -43144,7 +43144,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a510=(a015*a016);
   a510=(a510*a033);
   a510=(a510/a005);
-  a509=(a509+a510);
+  a509=(a509-a510);
   a508=(a508*a509);
   a508=casadi_fmax(a508,a011);
   a508=(a508*a006);
@@ -43251,7 +43251,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a517=(a015*a016);
   a517=(a517*a033);
   a517=(a517/a005);
-  a516=(a516+a517);
+  a516=(a516-a517);
   a515=(a515*a516);
   a515=casadi_fmax(a515,a011);
   a515=(a515*a006);
@@ -43358,7 +43358,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a524=(a015*a016);
   a524=(a524*a033);
   a524=(a524/a005);
-  a523=(a523+a524);
+  a523=(a523-a524);
   a522=(a522*a523);
   a522=casadi_fmax(a522,a011);
   a522=(a522*a006);
@@ -43465,7 +43465,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a531=(a015*a016);
   a531=(a531*a033);
   a531=(a531/a005);
-  a530=(a530+a531);
+  a530=(a530-a531);
   a529=(a529*a530);
   a529=casadi_fmax(a529,a011);
   a529=(a529*a006);
@@ -43572,7 +43572,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a538=(a015*a016);
   a538=(a538*a033);
   a538=(a538/a005);
-  a537=(a537+a538);
+  a537=(a537-a538);
   a536=(a536*a537);
   a536=casadi_fmax(a536,a011);
   a536=(a536*a006);
@@ -43679,7 +43679,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a545=(a015*a016);
   a545=(a545*a033);
   a545=(a545/a005);
-  a544=(a544+a545);
+  a544=(a544-a545);
   a543=(a543*a544);
   a543=casadi_fmax(a543,a011);
   a543=(a543*a006);
@@ -43786,7 +43786,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a552=(a015*a016);
   a552=(a552*a033);
   a552=(a552/a005);
-  a551=(a551+a552);
+  a551=(a551-a552);
   a550=(a550*a551);
   a550=casadi_fmax(a550,a011);
   a550=(a550*a006);
@@ -43893,7 +43893,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a559=(a015*a016);
   a559=(a559*a033);
   a559=(a559/a005);
-  a558=(a558+a559);
+  a558=(a558-a559);
   a557=(a557*a558);
   a557=casadi_fmax(a557,a011);
   a557=(a557*a006);
@@ -44000,7 +44000,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a566=(a015*a016);
   a566=(a566*a033);
   a566=(a566/a005);
-  a565=(a565+a566);
+  a565=(a565-a566);
   a564=(a564*a565);
   a564=casadi_fmax(a564,a011);
   a564=(a564*a006);
@@ -44107,7 +44107,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a573=(a015*a016);
   a573=(a573*a033);
   a573=(a573/a005);
-  a572=(a572+a573);
+  a572=(a572-a573);
   a571=(a571*a572);
   a571=casadi_fmax(a571,a011);
   a571=(a571*a006);
@@ -44214,7 +44214,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a580=(a015*a016);
   a580=(a580*a033);
   a580=(a580/a005);
-  a579=(a579+a580);
+  a579=(a579-a580);
   a578=(a578*a579);
   a578=casadi_fmax(a578,a011);
   a578=(a578*a006);
@@ -44321,7 +44321,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a587=(a015*a016);
   a587=(a587*a033);
   a587=(a587/a005);
-  a586=(a586+a587);
+  a586=(a586-a587);
   a585=(a585*a586);
   a585=casadi_fmax(a585,a011);
   a585=(a585*a006);
@@ -44428,7 +44428,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a594=(a015*a016);
   a594=(a594*a033);
   a594=(a594/a005);
-  a593=(a593+a594);
+  a593=(a593-a594);
   a592=(a592*a593);
   a592=casadi_fmax(a592,a011);
   a592=(a592*a006);
@@ -44535,7 +44535,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a601=(a015*a016);
   a601=(a601*a033);
   a601=(a601/a005);
-  a600=(a600+a601);
+  a600=(a600-a601);
   a599=(a599*a600);
   a599=casadi_fmax(a599,a011);
   a599=(a599*a006);
@@ -44642,7 +44642,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a608=(a015*a016);
   a608=(a608*a033);
   a608=(a608/a005);
-  a607=(a607+a608);
+  a607=(a607-a608);
   a606=(a606*a607);
   a606=casadi_fmax(a606,a011);
   a606=(a606*a006);
@@ -44749,7 +44749,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a615=(a015*a016);
   a615=(a615*a033);
   a615=(a615/a005);
-  a614=(a614+a615);
+  a614=(a614-a615);
   a613=(a613*a614);
   a613=casadi_fmax(a613,a011);
   a613=(a613*a006);
@@ -44856,7 +44856,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a622=(a015*a016);
   a622=(a622*a033);
   a622=(a622/a005);
-  a621=(a621+a622);
+  a621=(a621-a622);
   a620=(a620*a621);
   a620=casadi_fmax(a620,a011);
   a620=(a620*a006);
@@ -44963,7 +44963,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a629=(a015*a016);
   a629=(a629*a033);
   a629=(a629/a005);
-  a628=(a628+a629);
+  a628=(a628-a629);
   a627=(a627*a628);
   a627=casadi_fmax(a627,a011);
   a627=(a627*a006);
@@ -45070,7 +45070,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a636=(a015*a016);
   a636=(a636*a033);
   a636=(a636/a005);
-  a635=(a635+a636);
+  a635=(a635-a636);
   a634=(a634*a635);
   a634=casadi_fmax(a634,a011);
   a634=(a634*a006);
@@ -45177,7 +45177,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a643=(a015*a016);
   a643=(a643*a033);
   a643=(a643/a005);
-  a642=(a642+a643);
+  a642=(a642-a643);
   a641=(a641*a642);
   a641=casadi_fmax(a641,a011);
   a641=(a641*a006);
@@ -45284,7 +45284,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a650=(a015*a016);
   a650=(a650*a033);
   a650=(a650/a005);
-  a649=(a649+a650);
+  a649=(a649-a650);
   a648=(a648*a649);
   a648=casadi_fmax(a648,a011);
   a648=(a648*a006);
@@ -45391,7 +45391,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a657=(a015*a016);
   a657=(a657*a033);
   a657=(a657/a005);
-  a656=(a656+a657);
+  a656=(a656-a657);
   a655=(a655*a656);
   a655=casadi_fmax(a655,a011);
   a655=(a655*a006);
@@ -45498,7 +45498,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a664=(a015*a016);
   a664=(a664*a033);
   a664=(a664/a005);
-  a663=(a663+a664);
+  a663=(a663-a664);
   a662=(a662*a663);
   a662=casadi_fmax(a662,a011);
   a662=(a662*a006);
@@ -45605,7 +45605,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a671=(a015*a016);
   a671=(a671*a033);
   a671=(a671/a005);
-  a670=(a670+a671);
+  a670=(a670-a671);
   a669=(a669*a670);
   a669=casadi_fmax(a669,a011);
   a669=(a669*a006);
@@ -45712,7 +45712,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a678=(a015*a016);
   a678=(a678*a033);
   a678=(a678/a005);
-  a677=(a677+a678);
+  a677=(a677-a678);
   a676=(a676*a677);
   a676=casadi_fmax(a676,a011);
   a676=(a676*a006);
@@ -45819,7 +45819,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a685=(a015*a016);
   a685=(a685*a033);
   a685=(a685/a005);
-  a684=(a684+a685);
+  a684=(a684-a685);
   a683=(a683*a684);
   a683=casadi_fmax(a683,a011);
   a683=(a683*a006);
@@ -45926,7 +45926,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a692=(a015*a016);
   a692=(a692*a033);
   a692=(a692/a005);
-  a691=(a691+a692);
+  a691=(a691-a692);
   a690=(a690*a691);
   a690=casadi_fmax(a690,a011);
   a690=(a690*a006);
@@ -46033,7 +46033,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a699=(a015*a016);
   a699=(a699*a033);
   a699=(a699/a005);
-  a698=(a698+a699);
+  a698=(a698-a699);
   a697=(a697*a698);
   a697=casadi_fmax(a697,a011);
   a697=(a697*a006);
@@ -46140,7 +46140,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a706=(a015*a016);
   a706=(a706*a033);
   a706=(a706/a005);
-  a705=(a705+a706);
+  a705=(a705-a706);
   a704=(a704*a705);
   a704=casadi_fmax(a704,a011);
   a704=(a704*a006);
@@ -46247,7 +46247,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a713=(a015*a016);
   a713=(a713*a033);
   a713=(a713/a005);
-  a712=(a712+a713);
+  a712=(a712-a713);
   a711=(a711*a712);
   a711=casadi_fmax(a711,a011);
   a711=(a711*a006);
@@ -46354,7 +46354,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a015=(a015*a016);
   a015=(a015*a033);
   a015=(a015/a005);
-  a010=(a010+a015);
+  a010=(a010-a015);
   a012=(a012*a010);
   a012=casadi_fmax(a012,a011);
   a012=(a012*a006);
@@ -48020,7 +48020,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a016=(a014*a015);
   a016=(a016*a001);
   a016=(a016/a002);
-  a007=(a007+a016);
+  a007=(a007-a016);
   a012=(a012*a007);
   a012=casadi_fmax(a012,a000);
   a012=(a012*a003);
@@ -48176,7 +48176,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a019=(a019+a024);
+  a019=(a019-a024);
   a041=(a041*a019);
   a041=casadi_fmax(a041,a000);
   a041=(a041*a003);
@@ -48273,7 +48273,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a050=(a050+a033);
+  a050=(a050-a033);
   a045=(a045*a050);
   a045=casadi_fmax(a045,a000);
   a045=(a045*a003);
@@ -48370,7 +48370,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a053=(a053+a024);
+  a053=(a053-a024);
   a048=(a048*a053);
   a048=casadi_fmax(a048,a000);
   a048=(a048*a003);
@@ -48467,7 +48467,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a056=(a056+a033);
+  a056=(a056-a033);
   a051=(a051*a056);
   a051=casadi_fmax(a051,a000);
   a051=(a051*a003);
@@ -48564,7 +48564,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a059=(a059+a024);
+  a059=(a059-a024);
   a054=(a054*a059);
   a054=casadi_fmax(a054,a000);
   a054=(a054*a003);
@@ -48661,7 +48661,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a062=(a062+a033);
+  a062=(a062-a033);
   a057=(a057*a062);
   a057=casadi_fmax(a057,a000);
   a057=(a057*a003);
@@ -48758,7 +48758,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a065=(a065+a024);
+  a065=(a065-a024);
   a060=(a060*a065);
   a060=casadi_fmax(a060,a000);
   a060=(a060*a003);
@@ -48855,7 +48855,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a068=(a068+a033);
+  a068=(a068-a033);
   a063=(a063*a068);
   a063=casadi_fmax(a063,a000);
   a063=(a063*a003);
@@ -48952,7 +48952,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a071=(a071+a024);
+  a071=(a071-a024);
   a066=(a066*a071);
   a066=casadi_fmax(a066,a000);
   a066=(a066*a003);
@@ -49049,7 +49049,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a074=(a074+a033);
+  a074=(a074-a033);
   a069=(a069*a074);
   a069=casadi_fmax(a069,a000);
   a069=(a069*a003);
@@ -49146,7 +49146,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a077=(a077+a024);
+  a077=(a077-a024);
   a072=(a072*a077);
   a072=casadi_fmax(a072,a000);
   a072=(a072*a003);
@@ -49243,7 +49243,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a080=(a080+a033);
+  a080=(a080-a033);
   a075=(a075*a080);
   a075=casadi_fmax(a075,a000);
   a075=(a075*a003);
@@ -49340,7 +49340,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a083=(a083+a024);
+  a083=(a083-a024);
   a078=(a078*a083);
   a078=casadi_fmax(a078,a000);
   a078=(a078*a003);
@@ -49437,7 +49437,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a086=(a086+a033);
+  a086=(a086-a033);
   a081=(a081*a086);
   a081=casadi_fmax(a081,a000);
   a081=(a081*a003);
@@ -49534,7 +49534,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a089=(a089+a024);
+  a089=(a089-a024);
   a084=(a084*a089);
   a084=casadi_fmax(a084,a000);
   a084=(a084*a003);
@@ -49631,7 +49631,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a092=(a092+a033);
+  a092=(a092-a033);
   a087=(a087*a092);
   a087=casadi_fmax(a087,a000);
   a087=(a087*a003);
@@ -49728,7 +49728,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a095=(a095+a024);
+  a095=(a095-a024);
   a090=(a090*a095);
   a090=casadi_fmax(a090,a000);
   a090=(a090*a003);
@@ -49825,7 +49825,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a098=(a098+a033);
+  a098=(a098-a033);
   a093=(a093*a098);
   a093=casadi_fmax(a093,a000);
   a093=(a093*a003);
@@ -49922,7 +49922,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a101=(a101+a024);
+  a101=(a101-a024);
   a096=(a096*a101);
   a096=casadi_fmax(a096,a000);
   a096=(a096*a003);
@@ -50019,7 +50019,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a104=(a104+a033);
+  a104=(a104-a033);
   a099=(a099*a104);
   a099=casadi_fmax(a099,a000);
   a099=(a099*a003);
@@ -50116,7 +50116,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a107=(a107+a024);
+  a107=(a107-a024);
   a102=(a102*a107);
   a102=casadi_fmax(a102,a000);
   a102=(a102*a003);
@@ -50213,7 +50213,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a110=(a110+a033);
+  a110=(a110-a033);
   a105=(a105*a110);
   a105=casadi_fmax(a105,a000);
   a105=(a105*a003);
@@ -50310,7 +50310,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a113=(a113+a024);
+  a113=(a113-a024);
   a108=(a108*a113);
   a108=casadi_fmax(a108,a000);
   a108=(a108*a003);
@@ -50407,7 +50407,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a116=(a116+a033);
+  a116=(a116-a033);
   a111=(a111*a116);
   a111=casadi_fmax(a111,a000);
   a111=(a111*a003);
@@ -50504,7 +50504,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a119=(a119+a024);
+  a119=(a119-a024);
   a114=(a114*a119);
   a114=casadi_fmax(a114,a000);
   a114=(a114*a003);
@@ -50601,7 +50601,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a122=(a122+a033);
+  a122=(a122-a033);
   a117=(a117*a122);
   a117=casadi_fmax(a117,a000);
   a117=(a117*a003);
@@ -50698,7 +50698,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a125=(a125+a024);
+  a125=(a125-a024);
   a120=(a120*a125);
   a120=casadi_fmax(a120,a000);
   a120=(a120*a003);
@@ -50795,7 +50795,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a128=(a128+a033);
+  a128=(a128-a033);
   a123=(a123*a128);
   a123=casadi_fmax(a123,a000);
   a123=(a123*a003);
@@ -50892,7 +50892,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a131=(a131+a024);
+  a131=(a131-a024);
   a126=(a126*a131);
   a126=casadi_fmax(a126,a000);
   a126=(a126*a003);
@@ -50989,7 +50989,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a134=(a134+a033);
+  a134=(a134-a033);
   a129=(a129*a134);
   a129=casadi_fmax(a129,a000);
   a129=(a129*a003);
@@ -51086,7 +51086,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a137=(a137+a024);
+  a137=(a137-a024);
   a132=(a132*a137);
   a132=casadi_fmax(a132,a000);
   a132=(a132*a003);
@@ -51183,7 +51183,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a140=(a140+a033);
+  a140=(a140-a033);
   a135=(a135*a140);
   a135=casadi_fmax(a135,a000);
   a135=(a135*a003);
@@ -51280,7 +51280,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a143=(a143+a024);
+  a143=(a143-a024);
   a138=(a138*a143);
   a138=casadi_fmax(a138,a000);
   a138=(a138*a003);
@@ -51377,7 +51377,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a146=(a146+a033);
+  a146=(a146-a033);
   a141=(a141*a146);
   a141=casadi_fmax(a141,a000);
   a141=(a141*a003);
@@ -51474,7 +51474,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a149=(a149+a024);
+  a149=(a149-a024);
   a144=(a144*a149);
   a144=casadi_fmax(a144,a000);
   a144=(a144*a003);
@@ -51571,7 +51571,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a152=(a152+a033);
+  a152=(a152-a033);
   a147=(a147*a152);
   a147=casadi_fmax(a147,a000);
   a147=(a147*a003);
@@ -51668,7 +51668,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a155=(a155+a024);
+  a155=(a155-a024);
   a150=(a150*a155);
   a150=casadi_fmax(a150,a000);
   a150=(a150*a003);
@@ -51765,7 +51765,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a158=(a158+a033);
+  a158=(a158-a033);
   a153=(a153*a158);
   a153=casadi_fmax(a153,a000);
   a153=(a153*a003);
@@ -51862,7 +51862,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a161=(a161+a024);
+  a161=(a161-a024);
   a156=(a156*a161);
   a156=casadi_fmax(a156,a000);
   a156=(a156*a003);
@@ -51959,7 +51959,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a164=(a164+a033);
+  a164=(a164-a033);
   a159=(a159*a164);
   a159=casadi_fmax(a159,a000);
   a159=(a159*a003);
@@ -52056,7 +52056,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a167=(a167+a024);
+  a167=(a167-a024);
   a162=(a162*a167);
   a162=casadi_fmax(a162,a000);
   a162=(a162*a003);
@@ -52153,7 +52153,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a170=(a170+a033);
+  a170=(a170-a033);
   a165=(a165*a170);
   a165=casadi_fmax(a165,a000);
   a165=(a165*a003);
@@ -52250,7 +52250,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a173=(a173+a024);
+  a173=(a173-a024);
   a168=(a168*a173);
   a168=casadi_fmax(a168,a000);
   a168=(a168*a003);
@@ -52347,7 +52347,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a176=(a176+a033);
+  a176=(a176-a033);
   a171=(a171*a176);
   a171=casadi_fmax(a171,a000);
   a171=(a171*a003);
@@ -52444,7 +52444,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a179=(a179+a024);
+  a179=(a179-a024);
   a174=(a174*a179);
   a174=casadi_fmax(a174,a000);
   a174=(a174*a003);
@@ -52541,7 +52541,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a182=(a182+a033);
+  a182=(a182-a033);
   a177=(a177*a182);
   a177=casadi_fmax(a177,a000);
   a177=(a177*a003);
@@ -52638,7 +52638,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a185=(a185+a024);
+  a185=(a185-a024);
   a180=(a180*a185);
   a180=casadi_fmax(a180,a000);
   a180=(a180*a003);
@@ -52735,7 +52735,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a188=(a188+a033);
+  a188=(a188-a033);
   a183=(a183*a188);
   a183=casadi_fmax(a183,a000);
   a183=(a183*a003);
@@ -52831,7 +52831,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a191=(a191+a024);
+  a191=(a191-a024);
   a186=(a186*a191);
   a186=casadi_fmax(a186,a000);
   a186=(a186*a003);
@@ -52928,7 +52928,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a194=(a194+a033);
+  a194=(a194-a033);
   a189=(a189*a194);
   a189=casadi_fmax(a189,a000);
   a189=(a189*a003);
@@ -53025,7 +53025,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a197=(a197+a024);
+  a197=(a197-a024);
   a192=(a192*a197);
   a192=casadi_fmax(a192,a000);
   a192=(a192*a003);
@@ -53122,7 +53122,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a200=(a200+a033);
+  a200=(a200-a033);
   a195=(a195*a200);
   a195=casadi_fmax(a195,a000);
   a195=(a195*a003);
@@ -53219,7 +53219,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a203=(a203+a024);
+  a203=(a203-a024);
   a198=(a198*a203);
   a198=casadi_fmax(a198,a000);
   a198=(a198*a003);
@@ -53316,7 +53316,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a206=(a206+a033);
+  a206=(a206-a033);
   a201=(a201*a206);
   a201=casadi_fmax(a201,a000);
   a201=(a201*a003);
@@ -53413,7 +53413,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a209=(a209+a024);
+  a209=(a209-a024);
   a204=(a204*a209);
   a204=casadi_fmax(a204,a000);
   a204=(a204*a003);
@@ -53510,7 +53510,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a212=(a212+a033);
+  a212=(a212-a033);
   a207=(a207*a212);
   a207=casadi_fmax(a207,a000);
   a207=(a207*a003);
@@ -53607,7 +53607,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a215=(a215+a024);
+  a215=(a215-a024);
   a210=(a210*a215);
   a210=casadi_fmax(a210,a000);
   a210=(a210*a003);
@@ -53704,7 +53704,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a218=(a218+a033);
+  a218=(a218-a033);
   a213=(a213*a218);
   a213=casadi_fmax(a213,a000);
   a213=(a213*a003);
@@ -53801,7 +53801,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a221=(a221+a024);
+  a221=(a221-a024);
   a216=(a216*a221);
   a216=casadi_fmax(a216,a000);
   a216=(a216*a003);
@@ -53898,7 +53898,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a224=(a224+a033);
+  a224=(a224-a033);
   a219=(a219*a224);
   a219=casadi_fmax(a219,a000);
   a219=(a219*a003);
@@ -53995,7 +53995,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a227=(a227+a024);
+  a227=(a227-a024);
   a222=(a222*a227);
   a222=casadi_fmax(a222,a000);
   a222=(a222*a003);
@@ -54092,7 +54092,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a230=(a230+a033);
+  a230=(a230-a033);
   a225=(a225*a230);
   a225=casadi_fmax(a225,a000);
   a225=(a225*a003);
@@ -54189,7 +54189,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a233=(a233+a024);
+  a233=(a233-a024);
   a228=(a228*a233);
   a228=casadi_fmax(a228,a000);
   a228=(a228*a003);
@@ -54286,7 +54286,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a236=(a236+a033);
+  a236=(a236-a033);
   a231=(a231*a236);
   a231=casadi_fmax(a231,a000);
   a231=(a231*a003);
@@ -54383,7 +54383,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a239=(a239+a024);
+  a239=(a239-a024);
   a234=(a234*a239);
   a234=casadi_fmax(a234,a000);
   a234=(a234*a003);
@@ -54480,7 +54480,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a242=(a242+a033);
+  a242=(a242-a033);
   a237=(a237*a242);
   a237=casadi_fmax(a237,a000);
   a237=(a237*a003);
@@ -54577,7 +54577,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a245=(a245+a024);
+  a245=(a245-a024);
   a240=(a240*a245);
   a240=casadi_fmax(a240,a000);
   a240=(a240*a003);
@@ -54674,7 +54674,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a248=(a248+a033);
+  a248=(a248-a033);
   a243=(a243*a248);
   a243=casadi_fmax(a243,a000);
   a243=(a243*a003);
@@ -54771,7 +54771,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a251=(a251+a024);
+  a251=(a251-a024);
   a246=(a246*a251);
   a246=casadi_fmax(a246,a000);
   a246=(a246*a003);
@@ -54868,7 +54868,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a254=(a254+a033);
+  a254=(a254-a033);
   a249=(a249*a254);
   a249=casadi_fmax(a249,a000);
   a249=(a249*a003);
@@ -54965,7 +54965,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a257=(a257+a024);
+  a257=(a257-a024);
   a252=(a252*a257);
   a252=casadi_fmax(a252,a000);
   a252=(a252*a003);
@@ -55062,7 +55062,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a260=(a260+a033);
+  a260=(a260-a033);
   a255=(a255*a260);
   a255=casadi_fmax(a255,a000);
   a255=(a255*a003);
@@ -55159,7 +55159,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a263=(a263+a024);
+  a263=(a263-a024);
   a258=(a258*a263);
   a258=casadi_fmax(a258,a000);
   a258=(a258*a003);
@@ -55256,7 +55256,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a266=(a266+a033);
+  a266=(a266-a033);
   a261=(a261*a266);
   a261=casadi_fmax(a261,a000);
   a261=(a261*a003);
@@ -55353,7 +55353,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a269=(a269+a024);
+  a269=(a269-a024);
   a264=(a264*a269);
   a264=casadi_fmax(a264,a000);
   a264=(a264*a003);
@@ -55450,7 +55450,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a272=(a272+a033);
+  a272=(a272-a033);
   a267=(a267*a272);
   a267=casadi_fmax(a267,a000);
   a267=(a267*a003);
@@ -55547,7 +55547,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a275=(a275+a024);
+  a275=(a275-a024);
   a270=(a270*a275);
   a270=casadi_fmax(a270,a000);
   a270=(a270*a003);
@@ -55644,7 +55644,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a278=(a278+a033);
+  a278=(a278-a033);
   a273=(a273*a278);
   a273=casadi_fmax(a273,a000);
   a273=(a273*a003);
@@ -55741,7 +55741,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a281=(a281+a024);
+  a281=(a281-a024);
   a276=(a276*a281);
   a276=casadi_fmax(a276,a000);
   a276=(a276*a003);
@@ -55838,7 +55838,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a284=(a284+a033);
+  a284=(a284-a033);
   a279=(a279*a284);
   a279=casadi_fmax(a279,a000);
   a279=(a279*a003);
@@ -55935,7 +55935,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a287=(a287+a024);
+  a287=(a287-a024);
   a282=(a282*a287);
   a282=casadi_fmax(a282,a000);
   a282=(a282*a003);
@@ -56032,7 +56032,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a290=(a290+a033);
+  a290=(a290-a033);
   a285=(a285*a290);
   a285=casadi_fmax(a285,a000);
   a285=(a285*a003);
@@ -56129,7 +56129,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a293=(a293+a024);
+  a293=(a293-a024);
   a288=(a288*a293);
   a288=casadi_fmax(a288,a000);
   a288=(a288*a003);
@@ -56226,7 +56226,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a296=(a296+a033);
+  a296=(a296-a033);
   a291=(a291*a296);
   a291=casadi_fmax(a291,a000);
   a291=(a291*a003);
@@ -56323,7 +56323,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a299=(a299+a024);
+  a299=(a299-a024);
   a294=(a294*a299);
   a294=casadi_fmax(a294,a000);
   a294=(a294*a003);
@@ -56420,7 +56420,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a302=(a302+a033);
+  a302=(a302-a033);
   a297=(a297*a302);
   a297=casadi_fmax(a297,a000);
   a297=(a297*a003);
@@ -56517,7 +56517,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a305=(a305+a024);
+  a305=(a305-a024);
   a300=(a300*a305);
   a300=casadi_fmax(a300,a000);
   a300=(a300*a003);
@@ -56614,7 +56614,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a308=(a308+a033);
+  a308=(a308-a033);
   a303=(a303*a308);
   a303=casadi_fmax(a303,a000);
   a303=(a303*a003);
@@ -56711,7 +56711,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a311=(a311+a024);
+  a311=(a311-a024);
   a306=(a306*a311);
   a306=casadi_fmax(a306,a000);
   a306=(a306*a003);
@@ -56808,7 +56808,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a314=(a314+a033);
+  a314=(a314-a033);
   a309=(a309*a314);
   a309=casadi_fmax(a309,a000);
   a309=(a309*a003);
@@ -56905,7 +56905,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a317=(a317+a024);
+  a317=(a317-a024);
   a312=(a312*a317);
   a312=casadi_fmax(a312,a000);
   a312=(a312*a003);
@@ -57002,7 +57002,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a320=(a320+a033);
+  a320=(a320-a033);
   a315=(a315*a320);
   a315=casadi_fmax(a315,a000);
   a315=(a315*a003);
@@ -57099,7 +57099,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a323=(a323+a024);
+  a323=(a323-a024);
   a318=(a318*a323);
   a318=casadi_fmax(a318,a000);
   a318=(a318*a003);
@@ -57196,7 +57196,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a326=(a326+a033);
+  a326=(a326-a033);
   a321=(a321*a326);
   a321=casadi_fmax(a321,a000);
   a321=(a321*a003);
@@ -57293,7 +57293,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a024=(a014*a015);
   a024=(a024*a036);
   a024=(a024/a002);
-  a329=(a329+a024);
+  a329=(a329-a024);
   a324=(a324*a329);
   a324=casadi_fmax(a324,a000);
   a324=(a324*a003);
@@ -57390,7 +57390,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a033=(a014*a015);
   a033=(a033*a036);
   a033=(a033/a002);
-  a332=(a332+a033);
+  a332=(a332-a033);
   a327=(a327*a332);
   a327=casadi_fmax(a327,a000);
   a327=(a327*a003);
@@ -57487,7 +57487,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a014=(a014*a015);
   a014=(a014*a036);
   a014=(a014/a002);
-  a335=(a335+a014);
+  a335=(a335-a014);
   a330=(a330*a335);
   a330=casadi_fmax(a330,a000);
   a330=(a330*a003);

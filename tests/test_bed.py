@@ -121,6 +121,54 @@ def test_the_rolling_resistance_couple_resists_the_spin(model):
     assert 0.010 < offset[0] < 0.015
 
 
+def pivot(model, ftl, spin=20.0, vc=10.0, c=C, tilt=0.0):
+    """patch_pivot's (couple, slip, force) for an upright ring rolling straight (no tilt or
+    heading rate) at ``spin``, the bed's load at W = LOAD, the no-slip demand (0, ftl)."""
+    theta = math.pi / 2 + tilt
+    Rt, u = R / math.sin(theta), B * spin
+    sink = bed(model, R=Rt, u=u, c=c)[0]
+    out = model.function("patch_pivot")(
+        theta,
+        0,
+        0,
+        spin,
+        A,
+        B,
+        0,
+        0,
+        0,
+        ftl,
+        sink,
+        Rt,
+        u,
+        K / SPACING,
+        c / SPACING,
+        W_SMOOTH,
+        5.0,
+        vc,
+    )
+    return [np.array(v).ravel() for v in out]
+
+
+@pytest.mark.parametrize("ftl", [10.0, -4.0])
+def test_the_lateral_friction_acts_at_the_centre_of_pressure(model, ftl):
+    """In the law's viscous range (v_c far above every slip) the friction is proportional to
+    the load, so a lateral demand F acts at the bed's centre of pressure, e ahead of the lowest
+    point along the travel (-g1): its moment about that point is (-e g1) x F lat = -e F e_z.
+    The pivot's load must sit on the side the bed's damping puts it (it sat on the other once:
+    the patch model's heading was then 3.2 deg RMS from the twin's on the paper pair, 0.47
+    deg after)."""
+    couple, slip, force = pivot(model, ftl)
+    e = bed(model, u=B * 20.0)[1]
+    assert force == pytest.approx([0.0, ftl], abs=1e-9 * abs(ftl))
+    assert couple[0] == 0 and couple[2] == pytest.approx(0, abs=1e-15)  # upright: (0, 1, 0) mz
+    assert couple[1] == pytest.approx(-e * ftl, rel=2e-3)  # 101 points against the bed's 201
+    assert abs(slip[1]) < 10.0  # in the viscous range indeed
+    # without damping the patch is symmetric and a lateral force has no moment about its centre
+    couple, _, _ = pivot(model, ftl, c=0.0)
+    assert abs(couple[1]) < 1e-6 * abs(ftl)
+
+
 def test_compiled_c_and_sx_agree(model, rng):
     for name in ("patch_bed", "patch_rolling_resistance"):
         f_c, f_sx = model.function(name), model.sx(name)

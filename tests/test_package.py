@@ -198,7 +198,7 @@ def test_the_wheel_runs_outside_the_checkout(tmp_path):
     data = json.loads((user / "validate" / "metrics.json").read_text())
     assert data["passed"] is True and data["engines"] == ["twin"]
     ran = [r["threshold"] for r in data["thresholds"] if not r.get("not_run")]
-    assert len(ran) == 17 and "twin_heading_at_end_with_input" in ran
+    assert len(ran) == 19 and "twin_heading_at_end_with_input" in ran
     assert {"patch_speed_with_input", "patch_heading_effect_sign"} <= set(ran)  # the patch model
     assert all(r["pass"] for r in data["thresholds"])
     assert data["package_version"] == package_version()

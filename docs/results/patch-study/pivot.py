@@ -49,6 +49,7 @@ def friction_function():
         dv1.append(dv[0]); dvl.append(ca.dot(dv, nlat))
         d = delta - x * x / (2 * R)
         z = ca.fmin(ca.fmax(d / w, 0), 1)
+        # As run, and wrong: the rate is u(-x)/R (x along g1, travel along -g1; README, top).
         pz.append(ca.fmax(z * z * (3 - 2 * z) * (kp * d + cp * u * x / R), 0) * X * wq[k])
         xs.append(x)
     xs, dv1, dvl, pz = (ca.vertcat(*q) for q in (xs, dv1, dvl, pz))
