@@ -46,17 +46,17 @@ bench: derive
 
 ## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md
 mpc: derive
-	$(PY) -m cobra_casadi.control.demo --out $(OUT)/mpc
+	$(PY) -m cobra_casadi demo --out $(OUT)/mpc
 
 ## robustness-pybullet: make mpc's robustness table on the PyBullet ring (24 closed loops,
 ## ~4 min each) -> $(OUT)/robustness-pybullet/REPORT.md
 robustness-pybullet: derive
-	$(PY) -m cobra_casadi.control.demo --plants '' --references '' --unreachable '' --no-reach \
+	$(PY) -m cobra_casadi demo --plants '' --references '' --unreachable '' --no-reach \
 		--robustness-engine pybullet --out $(OUT)/robustness-pybullet
 
 ## identify: the patch term per slope, 84 twin runs + 16 closed loops -> generated/ring_patch.json
 identify: derive
-	$(PY) -m cobra_casadi.control.patch
+	$(PY) -m cobra_casadi identify
 
 ## sweep-demo: impulse timing x amplitude map -> $(OUT)/sweep
 sweep-demo: derive

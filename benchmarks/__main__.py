@@ -3,7 +3,14 @@
 import importlib
 import sys
 
-MODULES = ("bench_model", "bench_discrete", "bench_mpc", "bench_sweep", "bench_validity")
+MODULES = (
+    "bench_model",
+    "bench_discrete",
+    "bench_mpc",
+    "bench_sweep",
+    "bench_validity",
+    "bench_validate",
+)
 
 
 def main(argv=None) -> int:

@@ -2,10 +2,13 @@
 
   cobra simulate SCENARIO.toml [MORE.toml ...] --out DIR [--model cascade|patch|discrete]
                  [--engine pybullet|twin]
-  cobra validate [SCENARIOS ...] --out DIR [--engine pybullet|twin]
+  cobra validate [SCENARIOS ...] --out DIR [--engine pybullet|twin] [--workers N]
   cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR
             [--engine pybullet|twin]
   cobra sweep SWEEP.toml --out DIR
+  cobra demo --out DIR [...]            (make mpc: the demos and the robustness table)
+  cobra optimum [SCENARIO] --out DIR [--reference REF] [--set FIELD=VALUE ...]
+  cobra identify [SCENARIO] [--out FILE] (make identify: generated/ring_patch.json)
   cobra scenarios [NAME [--out FILE]]
   cobra --version
 
@@ -107,6 +110,24 @@ def _mpc(args) -> int:
     return main_mpc(args)
 
 
+def _demo(args) -> int:
+    from .control.demo import main_demo
+
+    return main_demo(args)
+
+
+def _optimum(args) -> int:
+    from .control.optimum import main_optimum
+
+    return main_optimum(args)
+
+
+def _identify(args) -> int:
+    from .control.patch import main_identify
+
+    return main_identify(args)
+
+
 def _sweep(args) -> int:
     from .sweep import main_sweep
 
@@ -182,6 +203,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="thresholds file (default: the shipped cobra_casadi/validation/validation.toml)",
     )
+    vp.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="runs at once, one process each (default: every core; 1: in this process)",
+    )
     vp.add_argument("--quiet", action="store_true")
     _add_engine(vp, "run only this engine's ring (default: both, PyBullet and the twin)")
     vp.set_defaults(func=_validate)
@@ -212,6 +239,22 @@ def build_parser() -> argparse.ArgumentParser:
     wp.add_argument("--yes", action="store_true", help="allow more points than max_points")
     wp.add_argument("--quiet", action="store_true")
     wp.set_defaults(func=_sweep)
+
+    from .control.demo import add_demo_arguments
+    from .control.optimum import OPTIMUM_HELP, add_optimum_arguments
+    from .control.patch import IDENTIFY_HELP, add_identify_arguments
+
+    dp = sub.add_parser(
+        "demo", help="make mpc: the heading-control demos and robustness table, REPORT.md"
+    )
+    add_demo_arguments(dp)
+    dp.set_defaults(func=_demo)
+    op = sub.add_parser("optimum", help=OPTIMUM_HELP)
+    add_optimum_arguments(op)
+    op.set_defaults(func=_optimum)
+    ip = sub.add_parser("identify", help=IDENTIFY_HELP)
+    add_identify_arguments(ip)
+    ip.set_defaults(func=_identify)
 
     cp = sub.add_parser(
         "scenarios", help="list the shipped scenarios, print one, or write a copy to edit"

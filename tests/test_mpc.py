@@ -760,7 +760,7 @@ def test_demo_writes_the_report(tmp_path, capsys):
     """``make mpc``'s module end to end on a short run: REPORT.md with both tables and figures."""
     from pathlib import Path
 
-    from cobra_casadi.control.demo import main
+    from cobra_casadi.cli import main
 
     toml = tmp_path / "sc.toml"
     toml.write_text(
@@ -769,6 +769,7 @@ def test_demo_writes_the_report(tmp_path, capsys):
     out = tmp_path / "demo"
     rc = main(
         [
+            "demo",
             "--out",
             str(out),
             "--scenario",

@@ -11,7 +11,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from cobra_casadi.control.optimum import heading_problem, main, replay, ring_optimum
+from cobra_casadi.cli import main as cli_main
+from cobra_casadi.control.optimum import heading_problem, replay, ring_optimum
 from cobra_casadi.control.plants import make_plant
 from cobra_casadi.scenario import Scenario
 from cobra_sim.twin import TwinRing
@@ -115,7 +116,7 @@ def test_cli_writes_the_record_and_figures(tmp_path):
     toml = tmp_path / "s.toml"
     toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\ncompile = false\n")
     args = ["--duration", "2.1", "--max-iter", "1", "--set", "discrete.elements=50"]
-    assert main([str(toml), *args, "--out", str(out), "--quiet"]) == 0
+    assert cli_main(["optimum", str(toml), *args, "--out", str(out), "--quiet"]) == 0
     rec = json.loads((out / "optimum.json").read_text())
     assert rec["reference"] == "step:-10" and rec["twin"]["elements"] == 50
     assert rec["plant_updates"] == {"discrete.elements": 50}
@@ -142,6 +143,6 @@ def test_cli_writes_the_record_and_figures(tmp_path):
 )
 def test_cli_bad_input(tmp_path, capsys, args, message):
     out = tmp_path / "opt"
-    assert main([SCENARIO, *args, "--out", str(out), "--quiet"]) == 2
+    assert cli_main(["optimum", SCENARIO, *args, "--out", str(out), "--quiet"]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()

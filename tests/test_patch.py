@@ -13,6 +13,7 @@ import pytest
 from test_plancheck import PLAN_CHECK_AT_S, assert_plans_follow_the_twin
 
 from cobra_build import generated_dir
+from cobra_casadi.cli import main as cli_main
 from cobra_casadi.control import HeadingOCP, MPCSettings, run_closed_loop
 from cobra_casadi.control.model import z_from_x
 from cobra_casadi.control.patch import (
@@ -21,7 +22,6 @@ from cobra_casadi.control.patch import (
     SLOPE_OFFSETS_DEG,
     RingPatch,
     identify,
-    main,
     patch_correction,
 )
 from cobra_casadi.control.plants import make_plant
@@ -334,9 +334,9 @@ def test_patch_model_file_errors(tmp_path):
     ],
 )
 def test_identify_rejects_bad_input_before_any_run(tmp_path, capsys, args, message):
-    """`make identify`'s entry point: exit status 2, the value and its bound named, no file."""
+    """`cobra identify` (make identify): exit status 2, the value and its bound named, no file."""
     out = tmp_path / "patch.json"
-    assert main([SCENARIO, "--out", str(out), "--quiet", *args]) == 2
+    assert cli_main(["identify", SCENARIO, "--out", str(out), "--quiet", *args]) == 2
     assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
@@ -349,7 +349,7 @@ def test_identify_names_a_default_slope_out_of_range(tmp_path, capsys):
     toml = tmp_path / "gentle.toml"
     toml.write_text(Path(SCENARIO).read_text().replace("angle_deg = 15.0", "angle_deg = 3.0"))
     out = tmp_path / "patch.json"
-    assert main([str(toml), "--out", str(out), "--quiet"]) == 2
+    assert cli_main(["identify", str(toml), "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "the default slopes (the scenario's 3 deg" in err and "-2.0 must be in (0, 90)" in err
     assert not out.exists()

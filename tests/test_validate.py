@@ -159,3 +159,34 @@ def test_validate_on_the_twin_alone_reports_the_pybullet_thresholds_as_not_run(t
     assert not any(k.startswith("with_input.discrete.") for k in data["metrics"])
     assert (out / "explain.png").exists() and not (out / "engines.png").exists()
     assert "not run" in (out / "REPORT.md").read_text()
+
+
+@pytest.mark.slow
+def test_the_runs_on_every_core_give_the_one_worker_metrics(tmp_path):
+    """The runs are independent and deterministic: on a pool of two they give the metrics of
+    one worker, in the same order, but for the wall-clock ones; the frames come back too."""
+    from cobra_casadi.validation.runs import run_validation
+
+    pair = short_pair(tmp_path)
+    one = run_validation(pair, quiet=True, workers=1)
+    two = run_validation(pair, quiet=True, workers=2)
+    assert one["workers"] == 1 and two["workers"] == 2
+    assert list(one["metrics"]) == list(two["metrics"])
+    clock = [k for k in one["metrics"] if "wall" in k]
+    assert len(clock) == 6
+    for k, v in one["metrics"].items():
+        if k not in clock:
+            assert two["metrics"][k] == v or (v != v and two["metrics"][k] != two["metrics"][k]), k
+    frames = one["frames"]["with_input"].frames, two["frames"]["with_input"].frames
+    assert frames[0] and list(frames[0]) == list(frames[1])
+    assert all(np.array_equal(frames[0][t], frames[1][t]) for t in frames[0])
+    for role in one["runs"]:
+        assert list(one["runs"][role]) == list(two["runs"][role])
+
+
+@pytest.mark.parametrize("workers", ["0", "-2"])
+def test_validate_rejects_a_worker_count_below_one(tmp_path, capsys, workers):
+    pair = short_pair(tmp_path)
+    out = tmp_path / "o"
+    assert cli_main(["validate", *pair, "--out", str(out), "--workers", workers]) == 2
+    assert f"--workers = {workers}" in capsys.readouterr().err and not out.exists()

@@ -14,14 +14,14 @@ loop         run_closed_loop -> MPCResult, summarize.
 report       write_outputs, format_summary, main_mpc (``cobra mpc``).
 reach        reachable_headings.
 patch        the ring prediction model: the contact patch's correction identified from the twin
-             (``python -m cobra_casadi.control.patch``, so not imported here).
+             (``cobra identify``, so not imported here).
 robustness   run_robustness: the ring controller on perturbed plants.
 optimum      ring_optimum: the whole-run optimum on the twin itself (IPOPT through its CVODES),
-             the best heading the ring allows (``python -m cobra_casadi.control.optimum``, so
+             the best heading the ring allows (``cobra optimum``, so
              not imported here).
 plancheck    plan_check: the controller's plans replayed on a copy of the twin, the prediction
              model's heading error by look-ahead along a closed loop.
-demo         ``make mpc`` (python -m cobra_casadi.control.demo).
+demo         ``make mpc`` (cobra demo).
 
 The public names are importable from here: ``from cobra_casadi.control import run_closed_loop``.
 """

@@ -1,13 +1,13 @@
 """``make mpc``: the three references on the cascade plant and the converged discrete ring (the
 twin and PyBullet, the paper's contact law), each beside the uncontrolled plant, and REPORT.md.
 
-    python -m cobra_casadi.control.demo --out out/mpc [--duration 6]
-                                    [--plants cascade,twin,pybullet]
-                                    [--references hold,step:+10,step:-10]
-                                    [--unreachable step:+90@1,step:-90@1] [--no-reach]
-                                    [--robustness hold,step:+10,step:-10]
-                                    [--robustness-engine twin]
-                                    [--robustness-cases "nominal,mass +20 %"] [--quiet]
+    cobra demo --out out/mpc [--duration 6]
+                    [--plants cascade,twin,pybullet]
+                    [--references hold,step:+10,step:-10]
+                    [--unreachable step:+90@1,step:-90@1] [--no-reach]
+                    [--robustness hold,step:+10,step:-10]
+                    [--robustness-engine twin]
+                    [--robustness-cases "nominal,mass +20 %"] [--quiet]
 
 Runs from the paper's initial state (scenarios/paper_no_input.toml, the ring's initial shape
 b0 = 0.15 m) on the goals' task (``goal_task``: the heading counts from 2 s on), each into
@@ -16,12 +16,11 @@ steered ring beside the uncontrolled one), then runs the unreachable references 
 plant (reported as such, every constraint kept), the robustness table on the twin (or on
 PyBullet: ~4 min per row), measures the reachable heading range (1, 2, 4 s) and writes
 OUT/REPORT.md and OUT/summary.json.
-main(argv) runs it; report(...) writes the Markdown.
+main_demo(args) runs it (``cobra demo``); report(...) writes the Markdown.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -195,11 +194,8 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_en
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
-    """Run the heading-control demo (``make mpc``); returns the exit status."""
-    ap = argparse.ArgumentParser(
-        prog="python -m cobra_casadi.control.demo", description=__doc__.splitlines()[0]
-    )
+def add_demo_arguments(ap) -> None:
+    """``cobra demo``'s arguments (cli.build_parser)."""
     ap.add_argument("--out", type=Path, default=Path("out/mpc"))
     ap.add_argument("--scenario", type=Path, default=Path("paper_no_input"))
     ap.add_argument("--duration", type=float, default=6.0)
@@ -233,7 +229,10 @@ def main(argv=None) -> int:
         help="the robustness table's cases, by name (default: all)",
     )
     ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args(argv)
+
+
+def main_demo(args) -> int:
+    """``cobra demo`` (``make mpc``): the heading-control demo; returns the exit status."""
     try:
         # the goals' task: the heading counts from 2 s on, in the cost as in the goals' RMS
         scenario = goal_task(Scenario.from_toml(args.scenario))
@@ -309,11 +308,7 @@ def main(argv=None) -> int:
                 )
             )
     except ValueError as exc:
-        print(f"cobra_casadi.control.demo: error: {exc}", file=sys.stderr)
+        print(f"cobra demo: error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {args.out / 'REPORT.md'}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -26,13 +26,12 @@ ring_optimum(scenario, reference, settings, duration, warm_u, max_iter, progress
 replay(scenario, ddb, settings, reference)  b̈ applied open loop to the twin: (summary, columns).
 intervals(duration, control_dt, what)
                                   a run's control intervals (ValueError unless a multiple).
-main(argv)                        ``python -m cobra_casadi.control.optimum``: a closed loop on the
-                                  twin, the optimum warm-started from it, JSON and figures.
+main_optimum(args)                ``cobra optimum``: a closed loop on the twin, the optimum
+                                  warm-started from it, JSON and figures.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -307,21 +306,15 @@ def _number(text: str, item: str):
     raise ValueError(f"--set {item!r}: {text!r} is not a number")
 
 
-def main(argv=None) -> int:
-    """``python -m cobra_casadi.control.optimum``: the ring controller's closed loop on the twin,
-    then the twin's whole-run optimum warm-started from it (exit status 2 on bad input)."""
-    import dataclasses
+#: ``cobra optimum``'s one-line description
+OPTIMUM_HELP = (
+    "the whole-run optimum of the heading on the twin ring (IPOPT through its CVODES), beside "
+    "the ring controller's closed loop it starts from"
+)
 
-    from ..output import atomic_output, write_csv, write_json
-    from ..scenario import Scenario
-    from .loop import run_closed_loop
-    from .settings import goal_task
 
-    ap = argparse.ArgumentParser(
-        prog="python -m cobra_casadi.control.optimum",
-        description="The whole-run optimum of the heading on the twin ring (IPOPT through its "
-        "CVODES), beside the ring controller's closed loop it starts from.",
-    )
+def add_optimum_arguments(ap) -> None:
+    """``cobra optimum``'s arguments (cli.build_parser)."""
     ap.add_argument("scenario", nargs="?", default="paper_no_input")
     ap.add_argument("--reference", default="step:-10")
     ap.add_argument("--duration", type=float, default=6.0)
@@ -336,7 +329,18 @@ def main(argv=None) -> int:
     ap.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (~1 min each)")
     ap.add_argument("--out", default="out/optimum")
     ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args(argv)
+
+
+def main_optimum(args) -> int:
+    """``cobra optimum``: the ring controller's closed loop on the twin, then the twin's
+    whole-run optimum warm-started from it (exit status 2 on bad input)."""
+    import dataclasses
+
+    from ..output import atomic_output, write_csv, write_json
+    from ..scenario import Scenario
+    from .loop import run_closed_loop
+    from .settings import goal_task
+
     if args.max_iter < 1:
         print(f"error: --max-iter = {args.max_iter} must be >= 1", file=sys.stderr)
         return 2
@@ -430,7 +434,3 @@ def main(argv=None) -> int:
     )
     print(f"wrote {args.out}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -59,13 +59,12 @@ identify(scenario, ...)         -> PatchModel: twin runs on the scenario, the mu
 closed_runs(...)                the closed loops of identify's third set.
 identify_slopes(scenario, ...)  -> RingPatch: one identify per slope.
 twin_runs(...), excitation(...) the identification runs and their random shape moves.
-main(argv)                      ``python -m cobra_casadi.control.patch`` (``make identify``):
-                                writes generated/ring_patch.json (~12 min per slope).
+main_identify(args)             ``cobra identify`` (``make identify``): writes
+                                generated/ring_patch.json (~12 min per slope).
 """
 
 from __future__ import annotations
 
-import argparse
 import functools
 import json
 import math
@@ -849,15 +848,12 @@ def identify_slopes(scenario, settings, slopes_deg, progress: bool = True, **kwa
     return RingPatch(models)
 
 
-def main(argv=None) -> int:
-    """``make identify``: identify the patch models and write them (exit status 2 on bad
-    input)."""
-    from ..scenario import Scenario
+#: ``cobra identify``'s one-line description
+IDENTIFY_HELP = "identify the ring prediction model's patch correction from twin runs"
 
-    parser = argparse.ArgumentParser(
-        prog="python -m cobra_casadi.control.patch",
-        description="Identify the ring prediction model's patch correction from twin runs.",
-    )
+
+def add_identify_arguments(parser) -> None:
+    """``cobra identify``'s arguments (cli.build_parser)."""
     parser.add_argument("scenario", nargs="?", default="paper_no_input")
     parser.add_argument("--out", default=str(generated_dir() / PATCH_FILE))
     parser.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
@@ -880,7 +876,13 @@ def main(argv=None) -> int:
         help="one model per slope (deg; default: the scenario's and 5 deg either side)",
     )
     parser.add_argument("--quiet", action="store_true")
-    args = parser.parse_args(argv)
+
+
+def main_identify(args) -> int:
+    """``cobra identify`` (``make identify``): identify the patch models and write them (exit
+    status 2 on bad input)."""
+    from ..scenario import Scenario
+
     if args.runs < 10:
         print(f"error: --runs = {args.runs} must be >= 10 (every 5th is held out)", file=sys.stderr)
         return 2
@@ -926,7 +928,3 @@ def main(argv=None) -> int:
             rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
             print(f"{model.slope_deg:g} deg", name, json.dumps(rms))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

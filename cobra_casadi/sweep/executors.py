@@ -10,10 +10,9 @@ local_executor(tasks, n), dask_executor(tasks, address, n)   context managers yi
 from __future__ import annotations
 
 import contextlib
-import os
-import threading
 from dataclasses import dataclass
 
+from ..pool import check_workers, local_pool, n_cores
 from .worker import run_chunk
 
 
@@ -38,10 +37,7 @@ class Execution:
     figures: bool = True
 
     def __post_init__(self):
-        if self.workers is not None and (
-            isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1
-        ):
-            raise ValueError(f"--workers = {self.workers!r} must be an integer >= 1")
+        check_workers(self.workers)
         if self.dask is not None and self.dask != "local" and "://" not in self.dask:
             raise ValueError(
                 f"--dask = {self.dask!r}: give 'local' or a scheduler address such as tcp://host:8786"
@@ -49,53 +45,14 @@ class Execution:
 
     @property
     def n_workers(self) -> int:
-        return self.workers or len(os.sched_getaffinity(0))
-
-
-def _worker_init(parent: int) -> None:
-    """Local workers die with their parent (Linux), even if the sweep is killed with SIGKILL:
-    the sweep process (fork) or the fork server, which exits with the sweep process."""
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent:  # the parent died before prctl
-        os._exit(1)
-
-
-def _forkserver_init() -> None:
-    _worker_init(os.getppid())
+        return self.workers or n_cores()
 
 
 @contextlib.contextmanager
 def local_executor(tasks, n_workers):
-    """A process pool running ``tasks``; yields an iterator of chunk results as they finish.
-
-    fork when this process has a single thread (the CLI: the pool starts before the progress
-    bar's thread), else forkserver; measured in docs/sweep.md (forkserver: +0.5 s start-up)."""
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from ..model import load_model
-
-    load_model()  # forked workers inherit the loaded model
-    if threading.active_count() == 1:
-        ctx, init = mp.get_context("fork"), dict(initializer=_worker_init, initargs=(os.getpid(),))
-    else:
-        ctx, init = mp.get_context("forkserver"), dict(initializer=_forkserver_init)
-        ctx.set_forkserver_preload([__name__])
-    pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, **init)
-    futures = []
-    try:
-        futures = [pool.submit(run_chunk, t) for t in tasks]
-        yield (fut.result() for fut in as_completed(futures))
-    finally:
-        for fut in futures:
-            fut.cancel()
-        pool.shutdown(wait=True, cancel_futures=True)
+    """A local process pool running the chunk ``tasks``; yields the results as they finish."""
+    with local_pool(run_chunk, tasks, n_workers) as results:
+        yield results
 
 
 @contextlib.contextmanager

@@ -20,7 +20,8 @@ from .thresholds import check_thresholds, load_thresholds
 
 
 def main_validate(args) -> int:
-    """``cobra validate [SCENARIOS] --out DIR [--thresholds FILE] [--engine E] [--quiet]``."""
+    """``cobra validate [SCENARIOS] --out DIR [--thresholds FILE] [--engine E] [--workers N]
+    [--quiet]``."""
     import sys
 
     quiet = bool(getattr(args, "quiet", False))
@@ -28,7 +29,12 @@ def main_validate(args) -> int:
     engine = getattr(args, "engine", None)
     engines = ENGINES if engine is None else (engine,)
     wall = time.perf_counter()
-    result = run_validation(getattr(args, "scenarios", None), quiet=quiet, engines=engines)
+    result = run_validation(
+        getattr(args, "scenarios", None),
+        quiet=quiet,
+        engines=engines,
+        workers=getattr(args, "workers", None),
+    )
     rows = check_thresholds(result["metrics"], thresholds, engines)
     runs, pair, extra = result["runs"], result["pair"], result["extra"]
     marks = []
@@ -147,6 +153,7 @@ def main_validate(args) -> int:
                 "metrics": metrics,
                 "thresholds": rows,
                 "engines": list(engines),
+                "workers": result["workers"],
                 "passed": all(r["pass"] for r in rows),
                 "wall_time_s": time.perf_counter() - wall,
             },

@@ -4,7 +4,8 @@ limit, boxes, the tall shape).
 
 Public entry points
 -------------------
-run_validation(paths, quiet, frames, engines) -> result   the runs and their metrics.
+run_validation(paths, quiet, frames, engines, workers) -> result   the runs and their metrics.
+plan(pair, frames, engines)  the runs, as (slot, kind, scenario); run_job(job) runs one.
 scenario_pair(paths)         (with input, without input) from 0, 1 or 2 scenario files.
 continuum_scenario(scenario, elements)   the twin towards its continuum limit.
 FrameRecorder                TinyRenderer frames of the PyBullet run, for the figures.
@@ -17,6 +18,7 @@ from cobra_build import data_dir
 
 from ..discrete_settings import ENGINES
 from ..figures.ring import GIF_DT
+from ..pool import check_workers, local_pool, n_cores
 from ..scenario import Scenario
 from ..simulate import simulate
 from ..trajectory import Trajectory
@@ -101,78 +103,63 @@ def continuum_scenario(scenario: Scenario, elements: int = CONTINUUM_ELEMENTS) -
     )
 
 
-def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dict:
-    """Run the pair in both cascade mass models, in the patch model (``angle``) and on the rings
-    of ``engines``, plus the convergence, explanation, box and tall-shape runs of the input
-    scenario."""
-    from cobra_sim.ring import simulate_discrete
+def plan(pair: dict, frames: bool = True, engines=ENGINES) -> list[tuple[tuple, str, Scenario]]:
+    """The runs of a validation, as (slot, kind, scenario).
 
-    pair = dict(zip(("with_input", "without_input"), scenario_pair(paths)))
-    runs, recorders, extra = {}, {}, {}
+    slot: ("runs", role, model), ("extra", key) or ("tall", key), where run_validation puts the
+    trajectory; kind: "cascade", "cascade_quiet" (its contact loss is expected), "patch",
+    "ring" or "ring_frames" (a PyBullet run that records the report's frames)."""
+    jobs = []
     for role, sc in pair.items():
-        runs[role] = {
-            mm: simulate(sc.with_updates({"ring.mass_model": mm})) for mm in ("arc", "angle")
-        }
+        for mm in ("arc", "angle"):
+            jobs.append((("runs", role, mm), "cascade", sc.with_updates({"ring.mass_model": mm})))
         # the patch model in the rings' own mass distribution, on their [discrete] contact law
-        runs[role]["patch"] = simulate(
-            sc.with_updates({"ring.mass_model": REFERENCE_MASS_MODEL}), model="patch"
-        )
-        recorders[role] = (
-            FrameRecorder() if frames and role == "with_input" and "pybullet" in engines else None
+        jobs.append(
+            (
+                ("runs", role, "patch"),
+                "patch",
+                sc.with_updates({"ring.mass_model": REFERENCE_MASS_MODEL}),
+            )
         )
         for engine in engines:
-            ring_sc = sc.with_updates({"discrete.engine": engine})
-            runs[role][RING_KEYS[engine]] = simulate_discrete(
-                ring_sc,
-                progress=not quiet,
-                on_sample=recorders[role] if engine == "pybullet" else None,
+            kind = (
+                "ring_frames"
+                if frames and role == "with_input" and engine == "pybullet"
+                else "ring"
+            )
+            jobs.append(
+                (
+                    ("runs", role, RING_KEYS[engine]),
+                    kind,
+                    sc.with_updates({"discrete.engine": engine}),
+                )
             )
     sc = pair["with_input"]
     if "pybullet" in engines:
         cfg = sc.discrete
-        extra["half_step"] = simulate_discrete(
-            sc.with_updates(
-                {
-                    "discrete.engine": "pybullet",
-                    "discrete.time_step": cfg.step / 2,
-                    "name": f"{sc.name}_half_step",
-                }
-            ),
-            progress=not quiet,
-        )
-        extra["box"] = simulate_discrete(
-            sc.with_updates(
-                {
-                    "discrete.engine": "pybullet",
-                    "discrete.collision_shape": "box",
-                    "name": f"{sc.name}_box",
-                }
-            ),
-            progress=not quiet,
-        )
+        pybullet = sc.with_updates({"discrete.engine": "pybullet"})
+        half = {"discrete.time_step": cfg.step / 2, "name": f"{sc.name}_half_step"}
+        jobs.append((("extra", "half_step"), "ring", pybullet.with_updates(half)))
+        box = {"discrete.collision_shape": "box", "name": f"{sc.name}_box"}
+        jobs.append((("extra", "box"), "ring", pybullet.with_updates(box)))
     if "twin" in engines:
         twin = sc.with_updates({"discrete.engine": "twin"})
-        extra["twin_tight"] = simulate_discrete(
-            twin.with_updates(
-                {
-                    "discrete.rtol": twin.discrete.rtol / 100,
-                    "discrete.atol": twin.discrete.atol / 100,
-                    "name": f"{sc.name}_twin_tight",
-                }
+        tight = {
+            "discrete.rtol": twin.discrete.rtol / 100,
+            "discrete.atol": twin.discrete.atol / 100,
+            "name": f"{sc.name}_twin_tight",
+        }
+        point = {"discrete.sphere_radius": 0.0, "name": f"{sc.name}_twin_point_contact"}
+        jobs += [
+            (("extra", "twin_tight"), "ring", twin.with_updates(tight)),
+            (("extra", "twin_point_contact"), "ring", twin.with_updates(point)),
+            (("extra", "twin_continuum"), "ring", continuum_scenario(twin)),
+            (
+                ("extra", "twin_continuum_no_input"),
+                "ring",
+                continuum_scenario(pair["without_input"]),
             ),
-            progress=not quiet,
-        )
-        extra["twin_point_contact"] = simulate_discrete(
-            twin.with_updates(
-                {"discrete.sphere_radius": 0.0, "name": f"{sc.name}_twin_point_contact"}
-            ),
-            progress=not quiet,
-        )
-        extra["twin_continuum"] = simulate_discrete(continuum_scenario(twin), progress=not quiet)
-        extra["twin_continuum_no_input"] = simulate_discrete(
-            continuum_scenario(pair["without_input"]),
-            progress=not quiet,
-        )
+        ]
     tall = pair["without_input"].with_updates(
         {
             "input.b0": TALL_B,
@@ -180,21 +167,101 @@ def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES) -> dic
             "run.on_contact_loss": "warn",
         }
     )
-    extra["tall"] = {
-        "cascade": _quiet_cascade(tall.with_updates({"ring.mass_model": REFERENCE_MASS_MODEL}))
-    }
-    for engine in engines:
-        extra["tall"][RING_KEYS[engine]] = simulate_discrete(
-            tall.with_updates({"discrete.engine": engine}), progress=not quiet
+    jobs.append(
+        (
+            ("tall", "cascade"),
+            "cascade_quiet",
+            tall.with_updates({"ring.mass_model": REFERENCE_MASS_MODEL}),
         )
-    result = {
-        "pair": pair,
-        "runs": runs,
-        "extra": extra,
-        "frames": recorders,
-    }
+    )
+    for engine in engines:
+        jobs.append(
+            (("tall", RING_KEYS[engine]), "ring", tall.with_updates({"discrete.engine": engine}))
+        )
+    return jobs
+
+
+def _cost_rank(job) -> int:
+    """Longest first, so that the pool's last job is a short one: PyBullet's half step, the
+    other PyBullet runs, the 1200-element twin, the other twins, the patch model, cascades."""
+    slot, kind, sc = job
+    if slot == ("extra", "half_step"):
+        return 0
+    if kind.startswith("ring"):
+        if sc.discrete.engine == "pybullet":
+            return 1
+        return 2 if slot[-1].startswith("twin_continuum") else 3
+    return 4 if kind == "patch" else 5
+
+
+def run_job(job, progress: bool = False):
+    """(slot, trajectory, frames or None) of one planned run (module level: the pool runs it)."""
+    slot, kind, sc = job
+    if kind == "cascade":
+        return slot, simulate(sc), None
+    if kind == "cascade_quiet":
+        return slot, _quiet_cascade(sc), None
+    if kind == "patch":
+        return slot, simulate(sc, model="patch"), None
+    from cobra_sim.ring import simulate_discrete
+
+    recorder = FrameRecorder() if kind == "ring_frames" else None
+    traj = simulate_discrete(sc, progress=progress, on_sample=recorder)
+    return slot, traj, None if recorder is None else recorder.frames
+
+
+def run_validation(paths=None, quiet=False, frames=True, engines=ENGINES, workers=None) -> dict:
+    """Run the pair in both cascade mass models, in the patch model (``angle``) and on the rings
+    of ``engines``, plus the convergence, explanation, box and tall-shape runs of the input
+    scenario: ``workers`` processes at once (None: every core; 1: in this process, each ring
+    run with its own progress bar).  Every run is deterministic, so the metrics do not depend
+    on ``workers`` (but for the wall-clock ones)."""
+    check_workers(workers)
+    pair = dict(zip(("with_input", "without_input"), scenario_pair(paths)))
+    jobs = plan(pair, frames, engines)
+    n = min(workers or n_cores(), len(jobs))
+    done, images = {}, {}
+    for slot, traj, frames_of_run in _execute(sorted(jobs, key=_cost_rank), n, quiet):
+        done[slot] = traj
+        if frames_of_run is not None:
+            images[slot[1]] = frames_of_run
+    # filled in plan order, whichever run finished first: the metrics' order is the same
+    runs, extra = {role: {} for role in pair}, {}
+    for slot, _, _ in jobs:
+        if slot[0] == "runs":
+            runs[slot[1]][slot[2]] = done[slot]
+        elif slot[0] == "extra":
+            extra[slot[1]] = done[slot]
+        else:
+            extra.setdefault("tall", {})[slot[1]] = done[slot]
+    recorders = {role: None for role in pair}
+    for role, frames_of_run in images.items():
+        recorders[role] = FrameRecorder()
+        recorders[role].frames = frames_of_run
+    result = {"pair": pair, "runs": runs, "extra": extra, "frames": recorders, "workers": n}
     result["metrics"] = flat_metrics(result)
     return result
+
+
+def _execute(jobs, n_workers: int, quiet: bool):
+    """The planned runs' results: in this process for one worker, else on a local pool, with
+    a bar over the simulated seconds done."""
+    if n_workers == 1:
+        for job in jobs:
+            yield run_job(job, progress=not quiet)
+        return
+    from tqdm import tqdm
+
+    total = sum(job[2].run.duration for job in jobs)
+    with (
+        tqdm(
+            total=total, unit="sim s", desc=f"validate ({n_workers} workers)", disable=quiet
+        ) as bar,
+        local_pool(run_job, jobs, n_workers) as results,
+    ):
+        for slot, traj, images in results:
+            bar.update(float(traj.scenario.run.duration))
+            yield slot, traj, images
 
 
 def _quiet_cascade(scenario: Scenario) -> Trajectory:
