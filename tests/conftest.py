@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from paper import SCENARIO
 
 from cobra_casadi.model import load_model
 
@@ -7,6 +8,14 @@ from cobra_casadi.model import load_model
 @pytest.fixture(scope="session")
 def model():
     return load_model()
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    """The paper's no-input scenario (the controller's tests; modules may define their own)."""
+    from cobra_casadi.scenario import Scenario
+
+    return Scenario.from_toml(SCENARIO)
 
 
 @pytest.fixture

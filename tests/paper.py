@@ -11,6 +11,13 @@ MASS = 6.0  # kg
 G = 9.81  # m/s²
 R_CIRCLE = P0 / (2 * math.pi)  # radius of the circle of perimeter P0 (m)
 SCENARIOS = REPO / "scenarios"
+#: the controller's tests start from the paper's no-input scenario (a path from the repository)
+SCENARIO = "scenarios/paper_no_input.toml"
+#: the SX virtual machine (no 30-45 s C compilation) and a shorter horizon than the default
+#: (a cheaper initial IPOPT solve) keep the tests fast; the defaults are measured in docs/mpc.md
+FAST = dict(compile=False, horizon=60)
+#: shorter horizon (cheaper initial solve) where only the machinery is tested
+SHORT = dict(compile=False, horizon=40, ring_horizon=40)
 
 
 def paper(**updates) -> Scenario:
