@@ -855,7 +855,9 @@ IDENTIFY_HELP = "identify the ring prediction model's patch correction from twin
 def add_identify_arguments(parser) -> None:
     """``cobra identify``'s arguments (cli.build_parser)."""
     parser.add_argument("scenario", nargs="?", default="paper_no_input")
-    parser.add_argument("--out", default=str(generated_dir() / PATCH_FILE))
+    parser.add_argument(
+        "--out", default=None, help=f"the model file (default: generated/{PATCH_FILE})"
+    )
     parser.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
     parser.add_argument(
         "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
@@ -922,7 +924,7 @@ def main_identify(args) -> int:
         n_closed_runs=args.closed_runs,
         progress=not args.quiet,
     )
-    patch.save(args.out)
+    patch.save(args.out or generated_dir() / PATCH_FILE)
     for model in patch.models:
         for name in ("randomised", "task", "closed")[: 3 if args.closed_runs else 2]:
             rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
