@@ -123,7 +123,7 @@ def _optimum(args) -> int:
 
 
 def _identify(args) -> int:
-    from .control.patch import main_identify
+    from .identification import main_identify
 
     return main_identify(args)
 
@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .control.demo import add_demo_arguments
     from .control.optimum import OPTIMUM_HELP, add_optimum_arguments
-    from .control.patch import IDENTIFY_HELP, add_identify_arguments
+    from .identification import IDENTIFY_HELP, add_identify_arguments
 
     dp = sub.add_parser(
         "demo", help="make mpc: the heading-control demos and robustness table, REPORT.md"

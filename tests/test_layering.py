@@ -86,17 +86,9 @@ PACKAGES = {
     "cobra_build": REPO / "cobra_build",
     "cobra_derivation": REPO / "derivation",
 }
-#: the one cycle left, to go when identification leaves control/ (issue 37): the fitted ring
-#: model (control/patch.py) is read by the OCP and itself runs closed loops to identify
-KNOWN_CYCLES = [
-    [
-        "cobra_casadi.control.controller",
-        "cobra_casadi.control.loop",
-        "cobra_casadi.control.ocp",
-        "cobra_casadi.control.patch",
-        "cobra_casadi.control.solvers",
-    ]
-]
+#: import cycles allowed (issue 37: none; the last, control/'s fitted ring model identifying
+#: itself through the controller, went with the identification to its own package)
+KNOWN_CYCLES: list[list[str]] = []
 
 
 def import_graph() -> dict[str, set[str]]:
@@ -158,8 +150,13 @@ def cycles(graph) -> list[list[str]]:
     return sorted(found)
 
 
-def test_no_import_cycle_but_the_one_issue_37_removes():
+def test_no_import_cycle():
     graph = import_graph()
     assert "cobra_derivation.sx" in graph["cobra_derivation.discrete"]  # the graph sees imports
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles(graph) == KNOWN_CYCLES
+    # the controller never imports the identification (issue 37: rooms)
+    control = [m for m in graph if m.startswith("cobra_casadi.control")]
+    assert control and not any(
+        d.startswith("cobra_casadi.identification") for m in control for d in graph[m]
+    )

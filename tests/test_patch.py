@@ -21,10 +21,10 @@ from cobra_casadi.control.patch import (
     PATCH_FEATURES,
     SLOPE_OFFSETS_DEG,
     RingPatch,
-    identify,
     patch_correction,
 )
 from cobra_casadi.control.plants import make_plant
+from cobra_casadi.identification import identify
 from cobra_casadi.scenario import Scenario
 
 SCENARIO = "scenarios/paper_no_input.toml"
@@ -207,13 +207,29 @@ def test_the_shipped_patch_file_is_stamped_with_what_it_was_fitted_from(tmp_path
     assert json.loads((tmp_path / "saved.json").read_text())["stamp"] == now
 
 
+def test_the_stamp_hashes_identify_s_own_defaults():
+    """The stamp reads identify's defaults from control.patch (the controller never imports the
+    identification): they are identify's signature's, so that a changed default moves it."""
+    import inspect
+
+    from cobra_casadi.control.patch import IDENTIFY_DEFAULTS
+
+    signature = inspect.signature(identify).parameters.items()
+    defaults = {
+        name: p.default
+        for name, p in signature
+        if p.default is not inspect.Parameter.empty and name not in ("progress", "saved_runs")
+    }
+    assert defaults == IDENTIFY_DEFAULTS
+
+
 @pytest.mark.slow
 def test_the_shipped_fit_is_what_its_coefficients_give():
     """The scenario's slope's model: its 12 held-out randomised runs made again on the twin
     from their seeds and rolled out with the file's K and with K = 0 give the held-out RMS the
     file states (measured: the same to the bit), so neither a coefficient nor the twin nor the
     cascade model can change without this test failing."""
-    from cobra_casadi.control.patch import held_out_rms
+    from cobra_casadi.identification import held_out_rms
 
     model = next(m for m in RingPatch.load().models if m.slope_deg == 15.0)
     scenario = Scenario.from_dict(model.identified_on["scenario"])
@@ -279,6 +295,7 @@ def test_the_slope_s_own_model_predicts_a_gentler_slope_better(scenario):
     the 15° one would (these two runs of 4 s: heading 2.56 against 3.93°, spin 0.27 against
     0.43 rad/s; the cascade model 7.53°, 2.10 rad/s; the first fits alone 2.04 against 4.54°)."""
     from cobra_casadi.control import patch as P
+    from cobra_casadi.identification import fit, runs
 
     gentle = scenario.with_updates({"slope.angle_deg": 10.0})
     settings = dataclasses.replace(
@@ -291,15 +308,15 @@ def test_the_slope_s_own_model_predicts_a_gentler_slope_better(scenario):
         ddb_max=P.IDENT_DDB_MAX,
     )
     ocp = HeadingOCP(gentle, settings)
-    runs = P.twin_runs(gentle, settings, 2, 4.0, 8000, False, False, (0.2, 0.8), 4)
-    residual, _, _ = P._residual_function(ocp, runs, 40, 10)
-    S = P._free_to_K()
+    made = runs.twin_runs(gentle, settings, 2, 4.0, 8000, False, False, (0.2, 0.8), 4)
+    residual, _, _ = fit._residual_function(ocp, made, 40, 10)
+    S = fit._free_to_K()
     patch = RingPatch.load()
     rms = {}
     for model in patch.models:
         k = np.linalg.lstsq(S, model.K.T.ravel(), rcond=None)[0]  # K's free entries
-        rms[model.slope_deg] = P._rms(residual(k))
-    rms["cascade"] = P._rms(residual(np.zeros(S.shape[1])))
+        rms[model.slope_deg] = fit._rms(residual(k))
+    rms["cascade"] = fit._rms(residual(np.zeros(S.shape[1])))
     assert all(a < b for a, b in zip(rms[10.0], rms[15.0])), rms
     assert rms[15.0][1] < rms["cascade"][1], rms
 

@@ -13,8 +13,8 @@ plants       the Plant protocol, CascadePlant, DiscretePlant (PyBullet or the tw
 loop         run_closed_loop -> MPCResult, summarize.
 report       write_outputs, format_summary, main_mpc (``cobra mpc``).
 reach        reachable_headings.
-patch        the ring prediction model: the contact patch's correction identified from the twin
-             (``cobra identify``, so not imported here).
+patch        the ring prediction model: the contact patch's correction, read from the file that
+             cobra_casadi.identification fits (``cobra identify``); so not imported here.
 robustness   run_robustness: the ring controller on perturbed plants.
 optimum      ring_optimum: the whole-run optimum on the twin itself (IPOPT through its CVODES),
              the best heading the ring allows (``cobra optimum``, so

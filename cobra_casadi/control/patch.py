@@ -53,14 +53,10 @@ RingPatch                       the PatchModels by slope: .correction(ocp, z, u,
                                 interpolated in the slope), .load(path) / .save(path).
 identification_stamp()          the hash of what a patch file is fitted from (STAMP_INPUTS):
                                 save() writes it, load() refuses a file with another.
-held_out_rms(scenario, model)   a model's held-out fit recomputed from its coefficients.
-identification_settings(s)      the settings of the identification's runs and fit.
-identify(scenario, ...)         -> PatchModel: twin runs on the scenario, the multi-step fit.
-closed_runs(...)                the closed loops of identify's third set.
-identify_slopes(scenario, ...)  -> RingPatch: one identify per slope.
-twin_runs(...), excitation(...) the identification runs and their random shape moves.
-main_identify(args)             ``cobra identify`` (``make identify``): writes
-                                generated/ring_patch.json (~12 min per slope).
+RANDOMISED, IDENT_*, TARGET, CLOSED_*, SLOPE_OFFSETS_DEG, IDENTIFY_DEFAULTS
+                                what a file is fitted from (in its stamp); the identification
+                                itself (the twin runs, the fit, ``cobra identify``) is
+                                cobra_casadi.identification, which control/ never imports.
 """
 
 from __future__ import annotations
@@ -68,7 +64,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -77,7 +72,7 @@ import numpy as np
 
 from cobra_build import generated_dir
 
-from .model import NZ, full_x, z_from_x
+from .model import full_x
 
 PATCH_FILE = "ring_patch.json"
 #: the features odd under the ring's mirror symmetry (tilt, heading rate, tilt rate →
@@ -295,6 +290,60 @@ class RingPatch:
         tmp.replace(path)
 
 
+# --- what a patch file is fitted from: the identification's constants, in its stamp ------------
+#: randomised start of the identification runs: (field, low, high)
+RANDOMISED = (
+    ("initial.heading_rate", -0.8, 0.8),
+    ("initial.tilt_rate", -0.4, 0.4),
+    ("initial.spin_rate", 5.0, 14.0),
+    ("initial.heading_deg", -20.0, 20.0),
+    ("input.b0", 0.13, 0.27),
+)
+
+#: the identification runs' shape envelope: wider than the controller's (b in [0.10, 0.90] of
+#: P/4, [0.04, 0.36] m on the paper's ring; |ḃ| ≤ 1 m/s, |b̈| ≤ 6 m/s²), so that the model is
+#: fitted beyond where it is used (the cascade model's posture fit covers the same band)
+IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX = (0.10, 0.90), 1.0, 6.0
+
+#: the fit's target: tilt, heading and spin rate (rows of z), and their weights
+TARGET = [0, 1, 4]
+TARGET_SCALE = np.array([180 / math.pi, 180 / math.pi, SPIN_WEIGHT])
+
+#: the closed loops of the identification's third set: the initial heading rate times a factor
+#: drawn in this range, and every 4th run holding the heading, the rest a step at 1 s of up to
+#: this many degrees either way (beyond the reachable +: the controller's pinned plans are data)
+CLOSED_HEADING_RATE = (0.4, 1.6)
+CLOSED_STEP_DEG = 15.0
+
+#: the closed loops' seed is identify's plus this (5000 with the default seed: the runs whose
+#: fits and closed loops docs/mpc.md reports)
+CLOSED_SEED_OFFSET = 4000
+
+#: `make identify` fits one model at the scenario's slope and one at each of these offsets (deg):
+#: a robot on a hillside meets other slopes, and the fit at 15° does not carry to them (the
+#: twin's step:-10, RMS after 2 s: 7.2° on 10° and 6.0° on 20° with it, 2.6° and 1.2° with each
+#: slope's own fit and the slope read before the run; docs/mpc.md)
+SLOPE_OFFSETS_DEG = (-5.0, 0.0, 5.0)
+
+#: ``identify``'s defaults (cobra_casadi.identification), in the stamp: a test holds them equal
+IDENTIFY_DEFAULTS = {
+    "n_runs": 60,
+    "duration": 2.5,
+    "n_task_runs": 24,
+    "task_duration": 6.0,
+    "seed": 1000,
+    "horizon_steps": 10,
+    "task_horizon_steps": 40,
+    "task_weight": 3.0,
+    "task_hold_s": (0.2, 0.8),
+    "task_held_every": 4,
+    "n_closed_runs": 16,
+    "closed_horizon_steps": 60,
+    "closed_weight": 3.0,
+    "regularisation": 0.01,
+}
+
+
 #: what a patch model's stamp covers (identification_stamp), in the stale file's error
 STAMP_INPUTS = (
     "sim/twin.py",
@@ -355,7 +404,6 @@ def identification_stamp() -> str:
     identify`` writes it into generated/ring_patch.json and ``RingPatch.load`` refuses a file
     whose stamp differs."""
     import hashlib
-    import inspect
 
     import cobra_sim.contact
     import cobra_sim.twin
@@ -368,11 +416,6 @@ def identification_stamp() -> str:
         path = Path(module.__file__)
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    defaults = {
-        name: p.default
-        for name, p in inspect.signature(identify).parameters.items()
-        if p.default is not inspect.Parameter.empty and name not in ("progress", "saved_runs")
-    }
     constants = {
         "contact_defaults": asdict(DiscreteSettings()),
         "functions": _functions_hash(functions, functions.stat().st_mtime_ns),
@@ -383,550 +426,7 @@ def identification_stamp() -> str:
         "target": [TARGET, TARGET_SCALE.tolist(), SPIN_SCALE, B_REF, N_CLIP],
         "closed": [CLOSED_HEADING_RATE, CLOSED_STEP_DEG, CLOSED_SEED_OFFSET],
         "slopes": SLOPE_OFFSETS_DEG,
-        "identify": defaults,
+        "identify": IDENTIFY_DEFAULTS,
     }
     h.update(json.dumps(constants, sort_keys=True, default=list).encode())
     return h.hexdigest()
-
-
-# --- identification -----------------------------------------------------------------------------
-#: randomised start of the identification runs: (field, low, high)
-RANDOMISED = (
-    ("initial.heading_rate", -0.8, 0.8),
-    ("initial.tilt_rate", -0.4, 0.4),
-    ("initial.spin_rate", 5.0, 14.0),
-    ("initial.heading_deg", -20.0, 20.0),
-    ("input.b0", 0.13, 0.27),
-)
-
-
-#: the identification runs' shape envelope: wider than the controller's (b in [0.10, 0.90] of
-#: P/4, [0.04, 0.36] m on the paper's ring; |ḃ| ≤ 1 m/s, |b̈| ≤ 6 m/s²), so that the model is
-#: fitted beyond where it is used (the cascade model's posture fit covers the same band)
-IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX = (0.10, 0.90), 1.0, 6.0
-
-
-def excitation(
-    rng, n: int, dt: float, b: float, band, db_max: float, ddb_max: float, hold=(0.2, 0.8)
-):
-    """Random shape moves inside ``band`` (m): a new target every ``hold`` s (uniform in the
-    range), approached at up to 0.9 db_max (m/s) with |b̈| ≤ ddb_max (m/s²), starting after
-    0-0.6 s."""
-    lo, hi = band[0] + 0.01, band[1] - 0.01
-    db, target, t_next = 0.0, b, rng.uniform(0.0, 0.6)
-    out = np.empty(n)
-    for k in range(n):
-        if k * dt >= t_next:
-            target, t_next = rng.uniform(lo, hi), k * dt + rng.uniform(*hold)
-        db_target = np.clip(4.0 * (target - b), -0.9 * db_max, 0.9 * db_max)
-        u = float(np.clip((db_target - db) / dt, -ddb_max, ddb_max))
-        out[k] = u
-        b, db = b + db * dt + 0.5 * u * dt * dt, db + u * dt
-    return out
-
-
-def twin_runs(
-    scenario,
-    settings,
-    n_runs: int,
-    duration: float,
-    seed: int,
-    progress: bool,
-    randomise: bool = True,
-    hold=(0.2, 0.8),
-    held_every: int = 4,
-    indices=None,
-):
-    """``n_runs`` twin runs inside the band and control interval of ``settings``, from
-    randomised starts (``randomise``, RANDOMISED) or from the scenario's own; every
-    ``held_every``-th with b held (0 = none), the rest with random shape moves held ``hold`` s
-    (``excitation``): [(Z, U), ...] with Z the controller's state z at every control step (from
-    the hub's estimated state) and U the applied b̈ (m/s²).  Run i draws from seed + i;
-    ``indices`` (default all of range(n_runs)) makes those runs of the set alone (the held-out
-    ones, say), each the same as in the whole set."""
-    from tqdm import tqdm
-
-    from .plants import make_plant
-
-    dt, band = settings.control_dt, settings.band(scenario.ring.perimeter)
-    n = int(round(duration / dt))
-    runs = []
-    todo = range(n_runs) if indices is None else indices
-    for i in tqdm(todo, desc="twin runs", disable=not progress):
-        rng = np.random.default_rng(seed + i)
-        updates = {"run.duration": duration}
-        if randomise:
-            updates.update({key: float(rng.uniform(lo, hi)) for key, lo, hi in RANDOMISED})
-        sc = scenario.with_updates(updates).with_engine("twin")
-        if held_every and i % held_every == 0:
-            U = np.zeros(n)
-        else:
-            U = excitation(rng, n, dt, sc.input.b0, band, IDENT_DB_MAX, IDENT_DDB_MAX, hold)
-        plant = make_plant("discrete", sc, dt, b_range=band)
-        Z = []
-        try:
-            for k in range(n):
-                Z.append(z_from_x(*plant.estimated_state()))
-                plant.step(float(U[k]), (k + 1) * dt)
-            Z.append(z_from_x(*plant.estimated_state()))
-        finally:
-            plant.close()
-        runs.append((np.array(Z), U))
-    return runs
-
-
-def _step_with(ocp, K):
-    """One control interval of the corrected model with K symbolic (SX 3 × nf)."""
-    from .model import rk4
-
-    z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", 1)
-    uu = ca.vertcat(u, 0)
-    zdot = ocp.rhs_cascade(z, uu) + patch_correction(ocp, z, uu, K)
-    f = ca.Function("f", [z, u, K], [zdot])
-    zk, h = z, ocp.dt / ocp.settings.rk_steps
-    for _ in range(ocp.settings.rk_steps):
-        zk = rk4(lambda zz, uu_: f(zz, uu_, K), zk, u, h)
-    return ca.Function("step_k", [z, u, K], [zk])
-
-
-def _windows(runs, horizon: int, every: int):
-    Z0, U, target = [], [], []
-    for Z, Uk in runs:
-        for i in range(0, len(Uk) - horizon + 1, every):
-            Z0.append(Z[i])
-            U.append(Uk[i : i + horizon])
-            target.append(Z[i + 1 : i + horizon + 1][:, TARGET])
-    return np.array(Z0), np.array(U), np.array(target)
-
-
-#: the fit's target: tilt, heading and spin rate (rows of z), and their weights
-TARGET = [0, 1, 4]
-TARGET_SCALE = np.array([180 / math.pi, 180 / math.pi, SPIN_WEIGHT])
-
-
-def _free_to_K():
-    """S with vec(K) = S k for the free entries k of K (FREE, casadi's column-major vec)."""
-    idx = np.flatnonzero(FREE.T.ravel())
-    S = np.zeros((FREE.size, len(idx)))
-    S[idx, np.arange(len(idx))] = 1.0
-    return S
-
-
-def _residual_function(ocp, runs, horizon: int, every: int):
-    """r(k): tilt and heading errors (deg) and spin-rate errors (SPIN_WEIGHT per rad/s) over
-    every window, as functions of K's free entries k; J(k), its Jacobian (a function of its own:
-    it costs tens of r's, and the fit asks for r alone at its trial steps); the window count."""
-    nf = len(PATCH_FEATURES)
-    K = ca.SX.sym("K", 3, nf)
-    step = _step_with(ocp, K)
-    S = ca.DM(_free_to_K())
-    kv = ca.MX.sym("k", S.shape[1])
-    Km = ca.reshape(ca.mtimes(S, kv), 3, nf)
-    z0, uw = ca.MX.sym("z0", NZ), ca.MX.sym("u", horizon)
-    zz, rows = z0, []
-    for i in range(horizon):
-        zz = step(zz, uw[i], Km)
-        rows.append(zz[TARGET] * ca.DM(TARGET_SCALE))
-    window = ca.Function("window", [z0, uw, kv], [ca.horzcat(*rows)])
-    Z0, U, target = _windows(runs, horizon, every)
-    W = len(Z0)
-    out = window.map(W)(ca.DM(Z0.T), ca.DM(U.T), ca.repmat(kv, 1, W))
-    err = ca.vec(out) - ca.DM((target * TARGET_SCALE).reshape(W * horizon * len(TARGET)))
-    return ca.Function("r", [kv], [err]), ca.Function("J", [kv], [ca.jacobian(err, kv)]), W
-
-
-def _rms(r) -> list:
-    """RMS of the tilt (deg), heading (deg) and spin-rate (rad/s) errors of r."""
-    e = np.asarray(r).reshape(-1, len(TARGET)) / TARGET_SCALE  # rad, rad, rad/s
-    e[:, :2] = np.degrees(e[:, :2])
-    return [float(v) for v in np.sqrt((e**2).mean(0))]
-
-
-#: the closed loops of the identification's third set: the initial heading rate times a factor
-#: drawn in this range, and every 4th run holding the heading, the rest a step at 1 s of up to
-#: this many degrees either way (beyond the reachable +: the controller's pinned plans are data)
-CLOSED_HEADING_RATE = (0.4, 1.6)
-CLOSED_STEP_DEG = 15.0
-#: the closed loops' seed is identify's plus this (5000 with the default seed: the runs whose
-#: fits and closed loops docs/mpc.md reports)
-CLOSED_SEED_OFFSET = 4000
-
-
-def closed_runs(scenario, settings, model, n_runs: int, duration: float, seed: int, progress):
-    """``n_runs`` closed loops of ``duration`` s on the scenario's twin, steered by the
-    controller of ``settings`` on the ring model ``model`` (a PatchModel) with the goals' task
-    (``goal_task``), from the scenario's start with the heading rate scaled (CLOSED_HEADING_RATE)
-    and random references (CLOSED_STEP_DEG): [(Z, U), ...] as ``twin_runs``.  The model is fitted
-    on the states its controller takes the ring to, which the open-loop runs do not visit (b
-    held at the band's bottom for a second and more, then raised: docs/mpc.md)."""
-    import dataclasses
-
-    from tqdm import tqdm
-
-    from .controller import Controller
-    from .loop import run_closed_loop
-    from .ocp import HeadingOCP
-    from .plants import make_plant
-    from .settings import goal_task
-
-    task = goal_task(scenario).with_engine("twin")
-    rs = dataclasses.replace(
-        settings, mass_model="angle", prediction="ring", track_from_s=task.mpc.track_from_s
-    )
-    ocp = HeadingOCP(task, rs, patch=RingPatch([model]))
-    rng = np.random.default_rng(seed)
-    runs = []
-    for i in tqdm(range(n_runs), desc="closed loops", disable=not progress):
-        factor = float(rng.uniform(*CLOSED_HEADING_RATE))
-        step = float(rng.uniform(-CLOSED_STEP_DEG, CLOSED_STEP_DEG))
-        reference = "hold" if i % 4 == 0 else f"step:{step:+.2f}"
-        plant = task.with_updates(
-            {"initial.heading_rate": task.initial.heading_rate * factor, "run.duration": duration}
-        )
-        start = make_plant("discrete", plant, rs.control_dt, b_range=ocp.band)
-        Z = [z_from_x(*start.estimated_state())]
-        start.close()
-        res = run_closed_loop(
-            plant,
-            reference,
-            "discrete",
-            settings=rs,
-            duration=duration,
-            progress=False,
-            controller=Controller(ocp),
-            uncontrolled=False,
-            on_step=lambda k, sim, ctl: Z.append(z_from_x(*sim.estimated_state())),
-        )
-        U = np.asarray(res.steps["u"], dtype=float)
-        runs.append((np.array(Z)[: len(U) + 1], U))
-    return runs
-
-
-def _fit(ocp, sets: dict, regularisation: float):
-    """K's free entries by multi-step prediction error over ``sets`` ({name: (runs, horizon,
-    window every, weight)}, every 5th run of each held out): the least-squares solution and,
-    per set, (r on the training runs, its Jacobian, r on the held-out runs, the set's scale,
-    training windows, held-out windows)."""
-    from scipy.optimize import least_squares
-
-    parts = {}
-    for name, (runs, horizon, every, weight) in sets.items():
-        train = [r for i, r in enumerate(runs) if i % 5 != 1]
-        test = [r for i, r in enumerate(runs) if i % 5 == 1]
-        r_train, j_train, w_train = _residual_function(ocp, train, horizon, every)
-        r_test, _, w_test = _residual_function(ocp, test, horizon, every)
-        scale = weight / math.sqrt(w_train * horizon)
-        parts[name] = (r_train, j_train, r_test, scale, w_train, w_test)
-    n = int(FREE.sum())
-
-    def fun(k):
-        r = [np.array(p[0](k)).ravel() * p[3] for p in parts.values()]
-        return np.concatenate([*r, regularisation * k])
-
-    def jac(k):
-        j = [np.array(p[1](k)) * p[3] for p in parts.values()]
-        return np.vstack([*j, regularisation * np.eye(n)])
-
-    return least_squares(fun, np.zeros(n), jac=jac, method="lm", max_nfev=100), parts
-
-
-def _K(k) -> np.ndarray:
-    """K (3 × len(PATCH_FEATURES)) of its free entries k (casadi's column-major vec)."""
-    return (_free_to_K() @ k).reshape(len(PATCH_FEATURES), 3).T
-
-
-def identification_settings(settings):
-    """The settings the identification's open-loop runs and its fit use: ``settings`` with the
-    cascade prediction, the angle mass model and the identification's wider shape envelope
-    (IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX)."""
-    import dataclasses
-
-    return dataclasses.replace(
-        settings,
-        prediction="cascade",
-        mass_model="angle",
-        b_min_frac=IDENT_BAND_FRAC[0],
-        b_max_frac=IDENT_BAND_FRAC[1],
-        db_max=IDENT_DB_MAX,
-        ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
-    )
-
-
-def held_out_rms(scenario, model, name: str = "randomised", progress: bool = False) -> dict:
-    """The held-out fit of ``model`` (a PatchModel) recomputed from its coefficients: the
-    held-out runs of its set ``name`` ("randomised" or "task") made again on the twin from
-    ``model.identified_on`` (seeds, durations) on ``scenario`` (the one it was identified on),
-    rolled out over the set's windows with K and with K = 0 (the cascade model).  Returns
-    {"ring_held_out": [tilt, heading (deg), spin rate (rad/s)], "cascade_held_out": [...]},
-    which ``model.fit[name]`` states: a changed coefficient, twin or cascade model shows as a
-    difference."""
-    from .ocp import HeadingOCP
-
-    settings = identification_settings(scenario.mpc)
-    rec, fit = model.identified_on[name], model.fit[name]
-    held = [i for i in range(rec["runs"]) if i % 5 == 1]
-    # the task set starts from the scenario's own state, as identify makes it
-    task = {}
-    if name != "randomised":
-        task = {"randomise": False, "hold": tuple(rec["hold_s"]), "held_every": rec["b_held_every"]}
-    runs = twin_runs(
-        scenario,
-        settings,
-        rec["runs"],
-        rec["duration_s"],
-        rec["seed"],
-        progress,
-        indices=held,
-        **task,
-    )
-    ocp = HeadingOCP(scenario, settings)
-    r, _, _ = _residual_function(ocp, runs, fit["horizon_steps"], fit["window_every"])
-    k = model.K.T.ravel()[FREE.T.ravel()]  # _K's inverse: the free entries, column-major
-    return {"ring_held_out": _rms(r(k)), "cascade_held_out": _rms(r(np.zeros_like(k)))}
-
-
-def identify(
-    scenario,
-    settings,
-    n_runs: int = 60,
-    duration: float = 2.5,
-    n_task_runs: int = 24,
-    task_duration: float = 6.0,
-    seed: int = 1000,
-    horizon_steps: int = 10,
-    task_horizon_steps: int = 40,
-    task_weight: float = 3.0,
-    task_hold_s=(0.2, 0.8),
-    task_held_every: int = 4,
-    n_closed_runs: int = 16,
-    closed_horizon_steps: int = 60,
-    closed_weight: float = 3.0,
-    regularisation: float = 0.01,
-    progress: bool = True,
-    saved_runs=None,
-) -> PatchModel:
-    """Identify K (module docstring) from two sets of twin runs, every 5th run of each held out:
-    ``n_runs`` of ``duration`` s from randomised starts, fitted over windows of
-    ``horizon_steps`` intervals (the patch's fast response), and ``n_task_runs`` of
-    ``task_duration`` s from the scenario's own start, fitted over windows of
-    ``task_horizon_steps`` (the slow drift of the heading a controller must hold, which 0.5 s
-    windows leave to the noise), weighted ``task_weight``; all on the scenario's slope
-    (``identify_slopes`` for several).  With ``n_closed_runs`` > 0, a third set: that many
-    closed loops of ``task_duration`` s steered by the controller on the first fit's model
-    (``closed_runs``), over windows of ``closed_horizon_steps`` (the controller's horizon),
-    weighted ``closed_weight``, and K fitted again on all three.  ``saved_runs``: {"randomised":
-    ..., "task": ..., "closed": ...}, sets of runs made with the same arguments before (a refit
-    without simulating)."""
-    from .ocp import HeadingOCP
-
-    control_settings = settings
-    settings = identification_settings(settings)
-    ocp = HeadingOCP(scenario, settings)
-    saved_runs = saved_runs or {}
-    sets = {
-        "randomised": (
-            saved_runs.get("randomised")
-            or twin_runs(scenario, settings, n_runs, duration, seed, progress),
-            horizon_steps,
-            5,
-            1.0,
-        ),
-        "task": (
-            saved_runs.get("task")
-            or twin_runs(
-                scenario,
-                settings,
-                n_task_runs,
-                task_duration,
-                seed + n_runs,
-                progress,
-                False,
-                task_hold_s,
-                task_held_every,
-            ),
-            task_horizon_steps,
-            10,
-            task_weight,
-        ),
-    }
-    sol, parts = _fit(ocp, sets, regularisation)
-    identified_on = {
-        "engine": "twin",
-        "held_out": "every 5th run of each set (i % 5 == 1)",
-        "b_held": "every 4th run of each set (i % 4 == 0)",
-        "randomised": {
-            "runs": n_runs,
-            "duration_s": duration,
-            "seed": seed,
-            "ranges": {key: [lo, hi] for key, lo, hi in RANDOMISED},
-        },
-        "task": {
-            "runs": n_task_runs,
-            "duration_s": task_duration,
-            "seed": seed + n_runs,
-            "hold_s": list(task_hold_s),
-            "b_held_every": task_held_every,
-        },
-        "slope_deg": float(scenario.slope.angle_deg),
-        "band_m": list(settings.band(scenario.ring.perimeter)),
-        "db_max": IDENT_DB_MAX,
-        "ddb_max": IDENT_DDB_MAX,
-        "scenario": scenario.to_dict(),
-    }
-    first = None
-    if n_closed_runs > 0:
-        first = sol.x
-        closed_seed = seed + CLOSED_SEED_OFFSET
-        sets["closed"] = (
-            saved_runs.get("closed")
-            or closed_runs(
-                scenario,
-                control_settings,
-                PatchModel(_K(first).tolist(), identified_on=identified_on),
-                n_closed_runs,
-                task_duration,
-                closed_seed,
-                progress,
-            ),
-            closed_horizon_steps,
-            10,
-            closed_weight,
-        )
-        identified_on["closed"] = {
-            "runs": n_closed_runs,
-            "duration_s": task_duration,
-            "seed": closed_seed,
-            "heading_rate_factor": list(CLOSED_HEADING_RATE),
-            "step_deg": [-CLOSED_STEP_DEG, CLOSED_STEP_DEG],
-            "hold_every": 4,
-            "steered_by": "the first fit (randomised and task sets)",
-        }
-        sol, parts = _fit(ocp, sets, regularisation)
-    k0 = np.zeros(int(FREE.sum()))
-    fit = {
-        "regularisation": regularisation,
-        "least_squares": {"status": int(sol.status), "evaluations": int(sol.nfev)},
-    }
-    for name, (runs, horizon, every, weight) in sets.items():
-        r_train, _, r_test, _, w_train, w_test = parts[name]
-        rms = {
-            "cascade_train": _rms(r_train(k0)),
-            "cascade_held_out": _rms(r_test(k0)),
-            "ring_train": _rms(r_train(sol.x)),
-            "ring_held_out": _rms(r_test(sol.x)),
-        }
-        if first is not None:
-            rms["first_fit_held_out"] = _rms(r_test(first))
-        fit[name] = {
-            "horizon_steps": horizon,
-            "window_every": every,
-            "weight": weight,
-            "windows": {"train": w_train, "held_out": w_test},
-            "rms_tilt_heading_deg_spin_rad_s": rms,
-        }
-    return PatchModel(_K(sol.x).tolist(), identified_on=identified_on, fit=fit)
-
-
-#: `make identify` fits one model at the scenario's slope and one at each of these offsets (deg):
-#: a robot on a hillside meets other slopes, and the fit at 15° does not carry to them (the
-#: twin's step:-10, RMS after 2 s: 7.2° on 10° and 6.0° on 20° with it, 2.6° and 1.2° with each
-#: slope's own fit and the slope read before the run; docs/mpc.md)
-SLOPE_OFFSETS_DEG = (-5.0, 0.0, 5.0)
-
-
-def identify_slopes(scenario, settings, slopes_deg, progress: bool = True, **kwargs) -> RingPatch:
-    """One ``identify`` per slope (deg; each on the scenario with that slope, the same runs'
-    seeds and settings, ``kwargs``): the RingPatch of them, by increasing slope."""
-    if "saved_runs" in kwargs:
-        raise ValueError("identify_slopes: saved_runs are one slope's; refit with identify")
-    models = []
-    for slope in sorted(set(float(v) for v in slopes_deg)):
-        if progress:
-            print(f"slope {slope:g} deg", file=sys.stderr)
-        sc = scenario.with_updates({"slope.angle_deg": slope})
-        models.append(identify(sc, settings, progress=progress, **kwargs))
-    return RingPatch(models)
-
-
-#: ``cobra identify``'s one-line description
-IDENTIFY_HELP = "identify the ring prediction model's patch correction from twin runs"
-
-
-def add_identify_arguments(parser) -> None:
-    """``cobra identify``'s arguments (cli.build_parser)."""
-    parser.add_argument("scenario", nargs="?", default="paper_no_input")
-    parser.add_argument(
-        "--out", default=None, help=f"the model file (default: generated/{PATCH_FILE})"
-    )
-    parser.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
-    parser.add_argument(
-        "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
-    )
-    parser.add_argument(
-        "--closed-runs",
-        type=int,
-        default=16,
-        help="closed loops of 6 s steered on the first fit, then fitted again on all (0: the "
-        "first fit alone)",
-    )
-    parser.add_argument(
-        "--slopes",
-        type=float,
-        nargs="+",
-        default=None,
-        metavar="DEG",
-        help="one model per slope (deg; default: the scenario's and 5 deg either side)",
-    )
-    parser.add_argument("--quiet", action="store_true")
-
-
-def main_identify(args) -> int:
-    """``cobra identify`` (``make identify``): identify the patch models and write them (exit
-    status 2 on bad input)."""
-    from ..scenario import Scenario
-
-    if args.runs < 10:
-        print(f"error: --runs = {args.runs} must be >= 10 (every 5th is held out)", file=sys.stderr)
-        return 2
-    if args.task_runs < 5:
-        print(f"error: --task-runs = {args.task_runs} must be >= 5", file=sys.stderr)
-        return 2
-    if args.closed_runs != 0 and args.closed_runs < 5:
-        print(
-            f"error: --closed-runs = {args.closed_runs} must be 0 or >= 5 (every 5th is held out)",
-            file=sys.stderr,
-        )
-        return 2
-    try:
-        sc = Scenario.from_toml(args.scenario)
-    except (OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    slopes = args.slopes
-    if slopes is None:
-        slopes = [sc.slope.angle_deg + v for v in SLOPE_OFFSETS_DEG]
-    bad = [v for v in slopes if not 0.0 < v < 90.0]
-    if bad:
-        where = (
-            "--slopes"
-            if args.slopes is not None
-            else f"the default slopes (the scenario's {sc.slope.angle_deg:g} deg and "
-            f"{max(SLOPE_OFFSETS_DEG):g} deg either side; name others with --slopes):"
-        )
-        print(f"error: {where} {bad[0]} must be in (0, 90) deg", file=sys.stderr)
-        return 2
-    patch = identify_slopes(
-        sc,
-        sc.mpc,
-        slopes,
-        n_runs=args.runs,
-        n_task_runs=args.task_runs,
-        n_closed_runs=args.closed_runs,
-        progress=not args.quiet,
-    )
-    patch.save(args.out or generated_dir() / PATCH_FILE)
-    for model in patch.models:
-        for name in ("randomised", "task", "closed")[: 3 if args.closed_runs else 2]:
-            rms = model.fit[name]["rms_tilt_heading_deg_spin_rad_s"]
-            print(f"{model.slope_deg:g} deg", name, json.dumps(rms))
-    return 0
