@@ -68,9 +68,9 @@ def snapshot() -> dict:
     short = scen["paper_impulse"].with_updates({"run.duration": 0.1})
     out.update(_numeric(simulate_discrete(short, progress=False).columns, "pybullet."))
     try:
+        from cobra_casadi.experiments import run_closed_loop
+    except ImportError:  # before issue 37's rooms
         from cobra_casadi.control import run_closed_loop
-    except ImportError:  # before issue 13's refactor
-        from cobra_casadi.mpc import run_closed_loop
     base = scen["paper_no_input"]
     for ref in ("hold", "step:+10", "step:-10"):
         res = run_closed_loop(base, ref, plant="cascade", duration=6.0, progress=False)

@@ -162,7 +162,7 @@ def _line(name, s):
 
 
 def bench_tracking(duration=6.0, references=("hold", "step:+10", "step:-10")):
-    from cobra_casadi.control import run_closed_loop
+    from cobra_casadi.experiments import run_closed_loop
 
     sc = _scenario()
     s = sc.mpc
@@ -198,7 +198,8 @@ def bench_tracking(duration=6.0, references=("hold", "step:+10", "step:-10")):
 
 
 def bench_do_mpc(duration=3.0, reference="hold"):
-    from cobra_casadi.control import HeadingOCP, run_closed_loop
+    from cobra_casadi.control import HeadingOCP
+    from cobra_casadi.experiments import run_closed_loop
 
     sc = _scenario()
     print(
@@ -228,7 +229,7 @@ def bench_do_mpc(duration=3.0, reference="hold"):
 
 
 def bench_reachability(times=(1.0, 2.0, 4.0)):
-    from cobra_casadi.control import reachable_headings
+    from cobra_casadi.experiments import reachable_headings
 
     sc = _scenario()
     print(
@@ -255,7 +256,8 @@ def whole_run_optimum(sc, reference, duration=6.0, track_from=2.0, warm_u=None):
     IPOPT wall time in s)."""
     import dataclasses
 
-    from cobra_casadi.control import Controller, HeadingOCP, NLPSolver, StepInfo, run_closed_loop
+    from cobra_casadi.control import Controller, HeadingOCP, NLPSolver, StepInfo
+    from cobra_casadi.experiments import run_closed_loop
 
     class WholeRunOptimum(Controller):
         """The whole run as one OCP, solved to convergence by IPOPT in Controller.reset before
@@ -318,7 +320,8 @@ def bench_envelope(duration=6.0):
     |db| <= 0.5 m/s, |ddb| <= 5 m/s^2), on the cascade plant: the RTI closed loop beside the
     whole-run optimum of the metric for hold, step:+10 and step:-10, and their ratio (issue 15's
     goal: <= 1.2)."""
-    from cobra_casadi.control import goal_task, run_closed_loop
+    from cobra_casadi.control import goal_task
+    from cobra_casadi.experiments import run_closed_loop
 
     sc = goal_task(_scenario())
     lo, hi = sc.mpc.band(sc.ring.perimeter)
@@ -356,8 +359,9 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
     cascade plant's closed loop, the goal RMS <= 1.5 x cascade, contact (min 10 ms-mean N,
     lift-off samples, |tilt|), and the solve time (one BLAS thread) against 5 ms median /
     15 ms p99."""
-    from cobra_casadi.control import goal_task, run_closed_loop
-    from cobra_casadi.control.robustness import fell
+    from cobra_casadi.control import goal_task
+    from cobra_casadi.experiments import run_closed_loop
+    from cobra_casadi.experiments.robustness import fell
 
     sc = goal_task(_scenario()).with_engine(engine)
     print(

@@ -105,19 +105,19 @@ def _validate(args) -> int:
 
 
 def _mpc(args) -> int:
-    from .control import main_mpc
+    from .experiments import main_mpc
 
     return main_mpc(args)
 
 
 def _demo(args) -> int:
-    from .control.demo import main_demo
+    from .experiments.demo import main_demo
 
     return main_demo(args)
 
 
 def _optimum(args) -> int:
-    from .control.optimum import main_optimum
+    from .experiments.optimum import main_optimum
 
     return main_optimum(args)
 
@@ -240,8 +240,8 @@ def build_parser() -> argparse.ArgumentParser:
     wp.add_argument("--quiet", action="store_true")
     wp.set_defaults(func=_sweep)
 
-    from .control.demo import add_demo_arguments
-    from .control.optimum import OPTIMUM_HELP, add_optimum_arguments
+    from .experiments.demo import add_demo_arguments
+    from .experiments.optimum import OPTIMUM_HELP, add_optimum_arguments
     from .identification import IDENTIFY_HELP, add_identify_arguments
 
     dp = sub.add_parser(

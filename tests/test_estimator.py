@@ -150,7 +150,8 @@ def test_with_a_perfect_model_the_observer_sees_no_disturbance(tmp_path):
     (the controller's model at 15°) it does not.  The run writes disturbance.png."""
     import json
 
-    from cobra_casadi.control import Controller, run_closed_loop, write_outputs
+    from cobra_casadi.control import Controller
+    from cobra_casadi.experiments import run_closed_loop, write_outputs
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
     # the slope not read: the model's 15° is the error the observer must see
@@ -226,7 +227,8 @@ def test_the_slope_estimate_on_the_cascade_plant(tmp_path):
     slope fields."""
     import json
 
-    from cobra_casadi.control import Controller, run_closed_loop, write_outputs
+    from cobra_casadi.control import Controller
+    from cobra_casadi.experiments import run_closed_loop, write_outputs
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
     # from the controller's own 15°: the estimate must find the slope from the spin alone
@@ -255,7 +257,8 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     hub's IMU reads it (exactly without noise, seeded noise_slope_deg with it, clipped like the
     estimate), the first solve already plans on it, and the pose and rate noise is the same
     sequence as without it; "scenario" starts at the controller's own slope."""
-    from cobra_casadi.control import Controller, run_closed_loop
+    from cobra_casadi.control import Controller
+    from cobra_casadi.experiments import run_closed_loop
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
     base = MPCSettings(compile=False, horizon=20, slope_tau_s=0.3)

@@ -63,7 +63,8 @@ def test_a_simulate_a_closed_loop_and_a_validate_run_load_no_sympy(tmp_path):
 import sys
 from cobra_casadi import Scenario, simulate
 from cobra_casadi.cli import main
-from cobra_casadi.control import MPCSettings, run_closed_loop
+from cobra_casadi.control import MPCSettings
+from cobra_casadi.experiments import run_closed_loop
 sc = Scenario.from_toml({pair[1]!r})
 simulate(sc)
 settings = MPCSettings(compile=False, horizon=20)
@@ -155,8 +156,8 @@ def test_no_import_cycle():
     assert "cobra_derivation.sx" in graph["cobra_derivation.discrete"]  # the graph sees imports
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
     assert cycles(graph) == KNOWN_CYCLES
-    # the controller never imports the identification (issue 37: rooms)
+    # the controller imports neither the identification nor the experiment harness (issue 37)
     control = [m for m in graph if m.startswith("cobra_casadi.control")]
-    assert control and not any(
-        d.startswith("cobra_casadi.identification") for m in control for d in graph[m]
-    )
+    rooms = ("cobra_casadi.identification", "cobra_casadi.experiments")
+    assert len(control) > 10 and all(r in {d for m in graph for d in graph[m]} for r in rooms)
+    assert not [(m, d) for m in control for d in graph[m] if d.startswith(rooms)]

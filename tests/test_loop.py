@@ -16,8 +16,8 @@ from cobra_casadi.control import (
     SolveResult,
     SolverStatus,
     parse_reference,
-    run_closed_loop,
 )
+from cobra_casadi.experiments import run_closed_loop
 from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import Scenario
 
@@ -181,7 +181,7 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path):
 def test_uncontrolled_run_is_the_no_input_simulation(scenario):
     """run_uncontrolled on the cascade plant is the CVODES simulation with b held (the paper's
     no-input run), sampled the same way."""
-    from cobra_casadi.control.loop import run_uncontrolled
+    from cobra_casadi.experiments.loop import run_uncontrolled
     from cobra_casadi.simulate import simulate
 
     summary, cols = run_uncontrolled(scenario, "cascade", "hold", 1.0, 0.05)

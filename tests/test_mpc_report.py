@@ -7,11 +7,8 @@ import numpy as np
 import pytest
 from paper import FAST, SCENARIO, SHORT
 
-from cobra_casadi.control import (
-    MPCSettings,
-    reachable_headings,
-    run_closed_loop,
-)
+from cobra_casadi.control import MPCSettings
+from cobra_casadi.experiments import reachable_headings, run_closed_loop
 from cobra_casadi.output import read_csv
 
 
@@ -74,7 +71,7 @@ def test_cli_writes_outputs(tmp_path):
 def test_the_report_of_the_robustness_table_alone_names_its_engine(scenario):
     """`make robustness-pybullet` runs no demo runs: the report has the PyBullet table and no
     empty runs table or figures section."""
-    from cobra_casadi.control.demo import report
+    from cobra_casadi.experiments.demo import report
 
     row = {
         "case": "nominal",

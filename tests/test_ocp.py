@@ -15,9 +15,9 @@ from cobra_casadi.control import (
     SolveResult,
     SolverStatus,
     parse_reference,
-    run_closed_loop,
     z_from_x,
 )
+from cobra_casadi.experiments import run_closed_loop
 
 
 def _random_points(ocp, rng, n=20):

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.control.optimum import heading_problem, replay, ring_optimum
 from cobra_casadi.control.plants import make_plant
+from cobra_casadi.experiments.optimum import heading_problem, replay, ring_optimum
 from cobra_casadi.scenario import Scenario
 from cobra_sim.twin import TwinRing
 

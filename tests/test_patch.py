@@ -14,7 +14,7 @@ from test_plancheck import PLAN_CHECK_AT_S, assert_plans_follow_the_twin
 
 from cobra_build import generated_dir
 from cobra_casadi.cli import main as cli_main
-from cobra_casadi.control import HeadingOCP, MPCSettings, run_closed_loop
+from cobra_casadi.control import HeadingOCP, MPCSettings
 from cobra_casadi.control.model import z_from_x
 from cobra_casadi.control.patch import (
     FREE,
@@ -24,6 +24,7 @@ from cobra_casadi.control.patch import (
     patch_correction,
 )
 from cobra_casadi.control.plants import make_plant
+from cobra_casadi.experiments import run_closed_loop
 from cobra_casadi.identification import identify
 from cobra_casadi.scenario import Scenario
 
@@ -433,7 +434,7 @@ def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_p
 def test_robustness_perturbs_the_plant_only(scenario):
     """The robustness table's controller knows the nominal ring: its N_min (from the model's
     mass) is the nominal one in every row; noise and mass change the closed loop."""
-    from cobra_casadi.control.robustness import CASES, robustness_table, run_robustness
+    from cobra_casadi.experiments.robustness import CASES, robustness_table, run_robustness
 
     sc = scenario.with_updates({"mpc.ring_horizon": 20, "mpc.compile": False})
     cases = [c for c in CASES if c[0] in ("nominal", "mass +20 %", "noise 0.5° / 0.05 rad/s")]
@@ -473,8 +474,8 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(sce
     default bound every applied b̈ is within 5 m/s² of the last and N stays above N_min (13.4 N
     at 2.9 s)."""
     from cobra_casadi.control import Controller, goal_task
-    from cobra_casadi.control.plancheck import plan_check
-    from cobra_casadi.control.robustness import _plant_scenario
+    from cobra_casadi.experiments.plancheck import plan_check
+    from cobra_casadi.experiments.robustness import _plant_scenario
 
     task = goal_task(scenario).with_updates({"mpc.compile": False})
     nominal = task.with_engine("twin")

@@ -6,9 +6,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cobra_casadi.control.plancheck import LEADS_S, plan_check
 from cobra_casadi.control.plants import make_plant
 from cobra_casadi.control.settings import goal_task
+from cobra_casadi.experiments.plancheck import LEADS_S, plan_check
 from cobra_casadi.scenario import Scenario
 
 SCENARIO = "scenarios/paper_no_input.toml"

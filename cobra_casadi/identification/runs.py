@@ -98,10 +98,10 @@ def closed_runs(scenario, settings, model, n_runs: int, duration: float, seed: i
     from tqdm import tqdm
 
     from ..control.controller import Controller
-    from ..control.loop import run_closed_loop
     from ..control.ocp import HeadingOCP
     from ..control.plants import make_plant
     from ..control.settings import goal_task
+    from ..experiments.loop import run_closed_loop
 
     task = goal_task(scenario).with_engine("twin")
     rs = dataclasses.replace(

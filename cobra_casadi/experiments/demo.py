@@ -24,13 +24,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..control.settings import goal_task
 from ..output import atomic_output, write_json
 from ..scenario import Scenario
 from .loop import run_closed_loop
 from .reach import reachable_headings
 from .report import format_summary, write_outputs
 from .robustness import CASES, robustness_table, run_robustness
-from .settings import goal_task
 
 #: the demo's plants: (plant, engine) of run_closed_loop
 PLANTS = {

@@ -12,10 +12,10 @@ import time
 import casadi as ca
 import numpy as np
 
+from ..control.model import z_from_x
+from ..control.ocp import HeadingOCP
+from ..control.settings import REACH_IPOPT_OPTIONS, MPCSettings
 from ..scenario import Scenario
-from .model import z_from_x
-from .ocp import HeadingOCP
-from .settings import REACH_IPOPT_OPTIONS, MPCSettings
 
 
 def reachable_headings(

@@ -16,8 +16,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .controller import Controller
-from .ocp import HeadingOCP
+from ..control.controller import Controller
+from ..control.ocp import HeadingOCP
 
 #: issue 15's table: mass ±20 %, slope 10° and 20°, initial heading rate ±50 %, and hub-pose /
 #: rate noise 0.5° / 0.05 rad/s (the slope read before the run, from the same IMU, with 0.5° too);

@@ -41,8 +41,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .reference import Reference, parse_reference
-from .settings import GOAL_RMS_FROM_S, MPCSettings
+from ..control.reference import Reference, parse_reference
+from ..control.settings import GOAL_RMS_FROM_S, MPCSettings
 
 #: IPOPT's options for the optimum: a limited-memory Hessian (an exact one would need the
 #: twin's second-order sensitivities), a first step no longer than the gradient / 20 and a
@@ -336,10 +336,10 @@ def main_optimum(args) -> int:
     whole-run optimum warm-started from it (exit status 2 on bad input)."""
     import dataclasses
 
+    from ..control.settings import goal_task
     from ..output import atomic_output, write_csv, write_json
     from ..scenario import Scenario
     from .loop import run_closed_loop
-    from .settings import goal_task
 
     if args.max_iter < 1:
         print(f"error: --max-iter = {args.max_iter} must be >= 1", file=sys.stderr)
@@ -361,8 +361,8 @@ def main_optimum(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     # the controller knows the nominal ring, as in the robustness table; it reads the slope
-    from .controller import Controller
-    from .ocp import HeadingOCP
+    from ..control.controller import Controller
+    from ..control.ocp import HeadingOCP
 
     loop = run_closed_loop(
         plant,

@@ -19,14 +19,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from ..control.controller import Controller
+from ..control.model import ND, z_from_x
+from ..control.ocp import HeadingOCP
+from ..control.plants import make_plant
+from ..control.reference import Reference, parse_reference
+from ..control.settings import GOAL_RMS_FROM_S, MPCSettings
 from ..geometry import unwrap
 from ..scenario import Scenario
-from .controller import Controller
-from .model import ND, z_from_x
-from .ocp import HeadingOCP
-from .plants import make_plant
-from .reference import Reference, parse_reference
-from .settings import GOAL_RMS_FROM_S, MPCSettings
 
 
 @dataclass

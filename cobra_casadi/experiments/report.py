@@ -15,9 +15,9 @@ import dataclasses
 import math
 from pathlib import Path
 
+from ..control.reference import parse_reference
 from ..scenario import Scenario
 from .loop import MPCResult, run_closed_loop
-from .reference import parse_reference
 
 MPC_COLUMNS = ("heading_ref_deg", "u", "solve_ms", "solver_status", "mpc_step")
 
