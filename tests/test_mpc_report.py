@@ -134,18 +134,26 @@ def test_demo_writes_the_report(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["robustness_engine"] == "twin"
     assert [r["case"] for r in summary["robustness"]] == ["nominal", "mass +20 %"]
-    bad_case = ["--out", str(tmp_path / "bad"), "--robustness-cases", "mass +30 %", "--quiet"]
+    bad_case = [
+        "demo",
+        "--out",
+        str(tmp_path / "bad"),
+        "--robustness-cases",
+        "mass +30 %",
+        "--quiet",
+    ]
     assert main(bad_case) == 2 and not (tmp_path / "bad").exists()
     assert "--robustness-cases mass +30 %: valid: nominal, mass -20 %" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
-        main(["--out", str(tmp_path / "bad"), "--robustness-engine", "bullet", "--quiet"])
+        main(["demo", "--out", str(tmp_path / "bad"), "--robustness-engine", "bullet", "--quiet"])
     assert exc.value.code == 2 and not (tmp_path / "bad").exists()
     assert (out / "cascade_stepplus90_at_0.2" / "heading.png").exists()
-    assert main(["--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
+    assert main(["demo", "--out", str(tmp_path / "bad"), "--references", "step:x", "--quiet"]) == 2
     assert not (tmp_path / "bad").exists()
     assert (
         main(
             [
+                "demo",
                 "--out",
                 str(tmp_path / "bad"),
                 "--references",
