@@ -5,6 +5,7 @@ Public entry points
 -------------------
 local_pool(fn, tasks, n_workers)   a context manager yielding fn(task) results as they finish.
 n_cores()                          the cores this process may run on.
+check_workers(workers)             ValueError unless None or an integer >= 1.
 """
 
 from __future__ import annotations

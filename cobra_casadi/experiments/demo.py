@@ -16,7 +16,8 @@ steered ring beside the uncontrolled one), then runs the unreachable references 
 plant (reported as such, every constraint kept), the robustness table on the twin (or on
 PyBullet: ~4 min per row), measures the reachable heading range (1, 2, 4 s) and writes
 OUT/REPORT.md and OUT/summary.json.
-main_demo(args) runs it (``cobra demo``); report(...) writes the Markdown.
+main_demo(args) runs it (``cobra demo``; add_demo_arguments(parser) its arguments);
+report(...) writes the Markdown.
 """
 
 from __future__ import annotations

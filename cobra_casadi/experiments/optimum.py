@@ -28,6 +28,7 @@ intervals(duration, control_dt, what)
                                   a run's control intervals (ValueError unless a multiple).
 main_optimum(args)                ``cobra optimum``: a closed loop on the twin, the optimum
                                   warm-started from it, JSON and figures.
+add_optimum_arguments(parser)     its arguments; OPTIMUM_HELP its description.
 """
 
 from __future__ import annotations

@@ -1,5 +1,9 @@
 """``cobra identify`` (``make identify``): identify the ring model per slope and write
-generated/ring_patch.json."""
+generated/ring_patch.json.
+
+main_identify(args)             the command (exit status 2 on bad input, naming the bound).
+add_identify_arguments(parser)  its arguments; IDENTIFY_HELP its description.
+"""
 
 from __future__ import annotations
 

@@ -1,6 +1,11 @@
 """The multi-step fit of the ring model's K (cobra_casadi.control.patch's docstring) to the
-identification's runs, held out every 5th: ``identify`` (one slope), ``identify_slopes``,
-``held_out_rms``."""
+identification's runs, held out every 5th.
+
+identify(scenario, settings, ...)     -> PatchModel: twin runs on the scenario, the fit.
+identify_slopes(scenario, ...)        -> RingPatch: one identify per slope.
+held_out_rms(scenario, model)         a model's held-out fit recomputed from its coefficients.
+identification_settings(settings)     the settings of the identification's runs and fit.
+"""
 
 from __future__ import annotations
 
