@@ -55,6 +55,29 @@ def test_on_a_rigid_ground_without_spheres_it_is_the_cascade_model():
 
 
 @pytest.mark.slow
+def test_along_the_validations_continuum_sequence_it_becomes_the_cascade_model():
+    """cobra validate's continuum limit (N up with k ~ N^3, c ~ N^1.5, w ~ N^-3, r_s = 0,
+    v_c = 1e-4 m/s): the patch shrinks faster than the spacing, its couple vanishes and the
+    patch model's heading approaches the cascade model's, as the twin's does (twin: 0.97 and
+    0.145 deg RMS at N = 1200 and 4800).  Measured: 2.44, 2.25, 1.06, 0.44, 0.156 deg for
+    N = 300 ... 4800, the speed at 4 s -8.9 % ... -0.2 %, the mean rolling couple ~ N^-1.4."""
+    from cobra_casadi.validation.runs import continuum_scenario
+
+    scenario = paper(**ANGLE)
+    cascade = simulate(scenario)
+    errors, couples = [], []
+    for elements in (1200, 4800):
+        patch = simulate(continuum_scenario(scenario, elements), "patch")
+        heading = np.interp(cascade["t"], patch["t"], np.radians(patch["heading_deg"]))
+        errors.append(rms_deg(heading, np.radians(cascade["heading_deg"])))
+        couples.append(abs(float(np.mean(patch["couple_rolling"]))))
+        speed = patch["speed"][-1] / cascade["speed"][-1] - 1
+    assert errors[1] < 0.25 and errors[1] < errors[0] / 4
+    assert couples[1] < couples[0] / 4 and couples[1] < 0.01  # 0.72 N m at the paper's law
+    assert -0.005 < speed < 0
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "updates, heading_bound",
     [
