@@ -203,3 +203,24 @@ def test_the_wheel_runs_outside_the_checkout(tmp_path):
     assert all(r["pass"] for r in data["thresholds"])
     assert data["package_version"] == package_version()
     assert _files(installed) == before  # nothing written into the installed package
+
+
+def test_every_package_of_the_tree_is_in_the_wheel():
+    """pyproject.toml lists the packages the wheel carries: every folder of the four with an
+    __init__.py is among them (a new subpackage missing there breaks the wheel outside the
+    checkout, as the slow test below would find in minutes)."""
+    import tomllib
+
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(config["packages"])
+    roots = {
+        name: REPO / folder for name, folder in config["package-dir"].items() if "." not in name
+    }
+    found = set()
+    for name, root in roots.items():
+        for init in root.rglob("__init__.py"):
+            parts = init.parent.relative_to(root).parts
+            if "__pycache__" not in parts:
+                found.add(".".join((name, *parts)))
+    assert {"cobra_casadi.experiments", "cobra_casadi.identification"} <= found
+    assert found - listed == set()
