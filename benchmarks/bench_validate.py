@@ -1,8 +1,7 @@
 """``cobra validate`` on one worker and on every core, side by side (issue 37: the main job on
 every core).  The full-size paper pair on the twin alone (``--engine twin``: 19 runs, the
-patch model's and the 1200-element twin's among them), wall time and the cores it obtained
-(CPU time of this process and its workers over wall time); the metrics of the two runs are
-compared but for their wall-clock fields.  The whole job (both rings) is timed by ``make
+patch model's and the 1200-element twin's among them), wall time; the metrics of the two runs
+are compared but for their wall-clock fields.  The whole job (both rings) is timed by ``make
 validate`` itself (metrics.json's wall_time_s).
 
     python -m benchmarks.bench_validate
@@ -12,44 +11,34 @@ from __future__ import annotations
 
 import math
 import os
-import resource
 import time
 
 from cobra_build import REPO
-
-
-def _cpu_s() -> float:
-    own, kids = (
-        resource.getrusage(resource.RUSAGE_SELF),
-        resource.getrusage(resource.RUSAGE_CHILDREN),
-    )
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _timed(workers):
     from cobra_casadi.validation.runs import run_validation
 
     pair = [REPO / "scenarios" / f"{n}.toml" for n in ("paper_impulse", "paper_no_input")]
-    cpu, wall = _cpu_s(), time.perf_counter()
+    wall = time.perf_counter()
     result = run_validation(pair, quiet=True, engines=("twin",), workers=workers)
-    wall = time.perf_counter() - wall
-    return result, wall, (_cpu_s() - cpu) / wall
+    return result, time.perf_counter() - wall
 
 
 def run() -> None:
     cores = len(os.sched_getaffinity(0))
     print(f"== cobra validate --engine twin, the paper pair, 1 worker and {cores} ==")
-    one, wall_one, used_one = _timed(1)
-    many, wall_many, used_many = _timed(None)
+    one, wall_one = _timed(1)
+    many, wall_many = _timed(None)
     same = all(
         many["metrics"][k] == v or (isinstance(v, float) and math.isnan(v))
         for k, v in one["metrics"].items()
         if "wall" not in k
     )
-    print(f"1 worker:      {wall_one:6.1f} s wall, {used_one:.2f} cores")
+    print(f"1 worker:      {wall_one:6.1f} s wall")
     print(
-        f"{many['workers']} workers:     {wall_many:6.1f} s wall, {used_many:.2f} cores "
-        f"({wall_one / wall_many:.2f}x faster); metrics identical but wall clocks: {same}"
+        f"{many['workers']} workers:     {wall_many:6.1f} s wall ({wall_one / wall_many:.2f}x "
+        f"faster); metrics identical but wall clocks: {same}"
     )
 
 
