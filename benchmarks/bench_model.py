@@ -11,6 +11,8 @@
 5. The patch model's 4 s paper run (`simulate(..., model="patch")`) beside the cascade model's and
    the twin's (the ring it predicts), at the scenario's rtol 1e-8 and at 1e-6 (the patch model's
    heading at 4 s moves by < 1e-4 deg between them, docs/model.md); goal: at most 3x the cascade.
+   Beside it, CVODES' share and right-hand-side count, and the floor: the same torus and
+   integrator with the couple left at zero.
 """
 
 from __future__ import annotations
@@ -265,9 +267,35 @@ def bench_cli():
     )
 
 
+def _torus_without_couple(mass_model="angle"):
+    """patch_ode's own pieces with the couple left at zero: the floor of any patch couple on
+    this torus (CVODES calls the same posture, shape and torus right-hand side)."""
+    import casadi as ca
+
+    from cobra_casadi.model import load_model
+
+    model = load_model()
+
+    def piece(name):  # finite differences, as simulate loads patch_ode
+        lib = model.libraries[model.manifest["functions"][name]["library"]]
+        return ca.external(name, str(lib), {"enable_fd": True, "fd_method": "central"})
+
+    posture, shape = piece(f"posture_{mass_model}"), piece("shape_signal")
+    torus_rhs = piece("torus_rhs")
+    t, x, sig = ca.MX.sym("t"), ca.MX.sym("x", 8), ca.MX.sym("signal", 5)
+    params, disc = ca.MX.sym("params", 4), ca.MX.sym("discrete", 8)
+    b, db, ddb = shape(t, sig)
+    a, da, inertia, rate = posture(b, db, params[0], params[1])
+    y = ca.vertcat(inertia, rate, b, db)
+    xdot = torus_rhs(x, y, ddb, ca.DM.zeros(3), params, disc[1])
+    return ca.Function(f"torus_ode_{mass_model}", [t, x, sig, params, disc], [xdot])
+
+
 def bench_patch():
     from cobra_casadi import Scenario
-    from cobra_casadi.simulate import simulate
+    from cobra_casadi.simulate import integrate_grid, simulate
+
+    simulate_module = sys.modules["cobra_casadi.simulate"]  # the package exports simulate()
     from cobra_sim.ring import simulate_discrete
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(
@@ -280,6 +308,19 @@ def bench_patch():
     t_cascade = _median_time(lambda: simulate(sc), repeat=7)
     t_patch = _median_time(lambda: simulate(sc, "patch"), repeat=3)
     t_loose = _median_time(lambda: simulate(loose, "patch"), repeat=3)
+    rhs = {m: integrate_grid(sc, model=m)[1]["nfevals"] for m in ("cascade", "patch")}
+    t_grid = _median_time(lambda: integrate_grid(sc, model="patch"), repeat=3)
+    # the same pieces without the couple, integrated as patch_ode is (functional iteration)
+    original = simulate_module._patch_ode
+    simulate_module._patch_ode = lambda mass_model: _torus_without_couple(mass_model)
+    simulate_module._INTEGRATORS.clear()
+    try:
+        integrate_grid(sc, model="patch")
+        t_torus = _median_time(lambda: integrate_grid(sc, model="patch"), repeat=5)
+        rhs["torus"] = integrate_grid(sc, model="patch")[1]["nfevals"]
+    finally:
+        simulate_module._patch_ode = original
+        simulate_module._INTEGRATORS.clear()
     t0 = time.perf_counter()
     twin = simulate_discrete(sc.with_engine("twin"), progress=False)
     t_twin = time.perf_counter() - t0
@@ -294,6 +335,16 @@ def bench_patch():
             f"patch model, the same run at rtol {rtol}:          {t * 1e3:8.0f} ms "
             f"({t / t_cascade:.0f}x the cascade model: {ok} the 3x goal)"
         )
+    print(
+        f"  of it CVODES (rtol 1e-8): {t_grid * 1e3:.0f} ms, {rhs['patch']} right-hand sides "
+        f"({t_grid / rhs['patch'] * 1e6:.0f} us each; the cascade model: {rhs['cascade']}, "
+        "Newton on its compiled Jacobian)"
+    )
+    print(
+        f"  floor: the torus without its couple, the same pieces and integrator: "
+        f"{t_torus * 1e3:.1f} ms ({t_torus / t_cascade:.1f}x the cascade model), "
+        f"{rhs['torus']} right-hand sides"
+    )
     print(
         f"twin, 150 elements, the same run:                  {t_twin * 1e3:8.0f} ms "
         f"({t_twin / t_loose:.1f}x the patch model at rtol 1e-6); heading at 4 s: twin "

@@ -142,9 +142,9 @@ def integrator(
     Adams (non-stiff) with Newton iterations for the cascade model with its compiled Jacobian:
     measured fastest on the paper scenario (BDF took twice the right-hand-side evaluations).  The
     patch model is not stiff either, and has no compiled Jacobian: Adams with functional
-    (fixed-point) iteration needs none, and took 2.0 s against Newton's 11.2 s on the paper run
+    (fixed-point) iteration needs none, and took 91 ms against Newton's 436 ms on the paper run
     at rtol 1e-8 (its finite-difference Jacobian costs 16 evaluations of the right-hand side),
-    3 s against 148 s on the ground k 1e5, c 1e2, with the same heading at 4 s to 2e-6 deg
+    98 ms against 525 ms on the ground k 1e5, c 1e2, with the same heading at 4 s to 1e-6 deg
     (docs/model.md).
     """
     key = (model, mass_model, times, rtol, atol)

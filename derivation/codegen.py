@@ -418,9 +418,7 @@ def build_functions():
 
     # --- the patch model: the torus with the patch couple ----------------------------------------
     couple_fn = patch.couple_function(
-        funcs["torus_contact_force"][0],
-        funcs["patch_rolling_resistance"][0],
-        funcs["patch_pivot"][0],
+        funcs["torus_contact_force"][0], {name: funcs[name][0] for name in patch.COUPLE_PIECES}
     )
     for model in MASS_MODELS:
         funcs.update(

@@ -358,7 +358,7 @@ int patch_bed_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define patch_bed_SZ_ARG 19
 #define patch_bed_SZ_RES 8
 #define patch_bed_SZ_IW 0
-#define patch_bed_SZ_W 1814
+#define patch_bed_SZ_W 209
 int patch_rolling_resistance(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_rolling_resistance_checkout(void);
 void patch_rolling_resistance_release(int mem);
@@ -376,7 +376,25 @@ int patch_rolling_resistance_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define patch_rolling_resistance_SZ_ARG 31
 #define patch_rolling_resistance_SZ_RES 11
 #define patch_rolling_resistance_SZ_IW 0
-#define patch_rolling_resistance_SZ_W 1827
+#define patch_rolling_resistance_SZ_W 222
+int patch_rolling_resistance_refine(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_rolling_resistance_refine_checkout(void);
+void patch_rolling_resistance_refine_release(int mem);
+void patch_rolling_resistance_refine_incref(void);
+void patch_rolling_resistance_refine_decref(void);
+casadi_int patch_rolling_resistance_refine_n_in(void);
+casadi_int patch_rolling_resistance_refine_n_out(void);
+casadi_real patch_rolling_resistance_refine_default_in(casadi_int i);
+const char* patch_rolling_resistance_refine_name_in(casadi_int i);
+const char* patch_rolling_resistance_refine_name_out(casadi_int i);
+const casadi_int* patch_rolling_resistance_refine_sparsity_in(casadi_int i);
+const casadi_int* patch_rolling_resistance_refine_sparsity_out(casadi_int i);
+int patch_rolling_resistance_refine_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_rolling_resistance_refine_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_rolling_resistance_refine_SZ_ARG 34
+#define patch_rolling_resistance_refine_SZ_RES 11
+#define patch_rolling_resistance_refine_SZ_IW 0
+#define patch_rolling_resistance_refine_SZ_W 223
 int patch_pivot(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_pivot_checkout(void);
 void patch_pivot_release(int mem);
@@ -391,10 +409,28 @@ const casadi_int* patch_pivot_sparsity_in(casadi_int i);
 const casadi_int* patch_pivot_sparsity_out(casadi_int i);
 int patch_pivot_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int patch_pivot_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define patch_pivot_SZ_ARG 56
-#define patch_pivot_SZ_RES 8
+#define patch_pivot_SZ_ARG 54
+#define patch_pivot_SZ_RES 11
 #define patch_pivot_SZ_IW 0
-#define patch_pivot_SZ_W 758
+#define patch_pivot_SZ_W 410
+int patch_pivot_refine(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_pivot_refine_checkout(void);
+void patch_pivot_refine_release(int mem);
+void patch_pivot_refine_incref(void);
+void patch_pivot_refine_decref(void);
+casadi_int patch_pivot_refine_n_in(void);
+casadi_int patch_pivot_refine_n_out(void);
+casadi_real patch_pivot_refine_default_in(casadi_int i);
+const char* patch_pivot_refine_name_in(casadi_int i);
+const char* patch_pivot_refine_name_out(casadi_int i);
+const casadi_int* patch_pivot_refine_sparsity_in(casadi_int i);
+const casadi_int* patch_pivot_refine_sparsity_out(casadi_int i);
+int patch_pivot_refine_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_pivot_refine_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_pivot_refine_SZ_ARG 56
+#define patch_pivot_refine_SZ_RES 11
+#define patch_pivot_refine_SZ_IW 0
+#define patch_pivot_refine_SZ_W 411
 int shape_signal(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int shape_signal_checkout(void);
 void shape_signal_release(int mem);
@@ -610,7 +646,7 @@ int patch_ode_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define patch_ode_arc_SZ_ARG 68
 #define patch_ode_arc_SZ_RES 17
 #define patch_ode_arc_SZ_IW 0
-#define patch_ode_arc_SZ_W 1954
+#define patch_ode_arc_SZ_W 546
 int patch_outputs_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_outputs_arc_checkout(void);
 void patch_outputs_arc_release(int mem);
@@ -628,7 +664,7 @@ int patch_outputs_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define patch_outputs_arc_SZ_ARG 67
 #define patch_outputs_arc_SZ_RES 17
 #define patch_outputs_arc_SZ_IW 0
-#define patch_outputs_arc_SZ_W 1949
+#define patch_outputs_arc_SZ_W 541
 int patch_ode_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_ode_angle_checkout(void);
 void patch_ode_angle_release(int mem);
@@ -646,7 +682,7 @@ int patch_ode_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define patch_ode_angle_SZ_ARG 68
 #define patch_ode_angle_SZ_RES 17
 #define patch_ode_angle_SZ_IW 0
-#define patch_ode_angle_SZ_W 1954
+#define patch_ode_angle_SZ_W 546
 int patch_outputs_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_outputs_angle_checkout(void);
 void patch_outputs_angle_release(int mem);
@@ -664,7 +700,7 @@ int patch_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define patch_outputs_angle_SZ_ARG 67
 #define patch_outputs_angle_SZ_RES 17
 #define patch_outputs_angle_SZ_IW 0
-#define patch_outputs_angle_SZ_W 1949
+#define patch_outputs_angle_SZ_W 541
 int contact_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int contact_law_checkout(void);
 void contact_law_release(int mem);

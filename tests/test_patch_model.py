@@ -82,7 +82,7 @@ def test_along_the_validations_continuum_sequence_it_becomes_the_cascade_model()
     "updates, heading_bound",
     [
         ({}, 1.0),  # the paper's ground, tau = c/k = 100 ms: 0.47 deg (cascade 2.95 deg)
-        ({"discrete.contact_stiffness": 1e5}, 0.3),  # tau = 10 ms: 0.08 deg (cascade 4.75)
+        ({"discrete.contact_stiffness": 1e5}, 0.3),  # tau = 10 ms: 0.07 deg (cascade 4.75)
         ({"slope.angle_deg": 20.0, "initial.spin_rate": 3 * math.pi}, 0.3),  # 0.12 (1.86)
     ],
 )

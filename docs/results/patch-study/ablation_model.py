@@ -49,7 +49,7 @@ def patch_ode(terms, mass_model="angle"):
     names = ("torus_rhs", "torus_center_of_mass", "torus_energy")
     funcs = {name: (piece(name), "") for name in names}
     couple = patch.couple_function(
-        piece("torus_contact_force"), piece("patch_rolling_resistance"), piece("patch_pivot"), terms
+        piece("torus_contact_force"), {name: piece(name) for name in patch.COUPLE_PIECES}, terms
     )
     built = codegen._patch_model_functions(
         mass_model, piece(f"posture_{mass_model}"), piece("shape_signal"), couple, funcs, None
