@@ -240,20 +240,94 @@ def build_parser() -> argparse.ArgumentParser:
     wp.add_argument("--quiet", action="store_true")
     wp.set_defaults(func=_sweep)
 
-    from .experiments.demo import add_demo_arguments
-    from .experiments.optimum import OPTIMUM_HELP, add_optimum_arguments
-    from .identification import IDENTIFY_HELP, add_identify_arguments
-
     dp = sub.add_parser(
         "demo", help="make mpc: the heading-control demos and robustness table, REPORT.md"
     )
-    add_demo_arguments(dp)
+    dp.add_argument("--out", type=Path, default=Path("out/mpc"))
+    dp.add_argument("--scenario", type=Path, default=Path("paper_no_input"))
+    dp.add_argument("--duration", type=float, default=6.0)
+    dp.add_argument(
+        "--plants",
+        default="cascade,twin,pybullet",
+        help="cascade, twin, pybullet (the converged discrete ring on that engine) or discrete "
+        "(the scenario's engine)",
+    )
+    dp.add_argument("--references", default="hold,step:+10,step:-10")
+    dp.add_argument(
+        "--unreachable",
+        default="step:+90@1,step:-90@1",
+        help="references far beyond reach, run on the cascade plant ('' = none)",
+    )
+    dp.add_argument("--no-reach", action="store_true", help="skip the reachability measurement")
+    dp.add_argument(
+        "--robustness",
+        default="hold,step:+10,step:-10",
+        help="references of the robustness table ('' = none)",
+    )
+    dp.add_argument(
+        "--robustness-engine",
+        default="twin",
+        choices=("twin", "pybullet"),
+        help="the discrete ring the robustness table runs on (pybullet: ~4 min per row)",
+    )
+    dp.add_argument(
+        "--robustness-cases",
+        default=None,
+        help="the robustness table's cases, by name, comma-separated (default: all)",
+    )
+    dp.add_argument("--quiet", action="store_true")
     dp.set_defaults(func=_demo)
-    op = sub.add_parser("optimum", help=OPTIMUM_HELP)
-    add_optimum_arguments(op)
+
+    op = sub.add_parser(
+        "optimum",
+        help="the whole-run optimum of the heading on the twin ring (IPOPT through its CVODES), "
+        "beside the ring controller's closed loop it starts from",
+    )
+    op.add_argument("scenario", nargs="?", default="paper_no_input")
+    op.add_argument("--reference", default="step:-10")
+    op.add_argument("--duration", type=float, default=6.0)
+    op.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="a numeric scenario field of the plant, e.g. slope.angle_deg=10 or "
+        "discrete.elements=60 (repeatable)",
+    )
+    op.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (~1 min each)")
+    op.add_argument("--out", default="out/optimum")
+    op.add_argument("--quiet", action="store_true")
     op.set_defaults(func=_optimum)
-    ip = sub.add_parser("identify", help=IDENTIFY_HELP)
-    add_identify_arguments(ip)
+
+    ip = sub.add_parser(
+        "identify", help="identify the ring prediction model's patch correction from twin runs"
+    )
+    ip.add_argument("scenario", nargs="?", default="paper_no_input")
+    ip.add_argument(
+        "--out",
+        default=None,
+        help="the model file (default: the shipped generated/ring_patch.json)",
+    )
+    ip.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
+    ip.add_argument(
+        "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
+    )
+    ip.add_argument(
+        "--closed-runs",
+        type=int,
+        default=16,
+        help="closed loops of 6 s steered on the first fit, then fitted again on all (0: the "
+        "first fit alone)",
+    )
+    ip.add_argument(
+        "--slopes",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="DEG",
+        help="one model per slope (deg; default: the scenario's and 5 deg either side)",
+    )
+    ip.add_argument("--quiet", action="store_true")
     ip.set_defaults(func=_identify)
 
     cp = sub.add_parser(

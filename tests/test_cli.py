@@ -113,6 +113,24 @@ def test_console_script_and_module_exit_status(tmp_path):
         assert not (tmp_path / "o").exists()
 
 
+def test_the_parser_imports_no_command_it_does_not_run():
+    """``cobra --help`` and every sub-command parse without importing the experiment harness
+    or the identification (they were +0.10 s on every call); ``cobra demo`` imports them."""
+    probe = (
+        "import sys, cobra_casadi.cli as c; c.build_parser().parse_args({args}); "
+        "print(sorted({{m.split('.')[1] for m in sys.modules "
+        "if m.startswith(('cobra_casadi.experiments', 'cobra_casadi.identification'))}}))"
+    )
+    for args in (["identify", "--runs", "10"], ["demo"], ["optimum"]):
+        r = subprocess.run(
+            [sys.executable, "-c", probe.format(args=args)], capture_output=True, text=True
+        )
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.strip() == "[]"
+    with pytest.raises(SystemExit):
+        main(["demo", "--robustness-cases"])  # a value is required
+
+
 BAD = {
     "paper_literal": (
         "[input]\nb0 = 0.3\namplitude = 0.2\n",

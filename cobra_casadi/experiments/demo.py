@@ -16,14 +16,13 @@ steered ring beside the uncontrolled one), then runs the unreachable references 
 plant (reported as such, every constraint kept), the robustness table on the twin (or on
 PyBullet: ~4 min per row), measures the reachable heading range (1, 2, 4 s) and writes
 OUT/REPORT.md and OUT/summary.json.
-main_demo(args) runs it (``cobra demo``; add_demo_arguments(parser) its arguments);
-report(...) writes the Markdown.
+main_demo(args) runs it (``cobra demo``, its arguments in cobra_casadi.cli); report(...) writes
+the Markdown.
 """
 
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 from ..control.settings import goal_task
 from ..output import atomic_output, write_json
@@ -195,43 +194,6 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_en
     return "\n".join(lines) + "\n"
 
 
-def add_demo_arguments(ap) -> None:
-    """``cobra demo``'s arguments (cli.build_parser)."""
-    ap.add_argument("--out", type=Path, default=Path("out/mpc"))
-    ap.add_argument("--scenario", type=Path, default=Path("paper_no_input"))
-    ap.add_argument("--duration", type=float, default=6.0)
-    ap.add_argument(
-        "--plants",
-        default="cascade,twin,pybullet",
-        help="cascade, twin, pybullet (the converged discrete ring on that engine) or discrete "
-        "(the scenario's engine)",
-    )
-    ap.add_argument("--references", default="hold,step:+10,step:-10")
-    ap.add_argument(
-        "--unreachable",
-        default="step:+90@1,step:-90@1",
-        help="references far beyond reach, run on the cascade plant ('' = none)",
-    )
-    ap.add_argument("--no-reach", action="store_true", help="skip the reachability measurement")
-    ap.add_argument(
-        "--robustness",
-        default="hold,step:+10,step:-10",
-        help="references of the robustness table ('' = none)",
-    )
-    ap.add_argument(
-        "--robustness-engine",
-        default="twin",
-        choices=("twin", "pybullet"),
-        help="the discrete ring the robustness table runs on (pybullet: ~4 min per row)",
-    )
-    ap.add_argument(
-        "--robustness-cases",
-        default=",".join(name for name, _, _ in CASES),
-        help="the robustness table's cases, by name (default: all)",
-    )
-    ap.add_argument("--quiet", action="store_true")
-
-
 def main_demo(args) -> int:
     """``cobra demo`` (``make mpc``): the heading-control demo; returns the exit status."""
     try:
@@ -244,7 +206,8 @@ def main_demo(args) -> int:
             raise ValueError(f"--plants {','.join(unknown)}: valid: {', '.join(PLANTS)}")
         refs = [r for r in args.references.split(",") if r]
         by_name = {case[0]: case for case in CASES}
-        names = [c for c in args.robustness_cases.split(",") if c]
+        chosen = args.robustness_cases
+        names = list(by_name) if chosen is None else [c for c in chosen.split(",") if c]
         unknown = [c for c in names if c not in by_name]
         if unknown:
             raise ValueError(f"--robustness-cases {','.join(unknown)}: valid: {', '.join(by_name)}")

@@ -26,9 +26,9 @@ ring_optimum(scenario, reference, settings, duration, warm_u, max_iter, progress
 replay(scenario, ddb, settings, reference)  b̈ applied open loop to the twin: (summary, columns).
 intervals(duration, control_dt, what)
                                   a run's control intervals (ValueError unless a multiple).
-main_optimum(args)                ``cobra optimum``: a closed loop on the twin, the optimum
-                                  warm-started from it, JSON and figures.
-add_optimum_arguments(parser)     its arguments; OPTIMUM_HELP its description.
+main_optimum(args)                ``cobra optimum`` (its arguments in cobra_casadi.cli): a
+                                  closed loop on the twin, the optimum warm-started from it,
+                                  JSON and figures.
 """
 
 from __future__ import annotations
@@ -308,30 +308,6 @@ def _number(text: str, item: str):
 
 
 #: ``cobra optimum``'s one-line description
-OPTIMUM_HELP = (
-    "the whole-run optimum of the heading on the twin ring (IPOPT through its CVODES), beside "
-    "the ring controller's closed loop it starts from"
-)
-
-
-def add_optimum_arguments(ap) -> None:
-    """``cobra optimum``'s arguments (cli.build_parser)."""
-    ap.add_argument("scenario", nargs="?", default="paper_no_input")
-    ap.add_argument("--reference", default="step:-10")
-    ap.add_argument("--duration", type=float, default=6.0)
-    ap.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="a numeric scenario field of the plant, e.g. slope.angle_deg=10 or "
-        "discrete.elements=60 (repeatable)",
-    )
-    ap.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (~1 min each)")
-    ap.add_argument("--out", default="out/optimum")
-    ap.add_argument("--quiet", action="store_true")
-
-
 def main_optimum(args) -> int:
     """``cobra optimum``: the ring controller's closed loop on the twin, then the twin's
     whole-run optimum warm-started from it (exit status 2 on bad input)."""

@@ -8,16 +8,15 @@ runs      excitation(...), twin_runs(...), closed_runs(...): the identification'
 fit       identify(scenario, settings, ...) -> PatchModel, identify_slopes(...) -> RingPatch,
           held_out_rms(scenario, model), identification_settings(settings).
 command   main_identify(args) (``cobra identify``, ``make identify``: writes
-          generated/ring_patch.json, ~12 min per slope), add_identify_arguments, IDENTIFY_HELP.
+          generated/ring_patch.json, ~45 min per slope on one core, the first fit ~12 min of
+          it; its arguments in cobra_casadi.cli).
 """
 
-from .command import IDENTIFY_HELP, add_identify_arguments, main_identify
+from .command import main_identify
 from .fit import held_out_rms, identification_settings, identify, identify_slopes
 from .runs import closed_runs, excitation, twin_runs
 
 __all__ = [
-    "IDENTIFY_HELP",
-    "add_identify_arguments",
     "closed_runs",
     "excitation",
     "held_out_rms",

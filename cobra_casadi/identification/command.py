@@ -1,8 +1,8 @@
 """``cobra identify`` (``make identify``): identify the ring model per slope and write
 generated/ring_patch.json.
 
-main_identify(args)             the command (exit status 2 on bad input, naming the bound).
-add_identify_arguments(parser)  its arguments; IDENTIFY_HELP its description.
+main_identify(args)   the command (its arguments in cobra_casadi.cli; exit status 2 on bad
+                      input, naming the bound).
 """
 
 from __future__ import annotations
@@ -14,37 +14,6 @@ from cobra_build import generated_dir
 
 from ..control.patch import PATCH_FILE, SLOPE_OFFSETS_DEG
 from .fit import identify_slopes
-
-#: ``cobra identify``'s one-line description
-IDENTIFY_HELP = "identify the ring prediction model's patch correction from twin runs"
-
-
-def add_identify_arguments(parser) -> None:
-    """``cobra identify``'s arguments (cli.build_parser)."""
-    parser.add_argument("scenario", nargs="?", default="paper_no_input")
-    parser.add_argument(
-        "--out", default=None, help=f"the model file (default: generated/{PATCH_FILE})"
-    )
-    parser.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
-    parser.add_argument(
-        "--task-runs", type=int, default=24, help="runs of 6 s from the scenario's start"
-    )
-    parser.add_argument(
-        "--closed-runs",
-        type=int,
-        default=16,
-        help="closed loops of 6 s steered on the first fit, then fitted again on all (0: the "
-        "first fit alone)",
-    )
-    parser.add_argument(
-        "--slopes",
-        type=float,
-        nargs="+",
-        default=None,
-        metavar="DEG",
-        help="one model per slope (deg; default: the scenario's and 5 deg either side)",
-    )
-    parser.add_argument("--quiet", action="store_true")
 
 
 def main_identify(args) -> int:
