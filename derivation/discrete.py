@@ -264,9 +264,9 @@ DISCRETE_DOC = (
 
 def build_functions(semi_axis, windows, pybullet_windows, fn):
     """{name: (Function, doc)}: contact_law, lattice_inertia and, for every window W,
-    twin_rhs_w<W>, twin_outputs_w<W>; ring_contact_step_w<W> for the first ``pybullet_windows``
-    and ring_contact_step_box8_w<W> for the second.  ``fn`` is codegen's Function builder
-    (named inputs and outputs, docstring with order and units)."""
+    twin_rhs_w<W>, twin_outputs_w<W>, twin_power_w<W>; ring_contact_step_w<W> for the first
+    ``pybullet_windows`` and ring_contact_step_box8_w<W> for the second.  ``fn`` is codegen's
+    Function builder (named inputs and outputs, docstring with order and units)."""
     radius = _radius_functions()
     out = {}
     d, ddot, vt, law = ca.SX.sym("d"), ca.SX.sym("ddot"), ca.SX.sym("v_t", 2), ca.SX.sym("law", 5)
@@ -365,6 +365,28 @@ def build_functions(semi_axis, windows, pybullet_windows, fn):
             ],
             "Twin outputs: angles and rates, CoM, shape, inertia in G, the lowest point of the "
             "spheres, the patch.",
+        )
+        material = sum((ca.dot(f, v) for f, (_, v) in zip(forces, slots)), 0)
+        friction = sum((f[0] * v[0] + f[1] * v[1] for f, (_, v) in zip(forces, slots)), 0)
+        rigid = sum(
+            (ca.dot(f, ring.v + ca.cross(ring.omega, p - ring.p)) for f, p in zip(forces, points)),
+            0,
+        )
+        out[f"twin_power_w{W}"] = fn(
+            f"twin_power_w{W}",
+            common,
+            [
+                ("material", material, "sum F_i . v_i on the elements' material points (W)"),
+                ("friction", friction, "its tangential part, sum F_t . v_t (W)"),
+                (
+                    "rigid",
+                    rigid,
+                    "sum F_i . (v + omega x (r_i - p)): on the rigid-body motion alone (W)",
+                ),
+            ],
+            "The ground's power on the twin: its element forces' on their material points, "
+            "the friction's part of it, and theirs on the ring's rigid-body motion (the rest "
+            "goes into the elements' radial flow, which the actuators absorb).",
         )
         if W in windows[:pybullet_windows]:
             out[f"ring_contact_step_w{W}"] = fn(

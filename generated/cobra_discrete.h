@@ -71,6 +71,24 @@ int twin_outputs_w8_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define twin_outputs_w8_SZ_RES 1
 #define twin_outputs_w8_SZ_IW 0
 #define twin_outputs_w8_SZ_W 0
+int twin_power_w8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twin_power_w8_checkout(void);
+void twin_power_w8_release(int mem);
+void twin_power_w8_incref(void);
+void twin_power_w8_decref(void);
+casadi_int twin_power_w8_n_in(void);
+casadi_int twin_power_w8_n_out(void);
+casadi_real twin_power_w8_default_in(casadi_int i);
+const char* twin_power_w8_name_in(casadi_int i);
+const char* twin_power_w8_name_out(casadi_int i);
+const casadi_int* twin_power_w8_sparsity_in(casadi_int i);
+const casadi_int* twin_power_w8_sparsity_out(casadi_int i);
+int twin_power_w8_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twin_power_w8_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twin_power_w8_SZ_ARG 4
+#define twin_power_w8_SZ_RES 3
+#define twin_power_w8_SZ_IW 0
+#define twin_power_w8_SZ_W 0
 int ring_contact_step_w8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ring_contact_step_w8_checkout(void);
 void ring_contact_step_w8_release(int mem);
@@ -143,6 +161,24 @@ int twin_outputs_w12_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define twin_outputs_w12_SZ_RES 1
 #define twin_outputs_w12_SZ_IW 0
 #define twin_outputs_w12_SZ_W 0
+int twin_power_w12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twin_power_w12_checkout(void);
+void twin_power_w12_release(int mem);
+void twin_power_w12_incref(void);
+void twin_power_w12_decref(void);
+casadi_int twin_power_w12_n_in(void);
+casadi_int twin_power_w12_n_out(void);
+casadi_real twin_power_w12_default_in(casadi_int i);
+const char* twin_power_w12_name_in(casadi_int i);
+const char* twin_power_w12_name_out(casadi_int i);
+const casadi_int* twin_power_w12_sparsity_in(casadi_int i);
+const casadi_int* twin_power_w12_sparsity_out(casadi_int i);
+int twin_power_w12_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twin_power_w12_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twin_power_w12_SZ_ARG 4
+#define twin_power_w12_SZ_RES 3
+#define twin_power_w12_SZ_IW 0
+#define twin_power_w12_SZ_W 0
 int ring_contact_step_w12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ring_contact_step_w12_checkout(void);
 void ring_contact_step_w12_release(int mem);
@@ -161,6 +197,24 @@ int ring_contact_step_w12_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define ring_contact_step_w12_SZ_RES 2
 #define ring_contact_step_w12_SZ_IW 0
 #define ring_contact_step_w12_SZ_W 0
+int twin_power_w24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twin_power_w24_checkout(void);
+void twin_power_w24_release(int mem);
+void twin_power_w24_incref(void);
+void twin_power_w24_decref(void);
+casadi_int twin_power_w24_n_in(void);
+casadi_int twin_power_w24_n_out(void);
+casadi_real twin_power_w24_default_in(casadi_int i);
+const char* twin_power_w24_name_in(casadi_int i);
+const char* twin_power_w24_name_out(casadi_int i);
+const casadi_int* twin_power_w24_sparsity_in(casadi_int i);
+const casadi_int* twin_power_w24_sparsity_out(casadi_int i);
+int twin_power_w24_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twin_power_w24_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twin_power_w24_SZ_ARG 4
+#define twin_power_w24_SZ_RES 3
+#define twin_power_w24_SZ_IW 0
+#define twin_power_w24_SZ_W 0
 int ring_contact_step_w24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ring_contact_step_w24_checkout(void);
 void ring_contact_step_w24_release(int mem);
@@ -179,6 +233,24 @@ int ring_contact_step_w24_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define ring_contact_step_w24_SZ_RES 2
 #define ring_contact_step_w24_SZ_IW 0
 #define ring_contact_step_w24_SZ_W 0
+int twin_power_w48(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int twin_power_w48_checkout(void);
+void twin_power_w48_release(int mem);
+void twin_power_w48_incref(void);
+void twin_power_w48_decref(void);
+casadi_int twin_power_w48_n_in(void);
+casadi_int twin_power_w48_n_out(void);
+casadi_real twin_power_w48_default_in(casadi_int i);
+const char* twin_power_w48_name_in(casadi_int i);
+const char* twin_power_w48_name_out(casadi_int i);
+const casadi_int* twin_power_w48_sparsity_in(casadi_int i);
+const casadi_int* twin_power_w48_sparsity_out(casadi_int i);
+int twin_power_w48_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int twin_power_w48_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define twin_power_w48_SZ_ARG 4
+#define twin_power_w48_SZ_RES 3
+#define twin_power_w48_SZ_IW 0
+#define twin_power_w48_SZ_W 0
 int ring_contact_step_box8_w12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int ring_contact_step_box8_w12_checkout(void);
 void ring_contact_step_box8_w12_release(int mem);

@@ -5,7 +5,6 @@ its command line."""
 
 import math
 
-import casadi as ca
 import numpy as np
 import pytest
 from paper import paper
@@ -13,6 +12,7 @@ from paper import paper
 from cobra_casadi.cli import main
 from cobra_casadi.output import read_csv
 from cobra_casadi.simulate import simulate
+from cobra_sim.power import patch_ground_power, twin_ground_power
 from cobra_sim.ring import simulate_discrete
 
 #: the patch model is compared with the ring's continuum limit, the 'angle' mass model
@@ -112,42 +112,6 @@ def test_it_follows_the_converged_ring(updates, heading_bound):
     assert -1.0 < float(np.mean(patch["couple_rolling"][t > 0.2])) < -0.1
 
 
-def _twin_ground_power(scenario, dt=1e-3):
-    """The power (W) the twin's element forces do on its rigid-body motion, sum F_i . (v + omega
-    x arm_i), every dt, from the twin's own slot kinematics and contact law.  Their power on the
-    elements' radial flow goes to the actuators, not into the rolling."""
-    from cobra_casadi.model import load_model
-    from cobra_derivation import discrete
-    from cobra_sim.contact import discrete_vector
-    from cobra_sim.twin import TwinRing, _integrator
-
-    ring = TwinRing(scenario)
-    x, shape = ca.SX.sym("x", 12), ca.SX.sym("shape", 2)
-    params, disc = ca.SX.sym("params", 4), ca.SX.sym("discrete", 8)
-    semi = load_model().sx("semi_axis_a")
-    kin = discrete._Ring(
-        x, shape[0], shape[1], params, disc, lambda b, p: semi(b, p), discrete._radius_functions()
-    )
-    power = 0
-    for j in range(-ring.window, ring.window + 1):
-        point, velocity = kin.slot(j)
-        force = discrete._element_force(point, velocity, kin.law)
-        power += ca.dot(force, kin.v + ca.cross(kin.omega, point - kin.p))
-    power = ca.Function("ground_power", [x, shape, params, disc], [power])
-    n = int(round(scenario.run.duration / dt))
-    sig = np.array(scenario.signal_vector())
-    F = _integrator("power", ring.rhs, "signal", np.arange(1, n + 1) / n, 1e-5, 1e-7)
-    p = np.concatenate([sig, ring.params, ring.discrete, [0.0, scenario.run.duration]])
-    X = np.array(F(x0=np.concatenate([ring.x, np.zeros(3)]), p=p)["xf"])[:12]
-    t = np.arange(1, n + 1) * dt
-    b, db, _ = (
-        np.array(v).ravel()
-        for v in load_model().mapped("shape_signal", n)(t[None, :], np.repeat(sig[:, None], n, 1))
-    )
-    values = power.map(n)(X, np.vstack([b, db]), ring.params, discrete_vector(scenario))
-    return t, np.array(values).ravel()
-
-
 @pytest.mark.slow
 def test_the_patch_takes_the_power_the_twins_elements_take():
     """The ground's power on the rolling ring.  Patch model: its couple's, C . omega_G with
@@ -155,23 +119,15 @@ def test_the_patch_takes_the_power_the_twins_elements_take():
     point, which moves with the shape change (v + omega x r_c = db e_2).  Twin: its element
     forces' on the rigid-body motion.  On the paper run every 0.5 s window agrees, through the
     shape impulse at 1.5-2 s, where F . db e_2 makes the power positive; measured over 0.5-4 s:
-    -10.47 W (twin) against -10.60 W, 99 % of it rolling resistance (docs/model.md)."""
+    -10.46 W (twin) against -10.60 W, 99 % of it rolling resistance (docs/model.md)."""
     scenario = paper(**ANGLE)
-    t, twin_power = _twin_ground_power(scenario)
+    twin = twin_ground_power(scenario)
+    t, twin_power = twin["t"], twin["rigid"]
     patch = simulate(scenario, "patch")
-    theta, psi = np.asarray(patch["theta"]), np.asarray(patch["psi"])
-    omega = np.vstack(
-        [
-            patch["dtheta"],
-            patch["dpsi"] * np.sin(theta),
-            patch["dpsi"] * np.cos(theta) + patch["dphi"],
-        ]
-    )
-    couple = np.vstack([patch[f"couple_{k}"] for k in ("tilt", "pivot", "rolling")])
-    force = np.vstack([patch[k] for k in ("friction_x", "friction_y", "normal_force")])
-    e_2 = np.vstack([-np.sin(psi) * np.cos(theta), np.cos(psi) * np.cos(theta), np.sin(theta)])
-    flow = np.sum(force * e_2, axis=0) * np.asarray(patch["db"])
-    patch_power = np.sum(couple * omega, axis=0) + flow
+    power = patch_ground_power(patch)
+    flow, patch_power = power["flow"], power["total"]
+    theta = np.asarray(patch["theta"])
+    spin_rate = patch["dpsi"] * np.cos(theta) + patch["dphi"]  # omega_G's third component
     tp = np.asarray(patch["t"])
     for start in np.arange(0.0, 4.0, 0.5):
         twin_mean = float(np.mean(twin_power[(t >= start) & (t < start + 0.5)]))
@@ -182,7 +138,7 @@ def test_the_patch_takes_the_power_the_twins_elements_take():
     twin_mean = float(np.mean(twin_power[t >= 0.5]))
     assert -15.0 < twin_mean < -5.0  # dissipating, at the rolling resistance's size
     assert float(np.mean(patch_power[tp >= 0.5])) == pytest.approx(twin_mean, rel=0.03)
-    rolling = float(np.mean((couple[2] * omega[2])[tp >= 0.5]))
+    rolling = float(np.mean((patch["couple_rolling"] * spin_rate)[tp >= 0.5]))
     assert rolling == pytest.approx(twin_mean, rel=0.05)
 
 
