@@ -36,7 +36,8 @@ PIECE_POINTS = 5
 #: relative from the start above on every ground of the validity maps.
 NEWTON_STEPS = 12
 #: Newton steps of the sink and of the slip in the patch couple's later passes, from the
-#: previous pass's (the load moves by ~1e-2 relative between passes): 3 reach 1e-12.
+#: previous pass's: after a 2 % move of the demand, 3 leave at most 4e-5 N of the friction
+#: (quadratic convergence; tests/test_bed.py), and the passes move it by less.
 REFINE_STEPS = 3
 
 BED_INPUTS = (
