@@ -99,8 +99,8 @@ def _friction_nodes(slip, coef, r, vc):
     parabola, along which |v| has at most two local minima, one on either side of the vertex:
     the span is cut there, and on each side ξ0 is found (samples, then Gauss–Newton), the side
     cut at ξ0 ± Δ (the viscous core, |v| < v_c, where the law is polynomial) and graded
-    towards it by ξ = ξ0 + ℓ sinh t, which makes ∫ v/|v| of a linear field a polynomial in t
-    (ℓ = max(|v(ξ0)|, v_c)/|v'(ξ0)|)."""
+    towards it by ξ = ξ0 + ℓ sinh t (ℓ = max(|v(ξ0)|, v_c)/|v'(ξ0)|): for a linear field
+    |v| = |v(ξ0)| cosh t, so dξ/|v| = dt/|v'| and the integrand is smooth in t."""
 
     def v(xi):
         val, sl = _polyval(coef, xi)
