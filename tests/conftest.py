@@ -41,3 +41,24 @@ def compile_cache(tmp_path_factory):
         del os.environ["COBRA_CACHE_DIR"]
     else:
         os.environ["COBRA_CACHE_DIR"] = old
+
+
+@pytest.fixture(autouse=True)
+def _pybullet_is_marked(request, monkeypatch):
+    """A test that builds a PyBullet ring in this process carries ``@pytest.mark.pybullet``, so
+    that ``-m "not pybullet"`` leaves out exactly the tests that need it; one that builds a ring
+    without the marker fails here.  (Rings built in worker processes, by ``cobra validate`` or a
+    sweep, are marked by hand.)"""
+    from cobra_sim import ring
+
+    built = []
+    original = ring.DiscreteRing.__init__
+
+    def init(self, *args, **kwargs):
+        built.append(True)
+        original(self, *args, **kwargs)
+
+    monkeypatch.setattr(ring.DiscreteRing, "__init__", init)
+    yield
+    if built and request.node.get_closest_marker("pybullet") is None:
+        pytest.fail("built a PyBullet ring (cobra_sim.ring.DiscreteRing): mark it pybullet")

@@ -35,7 +35,10 @@ def scenario(**updates) -> Scenario:
     return Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml").with_updates(updates)
 
 
-@pytest.mark.parametrize("label", list(PLANTS))
+@pytest.mark.parametrize(
+    "label",
+    [pytest.param(k, marks=pytest.mark.pybullet) if k == "pybullet ring" else k for k in PLANTS],
+)
 def test_every_plant_keeps_the_plant_protocol(label):
     name, updates = PLANTS[label]
     sc = scenario(**updates)

@@ -114,6 +114,7 @@ def test_zxz_euler_angles_and_rates_round_trip():
 
 
 # --- the ring ----------------------------------------------------------------------------------
+@pytest.mark.pybullet
 def test_initial_state_is_the_common_start_rolling_without_slip():
     """The hub starts in the twin's state (RingStart): angles and rates of the scenario, the
     lattice phase, the springs' height; the lowest sphere's material point at rest."""
@@ -147,6 +148,7 @@ def test_initial_state_is_the_common_start_rolling_without_slip():
         assert np.linalg.norm(v) < 1e-8 * sc.initial.spin_rate
 
 
+@pytest.mark.pybullet
 def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
     """b rises from 0.15 to 0.25 m within 0.3 s: tracking stays under 1 mm and the element
     positions give the inertia of the 'angle' mass model and the semi-axis b through the contact."""
@@ -174,6 +176,7 @@ def test_actuators_track_the_ellipse_fixed_in_the_gimbal_frame():
         assert b > 0.24  # the shape really changed
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_circle_rolls_straight_down_with_the_no_slip_acceleration():
     """g sin α / (1 + I3/(m r_c²)) with r_c = r + 1 cm, the radius where the spheres touch, on
@@ -199,6 +202,7 @@ def test_circle_rolls_straight_down_with_the_no_slip_acceleration():
     assert traj.contact_loss_time is None
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_normal_force_averages_the_weight_component_while_rolling_straight():
     """The paper's contact (1e4 N/m, 1e3 N s/m, w 1 mm, friction 5, v_c 1e-3 m/s)."""
@@ -213,6 +217,7 @@ def test_normal_force_averages_the_weight_component_while_rolling_straight():
     assert np.min(traj["window_clearance_mm"]) > 0
 
 
+@pytest.mark.pybullet
 def test_a_dropped_ring_is_flagged_as_lifted_off_and_falls_with_gravity():
     sc = paper(
         **{
@@ -239,6 +244,7 @@ def test_a_dropped_ring_is_flagged_as_lifted_off_and_falls_with_gravity():
     assert traj["lift_off"][-1] == 0.0 and traj["contacts"][-1] >= 1  # landed
 
 
+@pytest.mark.pybullet
 def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
     sc = paper(**{"discrete.elements": 24})
     shape = scenario_shape(sc)
@@ -259,6 +265,7 @@ def test_step_to_rounds_to_whole_steps_and_rejects_going_back():
         assert v == pytest.approx(roll, rel=0.03) and abs(x[7]) < 1e-4
 
 
+@pytest.mark.pybullet
 def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):
     sc_path = short_scenario(tmp_path, duration=0.1, elements=24)
     assert (
@@ -292,6 +299,7 @@ def test_simulate_discrete_and_the_cli_write_the_trajectory_columns(tmp_path):
         assert (tmp_path / "out" / png).stat().st_size > 1000
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_full_size_paper_run_stays_on_the_ground_and_its_first_second_is_the_twin_s():
     """The paper scenario on the default 150-element ring (what `make validate` runs) tracks the
@@ -326,6 +334,7 @@ def test_full_size_paper_run_stays_on_the_ground_and_its_first_second_is_the_twi
     )
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_pybullet_agrees_with_the_twin_with_b_held_near_a_circle():
     """b held at 0.25 m (a = 0.26 m), where the ring rolls on three to four elements: at
@@ -345,6 +354,7 @@ def test_pybullet_agrees_with_the_twin_with_b_held_near_a_circle():
     assert wobble == pytest.approx(damped, rel=0.2)
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_the_actuators_lose_the_shape_where_the_pointed_ends_need_more_than_max_force():
     """An element swinging round the pointed end of the ellipse moves on r(s) with
@@ -372,6 +382,7 @@ def test_the_actuators_lose_the_shape_where_the_pointed_ends_need_more_than_max_
     assert weak.stats["max_tracking_error_mm"] > 5.0
 
 
+@pytest.mark.pybullet
 def test_pybullets_own_contact_stays_for_comparison():
     sc = paper(**{"discrete.elements": 24, "discrete.contact": "pybullet", "run.duration": 0.1})
     traj = simulate_discrete(sc, progress=False)
@@ -382,6 +393,7 @@ def test_pybullets_own_contact_stays_for_comparison():
     )
 
 
+@pytest.mark.pybullet
 def test_box_elements_touch_with_their_corners_on_the_paper_law():
     sc = paper(**{"discrete.collision_shape": "box", "run.duration": 0.1})
     traj = simulate_discrete(sc, progress=False)

@@ -104,6 +104,7 @@ def test_references(tmp_path):
         parse_reference(str(f))
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_discrete_plant_loop_steers_the_pybullet_ring(scenario):
     """The controller on a coarse PyBullet ring (24 elements, 1 ms): it steers, against the same

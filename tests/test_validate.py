@@ -88,6 +88,7 @@ def test_one_engine_skips_only_the_other_rings_thresholds_and_still_catches_a_mi
         check_thresholds(metrics, {"a": pybullet})  # both rings ran: its metric must be there
 
 
+@pytest.mark.pybullet
 def test_validate_writes_the_report_and_exits_nonzero_naming_the_breach(tmp_path, capsys):
     pair = short_pair(tmp_path)
     strict = tmp_path / "strict.toml"
@@ -161,6 +162,7 @@ def test_validate_on_the_twin_alone_reports_the_pybullet_thresholds_as_not_run(t
     assert "not run" in (out / "REPORT.md").read_text()
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_the_runs_on_every_core_give_the_one_worker_metrics(tmp_path):
     """The runs are independent and deterministic: on a pool of two they give the metrics of

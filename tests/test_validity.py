@@ -353,6 +353,7 @@ def test_a_compare_grid_local_and_dask_give_identical_tables(tmp_path):
         assert s["tilt_diff_rms_deg"] > f["tilt_diff_rms_deg"]
 
 
+@pytest.mark.pybullet
 @pytest.mark.slow
 def test_a_pybullet_compare_point(tmp_path):
     sw = Sweep.from_dict(
