@@ -274,14 +274,9 @@ def _torus_without_couple(mass_model="angle"):
 
     from cobra_casadi.model import load_model
 
-    model = load_model()
-
-    def piece(name):  # finite differences, as simulate loads patch_ode
-        lib = model.libraries[model.manifest["functions"][name]["library"]]
-        return ca.external(name, str(lib), {"enable_fd": True, "fd_method": "central"})
-
-    posture, shape = piece(f"posture_{mass_model}"), piece("shape_signal")
-    torus_rhs = piece("torus_rhs")
+    model = load_model()  # finite differences, as simulate loads patch_ode
+    posture = model.fd_function(f"posture_{mass_model}")
+    shape, torus_rhs = model.fd_function("shape_signal"), model.fd_function("torus_rhs")
     t, x, sig = ca.MX.sym("t"), ca.MX.sym("x", 8), ca.MX.sym("signal", 5)
     params, disc = ca.MX.sym("params", 4), ca.MX.sym("discrete", 8)
     b, db, ddb = shape(t, sig)

@@ -5,6 +5,7 @@ Public entry points
 load_model()          the cached ``Model`` of generated/ (compiled where a C compiler exists).
 Model.function(name)  a ``casadi.Function`` of the derivation (compiled, or SX fallback).
 Model.sx(name)        the same Function as SX (for ``expand=True`` solvers and AD).
+Model.fd_function(name)  the compiled Function with finite-difference derivatives (CVODES).
 Model.doc(name)       its docstring: order and units of every input and output.
 Model.mapped(name, n) the compiled Function mapped over n columns (cached).
 check_shape(), check_physical(), check_params(), check_finite()   the input checks every
@@ -135,6 +136,17 @@ class Model:
             else:
                 self._functions[name] = self.sx(name)
         return self._functions[name]
+
+    def fd_function(self, name: str) -> ca.Function:
+        """``function(name)`` with finite-difference derivatives: CVODES asks for a Jacobian
+        when it builds an integrator, and the patch model's compiled pieces have none (their
+        nested Newton solves, differentiated, compiled for minutes).  SX where nothing is
+        compiled."""
+        if not self.compiled:
+            return self.sx(name)
+        self.function(name)  # the KeyError for an unknown name
+        lib = self.libraries[self.manifest["functions"][name]["library"]]
+        return ca.external(name, str(lib), {"enable_fd": True, "fd_method": "central"})
 
     # --- checked, convenient entry points ---------------------------------------------------
     def semi_axis_a(self, b: float, perimeter: float) -> tuple[float, float]:

@@ -124,12 +124,7 @@ def _patch_ode(mass_model: str) -> ca.Function:
     """The compiled patch_ode with finite-difference derivatives for CVODES' Newton iterations:
     its compiled Jacobian (the nested Newton solves of the patch, differentiated) took over six
     minutes to compile."""
-    model = load_model()
-    name = f"patch_ode_{mass_model}"
-    if not model.compiled:
-        return model.sx(name)
-    lib = model.libraries[model.manifest["functions"][name]["library"]]
-    return ca.external(name, str(lib), {"enable_fd": True, "fd_method": "central"})
+    return load_model().fd_function(f"patch_ode_{mass_model}")
 
 
 def integrator(

@@ -40,9 +40,7 @@ ROWS = {
 def piece(name):
     """A compiled Function with finite differences, as simulate loads patch_ode (CVODES asks
     for a Jacobian when it builds the integrator, though functional iteration never uses it)."""
-    model = load_model()
-    lib = model.libraries[model.manifest["functions"][name]["library"]]
-    return ca.external(name, str(lib), {"enable_fd": True, "fd_method": "central"})
+    return load_model().fd_function(name)
 
 
 def patch_ode(terms, mass_model="angle"):
