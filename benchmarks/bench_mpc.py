@@ -27,6 +27,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 import sys
 import time
@@ -353,12 +355,17 @@ def bench_envelope(duration=6.0):
 GOAL_RING_RATIO, GOAL_RING_MEDIAN_MS, GOAL_RING_P99_MS = 1.5, 5.0, 15.0
 
 
-def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "step:-10")):
-    """Issue 15 on the converged discrete ring (``engine``, the paper's contact law, defaults:
-    the ring prediction model): per reference the closed loop, the uncontrolled ring and the
-    cascade plant's closed loop, the goal RMS <= 1.5 x cascade, contact (min 10 ms-mean N,
-    lift-off samples, |tilt|), and the solve time (one BLAS thread) against 5 ms median /
-    15 ms p99."""
+def bench_ring(
+    duration=6.0,
+    engine="twin",
+    references=("hold", "step:+10", "step:-10"),
+    predictions=("ring", "patch"),
+):
+    """Issue 15 on the converged discrete ring (``engine``, the paper's contact law), with each
+    of ``predictions`` (the fitted ring model, the derived patch model; issue 39): per reference
+    the closed loop, the uncontrolled ring and the cascade plant's closed loop, the goal RMS <=
+    1.5 x cascade, contact (min 10 ms-mean N, lift-off samples, |tilt|), and the solve time
+    (one BLAS thread) against 5 ms median / 15 ms p99."""
     from cobra_casadi.control import goal_task
     from cobra_casadi.experiments import run_closed_loop
     from cobra_casadi.experiments.robustness import fell
@@ -369,11 +376,15 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
         "the uncontrolled ring, the cascade plant's closed loop"
     )
     out = {}
-    for reference in references:
-        ring = run_closed_loop(sc, reference, "discrete", duration=duration, progress=False)
-        cascade = run_closed_loop(
-            sc, reference, duration=duration, progress=False, uncontrolled=False
+    for reference, prediction in itertools.product(references, predictions):
+        settings = dataclasses.replace(sc.mpc, prediction=prediction)
+        ring = run_closed_loop(
+            sc, reference, "discrete", settings, duration=duration, progress=False
         )
+        if prediction == predictions[0]:
+            cascade = run_closed_loop(
+                sc, reference, duration=duration, progress=False, uncontrolled=False
+            )
         r, c = ring.summary, cascade.summary
         a, b = r["rms_heading_error_after_2s_deg"], c["rms_heading_error_after_2s_deg"]
         free = r["uncontrolled"]["rms_heading_error_after_2s_deg"]
@@ -382,13 +393,14 @@ def bench_ring(duration=6.0, engine="twin", references=("hold", "step:+10", "ste
         sustained = r["sustained_lift_off_s"]
         contact_ok = r["min_normal_force_N"] >= r["n_min_N"] and sustained is None
         down = fell(r)
-        out[reference] = (a, b, free, sm["median"], sm["p99"])
+        out[reference, prediction] = (a, b, free, sm["median"], sm["p99"])
 
         def verdict(ok):
             return "met" if ok else "NOT met"
 
         print(
-            f"  {reference:<9} ring {a:6.2f} deg (uncontrolled {free:6.2f}), cascade {b:6.2f}: "
+            f"  {reference:<9} {prediction:<6} {a:6.2f} deg (uncontrolled {free:6.2f}), "
+            f"cascade {b:6.2f}: "
             f"ratio {a / b:.2f} (goal <= {GOAL_RING_RATIO}: {verdict(a <= GOAL_RING_RATIO * b)})"
         )
         print(

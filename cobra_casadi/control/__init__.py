@@ -12,6 +12,8 @@ reference    Reference, parse_reference.
 plants       the Plant protocol, CascadePlant, DiscretePlant (PyBullet or the twin), make_plant.
 patch        the ring prediction model: the contact patch's correction, read from the file that
              cobra_casadi.identification fits (``cobra identify``); so not imported here.
+couple       PatchCouple: the derived patch model's couple, linearised along the plan for the
+             "patch" prediction model (no identification).
 
 The public names are importable from here: ``from cobra_casadi.control import HeadingOCP``.
 What runs the controller (the closed loop, its report, robustness, reach, the whole-run
@@ -20,6 +22,7 @@ nor the identification.
 """
 
 from .controller import Controller, StepInfo
+from .couple import PatchCouple
 from .estimator import DisturbanceObserver
 from .model import NU, NZ, Z_NAMES, z_from_x
 from .ocp import HeadingOCP
@@ -40,6 +43,7 @@ __all__ = [
     "HeadingOCP",
     "MPCSettings",
     "NLPSolver",
+    "PatchCouple",
     "Plant",
     "RTISolver",
     "Reference",

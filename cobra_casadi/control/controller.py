@@ -20,7 +20,7 @@ import numpy as np
 from .estimator import DisturbanceObserver
 from .model import ND
 from .ocp import HeadingOCP
-from .settings import FALLBACK_U_MAX, INIT_MAX_ITER
+from .settings import FALLBACK_U_MAX, INIT_MAX_ITER, INIT_RELINEARISE
 from .solvers import NLPSolver, SolveResult, SolverStatus, make_solver
 
 
@@ -65,6 +65,9 @@ class Controller:
         self.governed = False
         self.observer = DisturbanceObserver(ocp)
         self.u_applied = None
+        #: the stage couples of the last solve's p (N × NL; "patch" prediction only)
+        self.couples = None
+        self._cycle = 0
 
     @property
     def solver_name(self) -> str:
@@ -77,7 +80,9 @@ class Controller:
     def params(self, z, t: float, reference) -> np.ndarray:
         """p of the OCP: z, the horizon's reference (rad) clipped to the current heading ±
         ref_window_deg (the reference governor; ``governed`` says whether it clipped), which of
-        its nodes count (settings.track_from_s) and the observer's disturbance estimate d."""
+        its nodes count (settings.track_from_s), the observer's disturbance estimate d and,
+        with the "patch" prediction, the stage couples linearised along the guess ``w`` with
+        its first node at z (``couples``)."""
         refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
         self.ref_end = float(refs[-1])
         window = math.radians(self.ocp.settings.ref_window_deg)
@@ -88,7 +93,34 @@ class Controller:
             refs = clipped
         else:
             self.governed = False
-        return self.ocp.params_vector(z, refs, self.ocp.counts(t), self.observer.d)
+        if self.ocp.nl:
+            Z, U = self.ocp.split(self.w)
+            Z[0] = z
+            stages = self._stale_stages()
+            d = self.observer.d
+            if stages is None:
+                self.couples = self.ocp.stage_couples_of(Z, U, d)
+            else:
+                self.couples[stages] = self.ocp.stage_couples_of(Z, U, d, stages)
+        return self.ocp.params_vector(z, refs, self.ocp.counts(t), self.observer.d, self.couples)
+
+    def _stale_stages(self):
+        """The stages whose couple this step re-linearises (None: all).  With
+        settings.patch_refresh = n > 0 and couples kept from the last step (shifted by one
+        stage): the first n // 2 stages (the plan's start moves to the measured state), the
+        new last stage and a window of the rest cycling through the horizon."""
+        n, last = self.ocp.settings.patch_refresh, self.ocp.N - 1
+        if self.couples is None or n <= 0 or n > last:
+            return None
+        head = max(n // 2, 1)
+        rest = np.arange(head, last)
+        window = max(n - head - 1, 0)
+        if len(rest) == 0 or window == 0:
+            return np.r_[np.arange(head), last]
+        start = self._cycle % len(rest)
+        self._cycle += window
+        cycled = np.take(rest, start + np.arange(window), mode="wrap")
+        return np.unique(np.r_[np.arange(head), cycled, last])
 
     def reset(self, z0, t0: float = 0.0, reference=None, slope: float | None = None):
         """Start from a rollout of the model (b̈ = 0) and, given the reference, solve the OCP to
@@ -101,6 +133,7 @@ class Controller:
         self.solver.reset()
         self.observer.reset(slope)
         self.u_applied = None
+        self.couples, self._cycle = None, 0
         self.failures = 0
         self.init = {
             "solve_ms": 0.0,
@@ -117,6 +150,12 @@ class Controller:
         else:  # full steps from a rollout diverge: converge with IPOPT once
             init = NLPSolver(self.ocp, "ipopt", max_iter=INIT_MAX_ITER)
         result = init.solve(self.w, p)
+        # the patch prediction: the couples of the rollout, then of each solution in turn
+        for _ in range(INIT_RELINEARISE if self.ocp.nl and result.ok else 0):
+            self.w, self.couples = result.iterate, None
+            result = init.solve(self.w, self.params(z0, t0, reference))
+            if not result.ok:
+                break
         self.init.update(
             solve_ms=(time.perf_counter() - t) * 1e3,
             iterations=result.info.get("iter"),
@@ -136,6 +175,8 @@ class Controller:
             z_new = zN.copy()
         U2 = np.vstack([U[1:], u_last])
         Z2 = np.vstack([Z[1:], z_new])
+        if self.couples is not None:  # stage k + 1's couple is stage k's next step
+            self.couples = np.vstack([self.couples[1:], self.couples[-1:]])
         w2 = ocp.join(Z2, U2)
         if not np.all(np.isfinite(w2)):
             return None  # reinitialise from a rollout next step
@@ -163,7 +204,8 @@ class Controller:
         planned_u = planned_u if math.isfinite(planned_u) else 0.0
         # the jerk bound's last input: b̈ = 0 before the first interval (the shape starts at rest)
         last = 0.0 if self.u_applied is None else self.u_applied
-        u = ocp.safety.safe_input(z, planned_u, last)
+        first = None if self.couples is None else self.couples[0]
+        u = ocp.safety.safe_input(z, planned_u, last, first)
         self.u_applied = u
         # measurement to applied input: the solve and the safety filter (what follows prepares
         # the next step, after the input is out)

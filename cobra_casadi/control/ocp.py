@@ -30,6 +30,7 @@ import numpy as np
 
 from ..model import load_model
 from ..scenario import Scenario
+from .couple import NL, PatchCouple, affine_couple
 from .model import ND, NU, NZ, X_OF_Z, PostureFit, full_x, rk4
 from .safety import SafetyFilter
 from .settings import (
@@ -86,11 +87,37 @@ class HeadingOCP:
             from .patch import RingPatch
 
             self.patch = patch if patch is not None else RingPatch.load(s.patch_file or None)
+        # the patch model's couple enters as stage parameters l (cobra_casadi.control.couple):
+        # c0 + J ξ, linearised along the plan by the controller before each solve
+        self.nl = NL if self.prediction == "patch" else 0
+        if self.nl and (s.disturbance_tau_s > 0 or s.slope_tau_s > 0):
+            raise ValueError(
+                f"mpc.disturbance_tau_s = {s.disturbance_tau_s}, mpc.slope_tau_s = "
+                f"{s.slope_tau_s}: the estimators are not available with prediction = 'patch' "
+                "(both must be 0)"
+            )
+        l = ca.SX.sym("l", self.nl)
+        extra, extra_names = ([l], ["l"]) if self.nl else ([], [])
+        self.couple = None
+        if self.nl:
+            self.couple = PatchCouple(self.mass_model, scenario.discrete.vector)
+            torus, torus_force = model.sx("torus_rhs"), model.sx("torus_contact_force")
+            sphere = scenario.discrete.sphere_radius
+
+        def contact_at(zz, yy, params, ll=l):
+            """The contact force [Fx, Fy, N] (N) at zz under b̈ = u[0] on [m, P, g, α] (with
+            "patch": on the stage couple ll)."""
+            if self.nl:
+                return torus_force(full_x(zz), yy, u[0], affine_couple(ll, zz, u), params, sphere)
+            return self.contact(full_x(zz), yy, u[0], params)
 
         def cascade_zdot(params):
-            """ż of the cascade model on [m, P, g, α]: the generated tumbling right-hand side
-            and the shape's double integrator."""
-            xdot = self.tumbling(full_x(z), y, params)
+            """ż of the cascade model on [m, P, g, α] (with "patch": of the torus with the stage's
+            couple): the generated tumbling right-hand side and the shape's double integrator."""
+            if self.nl:
+                xdot = torus(full_x(z), y, u[0], affine_couple(l, z, u), params, sphere)
+            else:
+                xdot = self.tumbling(full_x(z), y, params)
             return ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
 
         def model_zdot(zdot_cascade, params=None):
@@ -101,9 +128,11 @@ class HeadingOCP:
             return zdot_cascade + self.patch.correction(self, z, u, params)
 
         zdot = cascade_zdot(self.params)
-        self.rhs_cascade = ca.Function("rhs_cascade", [z, u], [zdot], ["z", "u"], ["zdot"])
+        self.rhs_cascade = ca.Function(
+            "rhs_cascade", [z, u, *extra], [zdot], ["z", "u", *extra_names], ["zdot"]
+        )
         zdot = model_zdot(zdot)
-        self.rhs = ca.Function("rhs", [z, u], [zdot], ["z", "u"], ["zdot"])
+        self.rhs = ca.Function("rhs", [z, u, *extra], [zdot], ["z", "u", *extra_names], ["zdot"])
         # the estimator's d (cobra_casadi.control.estimator), parameters held constant over the
         # horizon: the model's errors in (θ̈, ψ̈, φ̈) (rad/s², zero unless
         # settings.disturbance_tau_s > 0) and in its slope (rad: with the slope read before the
@@ -116,20 +145,28 @@ class HeadingOCP:
             params_d = ca.vertcat(mass, perimeter, gravity, slope + d[3])
             zdot_d = model_zdot(cascade_zdot(params_d), params_d)
         rhs_d = ca.Function(
-            "rhs_d", [z, u, d], [zdot_d + ca.vertcat(0, 0, d[:3], 0, 0)], ["z", "u", "d"], ["zdot"]
+            "rhs_d",
+            [z, u, d, *extra],
+            [zdot_d + ca.vertcat(0, 0, d[:3], 0, 0)],
+            ["z", "u", "d", *extra_names],
+            ["zdot"],
         )
         ddb, slack = u[0], u[1]
-        force = self.contact(full_x(z), y, ddb, self.params)
+        force = contact_at(z, y, self.params)
+        if self.nl:  # the safety filter's contact force (the others use the generated one)
+            self.contact_force = ca.Function(
+                "contact_force", [z, u, l], [force], ["z", "u", "l"], ["force"]
+            )
         # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²), on the scenario's slope
         self.outputs = ca.Function(
             "outputs",
-            [z, u],
+            [z, u, *extra],
             [
                 ca.vertcat(
                     z[1] - math.pi, z[0] - math.pi / 2, force[2], force[0] ** 2 + force[1] ** 2
                 )
             ],
-            ["z", "u"],
+            ["z", "u", *extra_names],
             ["out"],
         )
         h = self.dt / s.rk_steps
@@ -142,10 +179,12 @@ class HeadingOCP:
                 zj = rk4(rhs, zj, u, h)
             return zj, starts
 
-        zk, inner_k = interval(self.rhs)
-        zd, inner_d = interval(lambda zz, uu: rhs_d(zz, uu, d))
-        self.step = ca.Function("step", [z, u], [zk], ["z", "u"], ["z_next"])
-        self.step_d = ca.Function("step_d", [z, u, d], [zd], ["z", "u", "d"], ["z_next"])
+        zk, inner_k = interval(lambda zz, uu: self.rhs(zz, uu, *extra))
+        zd, inner_d = interval(lambda zz, uu: rhs_d(zz, uu, d, *extra))
+        self.step = ca.Function("step", [z, u, *extra], [zk], ["z", "u", *extra_names], ["z_next"])
+        self.step_d = ca.Function(
+            "step_d", [z, u, d, *extra], [zd], ["z", "u", "d", *extra_names], ["z_next"]
+        )
         # without d (no estimator, the slope not read) the OCP's steps are the plain ones (d an
         # unused input): the same expression graph, so the same rounding, as before d existed
         self.observed = observed = s.disturbance_tau_s > 0 or self.slope_in_d
@@ -171,10 +210,9 @@ class HeadingOCP:
         every = s.rk_steps // s.path_checks
         # the path rows on the model's slope (the read or estimated one when it is in d)
         if self.slope_in_d:
-            force = self.contact(full_x(z), y, ddb, params_d)
+            force = contact_at(z, y, params_d)
         normal = [force[2]] + [
-            self.contact(full_x(zj), post(zj[5], zj[6]), ddb, params_d)[2]
-            for zj in inner[every::every]
+            contact_at(zj, post(zj[5], zj[6]), params_d)[2] for zj in inner[every::every]
         ]
         b_lo, b_hi = self.band
         b, db = z[5], z[6]
@@ -193,10 +231,14 @@ class HeadingOCP:
             + slack
         )
         rows_0 = ca.substitute(rows, d, ca.DM.zeros(ND)) if observed else rows
-        self.path = ca.Function("path", [z, u], [rows_0], ["z", "u"], ["h"])
+        self.path = ca.Function("path", [z, u, *extra], [rows_0], ["z", "u", *extra_names], ["h"])
         # one Function for both, so that the RK stages are built once in the QP data and the NLP
         self.step_path = ca.Function(
-            "step_path", [z, u, d], [z_next, rows], ["z", "u", "d"], ["z_next", "h"]
+            "step_path",
+            [z, u, d, *extra],
+            [z_next, rows],
+            ["z", "u", "d", *extra_names],
+            ["z_next", "h"],
         )
         self.n_path = rows.shape[0]
         # least-squares residual of one stage: r(z, u, ref, c)ᵀ r is the stage cost, c (0 or 1)
@@ -268,25 +310,61 @@ class HeadingOCP:
 
     @property
     def n_params(self) -> int:
-        """Length of the parameter vector p = [z_init, ref_0..ref_N, c_0..c_N, d]."""
-        return NZ + 2 * (self.N + 1) + ND
+        """Length of the parameter vector p = [z_init, ref_0..ref_N, c_0..c_N, d, l_0..l_{N-1}]
+        (the stage couples l with the "patch" prediction only)."""
+        return NZ + 2 * (self.N + 1) + ND + self.N * self.nl
 
     def counts(self, t: float) -> np.ndarray:
         """c_k: 1 where node k (at t + k dt) is at or after settings.track_from_s, else 0."""
         times = t + self.dt * np.arange(self.N + 1)
         return (times >= self.settings.track_from_s - 1e-9).astype(float)
 
-    def params_vector(self, z0, refs, counts=None, disturbance=None) -> np.ndarray:
+    def params_vector(self, z0, refs, counts=None, disturbance=None, couples=None) -> np.ndarray:
         """p = [z_init, ref_0..ref_N (rad), c_0..c_N (1 = the node's heading error counts; all 1
-        by default), d (rad/s², zero by default; ignored unless settings.disturbance_tau_s > 0)]."""
+        by default), d (rad/s², zero by default; ignored unless settings.disturbance_tau_s > 0),
+        then with the "patch" prediction the stage couples ``couples`` (N × NL,
+        cobra_casadi.control.couple; required)]."""
         c = np.ones(self.N + 1) if counts is None else np.asarray(counts, dtype=float)
         d = np.zeros(ND) if disturbance is None else np.asarray(disturbance, dtype=float)
-        return np.concatenate([np.asarray(z0, dtype=float), np.asarray(refs, dtype=float), c, d])
+        parts = [np.asarray(z0, dtype=float), np.asarray(refs, dtype=float), c, d]
+        if self.nl:
+            if couples is None:
+                raise ValueError("the patch prediction needs the stage couples (couples=...)")
+            parts.append(np.asarray(couples, dtype=float).reshape(self.N * self.nl))
+        return np.concatenate(parts)
 
     def split_params(self, p):
         """(z_init, refs, counts, d) of a parameter vector (numbers or CasADi symbols)."""
         n = self.N + 1
-        return p[:NZ], p[NZ : NZ + n], p[NZ + n : NZ + 2 * n], p[NZ + 2 * n :]
+        return p[:NZ], p[NZ : NZ + n], p[NZ + n : NZ + 2 * n], p[NZ + 2 * n : NZ + 2 * n + ND]
+
+    def stage_couples(self, p):
+        """The stage couples l of p as an NL × N matrix (columns: stages), or None."""
+        if not self.nl:
+            return None
+        start = NZ + 2 * (self.N + 1) + ND
+        return ca.reshape(p[start : start + self.N * self.nl], self.nl, self.N)
+
+    def stage_couples_of(self, Z, U, disturbance=None, stages=None) -> np.ndarray:
+        """The stage couples (len(stages) × NL; all N stages by default) of the plan Z (N + 1
+        nodes), U (N inputs): each linearised at its interval's midpoint, (z_k + z_{k+1}) / 2
+        under u_k.  The couple of the interval's start would drop its change along the
+        interval: over 1 s under b̈ = sin, the heading 2.8x farther from RK4 on the exact
+        couple (tests/test_couple.py)."""
+        Z, U = np.asarray(Z, dtype=float), np.asarray(U, dtype=float)
+        k = np.arange(self.N) if stages is None else np.asarray(stages)
+        return self.linearise((Z[k] + Z[k + 1]) / 2, U[k], disturbance)
+
+    def linearise(self, Z, U, disturbance=None) -> np.ndarray | None:
+        """The couples (n × NL) linearised at the states Z and inputs U (n of each) on the
+        model's slope (with d's slope entry when the OCP takes it); None unless "patch"."""
+
+        if not self.nl:
+            return None
+        params = list(self.params)
+        if self.slope_in_d and disturbance is not None:
+            params[3] += float(disturbance[3])
+        return self.couple.linearise(Z, U, params)
 
     def nlp(self, objective: str = "track"):
         """The multiple-shooting NLP (SX): x = w, p = [z_init, ref_0..ref_N, c_0..c_N, d]; g
@@ -297,6 +375,7 @@ class HeadingOCP:
         w = ca.SX.sym("w", self.nw)
         p = ca.SX.sym("p", self.n_params)
         z0, ref, count, d = self.split_params(p)
+        L = self.stage_couples(p)
         if objective != "track":  # every heading term in, then subtracted below
             count = ca.DM.ones(N + 1)
         Z = [w[self.iz[k]] for k in range(N + 1)]
@@ -306,7 +385,7 @@ class HeadingOCP:
         for k in range(N):
             r = self.residual(Z[k], U[k], ref[k], count[k])
             f += ca.dot(r, r) + ca.dot(self.cost_linear, U[k])
-            zn, hk = self.step_path(Z[k], U[k], d)
+            zn, hk = self.step_path(Z[k], U[k], d, *([] if L is None else [L[:, k]]))
             g += [Z[k + 1] - zn, hk]
             lbg += [0.0] * NZ + [0.0] * self.n_path
             ubg += [0.0] * NZ + [np.inf] * self.n_path
@@ -323,12 +402,20 @@ class HeadingOCP:
         """z is finite and inside the state box [z_lb, z_ub]."""
         return bool(np.all(np.isfinite(z)) and np.all(z >= self.z_lb) and np.all(z <= self.z_ub))
 
-    def advance(self, z, u, disturbance=None) -> np.ndarray:
+    def advance(self, z, u, disturbance=None, couple=None) -> np.ndarray:
         """One control interval of the OCP's model from z under u = [b̈, slack]: with the
-        observer's estimate d when the observer is on (settings.disturbance_tau_s > 0)."""
+        observer's estimate d when the observer is on (settings.disturbance_tau_s > 0); with
+        the "patch" prediction on the stage couple ``couple`` (NL; default: linearised at the
+        interval's midpoint, which a first pass on the couple at z finds)."""
+        extra = []
+        if self.nl:
+            if couple is None:
+                first = self.advance(z, u, disturbance, self.linearise([z], [u], disturbance)[0])
+                couple = self.linearise([(np.asarray(z) + first) / 2], [u], disturbance)[0]
+            extra = [couple]
         if disturbance is None or not self.observed:
-            return np.array(self.step(z, u)).ravel()
-        return np.array(self.step_d(z, u, disturbance)).ravel()
+            return np.array(self.step(z, u, *extra)).ravel()
+        return np.array(self.step_d(z, u, disturbance, *extra)).ravel()
 
     def initial_guess(self, z0, u=None, disturbance=None) -> np.ndarray:
         """A dynamically consistent guess: the model (with ``disturbance``, see ``advance``)

@@ -34,14 +34,30 @@ class SafetyFilter:
         #: the largest change of the applied b̈ from one interval to the next (m/s²; 0 = none)
         self.jerk_step = s.weight_for("jerk_max", ocp.prediction) * ocp.dt
         # the filter's model: RK4 substeps of dt/force_checks and the contact forces
+        # with the "patch" prediction: on the couple of the interval's stage (set by the
+        # controller's linearisation, ``couple`` of safe_input)
+        self.nl = ocp.nl
         zf, uf = ca.SX.sym("z", NZ), ca.SX.sym("u")
+        lf = [ca.SX.sym("l", ocp.nl)] if ocp.nl else []
         self.rk4 = ca.Function(
             "rk4_check",
-            [zf, uf],
-            [rk4(ocp.rhs, zf, ca.vertcat(uf, 0), self.dt / max(s.force_checks, 1))],
+            [zf, uf, *lf],
+            [
+                rk4(
+                    lambda zz, uu: ocp.rhs(zz, uu, *lf),
+                    zf,
+                    ca.vertcat(uf, 0),
+                    self.dt / max(s.force_checks, 1),
+                )
+            ],
         )
-        fc = ocp.contact(full_x(zf), ocp.posture(zf[5], zf[6]), uf, ocp.params)
-        self.forces = ca.Function("forces", [zf, uf], [fc[2], ca.sqrt(fc[0] ** 2 + fc[1] ** 2)])
+        if ocp.nl:
+            fc = ocp.contact_force(zf, ca.vertcat(uf, 0), *lf)
+        else:
+            fc = ocp.contact(full_x(zf), ocp.posture(zf[5], zf[6]), uf, ocp.params)
+        self.forces = ca.Function(
+            "forces", [zf, uf, *lf], [fc[2], ca.sqrt(fc[0] ** 2 + fc[1] ** 2)]
+        )
         # the two sizes the filter uses (one candidate, the grid), built here, not on first use
         # inside the loop (code generation to hash, dlopen: ~15 ms); other sizes are built per call
         self._force_functions = (
@@ -123,47 +139,54 @@ class SafetyFilter:
             ]
         )
 
-    def force_margin(self, z, cand) -> np.ndarray:
+    def force_margin(self, z, cand, couple=None) -> np.ndarray:
         """For each b̈ in ``cand`` held over the interval from z: the minimum over force_checks + 1
         evenly spaced points (node to interval end) of N − N_min and of μ N − |F_t|, in N
-        (one row per candidate)."""
+        (one row per candidate).  ``couple``: the stage couple (NL) with the "patch"
+        prediction (required there)."""
         cand = np.atleast_1d(np.asarray(cand, dtype=float))
         f = self._force_functions.get(len(cand))
         if f is None:
             f = self._force_function(len(cand))
-        return np.array(f(np.asarray(z, dtype=float), cand[None, :])).T
+        extra = []
+        if self.nl:
+            if couple is None:
+                raise ValueError("the patch prediction's safety filter needs the stage couple")
+            extra = [np.asarray(couple, dtype=float)]
+        return np.array(f(np.asarray(z, dtype=float), cand[None, :], *extra)).T
 
     def _force_function(self, n: int) -> ca.Function:
         """(z (7), b̈ (1×n)) -> 2×n: the force margins of n candidates, compiled when
         settings.compile."""
         s = self.settings
         z, u = ca.MX.sym("z", NZ), ca.MX.sym("u")
+        lm = [ca.MX.sym("l", self.nl)] if self.nl else []
         zk, n_margin, f_margin = z, [], []
         for j in range(s.force_checks + 1):
             if j:
-                zk = self.rk4(zk, u)
-            normal, tangential = self.forces(zk, u)
+                zk = self.rk4(zk, u, *lm)
+            normal, tangential = self.forces(zk, u, *lm)
             n_margin.append(normal - self.n_min)
             f_margin.append(s.friction_mu * normal - tangential)
         one = ca.Function(
             "one",
-            [z, u],
+            [z, u, *lm],
             [ca.vertcat(ca.mmin(ca.vertcat(*n_margin)), ca.mmin(ca.vertcat(*f_margin)))],
         )
         zs, us = ca.MX.sym("z", NZ), ca.MX.sym("u", 1, n)
-        f = ca.Function(
-            f"cobra_force_check_{n}", [zs, us], [one.map(n, "serial")(ca.repmat(zs, 1, n), us)]
-        )
+        ls = [ca.MX.sym("l", self.nl)] if self.nl else []
+        args = [ca.repmat(zs, 1, n), us] + [ca.repmat(v, 1, n) for v in ls]
+        f = ca.Function(f"cobra_force_check_{n}", [zs, us, *ls], [one.map(n, "serial")(*args)])
         return compile_function(f, cache_dir(s)) if s.compile else f
 
-    def _filter_checks(self, z, cand):
+    def _filter_checks(self, z, cand, couple=None):
         """(passes, shape passes, shape excess, min force margin) per candidate b̈."""
         excess = self.shape_excess(z, cand)
-        margin = self.force_margin(z, cand).min(axis=1)
+        margin = self.force_margin(z, cand, couple).min(axis=1)
         shape_ok = excess <= SHAPE_TOL
         return shape_ok & (margin >= 0), shape_ok, excess, margin
 
-    def safe_input(self, z, ddb: float, last: float | None = None) -> float:
+    def safe_input(self, z, ddb: float, last: float | None = None, couple=None) -> float:
         """The input actually applied.  ``ddb`` (the plan's b̈, m/s²) is first clipped to
         last ± jerk_step (the jerk bound; ``last`` is the b̈ applied over the previous interval,
         None for no bound): the ring model overestimates N after a jump of b̈.  Then the b̈
@@ -172,15 +195,16 @@ class SafetyFilter:
         |F_t| ≤ μ N: a safety filter behind the OCP, whose rows hold at path_checks points per
         interval only.  The clipped b̈ itself when it passes.  If no b̈ passes: the shape-safe
         one with the largest force margin.  Where the clipped b̈ fails, the b̈ that passes may
-        lie outside the jerk bound: the checks come first."""
+        lie outside the jerk bound: the checks come first.  ``couple``: the interval's stage
+        couple with the "patch" prediction."""
         if last is not None and self.jerk_step > 0:
             ddb = min(max(ddb, last - self.jerk_step), last + self.jerk_step)
         u = self.shape_safe(z, ddb)
-        if self.settings.force_checks == 0 or self.force_margin(z, [u]).min() >= 0:
+        if self.settings.force_checks == 0 or self.force_margin(z, [u], couple).min() >= 0:
             return u
         amax = self.settings.ddb_max
         grid = np.concatenate([[u], np.linspace(-amax, amax, FORCE_GRID)])
-        ok, shape_ok, excess, margin = self._filter_checks(z, grid)
+        ok, shape_ok, excess, margin = self._filter_checks(z, grid, couple)
         if not ok.any():
             pool = shape_ok if shape_ok.any() else excess == excess.min()
             return float(grid[pool][np.argmax(margin[pool])])
@@ -188,7 +212,7 @@ class SafetyFilter:
         bad = good + math.copysign(min(2 * amax / (FORCE_GRID - 1), abs(u - good)), u - good)
         for _ in range(FORCE_BISECTIONS):  # toward the plan's b̈, from the grid point next to it
             mid = 0.5 * (good + bad)
-            if self._filter_checks(z, [mid])[0][0]:
+            if self._filter_checks(z, [mid], couple)[0][0]:
                 good = mid
             else:
                 bad = mid

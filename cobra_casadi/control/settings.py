@@ -20,6 +20,10 @@ from cobra_build import MASS_MODELS
 
 SOLVERS = ("rti", "ipopt", "fatrop")
 POSTURES = ("fit", "exact")
+PREDICTIONS = ("", "cascade", "ring", "patch")
+#: the prediction models of the ring's contact patch: the fitted one and the derived one share
+#: the ring_ settings (both predict the same patch-resisted ring)
+PATCH_PREDICTIONS = ("ring", "patch")
 QP_MODES = ("speed_abs", "speed", "balance", "robust")
 SLOPE_STARTS = ("measured", "scenario")
 
@@ -52,6 +56,9 @@ SPIN_BOX = 200.0
 HARD_TILT_MAX_DEG, HARD_TILT_MARGIN_DEG = 80.0, 30.0
 #: iteration limit of the initial (cold) IPOPT solve before the loop starts
 INIT_MAX_ITER = 500
+#: with the "patch" prediction: cold solves after the first, each on the couples linearised
+#: along the previous one's plan (the couple's linearisation moves with the plan)
+INIT_RELINEARISE = 2
 #: b (m) or ḃ (m/s) beyond their bounds that the shape checks still count as inside (rounding)
 SHAPE_TOL = 1e-9
 #: candidate b̈ values (evenly spaced over ±ddb_max) the shape check tries when the plan's
@@ -129,9 +136,16 @@ class MPCSettings:
         derivation output, about 4x fewer operations) or "exact" (the generated Function itself).
       posture_fit_tol: relative accuracy the fit must reach on the inertias over the band.
       prediction: "" ("cascade" on the cascade plant, "ring" on the discrete ring), "cascade"
-        (the generated cascade model) or "ring" (the cascade model plus the contact patch's
-        correction identified from the twin, cobra_casadi.control.patch).
+        (the generated cascade model), "ring" (the cascade model plus the contact patch's
+        correction identified from the twin, cobra_casadi.control.patch) or "patch" (the
+        derived patch model on the scenario's [discrete] contact law, its couple linearised
+        along the plan, cobra_casadi.control.couple; the ring_ settings apply to it too).
       patch_file: the identified patch model ("" = generated/ring_patch.json, `make identify`).
+      patch_refresh: with prediction "patch", the stages whose couple is re-linearised per
+        control step (0 = all; n: the first n // 2, the new last one and a window cycling
+        through the rest, the others kept from the last step, shifted): each stage costs 9
+        evaluations of the couple, ~0.35 ms.  8: on the twin's hold / step:-10 0.19 / 0.26°
+        at ~7.7 ms median (every stage: 0.15 / 0.27° at ~30 ms; 4: 0.23 / 0.26°; docs/mpc.md).
     Constraints (at every node)
       b_min_frac, b_max_frac: b band as fractions of P/4: the realistic envelope, b in
         [0.10, 0.30] m on the paper's ring (the paper's input stays in [0.15, 0.25] m; below
@@ -290,6 +304,7 @@ class MPCSettings:
     posture_fit_tol: float = 1e-7
     prediction: str = ""
     patch_file: str = ""
+    patch_refresh: int = 8
     b_min_frac: float = 0.25
     b_max_frac: float = 0.75
     db_max: float = 0.5
@@ -357,9 +372,10 @@ class MPCSettings:
             )
         if self.posture not in POSTURES:
             raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
-        if self.prediction not in ("", "cascade", "ring"):
+        if self.prediction not in PREDICTIONS:
             raise ValueError(
-                f"mpc.prediction = {self.prediction!r}; valid: '' (by plant), cascade, ring"
+                f"mpc.prediction = {self.prediction!r}; valid: '' (by plant), "
+                + ", ".join(PREDICTIONS[1:])
             )
         if self.slope_start not in SLOPE_STARTS:
             raise ValueError(
@@ -413,6 +429,7 @@ class MPCSettings:
             ("qp_iter_max", 1),
             ("sqp_iterations", 1),
             ("rti_trial_skip", 0),
+            ("patch_refresh", 0),
             ("ring_rti_trial_skip", 0),
         ):
             v = getattr(self, name)
@@ -451,15 +468,16 @@ class MPCSettings:
             raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
 
     def horizon_for(self, prediction: str) -> int:
-        """The horizon (intervals) with the ``prediction`` model: ring_horizon for "ring"."""
-        return self.ring_horizon if prediction == "ring" else self.horizon
+        """The horizon (intervals) with the ``prediction`` model: ring_horizon for the models of
+        the ring's patch ("ring", "patch")."""
+        return self.ring_horizon if prediction in PATCH_PREDICTIONS else self.horizon
 
     def weight_for(self, name: str, prediction: str) -> float:
         """The weight ``name`` (one of RING_WEIGHTS) with the ``prediction`` model: its ring_
-        twin for "ring"."""
+        twin for the models of the ring's patch ("ring", "patch")."""
         if name not in RING_WEIGHTS:
             raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
-        return getattr(self, f"ring_{name}" if prediction == "ring" else name)
+        return getattr(self, f"ring_{name}" if prediction in PATCH_PREDICTIONS else name)
 
     def lookahead(self, prediction: str = "cascade") -> float:
         """The prediction horizon in seconds (with the ``prediction`` model)."""

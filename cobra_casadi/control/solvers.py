@@ -94,8 +94,10 @@ class RTISolver:
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
         cs, ds_ = ca.SX.sym("c"), ca.SX.sym("d", ND)
+        # the stage's couple with the "patch" prediction (none otherwise)
+        ls = [ca.SX.sym("l", ocp.nl)] if ocp.nl else []
         v = ca.vertcat(zs, us)
-        F, h = ocp.step_path(zs, us, ds_)
+        F, h = ocp.step_path(zs, us, ds_, *ls)
         r = ocp.residual(zs, us, rs, cs)
         Jr = ca.jacobian(r, v)
         stage_out = [
@@ -110,7 +112,7 @@ class RTISolver:
         # subexpressions separately: merged, the stage is 73 k instead of 131 k instructions with
         # the ring model (the compiled QP data 1.8 -> 1.2 ms), the same bits in casadi's virtual
         # machine and within 2e-13 compiled (gcc fuses other multiply-adds)
-        stage = ca.Function("stage", [zs, us, zn, rs, cs, ds_], ca.cse(stage_out))
+        stage = ca.Function("stage", [zs, us, zn, rs, cs, ds_, *ls], ca.cse(stage_out))
         rN = ocp.terminal(zs, rs, cs)
         JN = ca.jacobian(rN, zs)
         term = ca.Function("term", [zs, rs, cs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
@@ -121,8 +123,9 @@ class RTISolver:
         Zk, Uk = ZU[:NZ, :], ZU[NZ:, :]
         Zk1 = ca.horzcat(Zk[:, 1:], zN)
         _, ref, count, dist = ocp.split_params(P)
+        couples = [ocp.stage_couples(P)] if ocp.nl else []
         defect, Jf, Hk, gk, hk, Jh = stage.map(N, "serial")(
-            Zk, Uk, Zk1, ref[:N].T, count[:N].T, dist
+            Zk, Uk, Zk1, ref[:N].T, count[:N].T, dist, *couples
         )
         HN, gN = term(zN, ref[N], count[N])
         nv = NZ + NU

@@ -302,6 +302,8 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "plant_mass_model": result.scenario.ring.mass_model,
         "controller_mass_model": ocp.mass_model,
         "prediction": ocp.prediction,
+        # the couple's re-linearised stages per step (the "patch" prediction's one setting)
+        "patch_refresh": s.patch_refresh if ocp.nl else None,
         "posture": s.posture,
         "posture_fit": ocp.fit.error if ocp.fit is not None else None,
         "reference": ref.text,
