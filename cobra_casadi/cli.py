@@ -4,7 +4,7 @@
                  [--engine pybullet|twin]
   cobra validate [SCENARIOS ...] --out DIR [--engine pybullet|twin] [--workers N]
   cobra mpc SCENARIO.toml --plant cascade|discrete --reference REF --out DIR
-            [--engine pybullet|twin]
+            [--engine pybullet|twin] [--prediction cascade|ring|patch]
   cobra sweep SWEEP.toml --out DIR
   cobra demo --out DIR [...]            (make mpc: the demos and the robustness table)
   cobra optimum [SCENARIO] --out DIR [--reference REF] [--set FIELD=VALUE ...]
@@ -220,6 +220,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference", default="hold", help="hold | step:+10 | step:-10 | CSV of (t, heading_deg)"
     )
     mp.add_argument("--solver", default=None, help="override [mpc] solver")
+    mp.add_argument(
+        "--prediction",
+        choices=("cascade", "ring", "patch"),
+        default=None,
+        help="override [mpc] prediction (patch: the derived patch model, nothing identified)",
+    )
     mp.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
     mp.add_argument("--out", required=True, type=Path)
     mp.add_argument("--quiet", action="store_true")

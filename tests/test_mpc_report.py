@@ -66,6 +66,9 @@ def test_cli_writes_outputs(tmp_path):
     assert abs(summary["final_heading_error_deg"]) < 0.5 * abs(free_error), (summary, free_error)
     assert main(["mpc", SCENARIO, "--reference", "step:x", "--out", str(tmp_path / "bad")]) == 2
     assert not (tmp_path / "bad").exists()
+    with pytest.raises(SystemExit) as exit_:
+        main(["mpc", SCENARIO, "--prediction", "fitted", "--out", str(tmp_path / "bad")])
+    assert exit_.value.code == 2 and not (tmp_path / "bad").exists()
 
 
 def test_the_report_of_the_robustness_table_alone_names_its_engine(scenario):

@@ -96,13 +96,15 @@ def format_summary(s: dict) -> str:
 
 def main_mpc(args) -> int:
     """``cobra mpc SCENARIO --plant cascade|discrete --reference REF --out DIR [--solver S]
-    [--duration T]``."""
+    [--prediction P] [--duration T]``."""
     from ..output import atomic_output
 
     scenario = Scenario.from_toml(args.scenario, engine=getattr(args, "engine", None))
     settings = scenario.mpc
     if getattr(args, "solver", None):
         settings = dataclasses.replace(settings, solver=args.solver)
+    if getattr(args, "prediction", None):
+        settings = dataclasses.replace(settings, prediction=args.prediction)
     settings.check(scenario)
     ref = parse_reference(args.reference)
     duration = (
