@@ -3,10 +3,11 @@
 Public entry points
 -------------------
 CASES                       (name, plant scenario updates, controller settings updates).
-run_robustness(scenario, references, duration, engine, progress, cases) -> rows
+run_robustness(scenario, references, duration, engine, progress, cases, prediction) -> rows
     per case and reference: the closed loop on the perturbed discrete ring, steered by the
-    controller built for the nominal scenario (the ring prediction model identified on it), its
-    RMS heading error after 2 s against the nominal run's, falls and contact.
+    controller built for the nominal scenario (the ring prediction model identified on it, or
+    the patch model on its contact law), its RMS heading error after 2 s against the nominal
+    run's, falls and contact.
 robustness_table(rows)      its Markdown table.
 fell(summary)               the ring fell (|tilt| ≥ FALL_TILT_DEG or the plant failed).
 """
@@ -66,8 +67,10 @@ def run_robustness(
     engine: str = "twin",
     progress=True,
     cases=CASES,
+    prediction: str = "ring",
 ) -> list[dict]:
-    """The closed loops of CASES for each reference on the discrete ring (``engine``): rows of
+    """The closed loops of CASES for each reference on the discrete ring (``engine``), the
+    controller predicting with ``prediction`` ("ring" or "patch"): rows of
     case, reference, RMS after 2 s (deg), its ratio to the nominal case's, max |tilt| (deg),
     min normal force (N) against N_min, sustained lift-off (s or None), the controller's model
     slope at the end (deg: the read slope under slope_start = "measured"), fell, within the
@@ -75,7 +78,7 @@ def run_robustness(
     from .loop import run_closed_loop
 
     nominal = scenario.with_engine(engine)
-    base = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
+    base = dataclasses.replace(nominal.mpc, mass_model="angle", prediction=prediction)
     rows, nominal_rms, ocps = [], {}, {}
     for name, plant_updates, settings_updates in cases:
         plant = _plant_scenario(nominal, plant_updates)
