@@ -322,3 +322,23 @@ def test_a_step_without_an_observer_reports_every_entry_of_d():
 
     info = StepInfo("ok", 0.0, False, math.nan, math.nan)
     assert info.disturbance == (0.0,) * ND and ND == 4
+
+
+def test_the_cold_start_rolls_out_on_the_read_slope():
+    """Controller.reset with a measured slope: the first guess is the model rolled out on that
+    slope (the OCP's d), not on the scenario's.  From a 15° rollout the patch prediction's cold
+    solve of a 10° hold found a plan whose loop held 1.78° (0.39° from the read slope)."""
+    from cobra_casadi.control import Controller
+
+    sc, ocp = _ocp()
+    z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+    ctl = Controller(ocp)
+    ctl.reset(z0, slope=math.radians(10.0))
+    d = np.zeros(ND)
+    d[3] = math.radians(-5.0)
+    np.testing.assert_allclose(ctl.observer.d, d, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(ctl.w, ocp.initial_guess(z0, disturbance=ctl.observer.d))
+    nominal = ocp.initial_guess(z0)
+    assert np.abs(ctl.w - nominal).max() > 1e-3  # the slope moves the rollout
+    ctl.reset(z0, slope=math.radians(15.0))  # the nominal slope: the nominal rollout
+    np.testing.assert_array_equal(ctl.w, nominal)

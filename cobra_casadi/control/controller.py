@@ -129,9 +129,12 @@ class Controller:
         controller does this while the robot waits.  ``slope``: the plant's slope as measured
         before the run (rad), where the slope estimate starts (None: the model's).  Sets
         ``init`` (time, iterations, status, the slope estimate's start in deg)."""
-        self.w = self.ocp.initial_guess(z0)
         self.solver.reset()
         self.observer.reset(slope)
+        # the rollout on the slope read before the run: on the nominal one the cold solve of a
+        # 10° run started from a 15° rollout and its hold was 1.78° (patch prediction; 0.39°
+        # from the read slope; the ring model 0.16° -> 0.12°)
+        self.w = self.ocp.initial_guess(z0, disturbance=self.observer.d)
         self.u_applied = None
         self.couples, self._cycle = None, 0
         self.failures = 0
