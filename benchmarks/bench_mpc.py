@@ -375,17 +375,17 @@ def bench_ring(
         f"-- converged ring ({engine}), {duration:g} s, RMS after 2 s: NMPC on the ring model, "
         "the uncontrolled ring, the cascade plant's closed loop"
     )
-    out = {}
+    out, cascades = {}, {}  # the cascade plant's loop once per reference, beside every prediction
     for reference, prediction in itertools.product(references, predictions):
         settings = dataclasses.replace(sc.mpc, prediction=prediction)
         ring = run_closed_loop(
             sc, reference, "discrete", settings, duration=duration, progress=False
         )
-        if prediction == predictions[0]:
-            cascade = run_closed_loop(
+        if reference not in cascades:
+            cascades[reference] = run_closed_loop(
                 sc, reference, duration=duration, progress=False, uncontrolled=False
-            )
-        r, c = ring.summary, cascade.summary
+            ).summary
+        r, c = ring.summary, cascades[reference]
         a, b = r["rms_heading_error_after_2s_deg"], c["rms_heading_error_after_2s_deg"]
         free = r["uncontrolled"]["rms_heading_error_after_2s_deg"]
         sm = r["solve_ms"]

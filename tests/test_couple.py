@@ -13,7 +13,7 @@ import pytest
 from cobra_build import REPO
 from cobra_casadi.control import HeadingOCP, MPCSettings, z_from_x
 from cobra_casadi.control.couple import NL, NXI, PatchCouple, affine_couple, xi_of
-from cobra_casadi.control.model import X_OF_Z
+from cobra_casadi.control.model import X_OF_Z, full_x
 from cobra_casadi.model import load_model
 from cobra_casadi.scenario import Scenario, shape_signal
 
@@ -47,7 +47,7 @@ def _ad_jacobian(mass_model: str):
     f = load_model().sx(f"patch_outputs_{mass_model}").expand()
     pc = PatchCouple(mass_model, np.zeros(8))
     xi, par, disc = ca.SX.sym("xi", NXI), ca.SX.sym("p", 4), ca.SX.sym("d", 8)
-    x = ca.vertcat(xi[0], xi[1], 0, xi[2], xi[3], xi[4], 0, 0)
+    x = full_x(xi[:7])
     couple = f(x, xi[5:8], par, disc)[pc.rows]
     return ca.Function("j", [xi, par, disc], [couple, ca.jacobian(couple, xi)])
 
@@ -86,7 +86,7 @@ def test_the_patch_prediction_is_the_generated_patch_model():
     for t in (0.0, 1.95, 2.05):
         b, db, ddb = (float(v[0]) for v in shape_signal([t], signal))
         for z, _ in STATES:
-            x = np.array([z[0], z[1], 0.0, z[2], z[3], z[4], 0.0, 0.0])
+            x = np.array(full_x(z)).ravel()
             zz = z_from_x(x, b, db)
             u = np.array([ddb, 0.0])
             l = ocp.linearise([zz], [u])[0]
@@ -110,7 +110,7 @@ def test_the_stage_couple_keeps_the_plan_on_the_patch_model():
     rs = sc.discrete.sphere_radius
 
     def exact_rhs(z, u):
-        x = np.array([z[0], z[1], 0.0, z[2], z[3], z[4], 0.0, 0.0])
+        x = np.array(full_x(z)).ravel()
         y = np.array(ocp.posture(z[5], z[6])).ravel()
         xdot = np.array(torus(x, y, u[0], pc.couple(z, u, params), params, rs)).ravel()
         return np.concatenate([xdot[list(X_OF_Z)], [z[6], u[0]]])

@@ -36,10 +36,9 @@ import casadi as ca
 import numpy as np
 
 from ..model import load_model
+from .model import X_OF_Z
 
 XI_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db", "ddb")
-#: ξ's entries in z = [θ, ψ, θ̇, ψ̇, φ̇, b, ḃ] (b̈ is u[0])
-Z_OF_XI = (0, 1, 2, 3, 4, 5, 6)
 NXI = len(XI_NAMES)
 NL = 3 + 3 * NXI
 #: forward-difference steps per entry of ξ (rad, rad/s, m, m/s, m/s²): the couple's nested
@@ -52,9 +51,8 @@ COUPLE_COLUMNS = ("couple_tilt", "couple_pivot", "couple_rolling")
 def xi_of(z, u):
     """ξ = [θ, ψ, θ̇, ψ̇, φ̇, b, ḃ, b̈] of z = [θ, ψ, θ̇, ψ̇, φ̇, b, ḃ] and u = [b̈, ...]."""
     if isinstance(z, (ca.SX, ca.MX, ca.DM)):
-        return ca.vertcat(*[z[i] for i in Z_OF_XI], u[0])
-    z = np.asarray(z, dtype=float)
-    return np.concatenate([z[list(Z_OF_XI)], [float(np.asarray(u).ravel()[0])]])
+        return ca.vertcat(z, u[0])
+    return np.append(np.asarray(z, dtype=float), float(np.asarray(u).ravel()[0]))
 
 
 def affine_couple(l, z, u):
@@ -79,7 +77,7 @@ class PatchCouple:
         """(x (8 × m), shape (3 × m)) of ξ columns (8 × m): φ and p_c enter no output used."""
         m = xi.shape[1]
         x = np.zeros((8, m))
-        x[0], x[1], x[3], x[4], x[5] = xi[0], xi[1], xi[2], xi[3], xi[4]
+        x[list(X_OF_Z)] = xi[:5]
         return x, xi[5:8]
 
     def couple(self, z, u, params) -> np.ndarray:

@@ -90,12 +90,6 @@ class HeadingOCP:
         # the patch model's couple enters as stage parameters l (cobra_casadi.control.couple):
         # c0 + J ξ, linearised along the plan by the controller before each solve
         self.nl = NL if self.prediction == "patch" else 0
-        if self.nl and (s.disturbance_tau_s > 0 or s.slope_tau_s > 0):
-            raise ValueError(
-                f"mpc.disturbance_tau_s = {s.disturbance_tau_s}, mpc.slope_tau_s = "
-                f"{s.slope_tau_s}: the estimators are not available with prediction = 'patch' "
-                "(both must be 0)"
-            )
         l = ca.SX.sym("l", self.nl)
         extra, extra_names = ([l], ["l"]) if self.nl else ([], [])
         self.couple = None
@@ -104,11 +98,11 @@ class HeadingOCP:
             torus, torus_force = model.sx("torus_rhs"), model.sx("torus_contact_force")
             sphere = scenario.discrete.sphere_radius
 
-        def contact_at(zz, yy, params, ll=l):
+        def contact_at(zz, yy, params):
             """The contact force [Fx, Fy, N] (N) at zz under b̈ = u[0] on [m, P, g, α] (with
-            "patch": on the stage couple ll)."""
+            "patch": on the stage couple l)."""
             if self.nl:
-                return torus_force(full_x(zz), yy, u[0], affine_couple(ll, zz, u), params, sphere)
+                return torus_force(full_x(zz), yy, u[0], affine_couple(l, zz, u), params, sphere)
             return self.contact(full_x(zz), yy, u[0], params)
 
         def cascade_zdot(params):
@@ -153,10 +147,10 @@ class HeadingOCP:
         )
         ddb, slack = u[0], u[1]
         force = contact_at(z, y, self.params)
-        if self.nl:  # the safety filter's contact force (the others use the generated one)
-            self.contact_force = ca.Function(
-                "contact_force", [z, u, l], [force], ["z", "u", "l"], ["force"]
-            )
+        # [Fx, Fy, N] on the scenario's slope: what the safety filter checks
+        self.contact_force = ca.Function(
+            "contact_force", [z, u, *extra], [force], ["z", "u", *extra_names], ["force"]
+        )
         # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²), on the scenario's slope
         self.outputs = ca.Function(
             "outputs",
@@ -358,7 +352,6 @@ class HeadingOCP:
     def linearise(self, Z, U, disturbance=None) -> np.ndarray | None:
         """The couples (n × NL) linearised at the states Z and inputs U (n of each) on the
         model's slope (with d's slope entry when the OCP takes it); None unless "patch"."""
-
         if not self.nl:
             return None
         params = list(self.params)

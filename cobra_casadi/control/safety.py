@@ -21,7 +21,7 @@ import numpy as np
 
 from ..model import load_model
 from .compile import cache_dir, compile_function
-from .model import NZ, full_x, rk4
+from .model import NZ, rk4
 from .settings import ACTUATOR_GRID, FORCE_BISECTIONS, FORCE_GRID, SHAPE_GRID, SHAPE_TOL
 
 
@@ -51,10 +51,7 @@ class SafetyFilter:
                 )
             ],
         )
-        if ocp.nl:
-            fc = ocp.contact_force(zf, ca.vertcat(uf, 0), *lf)
-        else:
-            fc = ocp.contact(full_x(zf), ocp.posture(zf[5], zf[6]), uf, ocp.params)
+        fc = ocp.contact_force(zf, ca.vertcat(uf, 0), *lf)
         self.forces = ca.Function(
             "forces", [zf, uf, *lf], [fc[2], ca.sqrt(fc[0] ** 2 + fc[1] ** 2)]
         )

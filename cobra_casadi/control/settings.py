@@ -377,6 +377,12 @@ class MPCSettings:
                 f"mpc.prediction = {self.prediction!r}; valid: '' (by plant), "
                 + ", ".join(PREDICTIONS[1:])
             )
+        if self.prediction == "patch" and (self.disturbance_tau_s > 0 or self.slope_tau_s > 0):
+            raise ValueError(
+                f"mpc.disturbance_tau_s = {self.disturbance_tau_s}, mpc.slope_tau_s = "
+                f"{self.slope_tau_s}: the estimators are not available with prediction = "
+                "'patch' (both must be 0)"
+            )
         if self.slope_start not in SLOPE_STARTS:
             raise ValueError(
                 f"mpc.slope_start = {self.slope_start!r}; valid: {', '.join(SLOPE_STARTS)}"
