@@ -415,6 +415,120 @@ def bench_ring(
             f"{verdict(sm['median'] <= GOAL_RING_MEDIAN_MS)}), p99 {sm['p99']:.2f} ms (goal <= "
             f"{GOAL_RING_P99_MS:g}: {verdict(sm['p99'] <= GOAL_RING_P99_MS)})"
         )
+        pm = r["prepare_ms"]
+        if r["patch_refresh"] is not None:  # the patch prediction: its preparation phase
+            print(
+                f"            prepare (after the input) median {pm['median']:.2f} ms, p99 "
+                f"{pm['p99']:.2f} ms; solve + prepare p99 {sm['p99'] + pm['p99']:.1f} ms of the "
+                f"{1e3 * r['control_dt_s']:.0f} ms step"
+            )
+    return out
+
+
+def _couple_by_differences(pc, Z, U, params):
+    """The baseline the implicit-function Jacobian replaced: J by forward differences of the
+    compiled patch_outputs, 9 evaluations per stage in one batched call."""
+    from cobra_casadi.control.couple import NXI
+    from cobra_casadi.control.model import X_OF_Z
+
+    steps = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-6, 1e-5])
+    n = len(Z)
+    xi = np.vstack([Z.T, U[:, :1].T])
+    cols = np.repeat(xi[:, None, :], NXI + 1, axis=1)
+    cols[np.arange(NXI), np.arange(1, NXI + 1), :] += steps[:, None]
+    cols = cols.reshape(NXI, -1)
+    x = np.zeros((8, cols.shape[1]))
+    x[list(X_OF_Z)] = cols[:5]
+    out = np.array(pc.model.mapped(pc.name, n * (NXI + 1))(x, cols[5:8], params, pc.discrete))
+    c = out[pc.rows].reshape(3, NXI + 1, n)
+    return (c[:, 1:, :] - c[:, :1, :]) / steps[None, :, None]  # 3 × 8 × n
+
+
+def bench_couple(stages=(8, 60), repeat=50):
+    """Issue 39: the patch prediction's couple linearisation per control step, the implicit
+    function theorem's two compiled calls per stage against forward differences of
+    patch_outputs (the baseline it replaced), on the stages of a rollout from the paper's
+    start; and the largest difference between the two Jacobians."""
+    from cobra_casadi.control import HeadingOCP, MPCSettings, z_from_x
+    from cobra_casadi.control.couple import NXI
+
+    sc = _scenario()
+    ocp = HeadingOCP(sc, MPCSettings(prediction="patch", compile=False))
+    Z, U = ocp.split(ocp.initial_guess(z_from_x(sc.initial_state(), sc.input.b0, 0.0)))
+    params = np.asarray(ocp.params, dtype=float)
+    print("-- the patch couple's linearisation (one call per step, batched over the stages)")
+    for n in stages:
+        mid, u = (Z[:n] + Z[1 : n + 1]) / 2, U[:n]
+        timings = {}
+        for name, fn in (
+            ("implicit function", lambda: ocp.couple.linearise(mid, u, params)),
+            ("forward differences", lambda: _couple_by_differences(ocp.couple, mid, u, params)),
+        ):
+            fn()
+            t = time.perf_counter()
+            for _ in range(repeat):
+                fn()
+            timings[name] = (time.perf_counter() - t) / repeat * 1e3
+        J = ocp.couple.linearise(mid, u, params)[:, 3:].reshape(n, NXI, 3).transpose(2, 1, 0)
+        J_fd = _couple_by_differences(ocp.couple, mid, u, params)
+        diff = float(np.abs(J - J_fd).max() / np.abs(J_fd).max())
+        a, b = timings["implicit function"], timings["forward differences"]
+        print(
+            f"  {n:3d} stages: implicit function {a:.2f} ms ({1e3 * a / n:.0f} us per stage), "
+            f"forward differences {b:.2f} ms: {b / a:.1f}x; Jacobians within {diff:.1e} of "
+            "their size"
+        )
+
+
+#: Issue 39's grounds that no shipped file was fitted on: (name, scenario updates)
+GROUNDS = (
+    ("stiffer (k 1e5 N/m)", {"discrete.contact_stiffness": 1e5}),
+    ("less damped (c 200 N s/m)", {"discrete.contact_damping": 200.0}),
+    ("more slippery (mu 1)", {"discrete.friction": 1.0, "mpc.friction_mu": 1.0}),
+)
+GOAL_GROUND_HOLD_DEG, GOAL_GROUND_STEP_DEG = 0.3, 1.0
+
+
+def bench_grounds(duration=6.0, engine="twin", predictions=("patch", "ring"), grounds=GROUNDS):
+    """Issue 39 on grounds no file was fitted on (the twin): hold and step:-10 with the derived
+    patch prediction beside the fitted ring model (identified on the paper's ground), against
+    hold <= 0.3 deg, step:-10 <= 1.0 deg, no fall, no lift-off and the 10 ms-mean N >= N_min."""
+    from cobra_casadi.control import goal_task
+    from cobra_casadi.experiments import run_closed_loop
+    from cobra_casadi.experiments.robustness import fell
+
+    print(f"-- grounds no file was fitted on ({engine}), {duration:g} s, RMS after 2 s")
+    out = {}
+    for (name, updates), reference in itertools.product(grounds, ("hold", "step:-10")):
+        goal = GOAL_GROUND_HOLD_DEG if reference == "hold" else GOAL_GROUND_STEP_DEG
+        sc = goal_task(_scenario().with_updates(updates)).with_engine(engine)
+        row, free = [], None
+        for prediction in predictions:
+            settings = dataclasses.replace(sc.mpc, prediction=prediction)
+            r = run_closed_loop(
+                sc,
+                reference,
+                "discrete",
+                settings,
+                duration=duration,
+                progress=False,
+                uncontrolled=free is None,
+            ).summary
+            if free is None:
+                free = r["uncontrolled"]["rms_heading_error_after_2s_deg"]
+            a = r["rms_heading_error_after_2s_deg"]
+            contact = (
+                r["min_normal_force_N"] >= r["n_min_N"]
+                and r["sustained_lift_off_s"] is None
+                and not fell(r)
+            )
+            out[name, reference, prediction] = a
+            row.append(
+                f"{prediction} {a:5.2f} deg ({'met' if a <= goal else 'NOT met'}; contact "
+                f"{'met' if contact else 'NOT met'}, min N {r['min_normal_force_N']:.1f} N)"
+            )
+        print(f"  {name:<26} {reference:<9} goal <= {goal:g} deg, uncontrolled {free:5.2f}:")
+        print("            " + "; ".join(row))
     return out
 
 
@@ -426,7 +540,9 @@ def run(quick: bool = False) -> None:
     if not quick:
         bench_whole_run()
         bench_envelope()
+        bench_couple()
         bench_ring()
+        bench_grounds()
 
 
 if __name__ == "__main__":

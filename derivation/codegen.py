@@ -417,8 +417,13 @@ def build_functions():
         )
 
     # --- the patch model: the torus with the patch couple ----------------------------------------
-    couple_fn = patch.couple_function(
-        funcs["torus_contact_force"][0], {name: funcs[name][0] for name in patch.COUPLE_PIECES}
+    pieces = {name: funcs[name][0] for name in patch.COUPLE_PIECES}
+    couple_fn = patch.couple_function(funcs["torus_contact_force"][0], pieces)
+    funcs["patch_couple_pass"] = _fn(
+        "patch_couple_pass",
+        *patch.couple_pass_function(funcs["torus_contact_force"][0], pieces),
+        "One refining pass of the patch couple and its Jacobian: what the patch prediction "
+        "linearises at its fixed point (dc/dxi = (I - P_c)^-1 P_xi).",
     )
     for model in MASS_MODELS:
         funcs.update(

@@ -132,20 +132,9 @@ COUPLE_PIECES = (
 )
 
 
-def couple_function(torus_force, pieces, terms=COUPLE_TERMS) -> ca.Function:
-    """patch_couple(x, y, ddb, a, da, params, discrete) -> (couple, force, sink, cop_offset,
-    slip): the patch couple about the torus's contact, consistent with its contact force.
-    ``pieces`` maps COUPLE_PIECES to Functions; the first pass solves the sink and the slip
-    from their cold starts, the later ones refine the previous pass's.  ``terms`` (a subset of
-    COUPLE_TERMS) is what the couple sums; the generated model has both, the ablation
-    (docs/results/patch-study/ablation_model.py) leaves them out one at a time."""
-    unknown = set(terms) - set(COUPLE_TERMS)
-    if unknown:
-        raise ValueError(f"unknown couple terms {sorted(unknown)}; valid: {COUPLE_TERMS}")
-    x, y, params, disc = (
-        ca.MX.sym(n, k) for n, k in (("x", 8), ("y", 8), ("params", 4), ("discrete", 8))
-    )
-    ddb, a, da = ca.MX.sym("ddb"), ca.MX.sym("a"), ca.MX.sym("da")
+def _couple_pass(torus_force, pieces, terms, x, y, ddb, a, da, params, disc, couple, sink, slip):
+    """One pass couple -> contact force -> (sink, slip) -> couple; cold starts when ``sink`` and
+    ``slip`` are None.  Returns (couple, sink, cop_offset, slip)."""
     th, psi = x[0], x[1]
     b, db = y[6], y[7]
     n, rs, k, c, w, mu, vc = disc[0], disc[1], disc[3], disc[4], disc[5], disc[6], disc[7]
@@ -158,44 +147,70 @@ def couple_function(torus_force, pieces, terms=COUPLE_TERMS) -> ca.Function:
     )
     spacing = 2 * np.pi * b / n
     R = a * a / b / st
+    force = torus_force(x, y, ddb, couple, params, rs)
+    force_G = ca.mtimes(G.T, force)
+    W = ca.fmax(force[2], 1e-9)
+    rr_args = [W, a, b, th, x[5], n, k, c, w]
+    if sink is None:
+        rr, sink, offset = pieces["patch_rolling_resistance"](*rr_args)
+    else:
+        rr, sink, offset = pieces["patch_rolling_resistance_refine"](sink, *rr_args)
+    pivot_args = [
+        th,
+        x[3],
+        x[4],
+        x[5],
+        a,
+        b,
+        da,
+        db,
+        force_G[0],
+        ca.dot(force_G, ca.vertcat(0, ct, -st)),
+        sink,
+        R,
+        b * x[5],
+        k / spacing,
+        c / spacing,
+        w,
+        mu,
+        vc,
+    ]
+    if slip is None:
+        pv, slip, _ = pieces["patch_pivot"](*pivot_args)
+    else:
+        pv, slip, _ = pieces["patch_pivot_refine"](slip, *pivot_args)
+    parts = [v for name, v in zip(COUPLE_TERMS, (rr, pv)) if name in terms]
+    couple = sum(parts[1:], parts[0]) if parts else ca.MX.zeros(3)
+    return couple, sink, offset, slip
+
+
+def _symbols():
+    return (
+        *(ca.MX.sym(n, k) for n, k in (("x", 8), ("y", 8), ("params", 4), ("discrete", 8))),
+        ca.MX.sym("ddb"),
+        ca.MX.sym("a"),
+        ca.MX.sym("da"),
+    )
+
+
+def couple_function(torus_force, pieces, terms=COUPLE_TERMS) -> ca.Function:
+    """patch_couple(x, y, ddb, a, da, params, discrete) -> (couple, force, sink, cop_offset,
+    slip): the patch couple about the torus's contact, consistent with its contact force.
+    ``pieces`` maps COUPLE_PIECES to Functions; the first pass solves the sink and the slip
+    from their cold starts, the later ones refine the previous pass's.  ``terms`` (a subset of
+    COUPLE_TERMS) is what the couple sums; the generated model has both, the ablation
+    (docs/results/patch-study/ablation_model.py) leaves them out one at a time."""
+    unknown = set(terms) - set(COUPLE_TERMS)
+    if unknown:
+        raise ValueError(f"unknown couple terms {sorted(unknown)}; valid: {COUPLE_TERMS}")
+    x, y, params, disc, ddb, a, da = _symbols()
     couple = ca.MX.zeros(3)
     sink = slip = None
     for _ in range(COUPLE_PASSES):
-        force = torus_force(x, y, ddb, couple, params, rs)
-        force_G = ca.mtimes(G.T, force)
-        W = ca.fmax(force[2], 1e-9)
-        rr_args = [W, a, b, th, x[5], n, k, c, w]
-        if sink is None:
-            rr, sink, offset = pieces["patch_rolling_resistance"](*rr_args)
-        else:
-            rr, sink, offset = pieces["patch_rolling_resistance_refine"](sink, *rr_args)
-        pivot_args = [
-            th,
-            x[3],
-            x[4],
-            x[5],
-            a,
-            b,
-            da,
-            db,
-            force_G[0],
-            ca.dot(force_G, ca.vertcat(0, ct, -st)),
-            sink,
-            R,
-            b * x[5],
-            k / spacing,
-            c / spacing,
-            w,
-            mu,
-            vc,
-        ]
-        if slip is None:
-            pv, slip, _ = pieces["patch_pivot"](*pivot_args)
-        else:
-            pv, slip, _ = pieces["patch_pivot_refine"](slip, *pivot_args)
-        parts = [v for name, v in zip(COUPLE_TERMS, (rr, pv)) if name in terms]
-        couple = sum(parts[1:], parts[0]) if parts else ca.MX.zeros(3)
-    force = torus_force(x, y, ddb, couple, params, rs)
+        couple, sink, offset, slip = _couple_pass(
+            torus_force, pieces, terms, x, y, ddb, a, da, params, disc, couple, sink, slip
+        )
+    force = torus_force(x, y, ddb, couple, params, disc[1])
     return ca.Function(
         "patch_couple",
         [x, y, ddb, a, da, params, disc],
@@ -203,3 +218,57 @@ def couple_function(torus_force, pieces, terms=COUPLE_TERMS) -> ca.Function:
         ["x", "y", "ddb", "a", "da", "params", "discrete"],
         ["couple", "force", "sink", "cop_offset", "slip"],
     )
+
+
+#: The columns of patch_couple_pass's Jacobian: the state entries the couple reads (x's θ, ψ,
+#: θ̇, ψ̇, φ̇), the posture state y, b̈, a, ȧ, and the couple the pass starts from.
+PASS_JACOBIAN_COLUMNS = (
+    ("theta", "psi", "dtheta", "dpsi", "dphi")
+    + ("I1", "I2", "I3", "dI1", "dI2", "dI3", "b", "db")
+    + ("ddb", "a", "da", "couple_tilt", "couple_pivot", "couple_rolling")
+)
+
+
+def couple_pass_function(torus_force, pieces):
+    """(inputs, outputs) of patch_couple_pass: one refining pass P of the couple from (sink,
+    slip, couple) and its Jacobian in PASS_JACOBIAN_COLUMNS.  At the couple's fixed point
+    c* = P(ξ, c*) the implicit function theorem gives dc*/dξ = (I - P_c)^-1 P_ξ.  The sink and
+    slip are Newton solves (REFINE_STEPS each), so P barely depends on where they start: leaving
+    them out of the fixed point moves no entry of dc*/dξ by more than ~1e-4 of its column
+    (tests/test_couple.py holds it to the exact Jacobian).  That is the patch prediction's
+    linearisation (cobra_casadi/control/couple.py)."""
+    x, y, params, disc, ddb, a, da = _symbols()
+    sink, slip, couple = ca.MX.sym("sink"), ca.MX.sym("slip", 2), ca.MX.sym("couple", 3)
+    nxt = _couple_pass(
+        torus_force, pieces, COUPLE_TERMS, x, y, ddb, a, da, params, disc, couple, sink, slip
+    )[0]
+    mx_in = [x, y, ddb, a, da, params, disc, sink, slip, couple]
+    f = ca.Function("pass", mx_in, [nxt]).expand()
+    names = [v.name() for v in mx_in]
+    sx_in = [ca.SX.sym(n_, v.sparsity()) for n_, v in zip(names, mx_in)]
+    xs, ys, ddbs, as_, das, _, _, _, _, cs = sx_in
+    wrt = ca.vertcat(xs[[0, 1, 3, 4, 5]], ys, ddbs, as_, das, cs)
+    value = f(*sx_in)
+    docs = (
+        "x = [theta, psi, phi, dtheta, dpsi, dphi, pc_x, pc_y] (rad, rad/s, m)",
+        "y = [I1, I2, I3, dI1, dI2, dI3, b, db] (kg m^2, kg m^2/s, m, m/s)",
+        "d2b/dt2 (m/s^2)",
+        "a (m), the semi-axis the posture gives",
+        "da/dt (m/s)",
+        "[mass (kg), perimeter (m), gravity (m/s^2), slope (rad)]",
+        DISCRETE_DOC,
+        "sink delta the pass starts from (m)",
+        "slip the pass starts from [along g1, lateral] (m/s)",
+        "couple the pass starts from [tilt, pivot, rolling] (N m)",
+    )
+    inputs = [(n_, v, d) for n_, v, d in zip(names, sx_in, docs)]
+    outputs = [
+        ("next_couple", value, "the couple after one pass (N m)"),
+        (
+            "jacobian",
+            ca.jacobian(value, wrt),
+            "d couple / d [" + ", ".join(PASS_JACOBIAN_COLUMNS) + "] (3 x "
+            f"{len(PASS_JACOBIAN_COLUMNS)}, SI units)",
+        ),
+    ]
+    return inputs, outputs

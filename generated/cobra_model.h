@@ -629,6 +629,24 @@ int cascade_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define cascade_outputs_angle_SZ_RES 1
 #define cascade_outputs_angle_SZ_IW 0
 #define cascade_outputs_angle_SZ_W 0
+int patch_couple_pass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int patch_couple_pass_checkout(void);
+void patch_couple_pass_release(int mem);
+void patch_couple_pass_incref(void);
+void patch_couple_pass_decref(void);
+casadi_int patch_couple_pass_n_in(void);
+casadi_int patch_couple_pass_n_out(void);
+casadi_real patch_couple_pass_default_in(casadi_int i);
+const char* patch_couple_pass_name_in(casadi_int i);
+const char* patch_couple_pass_name_out(casadi_int i);
+const casadi_int* patch_couple_pass_sparsity_in(casadi_int i);
+const casadi_int* patch_couple_pass_sparsity_out(casadi_int i);
+int patch_couple_pass_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int patch_couple_pass_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define patch_couple_pass_SZ_ARG 10
+#define patch_couple_pass_SZ_RES 2
+#define patch_couple_pass_SZ_IW 0
+#define patch_couple_pass_SZ_W 0
 int patch_ode_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_ode_arc_checkout(void);
 void patch_ode_arc_release(int mem);
@@ -646,7 +664,7 @@ int patch_ode_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define patch_ode_arc_SZ_ARG 68
 #define patch_ode_arc_SZ_RES 17
 #define patch_ode_arc_SZ_IW 0
-#define patch_ode_arc_SZ_W 546
+#define patch_ode_arc_SZ_W 540
 int patch_outputs_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_outputs_arc_checkout(void);
 void patch_outputs_arc_release(int mem);
@@ -664,7 +682,7 @@ int patch_outputs_arc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define patch_outputs_arc_SZ_ARG 67
 #define patch_outputs_arc_SZ_RES 17
 #define patch_outputs_arc_SZ_IW 0
-#define patch_outputs_arc_SZ_W 541
+#define patch_outputs_arc_SZ_W 535
 int patch_ode_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_ode_angle_checkout(void);
 void patch_ode_angle_release(int mem);
@@ -682,7 +700,7 @@ int patch_ode_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define patch_ode_angle_SZ_ARG 68
 #define patch_ode_angle_SZ_RES 17
 #define patch_ode_angle_SZ_IW 0
-#define patch_ode_angle_SZ_W 546
+#define patch_ode_angle_SZ_W 540
 int patch_outputs_angle(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_outputs_angle_checkout(void);
 void patch_outputs_angle_release(int mem);
@@ -700,7 +718,7 @@ int patch_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define patch_outputs_angle_SZ_ARG 67
 #define patch_outputs_angle_SZ_RES 17
 #define patch_outputs_angle_SZ_IW 0
-#define patch_outputs_angle_SZ_W 541
+#define patch_outputs_angle_SZ_W 535
 int contact_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int contact_law_checkout(void);
 void contact_law_release(int mem);

@@ -142,10 +142,75 @@ def test_the_patch_prediction_refuses_what_it_lacks():
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     with pytest.raises(ValueError, match="needs the stage couples"):
         ocp.params_vector(z0, np.zeros(ocp.N + 1))
+    with pytest.raises(ValueError, match="safety filter needs the stage couple"):
+        ocp.safety.force_margin(z0, [[0.0, 0.0]])
     with pytest.raises(ValueError, match=r"mpc.prediction = 'bogus'; valid: .*patch"):
         MPCSettings(prediction="bogus").check(sc)
     with pytest.raises(ValueError, match=r"mpc.patch_refresh = -1 must be >= 0"):
         dataclasses.replace(MPCSettings(), patch_refresh=-1).check(sc)
+
+
+def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
+    """The real-time iteration's preparation (Controller._prepare, after the input is out):
+    re-linearise the stale stages along the shifted plan, solve the QP on them from the plan's
+    prediction of the next measurement, re-linearise along its solution.  The next solve then
+    starts from exactly that plan and those couples (the measurement re-linearises nothing),
+    and stage 0's affine couple on its interval from the measured state stays within 1e-3 of
+    the couple linearised there."""
+    from cobra_casadi.control import Controller, parse_reference
+    from cobra_casadi.control.model import NZ
+
+    sc = scenario()
+    settings = MPCSettings(compile=False, ring_horizon=12, prediction="patch", patch_refresh=6)
+    assert settings.patch_prepare_iterations == 1
+    reference = parse_reference("step:-10")
+    z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
+    ctrl = Controller(HeadingOCP(sc, settings))
+    ctrl.reset(z0, 0.0, reference)  # the cold solve: the loop starts on a converged plan
+    ocp, seen, solve = ctrl.ocp, [], ctrl.solver.solve
+
+    def recorded(w, p):
+        seen.append((np.array(w), np.array(p)))
+        return solve(w, p)
+
+    ctrl.solver.solve = recorded
+    z, left = z0, None
+    for k in range(4):
+        t = k * ocp.dt
+        u, info = ctrl(z, t, reference)
+        assert len(seen) == 2 * k + 2  # the feedback QP, then the preparation's
+        (w, p), (w_prep, p_prep) = seen[-2:]
+        couples = np.array(ocp.stage_couples(p)).T
+        if left is not None:  # the last preparation's plan and couples are this solve's
+            np.testing.assert_array_equal(w, left[0])
+            np.testing.assert_array_equal(couples, left[1])
+        np.testing.assert_array_equal(p[:NZ], z)
+        # stage 0 on its interval's midpoint from the measured state: linearised there
+        # (exact) and about the prediction (first order)
+        Z, U = ocp.split(w)
+        exact = ocp.stage_couples_of(np.vstack([z, Z[1:]]), U, ctrl.observer.d, [0])[0]
+        mid = ca.DM((z + Z[1]) / 2)
+        c_p, c_x = (np.array(affine_couple(ca.DM(c), mid, U[0])) for c in (couples[0], exact))
+        assert np.abs(c_p - c_x).max() < 1e-3 * np.abs(c_x).max(), (k, c_p, c_x)
+        # the preparation's QP: from the shifted plan, at its prediction of the next state,
+        # on the next step's references
+        Zs = ocp.split(w_prep)[0]
+        np.testing.assert_array_equal(p_prep[:NZ], Zs[0])
+        refs_next = ocp.split_params(p_prep)[1]
+        assert abs(math.degrees(refs_next[-1]) - reference(t + ocp.dt * (ocp.N + 1))) < 1e-9
+        # and its couples: the stale set, stage 0 included, along the plan it left
+        Z, U = ocp.split(ctrl.w)
+        assert not np.array_equal(ctrl.w, w_prep)
+        shifted = np.vstack([couples[1:], couples[-1:]])
+        stages = np.flatnonzero(np.any(ctrl.couples != shifted, axis=1))
+        assert 0 in stages and len(stages) >= settings.patch_refresh - 1, stages
+        np.testing.assert_array_equal(
+            ctrl.couples[stages], ocp.stage_couples_of(Z, U, ctrl.observer.d, stages)
+        )
+        assert len(ctrl._pending) == 0 and info.prepare_ms > 0
+        left = (ctrl.w.copy(), ctrl.couples.copy())
+        z = ocp.advance(z, [u, 0.0])
+    assert np.ptp([p[0] for _, p in seen]) > 0  # the state moved
 
 
 @pytest.mark.slow

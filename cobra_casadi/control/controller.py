@@ -21,7 +21,7 @@ from .estimator import DisturbanceObserver
 from .model import ND
 from .ocp import HeadingOCP
 from .settings import FALLBACK_U_MAX, INIT_MAX_ITER, INIT_RELINEARISE
-from .solvers import NLPSolver, SolveResult, SolverStatus, make_solver
+from .solvers import NLPSolver, RTISolver, SolveResult, SolverStatus, make_solver
 
 
 @dataclass
@@ -41,6 +41,8 @@ class StepInfo:
     governed: bool = False  # the reference governor clipped this step's reference
     # the observer's estimate d: (θ̈, ψ̈, φ̈) errors (rad/s²) and the slope's (rad)
     disturbance: tuple = (0.0,) * ND
+    # after the input is out: the stage couples re-linearised for the next step (ms)
+    prepare_ms: float = 0.0
 
 
 class Controller:
@@ -68,6 +70,8 @@ class Controller:
         #: the stage couples of the last solve's p (N × NL; "patch" prediction only)
         self.couples = None
         self._cycle = 0
+        #: stages the next params() still re-linearises (None: the whole stale set)
+        self._pending = None
 
     @property
     def solver_name(self) -> str:
@@ -83,35 +87,39 @@ class Controller:
         its nodes count (settings.track_from_s), the observer's disturbance estimate d and,
         with the "patch" prediction, the stage couples linearised along the guess ``w`` with
         its first node at z (``couples``)."""
-        refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
-        self.ref_end = float(refs[-1])
-        window = math.radians(self.ocp.settings.ref_window_deg)
-        if window > 0:
-            heading = float(z[1]) - math.pi
-            clipped = np.clip(refs, heading - window, heading + window)
-            self.governed = bool(np.any(clipped != refs))
-            refs = clipped
-        else:
-            self.governed = False
+        refs, self.ref_end, self.governed = self._references(z, t, reference)
         if self.ocp.nl:
             Z, U = self.ocp.split(self.w)
             Z[0] = z
-            stages = self._stale_stages()
             d = self.observer.d
-            if stages is None:
+            if self.couples is None:
                 self.couples = self.ocp.stage_couples_of(Z, U, d)
             else:
-                self.couples[stages] = self.ocp.stage_couples_of(Z, U, d, stages)
+                stages = self._stale_stages() if self._pending is None else self._pending
+                if len(stages):
+                    self.couples[stages] = self.ocp.stage_couples_of(Z, U, d, stages)
+            self._pending = None
         return self.ocp.params_vector(z, refs, self.ocp.counts(t), self.observer.d, self.couples)
 
-    def _stale_stages(self):
-        """The stages whose couple this step re-linearises (None: all).  With
-        settings.patch_refresh = n > 0 and couples kept from the last step (shifted by one
-        stage): the first n // 2 stages (the plan's start moves to the measured state), the
-        new last stage and a window of the rest cycling through the horizon."""
+    def _references(self, z, t: float, reference):
+        """(the horizon's references (rad), the last one unclipped, whether the governor
+        clipped): reference(t + k dt) clipped to z's heading ± ref_window_deg."""
+        refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
+        window = math.radians(self.ocp.settings.ref_window_deg)
+        if window <= 0:
+            return refs, float(refs[-1]), False
+        heading = float(z[1]) - math.pi
+        clipped = np.clip(refs, heading - window, heading + window)
+        return clipped, float(refs[-1]), bool(np.any(clipped != refs))
+
+    def _stale_stages(self) -> np.ndarray:
+        """The stages whose couple this step re-linearises.  With settings.patch_refresh = n > 0
+        (all stages with 0) and couples kept from the last step (shifted by one stage): the
+        first n // 2 stages (the plan's start moves to the measured state), the new last stage
+        and a window of the rest cycling through the horizon."""
         n, last = self.ocp.settings.patch_refresh, self.ocp.N - 1
-        if self.couples is None or n <= 0 or n > last:
-            return None
+        if n <= 0 or n > last:
+            return np.arange(self.ocp.N)
         head = max(n // 2, 1)
         rest = np.arange(head, last)
         window = max(n - head - 1, 0)
@@ -136,7 +144,7 @@ class Controller:
         # from the read slope; the ring model 0.16° -> 0.12°)
         self.w = self.ocp.initial_guess(z0, disturbance=self.observer.d)
         self.u_applied = None
-        self.couples, self._cycle = None, 0
+        self.couples, self._cycle, self._pending = None, 0, None
         self.failures = 0
         self.init = {
             "solve_ms": 0.0,
@@ -236,4 +244,39 @@ class Controller:
             self.governed,
             tuple(float(v) for v in self.observer.d),
         )
+        t1 = time.perf_counter()
+        self._prepare(t + ocp.dt, reference)
+        info.prepare_ms = (time.perf_counter() - t1) * 1e3
         return u, info
+
+    def _prepare(self, t: float, reference):
+        """The real-time iteration's preparation phase, after the input is out, for the step at
+        ``t``: re-linearise the stale stage couples along the shifted plan, then
+        settings.patch_prepare_iterations times solve the QP on them from the plan's prediction
+        of the next measurement and re-linearise along its solution.  The next measurement goes
+        straight to the QP, which evaluates stage 0's affine couple at the measured state: what
+        linearising it at the prediction drops is second order in the prediction's error.  A
+        failed preparation QP keeps the shifted plan; with the NLP solvers there is none."""
+        if not self.ocp.nl or self.w is None or self.couples is None:
+            return
+        ocp, d = self.ocp, self.observer.d
+        stages = self._stale_stages()
+        # the NLP solvers converge at the measurement: a preparation solve would only repeat it
+        iterations = (
+            ocp.settings.patch_prepare_iterations if isinstance(self.solver, RTISolver) else 0
+        )
+        for i in range(iterations + 1):
+            if i:
+                Z = ocp.split(self.w)[0]
+                refs = self._references(Z[0], t, reference)[0]
+                p = ocp.params_vector(Z[0], refs, ocp.counts(t), d, self.couples)
+                try:
+                    result = self.solver.solve(self.w, p)
+                except Exception:  # noqa: BLE001 - the feedback step does without it
+                    break
+                if not result.ok or not np.all(np.isfinite(result.iterate)):
+                    break
+                self.w = np.asarray(result.iterate)
+            Z, U = ocp.split(self.w)
+            self.couples[stages] = ocp.stage_couples_of(Z, U, d, stages)
+        self._pending = stages[:0]

@@ -14,10 +14,14 @@ So the OCP sees the couple as affine in the stage's state and input,
 with (c0_k, J_k) parameters of stage k, taken at the plan being improved: the same point a
 real-time iteration linearises the rest of the model at, so the QP's dynamics Jacobian is the
 full patch model's at the guess.  What the affine form drops is the couple's curvature inside
-one interval.  The heading is in ξ: on a slope, gravity's gimbal-frame components turn with it,
-and so do the contact force's and the friction the patch must supply.  (c0, J) come from the
-generated, compiled ``patch_outputs_<mass_model>`` by forward differences (9 evaluations per
-stage, batched in one mapped call): no new code to compile.
+one interval.  The heading is in ξ: on a slope, gravity's gimbal-frame components turn with
+it, and so do the contact force's and the friction the patch must supply.
+
+(c0, J) come from two compiled calls per stage, batched over the stages:
+``patch_outputs_<mass_model>`` for the couple c and the sink and slip it converged to, then
+``patch_couple_pass`` (one more pass P from there, and its Jacobian) for the implicit function
+theorem at the fixed point, J = (I - P_c)^-1 P_ξ, with the posture's derivatives in b and ḃ
+chained in: ~0.2 ms per stage, a third of differencing the nested solves.
 
 Public entry points
 -------------------
@@ -41,11 +45,9 @@ from .model import X_OF_Z
 XI_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db", "ddb")
 NXI = len(XI_NAMES)
 NL = 3 + 3 * NXI
-#: forward-difference steps per entry of ξ (rad, rad/s, m, m/s, m/s²): the couple's nested
-#: solves run a fixed number of Newton steps to ~1e-12, so the quotient's rounding error is
-#: ~1e-12 / h ≈ 1e-6 of its size while the truncation error is h × the curvature
-FD_STEPS = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-5, 1e-7, 1e-6, 1e-5])
 COUPLE_COLUMNS = ("couple_tilt", "couple_pivot", "couple_rolling")
+#: what patch_couple_pass starts from, after the couple
+START_COLUMNS = ("sink", "slip_1", "slip_lateral")
 
 
 def xi_of(z, u):
@@ -68,22 +70,44 @@ class PatchCouple:
         manifest = self.model.manifest
         columns = list(manifest["output_columns"]) + list(manifest["patch_columns"])
         self.rows = [columns.index(c) for c in COUPLE_COLUMNS]
+        self.start_rows = [columns.index(c) for c in START_COLUMNS]
         self.name = f"patch_outputs_{mass_model}"
         self.discrete = np.asarray(discrete, dtype=float)
         self._one = self.model.function(self.name)
+        self._stage = self._stage_function(mass_model)
+        self._maps = {}
 
-    @staticmethod
-    def _inputs(xi):
-        """(x (8 × m), shape (3 × m)) of ξ columns (8 × m): φ and p_c enter no output used."""
-        m = xi.shape[1]
-        x = np.zeros((8, m))
-        x[list(X_OF_Z)] = xi[:5]
-        return x, xi[5:8]
+    def _stage_function(self, mass_model: str) -> ca.Function:
+        """stage(ξ, params, discrete) -> l (NL): c0 and J (column-major) at one point."""
+        outputs, step = self._one, self.model.function("patch_couple_pass")
+        posture = self.model.sx(f"posture_{mass_model}")
+        xi, par, disc = ca.MX.sym("xi", NXI), ca.MX.sym("params", 4), ca.MX.sym("discrete", 8)
+        x = ca.vertcat(xi[0], xi[1], 0, xi[2], xi[3], xi[4], 0, 0)
+        out = outputs(x, xi[5:8], par, disc)
+        couple = out[self.rows]
+        start = out[self.start_rows]
+        # the posture's derivatives in (b, ḃ): small SX, differentiated here
+        bs = ca.SX.sym("bdb", 2)
+        ps = ca.SX.sym("p", 4)
+        a, da, inertia, rate = posture(bs[0], bs[1], ps[0], ps[1])
+        post = ca.vertcat(inertia, rate, a, da)
+        post_fn = ca.Function("post", [bs, ps], [post, ca.jacobian(post, bs)])
+        pv, pj = post_fn(xi[5:7], par)
+        y = ca.vertcat(pv[0:6], xi[5], xi[6])
+        jac = step(x, y, xi[7], pv[6], pv[7], par, disc, start[0], start[1:3], couple)[1]
+        # columns: θ ψ θ̇ ψ̇ φ̇ | y (8) | b̈ a ȧ | couple (3)
+        shape = jac[:, 5:11] @ pj[0:6, :] + jac[:, 11:13] + jac[:, 14:16] @ pj[6:8, :]
+        p_xi = ca.horzcat(jac[:, 0:5], shape, jac[:, 13])
+        J = ca.solve(ca.DM.eye(3) - jac[:, 16:19], p_xi)
+        c0 = couple - J @ xi
+        return ca.Function("patch_stage", [xi, par, disc], [ca.vertcat(c0, ca.vec(J))])
 
     def couple(self, z, u, params) -> np.ndarray:
         """The exact couple (N m) at z, u on [m, P, g, α]."""
-        x, shape = self._inputs(xi_of(z, u)[:, None])
-        out = np.array(self._one(x, shape, np.asarray(params, float), self.discrete))
+        xi = xi_of(z, u)
+        x = np.zeros(8)
+        x[list(X_OF_Z)] = xi[:5]
+        out = np.array(self._one(x, xi[5:8], np.asarray(params, float), self.discrete))
         return out[self.rows, 0]
 
     def linearise(self, Z, U, params) -> np.ndarray:
@@ -92,13 +116,7 @@ class PatchCouple:
         if len(Z) != len(U):
             raise ValueError(f"linearise: {len(Z)} states but {len(U)} inputs")
         n = len(Z)
+        if n not in self._maps:
+            self._maps[n] = self._stage.map(n)
         xi = np.vstack([Z.T, U[:, :1].T])  # 8 × n: ξ = [z, b̈]
-        cols = np.repeat(xi[:, None, :], NXI + 1, axis=1)  # [entry, column set, stage]
-        cols[np.arange(NXI), np.arange(1, NXI + 1), :] += FD_STEPS[:, None]
-        x, shape = self._inputs(cols.reshape(NXI, -1))
-        batch = self.model.mapped(self.name, n * (NXI + 1))
-        out = np.array(batch(x, shape, np.asarray(params, float), self.discrete))
-        c = out[self.rows].reshape(3, NXI + 1, n)
-        J = (c[:, 1:, :] - c[:, :1, :]) / FD_STEPS[None, :, None]  # 3 × 8 × n
-        c0 = c[:, 0, :] - np.einsum("ijk,jk->ik", J, xi)
-        return np.vstack([c0, J.transpose(1, 0, 2).reshape(3 * NXI, n)]).T
+        return np.array(self._maps[n](xi, np.asarray(params, float), self.discrete)).T

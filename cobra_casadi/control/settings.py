@@ -143,9 +143,15 @@ class MPCSettings:
       patch_file: the identified patch model ("" = generated/ring_patch.json, `make identify`).
       patch_refresh: with prediction "patch", the stages whose couple is re-linearised per
         control step (0 = all; n: the first n // 2, the new last one and a window cycling
-        through the rest, the others kept from the last step, shifted): each stage costs 9
-        evaluations of the couple, ~0.35 ms.  8: on the twin's hold / step:-10 0.19 / 0.26°
-        at ~7.7 ms median (every stage: 0.15 / 0.27° at ~30 ms; 4: 0.23 / 0.26°; docs/mpc.md).
+        through the rest, the others kept from the last step, shifted).  They are linearised in
+        the preparation phase, after the input is out (~0.2 ms per stage, two compiled calls):
+        all 60 take ~8 ms of the 50 ms step and leave the solve time as it is.
+      patch_prepare_iterations: with prediction "patch" and the rti solver, the QPs of the
+        preparation phase: each solves on the fresh couples from the plan's prediction of the
+        next measurement, and the couples are re-linearised along its solution.  Without it a
+        real-time iteration solves on the couples of the plan before, a step behind where the
+        plan moves most.  1 (~20 ms of the step with every stage): twin hold 0.125° (0:
+        0.150°), the hold at heading rate -50 % 0.124° (0: 0.67°; docs/mpc.md).
     Constraints (at every node)
       b_min_frac, b_max_frac: b band as fractions of P/4: the realistic envelope, b in
         [0.10, 0.30] m on the paper's ring (the paper's input stays in [0.15, 0.25] m; below
@@ -304,7 +310,8 @@ class MPCSettings:
     posture_fit_tol: float = 1e-7
     prediction: str = ""
     patch_file: str = ""
-    patch_refresh: int = 8
+    patch_refresh: int = 0
+    patch_prepare_iterations: int = 1
     b_min_frac: float = 0.25
     b_max_frac: float = 0.75
     db_max: float = 0.5
@@ -436,6 +443,7 @@ class MPCSettings:
             ("sqp_iterations", 1),
             ("rti_trial_skip", 0),
             ("patch_refresh", 0),
+            ("patch_prepare_iterations", 0),
             ("ring_rti_trial_skip", 0),
         ):
             v = getattr(self, name)

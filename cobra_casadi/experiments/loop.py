@@ -128,6 +128,7 @@ def run_closed_loop(
                 "u",
                 "planned_u",
                 "solve_ms",
+                "prepare_ms",
                 "status",
                 "fallback",
                 "predicted_end_deg",
@@ -203,6 +204,7 @@ def run_closed_loop(
                 ("u", u),
                 ("planned_u", info.planned_u),
                 ("solve_ms", info.solve_ms),
+                ("prepare_ms", info.prepare_ms),
                 ("status", info.status),
                 ("fallback", info.fallback),
                 ("predicted_end_deg", info.predicted_end_deg),
@@ -302,8 +304,9 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "plant_mass_model": result.scenario.ring.mass_model,
         "controller_mass_model": ocp.mass_model,
         "prediction": ocp.prediction,
-        # the couple's re-linearised stages per step (the "patch" prediction's one setting)
+        # the "patch" prediction's settings: stages re-linearised per step, preparation QPs
         "patch_refresh": s.patch_refresh if ocp.nl else None,
+        "patch_prepare_iterations": s.patch_prepare_iterations if ocp.nl else None,
         "posture": s.posture,
         "posture_fit": ocp.fit.error if ocp.fit is not None else None,
         "reference": ref.text,
@@ -333,6 +336,12 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
             "p99": float(np.percentile(solve, 99)),
             "max": float(np.max(solve)),
             "steps": int(len(solve)),
+        },
+        # the real-time iteration's preparation phase, after the input is out (the patch
+        # prediction's couples of the next step's later stages; 0 otherwise)
+        "prepare_ms": {
+            "median": float(np.median(st["prepare_ms"])),
+            "p99": float(np.percentile(st["prepare_ms"], 99)),
         },
         "solver_failures": int(np.sum(st["fallback"])),
         # steps whose plan's b̈ the safety filter changed (fallbacks excluded), and by how much
