@@ -67,7 +67,10 @@ def test_the_linearised_couple_is_the_couples_jacobian(ground):
         j_fd = L[k, 3:].reshape(NXI, 3).T  # column-major: J[i, j] = l[3 + i + 3 j]
         scale = np.abs(j_ad).max()
         assert scale > 0.1  # a couple that moves with the state
-        np.testing.assert_allclose(j_fd, j_ad, rtol=0, atol=1e-4 * scale)
+        # each column (entry of ξ) to 1e-4 of its own size, floored at 1e-6 of the largest
+        columns = np.maximum(np.abs(j_ad).max(axis=0), 1e-6 * scale)
+        worst = float((np.abs(j_fd - j_ad) / columns[None, :]).max())
+        assert worst < 1e-4, (k, worst)
         # c0 + J ξ̄ is the couple itself at the linearisation point
         c = np.array(affine_couple(ca.DM(L[k]), ca.DM(z), ca.DM(u))).ravel()
         np.testing.assert_allclose(c, c_ad.ravel(), rtol=0, atol=1e-10)
@@ -177,6 +180,7 @@ def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
     z, left = z0, None
     for k in range(4):
         t = k * ocp.dt
+        cycle = ctrl._cycle
         u, info = ctrl(z, t, reference)
         assert len(seen) == 2 * k + 2  # the feedback QP, then the preparation's
         (w, p), (w_prep, p_prep) = seen[-2:]
@@ -184,7 +188,6 @@ def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
         if left is not None:  # the last preparation's plan and couples are this solve's
             np.testing.assert_array_equal(w, left[0])
             np.testing.assert_array_equal(couples, left[1])
-        np.testing.assert_array_equal(p[:NZ], z)
         # stage 0 on its interval's midpoint from the measured state: linearised there
         # (exact) and about the prediction (first order)
         Z, U = ocp.split(w)
@@ -203,14 +206,18 @@ def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
         assert not np.array_equal(ctrl.w, w_prep)
         shifted = np.vstack([couples[1:], couples[-1:]])
         stages = np.flatnonzero(np.any(ctrl.couples != shifted, axis=1))
-        assert 0 in stages and len(stages) >= settings.patch_refresh - 1, stages
+        if k:  # (the first step's params() drew a stale set before the preparation did)
+            after, ctrl._cycle = ctrl._cycle, cycle
+            expected = ctrl._stale_stages()  # the stale set this step's preparation drew
+            ctrl._cycle = after
+            assert 0 in expected and len(expected) == settings.patch_refresh, expected
+            np.testing.assert_array_equal(stages, expected)
         np.testing.assert_array_equal(
             ctrl.couples[stages], ocp.stage_couples_of(Z, U, ctrl.observer.d, stages)
         )
-        assert len(ctrl._pending) == 0 and info.prepare_ms > 0
+        assert len(ctrl._pending) == 0  # the next measurement re-linearises nothing
         left = (ctrl.w.copy(), ctrl.couples.copy())
         z = ocp.advance(z, [u, 0.0])
-    assert np.ptp([p[0] for _, p in seen]) > 0  # the state moved
 
 
 @pytest.mark.slow

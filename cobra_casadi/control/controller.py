@@ -85,8 +85,9 @@ class Controller:
         """p of the OCP: z, the horizon's reference (rad) clipped to the current heading ±
         ref_window_deg (the reference governor; ``governed`` says whether it clipped), which of
         its nodes count (settings.track_from_s), the observer's disturbance estimate d and,
-        with the "patch" prediction, the stage couples linearised along the guess ``w`` with
-        its first node at z (``couples``)."""
+        with the "patch" prediction, the stage couples (``couples``): those the last
+        preparation left, or, where none ran (the first step, a plan re-initialised), the stale
+        set linearised along the guess ``w`` with its first node at z."""
         refs, self.ref_end, self.governed = self._references(z, t, reference)
         if self.ocp.nl:
             Z, U = self.ocp.split(self.w)
@@ -115,7 +116,7 @@ class Controller:
     def _stale_stages(self) -> np.ndarray:
         """The stages whose couple this step re-linearises.  With settings.patch_refresh = n > 0
         (all stages with 0) and couples kept from the last step (shifted by one stage): the
-        first n // 2 stages (the plan's start moves to the measured state), the new last stage
+        first n // 2 stages (where the plan moves most from step to step), the new last stage
         and a window of the rest cycling through the horizon."""
         n, last = self.ocp.settings.patch_refresh, self.ocp.N - 1
         if n <= 0 or n > last:

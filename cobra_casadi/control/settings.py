@@ -144,14 +144,15 @@ class MPCSettings:
       patch_refresh: with prediction "patch", the stages whose couple is re-linearised per
         control step (0 = all; n: the first n // 2, the new last one and a window cycling
         through the rest, the others kept from the last step, shifted).  They are linearised in
-        the preparation phase, after the input is out (~0.2 ms per stage, two compiled calls):
-        all 60 take ~8 ms of the 50 ms step and leave the solve time as it is.
+        the preparation phase, after the input is out (two compiled calls per stage): all 60
+        took ~8 ms of the 50 ms step in the twin's loops and leave the solve time as it is.
       patch_prepare_iterations: with prediction "patch" and the rti solver, the QPs of the
         preparation phase: each solves on the fresh couples from the plan's prediction of the
         next measurement, and the couples are re-linearised along its solution.  Without it a
         real-time iteration solves on the couples of the plan before, a step behind where the
         plan moves most.  1 (~20 ms of the step with every stage): twin hold 0.125° (0:
-        0.150°), the hold at heading rate -50 % 0.124° (0: 0.67°; docs/mpc.md).
+        0.150°), the robustness table's hold at heading rate -50 % 0.20° (0: 0.67°;
+        docs/mpc.md).
     Constraints (at every node)
       b_min_frac, b_max_frac: b band as fractions of P/4: the realistic envelope, b in
         [0.10, 0.30] m on the paper's ring (the paper's input stays in [0.15, 0.25] m; below
@@ -278,10 +279,11 @@ class MPCSettings:
         the holds (docs/mpc.md).
       rti_spin_step_max, rti_trial_damping, rti_trial_skip: an adaptive trust region
         (rti_spin_step_max in rad/s, 0 = off, the cascade model's default; rti_trial_damping in
-        rti_state_damping's units; rti_trial_skip in control steps).  Each step first solves
-        the QP with the lighter state damping rti_trial_damping and takes its step unless it
-        moves some node's spin φ̇ by more than rti_spin_step_max; otherwise it takes the QP with
-        rti_state_damping, and the next rti_trial_skip steps take that QP alone.
+        rti_state_damping's units; rti_trial_skip in RTI solves: one per control step, two with
+        the patch prediction's preparation QP).  Each solve first solves the QP with the lighter
+        state damping rti_trial_damping and takes its step unless it moves some node's spin φ̇
+        by more than rti_spin_step_max; otherwise it takes the QP with rti_state_damping, and
+        the next rti_trial_skip solves take that QP alone.
       ring_rti_spin_step_max, ring_rti_trial_damping, ring_rti_trial_skip: the same with the
         ring model, on by default: 0.3, 5e-4, 4.  On the twin (goals' task, the robustness
         table, 2026-12-24, one-off) they meet all 24 rows within 2 × (1.5 × the heading rate's

@@ -338,7 +338,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
             "steps": int(len(solve)),
         },
         # the real-time iteration's preparation phase, after the input is out (the patch
-        # prediction's couples of the next step's later stages; 0 otherwise)
+        # prediction's re-linearisations and QPs; next to nothing otherwise)
         "prepare_ms": {
             "median": float(np.median(st["prepare_ms"])),
             "p99": float(np.percentile(st["prepare_ms"], 99)),

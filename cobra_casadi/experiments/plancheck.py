@@ -132,7 +132,8 @@ def plan_check(
     def on_step(k, plant, ctl):
         if k not in steps or ctl.w is None:
             return
-        Z, U = ctl.ocp.split(ctl.w)  # shifted: Z[0] is the prediction at (k + 1) dt
+        # shifted (and, with the patch prediction, prepared): Z[0] predicts (k + 1) dt
+        Z, U = ctl.ocp.split(ctl.w)
         plan = Z[:, 1]
         psi = _replay(plant.clone(), U[:, 0], dt)
         twin = np.array([unwrap(p, q) for p, q in zip(psi, plan)])
