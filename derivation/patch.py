@@ -1,9 +1,11 @@
 """The ring's contact patch on the paper's contact law: the couple it adds to the torus.
 
 Public entry points: ``couple_function()`` (the bed's rolling resistance, derivation/bed.py, and
-the pivot friction, derivation/friction.py, made consistent with the torus's contact force) and
-``build_functions(fn)`` (the pieces named for code generation, with the ``_refine`` variants of
-COUPLE_PIECES); codegen composes the patch model's ODE and outputs from them.
+the pivot friction, derivation/friction.py, made consistent with the torus's contact force),
+``couple_pass_function()`` (one refining pass of that couple and its Jacobian, what the patch
+prediction linearises at the fixed point) and ``build_functions(fn)`` (the pieces named for code
+generation, with the ``_refine`` variants of COUPLE_PIECES); codegen composes the patch model's
+ODE and outputs from them.
 
 Quadrature, chosen for cost (the right-hand side calls it every step; docs/model.md, "Cost"):
 the bed's Gauss points are exact, the friction's follow the slip field, and the couple's second
