@@ -18,7 +18,8 @@ MASS_MODELS, FEASIBLE_FRACTION   the two mass models; the supported band of b (f
 source_hash()             what generated/manifest.json records: a sha256 of the derivation's
                           sources, this module and SETTINGS (the runtime refuses another).
 library_of(name), library_name(stem, hash), LIBRARY_STEMS   which C library holds a Function.
-compile_library(c, out, flags), compile_libraries(dir, manifest, reuse)   gcc, atomic, parallel.
+compile_library(c, out, flags), compile_libraries(dir, manifest, reuse)   gcc, atomic, parallel
+                          (LIBRARY_FLAGS: per-library flags).
 BuildLock(dir)            an exclusive lock on <dir>/.lock around builds and their renames.
 """
 
@@ -53,10 +54,15 @@ SETTINGS = {
     "contact_windows": [8, 12, 24, 48],
     "pybullet_windows": 3,
 }
-#: The generated C is split in three libraries: the cascade model's (small), and the discrete
-#: ring's in two halves of similar size that the two cores compile side by side (the twin's
-#: Jacobians make them 30 times the cascade's C).
-LIBRARY_STEMS = ("cobra_model", "cobra_discrete", "cobra_twin")
+#: The generated C is split in four libraries: the cascade model's (small), the discrete ring's
+#: in two halves of similar size that the two cores compile side by side (the twin's Jacobians
+#: make them 30 times the cascade's C), and the patch prediction's couple Jacobian.
+LIBRARY_STEMS = ("cobra_model", "cobra_discrete", "cobra_twin", "cobra_patch")
+#: gcc flags per library (default -O3).  The patch couple's 91 k-instruction Jacobian compiled in
+#: 65 s at -O3 and in 24 s at -O1, which also ran it faster (8 stages 1.22 ms against 1.65 ms).
+LIBRARY_FLAGS = {"cobra_patch": ("-O1",)}
+#: the Functions of the cobra_patch library
+PATCH_LIBRARY_FUNCTIONS = ("patch_couple_pass",)
 #: The supported band of b as fractions of P/4: the ellipse degenerates at both ends.
 FEASIBLE_FRACTION = (0.01, 0.99)
 
@@ -118,13 +124,15 @@ def source_hash() -> str:
 
 def library_of(name: str) -> str:
     """The library stem of generated Function ``name``: the twin's two largest windows go to
-    cobra_twin, the rest of the discrete ring to cobra_discrete, the cascade model to
-    cobra_model."""
+    cobra_twin, the rest of the discrete ring to cobra_discrete, the patch couple's Jacobian to
+    cobra_patch, the cascade and patch models to cobra_model."""
     big = {
         f"twin_{kind}_w{w}" for kind in ("rhs", "outputs") for w in SETTINGS["contact_windows"][-2:]
     }
     if name in big:
         return LIBRARY_STEMS[2]
+    if name in PATCH_LIBRARY_FUNCTIONS:
+        return LIBRARY_STEMS[3]
     return LIBRARY_STEMS[1] if name.startswith(("twin_", "ring_contact_step")) else LIBRARY_STEMS[0]
 
 
@@ -165,9 +173,13 @@ def compile_libraries(
         if reuse is not None and (reuse / lib["library"]).exists():
             shutil.copy2(reuse / lib["library"], paths[stem])
         else:
-            todo.append((directory / lib["c_source"], paths[stem]))
+            todo.append((directory / lib["c_source"], paths[stem], LIBRARY_FLAGS.get(stem)))
     with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
-        for future in [pool.submit(compile_library, c, out) for c, out in todo]:
+        futures = [
+            pool.submit(compile_library, c, out, *([flags] if flags else []))
+            for c, out, flags in todo
+        ]
+        for future in futures:
             future.result()
     return paths
 

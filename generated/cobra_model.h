@@ -629,24 +629,6 @@ int cascade_outputs_angle_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define cascade_outputs_angle_SZ_RES 1
 #define cascade_outputs_angle_SZ_IW 0
 #define cascade_outputs_angle_SZ_W 0
-int patch_couple_pass(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int patch_couple_pass_checkout(void);
-void patch_couple_pass_release(int mem);
-void patch_couple_pass_incref(void);
-void patch_couple_pass_decref(void);
-casadi_int patch_couple_pass_n_in(void);
-casadi_int patch_couple_pass_n_out(void);
-casadi_real patch_couple_pass_default_in(casadi_int i);
-const char* patch_couple_pass_name_in(casadi_int i);
-const char* patch_couple_pass_name_out(casadi_int i);
-const casadi_int* patch_couple_pass_sparsity_in(casadi_int i);
-const casadi_int* patch_couple_pass_sparsity_out(casadi_int i);
-int patch_couple_pass_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int patch_couple_pass_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define patch_couple_pass_SZ_ARG 10
-#define patch_couple_pass_SZ_RES 2
-#define patch_couple_pass_SZ_IW 0
-#define patch_couple_pass_SZ_W 0
 int patch_ode_arc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int patch_ode_arc_checkout(void);
 void patch_ode_arc_release(int mem);

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import cobra_casadi.model as model_mod
-from cobra_build import REPO, source_hash
+from cobra_build import LIBRARY_STEMS, REPO, source_hash
 from cobra_casadi.model import ModelOutOfDate, load_model
 from cobra_derivation import codegen
 
@@ -22,7 +22,7 @@ def test_committed_generated_code_is_up_to_date(tmp_path):
     manifest = codegen.write_sources(tmp_path)
     committed = json.loads((GEN / "manifest.json").read_text())
     assert committed["source_hash"] == source_hash() == manifest["source_hash"]
-    for stem in ("cobra_model", "cobra_discrete", "cobra_twin"):
+    for stem in LIBRARY_STEMS:
         assert (tmp_path / f"{stem}.c").read_text() == (GEN / f"{stem}.c").read_text()
     assert (
         committed["c_sha256"] == manifest["c_sha256"]
@@ -135,10 +135,10 @@ def test_two_concurrent_builds_leave_a_consistent_folder(tmp_path):
         assert p.returncode == 0, err.decode()
     names = sorted(p.name for p in dst.iterdir())
     assert not [n for n in names if n.startswith(".build-")]
-    assert (
-        len([n for n in names if n.endswith(".so")]) == 3
+    assert len([n for n in names if n.endswith(".so")]) == len(
+        LIBRARY_STEMS
     )  # one per library: the second build reused them
     m = load_model(dst)
     assert m.compiled
-    for stem in ("cobra_model", "cobra_discrete", "cobra_twin"):
+    for stem in LIBRARY_STEMS:
         assert (dst / f"{stem}.c").read_text() == (GEN / f"{stem}.c").read_text()
