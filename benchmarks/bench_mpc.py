@@ -415,8 +415,8 @@ def bench_ring(
             f"{verdict(sm['median'] <= GOAL_RING_MEDIAN_MS)}), p99 {sm['p99']:.2f} ms (goal <= "
             f"{GOAL_RING_P99_MS:g}: {verdict(sm['p99'] <= GOAL_RING_P99_MS)})"
         )
-        pm = r["prepare_ms"]
         if r["patch_refresh"] is not None:  # the patch prediction: its preparation phase
+            pm = r["prepare_ms"]
             print(
                 f"            prepare (after the input) median {pm['median']:.2f} ms, p99 "
                 f"{pm['p99']:.2f} ms; solve + prepare p99 {sm['p99'] + pm['p99']:.1f} ms of the "

@@ -61,6 +61,7 @@ LIBRARY_STEMS = ("cobra_model", "cobra_discrete", "cobra_twin", "cobra_patch")
 #: gcc flags per library (default -O3).  The patch couple's 91 k-instruction Jacobian compiled in
 #: 65 s at -O3 and in 24 s at -O1, which also ran it faster (8 stages 1.22 ms against 1.65 ms).
 LIBRARY_FLAGS = {"cobra_patch": ("-O1",)}
+DEFAULT_FLAGS = ("-O3",)
 #: the Functions of the cobra_patch library
 PATCH_LIBRARY_FUNCTIONS = ("patch_couple_pass",)
 #: The supported band of b as fractions of P/4: the ellipse degenerates at both ends.
@@ -141,7 +142,7 @@ def library_name(stem: str, c_hash: str) -> str:
     return f"lib{stem}_{c_hash[:12]}.so"
 
 
-def compile_library(c_path: Path, out_path: Path, flags=("-O3",)) -> None:
+def compile_library(c_path: Path, out_path: Path, flags=DEFAULT_FLAGS) -> None:
     """Compile ``c_path`` into the shared library ``out_path`` with $CC (gcc) and ``flags``,
     atomically (temporary name, then rename).  Raises OSError or CalledProcessError."""
     cc = os.environ.get("CC", "gcc")
@@ -173,13 +174,10 @@ def compile_libraries(
         if reuse is not None and (reuse / lib["library"]).exists():
             shutil.copy2(reuse / lib["library"], paths[stem])
         else:
-            todo.append((directory / lib["c_source"], paths[stem], LIBRARY_FLAGS.get(stem)))
+            flags = LIBRARY_FLAGS.get(stem, DEFAULT_FLAGS)
+            todo.append((directory / lib["c_source"], paths[stem], flags))
     with ThreadPoolExecutor(max_workers=max(1, min(len(todo), os.cpu_count() or 1))) as pool:
-        futures = [
-            pool.submit(compile_library, c, out, *([flags] if flags else []))
-            for c, out, flags in todo
-        ]
-        for future in futures:
+        for future in [pool.submit(compile_library, *job) for job in todo]:
             future.result()
     return paths
 

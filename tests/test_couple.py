@@ -215,7 +215,7 @@ def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
         np.testing.assert_array_equal(
             ctrl.couples[stages], ocp.stage_couples_of(Z, U, ctrl.observer.d, stages)
         )
-        assert len(ctrl._pending) == 0  # the next measurement re-linearises nothing
+        assert ctrl._prepared  # the next measurement re-linearises nothing
         left = (ctrl.w.copy(), ctrl.couples.copy())
         z = ocp.advance(z, [u, 0.0])
 

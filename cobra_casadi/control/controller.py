@@ -70,8 +70,8 @@ class Controller:
         #: the stage couples of the last solve's p (N × NL; "patch" prediction only)
         self.couples = None
         self._cycle = 0
-        #: stages the next params() still re-linearises (None: the whole stale set)
-        self._pending = None
+        #: whether the last preparation left the next step's couples (params() re-linearises none)
+        self._prepared = False
 
     @property
     def solver_name(self) -> str:
@@ -95,11 +95,10 @@ class Controller:
             d = self.observer.d
             if self.couples is None:
                 self.couples = self.ocp.stage_couples_of(Z, U, d)
-            else:
-                stages = self._stale_stages() if self._pending is None else self._pending
-                if len(stages):
-                    self.couples[stages] = self.ocp.stage_couples_of(Z, U, d, stages)
-            self._pending = None
+            elif not self._prepared:
+                stages = self._stale_stages()
+                self.couples[stages] = self.ocp.stage_couples_of(Z, U, d, stages)
+            self._prepared = False
         return self.ocp.params_vector(z, refs, self.ocp.counts(t), self.observer.d, self.couples)
 
     def _references(self, z, t: float, reference):
@@ -145,7 +144,7 @@ class Controller:
         # from the read slope; the ring model 0.16° -> 0.12°)
         self.w = self.ocp.initial_guess(z0, disturbance=self.observer.d)
         self.u_applied = None
-        self.couples, self._cycle, self._pending = None, 0, None
+        self.couples, self._cycle, self._prepared = None, 0, False
         self.failures = 0
         self.init = {
             "solve_ms": 0.0,
@@ -280,4 +279,4 @@ class Controller:
                 self.w = np.asarray(result.iterate)
             Z, U = ocp.split(self.w)
             self.couples[stages] = ocp.stage_couples_of(Z, U, d, stages)
-        self._pending = stages[:0]
+        self._prepared = True

@@ -40,7 +40,7 @@ import casadi as ca
 import numpy as np
 
 from ..model import load_model
-from .model import X_OF_Z
+from .model import X_OF_Z, full_x
 
 XI_NAMES = ("theta", "psi", "dtheta", "dpsi", "dphi", "b", "db", "ddb")
 NXI = len(XI_NAMES)
@@ -82,7 +82,7 @@ class PatchCouple:
         outputs, step = self._one, self.model.function("patch_couple_pass")
         posture = self.model.sx(f"posture_{mass_model}")
         xi, par, disc = ca.MX.sym("xi", NXI), ca.MX.sym("params", 4), ca.MX.sym("discrete", 8)
-        x = ca.vertcat(xi[0], xi[1], 0, xi[2], xi[3], xi[4], 0, 0)
+        x = full_x(xi[:7])
         out = outputs(x, xi[5:8], par, disc)
         couple = out[self.rows]
         start = out[self.start_rows]
