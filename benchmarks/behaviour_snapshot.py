@@ -22,6 +22,7 @@ from cobra_build import REPO
 
 SKIP = (
     "solve_ms",
+    "prepare_ms",
     "wall",
     "time_s",
     "elapsed",

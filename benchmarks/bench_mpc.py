@@ -27,7 +27,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 import sys
@@ -83,15 +82,15 @@ class DoMPCController:
         mpc.settings.supress_ipopt_output()
         err = z[1] - math.pi - ref
         lterm = (
-            s.w_heading * err**2
-            + s.weight_for("w_db", ocp.prediction) * z[6] ** 2
-            + s.weight_for("w_tilt_rate", ocp.prediction) * z[2] ** 2
-            + s.weight_for("w_ddb", ocp.prediction) * u[0] ** 2
+            s.cost.w_heading * err**2
+            + s.cost.w_db * z[6] ** 2
+            + s.cost.w_tilt_rate * z[2] ** 2
+            + s.cost.w_ddb * u[0] ** 2
             + W_SLACK * (u[1] + u[1] ** 2)
         )
         mpc.set_objective(
             lterm=lterm,
-            mterm=(s.w_heading + s.weight_for("w_terminal", ocp.prediction)) * err**2,
+            mterm=(s.cost.w_heading + s.cost.w_terminal) * err**2,
         )
         big = 1e20
         mpc.bounds["lower", "_x", "z"] = np.where(np.isfinite(ocp.z_lb), ocp.z_lb, -big)
@@ -167,11 +166,12 @@ def bench_tracking(duration=6.0, references=("hold", "step:+10", "step:-10")):
     from cobra_casadi.experiments import run_closed_loop
 
     sc = _scenario()
-    s = sc.mpc
+    s = sc.mpc.resolved()
     print(
         f"-- tracking on the cascade plant, {duration:g} s from the paper's initial state "
-        f"(solver {s.solver}, N = {s.horizon}, dt = {s.control_dt} s, rk_steps = {s.rk_steps}, "
-        f"posture {s.posture})"
+        f"(solver {s.solver.name}, N = {s.horizon}, dt = {s.control_dt} s, "
+        f"rk_steps = {s.model.rk_steps}, "
+        f"posture {s.model.posture})"
     )
     out = {}
     for ref in references:
@@ -206,7 +206,7 @@ def bench_do_mpc(duration=3.0, reference="hold"):
     sc = _scenario()
     print(
         f"-- do-mpc (defaults) vs ours on the same OCP, {reference}, {duration:g} s, cascade "
-        f"plant, N = {sc.mpc.horizon}, dt = {sc.mpc.control_dt} s"
+        f"plant, N = {sc.mpc.resolved().horizon}, dt = {sc.mpc.control_dt} s"
     )
     try:
         import do_mpc  # noqa: F401
@@ -235,8 +235,9 @@ def bench_reachability(times=(1.0, 2.0, 4.0)):
 
     sc = _scenario()
     print(
-        f"-- reachable heading from the paper's initial state (|db| <= {sc.mpc.db_max} m/s, "
-        f"|ddb| <= {sc.mpc.ddb_max} m/s^2, N >= (n_min_frac + n_backoff_frac) m g cos(alpha), "
+        f"-- reachable heading from the paper's initial state (|db| <= {sc.mpc.limits.db_max} "
+        f"m/s, |ddb| <= {sc.mpc.limits.ddb_max} m/s^2, N >= (n_min_frac + n_backoff_frac) m g "
+        "cos(alpha), "
         "open-loop IPOPT, local optima)"
     )
     rows = reachable_headings(sc, times)
@@ -256,7 +257,6 @@ def whole_run_optimum(sc, reference, duration=6.0, track_from=2.0, warm_u=None):
     b̈ per control step to start IPOPT from (a closed loop's: its local optimum is then no worse
     than that loop on the cost), default the rollout at b̈ = 0.  Returns (summary, IPOPT status,
     IPOPT wall time in s)."""
-    import dataclasses
 
     from cobra_casadi.control import Controller, HeadingOCP, NLPSolver, StepInfo
     from cobra_casadi.experiments import run_closed_loop
@@ -285,7 +285,7 @@ def whole_run_optimum(sc, reference, duration=6.0, track_from=2.0, warm_u=None):
             )
 
     n = int(round(duration / sc.mpc.control_dt))
-    ocp = HeadingOCP(sc, dataclasses.replace(sc.mpc, horizon=n, track_from_s=track_from))
+    ocp = HeadingOCP(sc, sc.mpc.updated({"horizon": n, "cost.track_from_s": track_from}))
     ctrl = WholeRunOptimum(ocp, NLPSolver(ocp, "ipopt", max_iter=3000))
     r = run_closed_loop(sc, reference, duration=duration, progress=False, controller=ctrl)
     return r.summary, ctrl.init["status"], ctrl.init["solve_ms"] / 1e3
@@ -328,7 +328,7 @@ def bench_envelope(duration=6.0):
     sc = goal_task(_scenario())
     lo, hi = sc.mpc.band(sc.ring.perimeter)
     print(
-        f"-- realistic envelope (b in [{lo:.2f}, {hi:.2f}] m, |db| <= {sc.mpc.db_max} m/s), "
+        f"-- realistic envelope (b in [{lo:.2f}, {hi:.2f}] m, |db| <= {sc.mpc.limits.db_max} m/s), "
         f"cascade plant, {duration:g} s, RMS after 2 s: closed loop vs whole-run optimum"
     )
     out = {}
@@ -377,7 +377,7 @@ def bench_ring(
     )
     out, cascades = {}, {}  # the cascade plant's loop once per reference, beside every prediction
     for reference, prediction in itertools.product(references, predictions):
-        settings = dataclasses.replace(sc.mpc, prediction=prediction)
+        settings = sc.mpc.updated({"prediction": prediction})
         ring = run_closed_loop(
             sc, reference, "discrete", settings, duration=duration, progress=False
         )
@@ -453,7 +453,7 @@ def bench_couple(stages=(8, 60), repeat=50):
     from cobra_casadi.control.couple import NXI
 
     sc = _scenario()
-    ocp = HeadingOCP(sc, MPCSettings(prediction="patch", compile=False))
+    ocp = HeadingOCP(sc, MPCSettings().updated({"prediction": "patch", "solver.compile": False}))
     Z, U = ocp.split(ocp.initial_guess(z_from_x(sc.initial_state(), sc.input.b0, 0.0)))
     params = np.asarray(ocp.params, dtype=float)
     print("-- the patch couple's linearisation (one call per step, batched over the stages)")
@@ -484,7 +484,7 @@ def bench_couple(stages=(8, 60), repeat=50):
 GROUNDS = (
     ("stiffer (k 1e5 N/m)", {"discrete.contact_stiffness": 1e5}),
     ("less damped (c 200 N s/m)", {"discrete.contact_damping": 200.0}),
-    ("more slippery (mu 1)", {"discrete.friction": 1.0, "mpc.friction_mu": 1.0}),
+    ("more slippery (mu 1)", {"discrete.friction": 1.0, "mpc.limits.friction_mu": 1.0}),
 )
 GOAL_GROUND_HOLD_DEG, GOAL_GROUND_STEP_DEG = 0.3, 1.0
 
@@ -504,7 +504,7 @@ def bench_grounds(duration=6.0, engine="twin", predictions=("patch", "ring"), gr
         sc = goal_task(_scenario().with_updates(updates)).with_engine(engine)
         row, free = [], None
         for prediction in predictions:
-            settings = dataclasses.replace(sc.mpc, prediction=prediction)
+            settings = sc.mpc.updated({"prediction": prediction})
             r = run_closed_loop(
                 sc,
                 reference,

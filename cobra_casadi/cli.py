@@ -10,6 +10,7 @@
   cobra optimum [SCENARIO] --out DIR [--reference REF] [--set FIELD=VALUE ...]
   cobra identify [SCENARIO] [--out FILE] (make identify: generated/ring_patch.json)
   cobra scenarios [NAME [--out FILE]]
+  cobra settings [--write]               (the settings reference, docs/reference/settings.md)
   cobra --version
 
 A scenario or a sweep is a TOML file, or a shipped one by name (``cobra simulate paper_impulse``:
@@ -157,6 +158,23 @@ def _scenarios(args) -> int:
 
     write_atomic(args.out, lambda tmp: tmp.write_text(text))
     print(f"wrote {args.out} (a copy of the shipped {name}: edit it, then run it by its path)")
+    return 0
+
+
+def _settings(args) -> int:
+    from cobra_build import REPO
+
+    from .output import write_atomic
+    from .reference_page import PAGE, settings_page
+
+    text = settings_page()
+    if not args.write:
+        print(text, end="")
+        return 0
+    path = REPO / PAGE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(path, lambda tmp: tmp.write_text(text))
+    print(f"wrote {path}")
     return 0
 
 
@@ -342,6 +360,12 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("name", nargs="?", default=None, help="a shipped scenario (default: list)")
     cp.add_argument("--out", type=Path, default=None, help="write a copy here (a new file)")
     cp.set_defaults(func=_scenarios)
+
+    rp = sub.add_parser(
+        "settings", help="the settings reference: every [mpc], [sensor] and [report] field"
+    )
+    rp.add_argument("--write", action="store_true", help="write it to docs/reference/settings.md")
+    rp.set_defaults(func=_settings)
     return ap
 
 

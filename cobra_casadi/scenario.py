@@ -3,7 +3,7 @@
 Public entry points
 -------------------
 Scenario.from_toml(path), Scenario.from_dict(data), Scenario(...)   build and validate.
-Ring, Slope, Initial, Input, Run                                    its tables.
+Ring, Slope, Initial, Input, Run, Sensor, Report                    its tables.
 field_names()                                                       every dotted field name.
 Scenario.with_updates({"input.t0": 2.5, ...})                        a modified copy (sweeps).
 Scenario.with_engine(engine)                                         the ``--engine`` option.
@@ -16,7 +16,6 @@ values below, unknown keys are errors that list the valid keys.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -26,7 +25,7 @@ from cobra_build import MASS_MODELS
 
 from .discrete_settings import DiscreteSettings
 from .model import check_shape, shape_band
-from .settings import from_table, read_toml, to_table
+from .settings import dotted_fields, from_table, read_toml, to_table
 
 GRAVITY = 9.81  # m/s²
 INPUT_KINDS = ("constant", "impulse", "step")
@@ -92,6 +91,33 @@ class Run:
     on_contact_loss: str = "stop"
 
 
+@dataclass(frozen=True)
+class Sensor:
+    """The hub's IMU as the controller reads it: white noise on what it measures."""
+
+    noise_pose_deg: float = 0.0
+    """Standard deviation of the noise on the measured tilt and heading (deg; 0 = exact)."""
+    noise_rate: float = 0.0
+    """Standard deviation of the noise on the measured tilt, heading and spin rates (rad/s)."""
+    noise_slope_deg: float = 0.0
+    """Standard deviation of the slope read from the gravity vector before the run (deg)."""
+    noise_seed: int = 0
+    """Seed of that noise."""
+
+
+@dataclass(frozen=True)
+class Report:
+    """The windows of a closed loop's report (summary.json)."""
+
+    rms_from_s: float = 1.0
+    """RMS heading error over t ≥ rms_from_s (s); the goals' window is GOAL_RMS_FROM_S, 2 s
+    (summary.json reports both)."""
+    settle_band_deg: float = 1.0
+    """A step has settled when the error stays within this band afterwards (deg)."""
+    reach_tol_deg: float = 5.0
+    """A step is reported unreachable if the plan ends farther than this from it (deg)."""
+
+
 def _mpc_cls():
     # lazily: the control package imports the scenario
     from .control.settings import MPCSettings
@@ -106,6 +132,8 @@ _TABLES = {
     "input": Input,
     "run": Run,
     "discrete": DiscreteSettings,
+    "sensor": Sensor,
+    "report": Report,
 }
 _LAZY_TABLES = {"mpc": _mpc_cls}
 
@@ -113,7 +141,8 @@ _LAZY_TABLES = {"mpc": _mpc_cls}
 @dataclass(frozen=True)
 class Scenario:
     """One run: ring, slope, initial state, input and run settings, plus the optional
-    [discrete] (PyBullet ring) and [mpc] (controller) tables."""
+    [discrete] (the discrete ring), [sensor] (the hub's measurement noise), [report] (a closed
+    loop's report windows) and [mpc] (controller) tables."""
 
     name: str = "paper_impulse"
     ring: Ring = field(default_factory=Ring)
@@ -121,6 +150,8 @@ class Scenario:
     initial: Initial = field(default_factory=Initial)
     input: Input = field(default_factory=Input)
     run: Run = field(default_factory=Run)
+    sensor: Sensor = field(default_factory=Sensor)
+    report: Report = field(default_factory=Report)
     discrete: object = None
     mpc: object = None
 
@@ -174,18 +205,23 @@ class Scenario:
         return out
 
     def with_updates(self, updates: dict) -> "Scenario":
-        """Copy with dotted fields replaced, e.g. {"input.t0": 2.5, "name": "x"}."""
+        """Copy with dotted fields replaced, e.g. {"input.t0": 2.5, "mpc.cost.w_db": 1e-3,
+        "name": "x"} (None unsets a field that may be unset)."""
         data = self.to_dict()
+        valid = set(field_names())
         for key, value in updates.items():
             if key == "name":
                 data["name"] = value
                 continue
-            table, _, leaf = key.partition(".")
-            if table not in data or not isinstance(data[table], dict) or leaf not in data[table]:
+            if key not in valid:
                 raise ValueError(
                     f"unknown scenario field {key!r}; valid fields: {', '.join(field_names())}"
                 )
-            data[table][leaf] = value
+            *tables, leaf = key.split(".")
+            node = data
+            for t in tables:
+                node = node.setdefault(t, {})
+            node[leaf] = value
         return Scenario.from_dict(data)
 
     def with_engine(self, engine: str | None) -> "Scenario":
@@ -223,6 +259,16 @@ class Scenario:
             )
         if run.on_contact_loss not in ("stop", "warn"):
             raise ValueError(f"run.on_contact_loss = {run.on_contact_loss!r}; valid: stop, warn")
+        for where, v, lo_open in (
+            ("sensor.noise_pose_deg", self.sensor.noise_pose_deg, False),
+            ("sensor.noise_rate", self.sensor.noise_rate, False),
+            ("sensor.noise_slope_deg", self.sensor.noise_slope_deg, False),
+            ("report.rms_from_s", self.report.rms_from_s, False),
+            ("report.settle_band_deg", self.report.settle_band_deg, True),
+            ("report.reach_tol_deg", self.report.reach_tol_deg, True),
+        ):
+            if not (v > 0 if lo_open else v >= 0):
+                raise ValueError(f"{where} = {v} must be {'>' if lo_open else '>='} 0")
         if u.kind not in INPUT_KINDS:
             raise ValueError(f"input.kind = {u.kind!r}; valid: {', '.join(INPUT_KINDS)}")
         if u.kind != "constant" and not u.sharpness > 0:
@@ -291,7 +337,7 @@ def field_names() -> list[str]:
     """Every dotted scenario field, e.g. "input.t0"."""
     names = []
     for k, c in {**_TABLES, **{k: g() for k, g in _LAZY_TABLES.items()}}.items():
-        names += [f"{k}.{f.name}" for f in dataclasses.fields(c) if f.init]
+        names += dotted_fields(c, f"{k}.")
     return names
 
 

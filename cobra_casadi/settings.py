@@ -3,9 +3,14 @@
 ``read_toml(path, what)`` parses a TOML file with errors that name it; ``resolve_path`` and
 ``shipped`` find the shipped scenarios and sweeps by name.
 ``from_table(cls, table, where)`` builds a dataclass from a dict, rejecting unknown keys (the
-message lists the valid ones), wrong types and non-finite numbers.  Every settings table of a
-scenario ([ring], [run], [discrete], [mpc], ...) goes through it.  ``coerce(value, tp, where)``
-is its check of one value; ``to_table(obj)`` is the way back, for writing TOML.
+message lists the valid ones, or names the new place of a key a class lists in its ``MOVED``),
+wrong types and non-finite numbers; a field whose type is itself a settings dataclass is a
+sub-table (``[mpc.cost]``).  Every settings table of a scenario ([ring], [run], [discrete],
+[mpc], ...) goes through it.  ``coerce(value, tp, where)`` is its check of one value;
+``to_table(obj)`` is the way back (fields left unset are None).
+``updated(obj, {"cost.w_db": 1e-3})`` is a copy with dotted fields replaced;
+``dotted_fields(cls)`` lists them; ``field_docs(cls)`` reads the docstring under each field;
+``is_settings(tp)`` and ``is_optional(tp)`` tell a sub-table's and an unset-able field's type.
 """
 
 from __future__ import annotations
@@ -13,7 +18,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import numbers
+import types
 import typing
+
+
+def is_optional(tp) -> bool:
+    """``tp`` is ``X | None`` (a field that may be left unset)."""
+    return isinstance(tp, types.UnionType) or typing.get_origin(tp) is typing.Union
 
 
 def _type_name(tp) -> str:
@@ -22,8 +34,7 @@ def _type_name(tp) -> str:
 
 def coerce(value, tp, where: str):
     """Check ``value`` against the annotation ``tp`` (float, int, str, bool, or Optional[...])."""
-    origin = typing.get_origin(tp)
-    if origin is typing.Union or str(origin) == "types.UnionType":
+    if is_optional(tp):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         if value is None:
             return None
@@ -36,9 +47,9 @@ def coerce(value, tp, where: str):
             raise ValueError(f"{where} = {value!r} is not finite")
         return value
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ValueError(f"{where} = {value!r} must be an integer")
-        return value
+        return int(value)
     if tp is bool:
         if not isinstance(value, bool):
             raise ValueError(f"{where} = {value!r} must be true or false")
@@ -48,6 +59,11 @@ def coerce(value, tp, where: str):
             raise ValueError(f"{where} = {value!r} must be a string")
         return value
     return value
+
+
+def is_settings(tp) -> bool:
+    """``tp`` is a settings dataclass (a sub-table), not a value."""
+    return isinstance(tp, type) and dataclasses.is_dataclass(tp)
 
 
 @functools.lru_cache(maxsize=None)
@@ -64,12 +80,23 @@ def from_table(cls, table, where: str):
         raise ValueError(f"[{where}] must be a table, got {table!r}")
     hints, fields = _schema(cls)
     unknown = sorted(set(table) - fields)
+    moved = getattr(cls, "MOVED", {})
+    for key in unknown:
+        if key in moved:
+            raise ValueError(f"{where}.{key} has moved: {moved[key]}")
     if unknown:
         raise ValueError(
             f"unknown key(s) {', '.join(unknown)} in [{where}]; valid keys: "
             f"{', '.join(sorted(fields))}"
         )
-    kwargs = {k: coerce(v, hints[k], f"{where}.{k}") for k, v in table.items()}
+    kwargs = {}
+    for k, v in table.items():
+        tp = hints[k]
+        at = f"{where}.{k}"
+        if is_settings(tp) and not isinstance(v, dict) and k in moved:
+            # a flat key that is a sub-table's name now ([mpc] solver = "ipopt")
+            raise ValueError(f"{at} = {v!r}: {at} is a table now; the value is {moved[k]}")
+        kwargs[k] = from_table(tp, v, at) if is_settings(tp) else coerce(v, tp, at)
     return cls(**kwargs)
 
 
@@ -119,5 +146,74 @@ def read_toml(path, what: str) -> dict:
 
 
 def to_table(obj) -> dict:
-    """The dataclass ``obj`` as a TOML-ready table of its init fields."""
-    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.init}
+    """The dataclass ``obj`` as a table of its init fields (sub-tables nested; a field left
+    unset stays None, which a TOML writer leaves out)."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if not f.init:
+            continue
+        if dataclasses.is_dataclass(value):
+            value = to_table(value)
+        elif isinstance(value, dict):
+            value = dict(value)
+        out[f.name] = value
+    return out
+
+
+def dotted_fields(cls, prefix: str = "") -> list[str]:
+    """Every leaf field of the settings dataclass ``cls``, dotted through its sub-tables
+    (``cost.w_db``)."""
+    hints, _ = _schema(cls)
+    names = []
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        if is_settings(hints[f.name]):
+            names += dotted_fields(hints[f.name], f"{prefix}{f.name}.")
+        else:
+            names.append(f"{prefix}{f.name}")
+    return names
+
+
+def updated(obj, updates: dict, where: str = ""):
+    """A copy of the settings dataclass ``obj`` with the dotted fields of ``updates`` replaced
+    (``{"cost.w_db": 1e-3, "solver.name": "ipopt"}``; None unsets a field), checked as a TOML
+    table would be."""
+    cls = type(obj)
+    valid = set(dotted_fields(cls))
+    data = to_table(obj)
+    for key, value in updates.items():
+        if key not in valid:
+            raise ValueError(
+                f"unknown field {where + key!r}; valid fields: {', '.join(sorted(valid))}"
+            )
+        *tables, leaf = key.split(".")
+        node = data
+        for t in tables:
+            node = node.setdefault(t, {})
+        node[leaf] = value
+    return from_table(cls, data, where.rstrip(".") or cls.__name__)
+
+
+@functools.lru_cache(maxsize=None)
+def field_docs(cls) -> dict:
+    """{field: docstring} of the settings dataclass ``cls``: the string literal under each
+    field in its source (as do-mpc documents its settings)."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for node, after in zip(body, body[1:]):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+        ):
+            docs[node.target.id] = inspect.cleandoc(after.value.value)
+    return docs

@@ -14,10 +14,11 @@ SCENARIOS = REPO / "scenarios"
 #: the controller's tests start from the paper's no-input scenario (a path from the repository)
 SCENARIO = "scenarios/paper_no_input.toml"
 #: the SX virtual machine (no 30-45 s C compilation) and a shorter horizon than the default
-#: (a cheaper initial IPOPT solve) keep the tests fast; the defaults are measured in docs/mpc.md
-FAST = dict(compile=False, horizon=60)
+#: (a cheaper initial IPOPT solve) keep the tests fast; the defaults are measured in
+#: docs/results/mpc-study.md
+FAST = {"solver.compile": False, "horizon": 60}
 #: shorter horizon (cheaper initial solve) where only the machinery is tested
-SHORT = dict(compile=False, horizon=40, ring_horizon=40)
+SHORT = {"solver.compile": False, "horizon": 40}
 
 
 def paper(**updates) -> Scenario:

@@ -80,7 +80,9 @@ def test_every_plant_keeps_the_plant_protocol(label):
 @pytest.mark.parametrize("name", ["rti", "ipopt", "fatrop"])
 def test_every_solver_keeps_the_solver_protocol(name):
     sc = scenario()
-    ocp = HeadingOCP(sc, MPCSettings(compile=False, horizon=20, solver=name))
+    ocp = HeadingOCP(
+        sc, MPCSettings().updated({"solver.compile": False, "horizon": 20, "solver.name": name})
+    )
     solver = make_solver(ocp)
     assert isinstance(solver, Solver) and solver.name == name and solver.compiled is False
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
@@ -92,7 +94,7 @@ def test_every_solver_keeps_the_solver_protocol(name):
     assert np.all(np.isfinite(result.iterate)) and not np.array_equal(result.iterate, w0)
     Z, U = ocp.split(result.iterate)
     assert np.allclose(Z[0], z0, atol=1e-6)  # the plan starts at the measured state
-    assert np.all(np.abs(U[:, 0]) <= ocp.settings.ddb_max + 1e-6)
+    assert np.all(np.abs(U[:, 0]) <= ocp.settings.limits.ddb_max + 1e-6)
     # the plan is the model's: IPOPT and fatrop close the shooting gaps to their tolerance
     # (measured 2e-7, 1e-10); one RTI step from the simulated guess leaves gaps second order
     # in its step (measured 7.5e-3)

@@ -3,7 +3,6 @@ the plan, and the OCP's model that it drives, against the generated patch model.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import casadi as ca
@@ -82,7 +81,12 @@ def test_the_patch_prediction_is_the_generated_patch_model():
     patch_ode (the torus with the couple its nested solves give), on the shape the generated
     signal gives at a time inside its step (b̈ ≠ 0)."""
     sc = scenario()
-    ocp = HeadingOCP(sc, MPCSettings(compile=False, horizon=4, prediction="patch", posture="exact"))
+    ocp = HeadingOCP(
+        sc,
+        MPCSettings().updated(
+            {"solver.compile": False, "horizon": 4, "prediction": "patch", "model.posture": "exact"}
+        ),
+    )
     model = load_model()
     ode = model.function(f"patch_ode_{ocp.mass_model}")
     signal = [0.15, 0.0, 0.1, 2.0, 10.0]  # b0, impulse, step, t0, sharpness
@@ -107,7 +111,12 @@ def test_the_stage_couple_keeps_the_plan_on_the_patch_model():
     stage: what the linearisation drops is the couple's curvature inside one interval.  About
     the interval's start the heading is measured 2.8x farther off (0.22° against 0.08°)."""
     sc = scenario()
-    ocp = HeadingOCP(sc, MPCSettings(compile=False, horizon=4, prediction="patch", posture="exact"))
+    ocp = HeadingOCP(
+        sc,
+        MPCSettings().updated(
+            {"solver.compile": False, "horizon": 4, "prediction": "patch", "model.posture": "exact"}
+        ),
+    )
     pc, params = ocp.couple, ocp.params
     torus = load_model().function("torus_rhs")
     rs = sc.discrete.sphere_radius
@@ -118,13 +127,13 @@ def test_the_stage_couple_keeps_the_plan_on_the_patch_model():
         xdot = np.array(torus(x, y, u[0], pc.couple(z, u, params), params, rs)).ravel()
         return np.concatenate([xdot[list(X_OF_Z)], [z[6], u[0]]])
 
-    h = ocp.dt / ocp.settings.rk_steps
+    h = ocp.dt / ocp.settings.model.rk_steps
     z_mid = z_start = z_ref = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     for k in range(20):
         u = np.array([math.sin(2 * math.pi * k / 10), 0.0])
         z_mid = ocp.advance(z_mid, u)
         z_start = ocp.advance(z_start, u, couple=ocp.linearise([z_start], [u])[0])
-        for _ in range(ocp.settings.rk_steps):
+        for _ in range(ocp.settings.model.rk_steps):
             k1 = exact_rhs(z_ref, u)
             k2 = exact_rhs(z_ref + h / 2 * k1, u)
             k3 = exact_rhs(z_ref + h / 2 * k2, u)
@@ -139,18 +148,31 @@ def test_the_stage_couple_keeps_the_plan_on_the_patch_model():
 
 def test_the_patch_prediction_refuses_what_it_lacks():
     sc = scenario()
-    with pytest.raises(ValueError, match=r"mpc.disturbance_tau_s = 0.5.*prediction = 'patch'"):
-        HeadingOCP(sc, MPCSettings(compile=False, prediction="patch", disturbance_tau_s=0.5))
-    ocp = HeadingOCP(sc, MPCSettings(compile=False, horizon=4, prediction="patch"))
+    with pytest.raises(
+        ValueError, match=r"mpc.estimation.disturbance_tau_s = 0.5.*prediction = 'patch'"
+    ):
+        HeadingOCP(
+            sc,
+            MPCSettings().updated(
+                {
+                    "solver.compile": False,
+                    "prediction": "patch",
+                    "estimation.disturbance_tau_s": 0.5,
+                }
+            ),
+        )
+    ocp = HeadingOCP(
+        sc, MPCSettings().updated({"solver.compile": False, "horizon": 4, "prediction": "patch"})
+    )
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     with pytest.raises(ValueError, match="needs the stage couples"):
         ocp.params_vector(z0, np.zeros(ocp.N + 1))
     with pytest.raises(ValueError, match="safety filter needs the stage couple"):
         ocp.safety.force_margin(z0, [[0.0, 0.0]])
     with pytest.raises(ValueError, match=r"mpc.prediction = 'bogus'; valid: .*patch"):
-        MPCSettings(prediction="bogus").check(sc)
-    with pytest.raises(ValueError, match=r"mpc.patch_refresh = -1 must be >= 0"):
-        dataclasses.replace(MPCSettings(), patch_refresh=-1).check(sc)
+        MPCSettings().updated({"prediction": "bogus"}).check(sc)
+    with pytest.raises(ValueError, match=r"mpc.model.couple_refresh = -1 must be >= 0"):
+        MPCSettings().updated({"model.couple_refresh": -1}).check(sc)
 
 
 def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
@@ -164,8 +186,10 @@ def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
     from cobra_casadi.control.model import NZ
 
     sc = scenario()
-    settings = MPCSettings(compile=False, ring_horizon=12, prediction="patch", patch_refresh=6)
-    assert settings.patch_prepare_iterations == 1
+    settings = MPCSettings().updated(
+        {"solver.compile": False, "horizon": 12, "prediction": "patch", "model.couple_refresh": 6}
+    )
+    assert settings.solver.rti.prepare_iterations == 1
     reference = parse_reference("step:-10")
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     ctrl = Controller(HeadingOCP(sc, settings))
@@ -210,7 +234,7 @@ def test_the_preparation_phase_leaves_the_measurement_to_the_qp():
             after, ctrl._cycle = ctrl._cycle, cycle
             expected = ctrl._stale_stages()  # the stale set this step's preparation drew
             ctrl._cycle = after
-            assert 0 in expected and len(expected) == settings.patch_refresh, expected
+            assert 0 in expected and len(expected) == settings.model.couple_refresh, expected
             np.testing.assert_array_equal(stages, expected)
         np.testing.assert_array_equal(
             ctrl.couples[stages], ocp.stage_couples_of(Z, U, ctrl.observer.d, stages)
@@ -226,17 +250,18 @@ def test_the_patch_prediction_plans_what_the_twin_does():
     prediction, no identification: at 1 s the held plan replayed on a copy of the twin stays on
     it to 0.15° for the whole 3 s horizon (measured 0.005 / 0.001 / −0.024 / −0.062° at 0.5 / 1 /
     2 / 3 s ahead; the fitted ring model's plans part from the twin by 2.7° 3 s ahead,
-    docs/mpc.md), and the loop takes the heading to the step within 1° by 2 s (−9.71°)."""
+    docs/results/mpc-study.md), and the loop takes the heading to the step within 1° by 2 s
+    (−9.71°)."""
     from cobra_casadi.control import goal_task
     from cobra_casadi.experiments.plancheck import LEADS_S, plan_check
 
-    task = goal_task(scenario(**{"mpc.compile": False}))
-    settings = dataclasses.replace(task.mpc, mass_model="angle", prediction="patch")
+    task = goal_task(scenario(**{"mpc.solver.compile": False}))
+    settings = task.mpc.updated({"model.mass_model": "angle", "prediction": "patch"})
     check = plan_check(task, "step:-10", (1.0,), settings, duration=2.0, progress=False)
     (row,) = check.rows
     assert sorted(row["error_at_deg"]) == list(LEADS_S)
     assert max(abs(e) for e in row["error_at_deg"].values()) < 0.15, row["error_at_deg"]
     s = check.result.summary
-    assert s["prediction"] == "patch" and s["patch_refresh"] == settings.patch_refresh
+    assert s["prediction"] == "patch" and s["patch_refresh"] == settings.model.couple_refresh
     assert s["solver_failures"] == 0 and s["min_normal_force_N"] >= s["n_min_N"]
     assert abs(s["final_heading_deg"] + 10.0) < 1.0, s["final_heading_deg"]

@@ -361,7 +361,7 @@ def test_the_actuators_lose_the_shape_where_the_pointed_ends_need_more_than_max_
     r'' = a (1 − a²/b²): its actuator must pull it in with m_e (a³/b²) φ̇², 182 N on a flat
     ring (b = 0.10 m) spinning at 30 rad/s.  With max_force 25 % above that the actuators track
     the shape exactly; 20 % below it they fall centimetres behind within a few steps (what
-    mpc.actuator_force_frac keeps the controller away from, through the safety filter)."""
+    mpc.limits.actuator_force_frac keeps the controller away from, through the safety filter)."""
     b, spin_rate = 0.10, 30.0
     sc = Scenario.from_toml(SCENARIOS / "paper_no_input.toml")
     cfg = sc.discrete

@@ -4,7 +4,6 @@ the plant's slope, and the OCP's plans carry both."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 
@@ -22,15 +21,18 @@ D_TRUE = np.array(
 )  # rad/s² (and the slope's 0): the "plant" is the model plus this
 
 
-def _ocp(slope_deg=None, **settings):
+def _ocp(slope_deg=None, settings=None):
+    """The no-input scenario (on ``slope_deg``) and an OCP with the dotted ``settings``."""
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
     if slope_deg is not None:
         sc = sc.with_updates({"slope.angle_deg": slope_deg})
-    return sc, HeadingOCP(sc, MPCSettings(compile=False, horizon=20, **settings))
+    return sc, HeadingOCP(
+        sc, MPCSettings().updated({"solver.compile": False, "horizon": 20, **(settings or {})})
+    )
 
 
 def test_the_observer_converges_to_the_models_acceleration_error():
-    sc, ocp = _ocp(disturbance_tau_s=0.1, slope_tau_s=0.0)
+    sc, ocp = _ocp(settings={"estimation.disturbance_tau_s": 0.1, "estimation.slope_tau_s": 0.0})
     obs = DisturbanceObserver(ocp)
     z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     u = 0.0
@@ -53,8 +55,11 @@ def test_the_observer_converges_to_the_models_acceleration_error():
 
 
 def test_the_observer_is_off_by_default_and_clips_glitches():
-    assert MPCSettings().disturbance_tau_s == 0.0 and MPCSettings().slope_tau_s == 0.0
-    sc, ocp = _ocp(slope_start="scenario")
+    assert (
+        MPCSettings().estimation.disturbance_tau_s == 0.0
+        and MPCSettings().estimation.slope_tau_s == 0.0
+    )
+    sc, ocp = _ocp(settings={"estimation.slope_start": "scenario"})
     obs = DisturbanceObserver(ocp)
     z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     obs.update(z, None)
@@ -68,21 +73,28 @@ def test_the_observer_is_off_by_default_and_clips_glitches():
     obs.update(z, None)
     assert obs.active and obs.update(far, 0.0)[3] == math.radians(12.0) - ocp.params[3]
     assert np.array_equal(obs.d[:3], np.zeros(3))
-    sc, ocp = _ocp(disturbance_tau_s=0.01, slope_tau_s=0.0)
+    sc, ocp = _ocp(settings={"estimation.disturbance_tau_s": 0.01, "estimation.slope_tau_s": 0.0})
     obs = DisturbanceObserver(ocp)
     obs.update(z, None)
     assert obs.update(far, 0.0)[1] == D_MAX
     with pytest.raises(ValueError, match="disturbance_tau_s = -1"):
-        MPCSettings(disturbance_tau_s=-1.0)
+        MPCSettings().updated({"estimation.disturbance_tau_s": -1.0})
     with pytest.raises(ValueError, match="slope_tau_s = -1.0 must be >= 0"):
-        MPCSettings(slope_tau_s=-1.0)
+        MPCSettings().updated({"estimation.slope_tau_s": -1.0})
 
 
 @pytest.mark.parametrize("name", ["rti", "ipopt"])
 def test_the_ocp_plans_with_the_disturbance(name):
     """A plan of the OCP with d in its parameters is a trajectory of the model plus d (its gaps
     closed), and d = 0 leaves the plan as it was."""
-    sc, ocp = _ocp(solver=name, sqp_iterations=3, disturbance_tau_s=0.5, slope_tau_s=0.0)
+    sc, ocp = _ocp(
+        settings={
+            "solver.name": name,
+            "solver.rti.iterations": 3,
+            "estimation.disturbance_tau_s": 0.5,
+            "estimation.slope_tau_s": 0.0,
+        }
+    )
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
     refs = np.zeros(ocp.N + 1)
     plans = {}
@@ -112,7 +124,7 @@ def test_the_ocp_plans_with_the_disturbance(name):
     )
     # with the estimators off and the slope not read the OCP's steps are the plain ones: d is
     # ignored
-    _, off = _ocp(solver=name, slope_start="scenario")
+    _, off = _ocp(settings={"solver.name": name, "estimation.slope_start": "scenario"})
     np.testing.assert_array_equal(off.advance(z0, u, D_TRUE), np.array(off.step(z0, u)).ravel())
     p = off.params_vector(z0, refs)
     a = make_solver(off).solve(off.initial_guess(z0), p).iterate
@@ -125,7 +137,7 @@ def test_heading_counts_only_from_track_from_s(name):
     """Nodes before track_from_s carry no heading term: with the whole horizon before it, the
     plan does not depend on the reference; with it at 0 the reference moves the plan; and
     counts(t) marks the nodes at or after it."""
-    sc, ocp = _ocp(solver=name, track_from_s=100.0)
+    sc, ocp = _ocp(settings={"solver.name": name, "cost.track_from_s": 100.0})
     np.testing.assert_array_equal(ocp.counts(99.5 - 5 * ocp.dt), [0] * 15 + [1] * 6)
     z0 = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
 
@@ -139,7 +151,7 @@ def test_heading_counts_only_from_track_from_s(name):
 
     late = [plan(ocp, 0.0, ref) for ref in (0.0, 0.3)]
     np.testing.assert_allclose(late[0], late[1], rtol=0, atol=1e-9)
-    _, ocp0 = _ocp(solver=name)
+    _, ocp0 = _ocp(settings={"solver.name": name})
     early = [plan(ocp0, 0.0, ref) for ref in (0.0, 0.3)]
     assert np.max(np.abs(early[0] - early[1])) > 1e-3
 
@@ -155,7 +167,14 @@ def test_with_a_perfect_model_the_observer_sees_no_disturbance(tmp_path):
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
     # the slope not read: the model's 15° is the error the observer must see
-    settings = MPCSettings(compile=False, horizon=40, disturbance_tau_s=0.2, slope_start="scenario")
+    settings = MPCSettings().updated(
+        {
+            "solver.compile": False,
+            "horizon": 40,
+            "estimation.disturbance_tau_s": 0.2,
+            "estimation.slope_start": "scenario",
+        }
+    )
     ocp = HeadingOCP(sc, settings)
     runs = {}
     for label, plant in (("same", sc), ("slope 10", sc.with_updates({"slope.angle_deg": 10.0}))):
@@ -184,9 +203,19 @@ def test_the_models_slope_is_the_scenarios_plus_the_estimate(prediction):
     """With the slope estimator on, the OCP's model at d = (0, 0, 0, Δα) is the model built for
     the slope α + Δα (dynamics, patch term and contact rows; N_min stays the scenario's), and at
     d = 0 the model of the scenario's slope."""
-    sc, ocp = _ocp(prediction=prediction, mass_model="angle")  # the estimator on by default
-    _, other = _ocp(11.0, prediction=prediction, mass_model="angle", slope_tau_s=0.0)
-    _, plain = _ocp(prediction=prediction, mass_model="angle", slope_tau_s=0.0)
+    sc, ocp = _ocp(
+        settings={"prediction": prediction, "model.mass_model": "angle"}
+    )  # the estimator on by default
+    _, other = _ocp(
+        11.0, {"prediction": prediction, "model.mass_model": "angle", "estimation.slope_tau_s": 0.0}
+    )
+    _, plain = _ocp(
+        settings={
+            "prediction": prediction,
+            "model.mass_model": "angle",
+            "estimation.slope_tau_s": 0.0,
+        }
+    )
     z = z_from_x(sc.initial_state(), 0.22, 0.1)
     u = [1.5, 0.0]
     delta = np.array([0.0, 0.0, 0.0, math.radians(11.0 - 15.0)])
@@ -198,7 +227,7 @@ def test_the_models_slope_is_the_scenarios_plus_the_estimate(prediction):
     h_other = np.array(other.path(z, u)).ravel()
     mass, _, gravity, _ = sc.params()
     shift = (other.n_min_ocp - ocp.n_min_ocp) / (mass * gravity)
-    n_rows = ocp.settings.path_checks  # the normal-force rows come first
+    n_rows = ocp.settings.limits.path_checks  # the normal-force rows come first
     expected = h_other + np.r_[np.full(n_rows, shift), np.zeros(len(h_other) - n_rows)]
     np.testing.assert_allclose(np.array(h).ravel(), expected, rtol=0, atol=1e-9)
 
@@ -208,7 +237,7 @@ def test_the_slope_estimate_converges_to_the_plants_slope():
     30°, beyond the clip): the estimate converges to 11° with the other rows of d untouched, and
     stops at 15° + SLOPE_MAX_DEG for 30°."""
     for true_deg, expected in ((11.0, 11.0), (30.0, 15.0 + SLOPE_MAX_DEG)):
-        sc, ocp = _ocp(slope_tau_s=0.1)
+        sc, ocp = _ocp(settings={"estimation.slope_tau_s": 0.1})
         _, plant = _ocp(true_deg)
         obs = DisturbanceObserver(ocp)
         z = z_from_x(sc.initial_state(), sc.input.b0, 0.0)
@@ -232,7 +261,14 @@ def test_the_slope_estimate_on_the_cascade_plant(tmp_path):
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
     # from the controller's own 15°: the estimate must find the slope from the spin alone
-    settings = MPCSettings(compile=False, horizon=40, slope_tau_s=0.3, slope_start="scenario")
+    settings = MPCSettings().updated(
+        {
+            "solver.compile": False,
+            "horizon": 40,
+            "estimation.slope_tau_s": 0.3,
+            "estimation.slope_start": "scenario",
+        }
+    )
     run = run_closed_loop(
         sc.with_updates({"slope.angle_deg": 10.0}),
         "hold",
@@ -261,13 +297,21 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
     from cobra_casadi.experiments import run_closed_loop
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_no_input.toml")
-    base = MPCSettings(compile=False, horizon=20, slope_tau_s=0.3)
+    base = MPCSettings().updated(
+        {"solver.compile": False, "horizon": 20, "estimation.slope_tau_s": 0.3}
+    )
     ocp = HeadingOCP(sc, base)
 
-    def run(slope_deg, ocp_=ocp, duration=0.1, **changes):
-        settings = dataclasses.replace(base, **changes)
+    def run(slope_deg, ocp_=ocp, duration=0.1, sensor=None, **changes):
+        """The loop on a ``slope_deg`` plant read by ``sensor`` ({field: value} of [sensor]),
+        under ``base`` with the dotted ``changes``."""
+        settings = base.updated({k.replace("__", "."): v for k, v in changes.items()})
+        plant = {
+            "slope.angle_deg": slope_deg,
+            **{f"sensor.{k}": v for k, v in (sensor or {}).items()},
+        }
         return run_closed_loop(
-            sc.with_updates({"slope.angle_deg": slope_deg}),
+            sc.with_updates(plant),
             "hold",
             settings=settings,
             duration=duration,
@@ -276,42 +320,50 @@ def test_the_slope_estimate_starts_at_the_measured_slope():
             uncontrolled=False,
         )
 
-    assert MPCSettings().slope_start == "measured" and MPCSettings().noise_slope_deg == 0.0
+    assert MPCSettings().estimation.slope_start == "measured"
+    assert Scenario().sensor.noise_slope_deg == 0.0
     gentle = run(10.0)
     assert gentle.summary["slope_estimate_start_deg"] == pytest.approx(10.0, abs=1e-12)
     assert run(15.0).summary["slope_estimate_start_deg"] == 15.0  # the nominal: d = 0 exactly
-    prior = run(10.0, slope_start="scenario")
+    prior = run(10.0, estimation__slope_start="scenario")
     assert prior.summary["slope_estimate_start_deg"] == 15.0
     beyond = run(40.0).summary["slope_estimate_start_deg"]
     assert beyond == pytest.approx(15.0 + SLOPE_MAX_DEG)
     noisy = [
-        run(10.0, noise_slope_deg=0.5, noise_seed=seed).summary["slope_estimate_start_deg"]
+        run(10.0, sensor={"noise_slope_deg": 0.5, "noise_seed": seed}).summary[
+            "slope_estimate_start_deg"
+        ]
         for seed in (1, 1, 2)
     ]
     assert noisy[0] == noisy[1] != noisy[2] and all(abs(v - 10.0) < 2.5 for v in noisy)
     # the first plan is made on the measured slope: it differs from the one on the prior
     assert gentle.steps["u"][0] != prior.steps["u"][0]
     # the defaults (estimator off): the read slope is the model's and stays there
-    held_ocp = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0))
-    held = run(10.0, ocp_=held_ocp, slope_tau_s=0.0, duration=0.3)
+    held_ocp = HeadingOCP(sc, base.updated({"estimation.slope_tau_s": 0.0}))
+    held = run(10.0, ocp_=held_ocp, estimation__slope_tau_s=0.0, duration=0.3)
     slopes = 15.0 + np.degrees(held.steps["disturbance"][:, 3])
     assert len(slopes) == 6 and np.all(slopes == slopes[0])
     assert slopes[0] == pytest.approx(10.0, abs=1e-12)
     assert held.summary["slope_estimate_final_deg"] == slopes[0]
     # the slope's draw has its own generator: on a controller that ignores the slope (estimator
     # off) a run that draws it sees the same pose and rate noise as one that does not
-    blind = HeadingOCP(sc, dataclasses.replace(base, slope_tau_s=0.0, slope_start="scenario"))
-    pose = dict(noise_pose_deg=0.5, noise_rate=0.05, noise_seed=3, slope_tau_s=0.0)
-    a = run(15.0, noise_slope_deg=0.5, ocp_=blind, **pose)
-    b = run(15.0, slope_start="scenario", ocp_=blind, **pose)
+    blind = HeadingOCP(
+        sc, base.updated({"estimation.slope_tau_s": 0.0, "estimation.slope_start": "scenario"})
+    )
+    pose = {"noise_pose_deg": 0.5, "noise_rate": 0.05, "noise_seed": 3}
+    a = run(15.0, ocp_=blind, sensor={**pose, "noise_slope_deg": 0.5})
+    b = run(15.0, estimation__slope_start="scenario", ocp_=blind, sensor=pose)
     assert a.summary["slope_start"] == "measured" and b.summary["slope_start"] == "scenario"
     assert np.array_equal(a.steps["u"], b.steps["u"])
     for bad, message in (
-        (dict(slope_start="imu"), "mpc.slope_start = 'imu'; valid: measured, scenario"),
-        (dict(noise_slope_deg=-1.0), "mpc.noise_slope_deg = -1.0 must be >= 0"),
+        (
+            {"mpc.estimation.slope_start": "imu"},
+            "mpc.estimation.slope_start = 'imu'; valid: measured, scenario",
+        ),
+        ({"sensor.noise_slope_deg": -1.0}, "sensor.noise_slope_deg = -1.0 must be >= 0"),
     ):
         with pytest.raises(ValueError, match=re.escape(message)):
-            MPCSettings(**bad)
+            sc.with_updates(bad)
 
 
 def test_a_step_without_an_observer_reports_every_entry_of_d():

@@ -67,7 +67,7 @@ from cobra_casadi.control import MPCSettings
 from cobra_casadi.experiments import run_closed_loop
 sc = Scenario.from_toml({pair[1]!r})
 simulate(sc)
-settings = MPCSettings(compile=False, horizon=20)
+settings = MPCSettings().updated({{"solver.compile": False, "horizon": 20}})
 run_closed_loop(sc, "hold", settings=settings, duration=0.2, progress=False)
 out = {str(tmp_path / "v")!r}
 main(["validate", {pair[0]!r}, {pair[1]!r}, "--engine", "twin", "--out", out, "--quiet"])

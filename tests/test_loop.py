@@ -24,7 +24,7 @@ from cobra_casadi.scenario import Scenario
 
 @pytest.fixture(scope="module")
 def hold_runs(scenario):
-    s = MPCSettings(**FAST)
+    s = MPCSettings().updated(FAST)
     controlled = run_closed_loop(scenario, "hold", settings=s, duration=2.0, progress=False)
     from cobra_casadi.simulate import simulate
 
@@ -56,12 +56,12 @@ def test_hold_reduces_heading_error(hold_runs):
         "a",
     ):
         assert name in c and len(c[name]) == len(c["t"])
-    assert np.all(np.abs(controlled.steps["u"]) <= controlled.settings.ddb_max + 1e-9)
+    assert np.all(np.abs(controlled.steps["u"]) <= controlled.settings.limits.ddb_max + 1e-9)
     assert controlled.summary["solve_ms"]["steps"] == 40
 
 
 def test_solver_failure_is_survived(scenario):
-    s = MPCSettings(**SHORT)
+    s = MPCSettings().updated(SHORT)
     ocp = HeadingOCP(scenario, s)
     ctrl = Controller(ocp)
     real = ctrl.solver.solve
@@ -111,7 +111,12 @@ def test_discrete_plant_loop_steers_the_pybullet_ring(scenario):
     ring uncontrolled beside it."""
     sc = scenario.with_updates({"discrete.elements": 24, "discrete.time_step": 1 / 1000})
     res = run_closed_loop(
-        sc, "hold", plant="discrete", settings=MPCSettings(**SHORT), duration=1.0, progress=False
+        sc,
+        "hold",
+        plant="discrete",
+        settings=MPCSettings().updated(SHORT),
+        duration=1.0,
+        progress=False,
     )
     c = res.columns
     assert c["t"][-1] == pytest.approx(1.0)
@@ -134,7 +139,7 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path):
     toml = tmp_path / "s.toml"
     toml.write_text(
         (REPO / "scenarios" / "paper_impulse.toml").read_text()
-        + "\n[mpc]\ncompile = false\nhorizon = 40\nring_horizon = 40\n"
+        + "\n[mpc]\nhorizon = 40\n[mpc.solver]\ncompile = false\n"
     )
     out = tmp_path / "out"
     assert (
@@ -198,13 +203,13 @@ def test_uncontrolled_run_is_the_no_input_simulation(scenario):
 
 def test_measurement_noise_is_seeded(scenario):
     """Noise on the hub's pose and rates changes what the controller sees, reproducibly."""
-    base = dict(noise_pose_deg=0.5, noise_rate=0.05, **SHORT)
-    ocp = HeadingOCP(scenario, MPCSettings(**SHORT))  # the noise is the loop's, not the OCP's
+    noisy = {"sensor.noise_pose_deg": 0.5, "sensor.noise_rate": 0.05}
+    ocp = HeadingOCP(scenario, MPCSettings().updated(SHORT))  # the noise is the plant's sensor's
     runs = [
         run_closed_loop(
-            scenario,
+            scenario.with_updates({**noisy, "sensor.noise_seed": seed}),
             "hold",
-            settings=MPCSettings(noise_seed=seed, **base),
+            settings=MPCSettings().updated(SHORT),
             duration=0.2,
             progress=False,
             uncontrolled=False,
@@ -215,7 +220,7 @@ def test_measurement_noise_is_seeded(scenario):
     clean = run_closed_loop(
         scenario,
         "hold",
-        settings=MPCSettings(**SHORT),
+        settings=MPCSettings().updated(SHORT),
         duration=0.2,
         progress=False,
         uncontrolled=False,

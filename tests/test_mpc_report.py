@@ -18,7 +18,9 @@ def test_cli_writes_outputs(tmp_path):
     from cobra_casadi.cli import main
 
     toml = tmp_path / "sc.toml"
-    toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\ncompile = false\n")
+    toml.write_text(
+        Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\n[mpc.solver]\ncompile = false\n"
+    )
     out = tmp_path / "run"
     rc = main(
         [
@@ -52,7 +54,7 @@ def test_cli_writes_outputs(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     t, ref = cols["t"], cols["heading_ref_deg"]
     assert np.all(ref[t < 0.2 - 1e-9] == 0.0) and np.all(ref[t >= 0.2 + 1e-9] == -10.0)
-    limits = MPCSettings()  # the file sets the horizon and compile only
+    limits = MPCSettings().limits  # the file sets the horizon and compile only
     assert np.abs(cols["u"]).max() <= limits.ddb_max + 1e-9
     assert summary["max_abs_db_m_s"] <= limits.db_max + 1e-9
     assert summary["final_heading_deg"] == pytest.approx(cols["heading_deg"][-1], abs=1e-9)
@@ -103,7 +105,7 @@ def test_demo_writes_the_report(tmp_path, capsys):
 
     toml = tmp_path / "sc.toml"
     toml.write_text(
-        Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\nring_horizon = 20\ncompile = false\n"
+        Path(SCENARIO).read_text() + "\n[mpc]\nhorizon = 40\n[mpc.solver]\ncompile = false\n"
     )
     out = tmp_path / "demo"
     rc = main(
@@ -175,12 +177,15 @@ def test_demo_writes_the_report(tmp_path, capsys):
 def test_reachability_brackets_the_uncontrolled_heading(scenario):
     from cobra_casadi.simulate import simulate
 
-    rows = reachable_headings(scenario, times=(1.0,), settings=MPCSettings(rk_steps=2, **FAST))
+    rows = reachable_headings(
+        scenario, times=(1.0,), settings=MPCSettings().updated({"model.rk_steps": 2, **FAST})
+    )
     free = simulate(scenario.with_updates({"run.duration": 1.0}))["heading_deg"][-1]
     lo, hi = rows[0]["min_deg"], rows[0]["max_deg"]
     # measured [-15.4, -0.37] deg around the uncontrolled -4.91 deg: the bracket is strict
     # (b moves the heading both ways within 1 s) and its top stays below 0, the asymmetry of
-    # the paper's start (docs/mpc.md: the ring falls into a right lean, turning left is hard)
+    # the paper's start (docs/results/mpc-study.md: the ring falls into a right lean, turning
+    # left is hard)
     assert lo < free - 5.0 and free + 2.0 < hi < 0.0, (lo, free, hi)
     assert rows[0]["min_status"] == rows[0]["max_status"] == "Solve_Succeeded"
 
@@ -188,7 +193,7 @@ def test_reachability_brackets_the_uncontrolled_heading(scenario):
 @pytest.mark.slow
 def test_unreachable_reference_is_reported(scenario):
     res = run_closed_loop(
-        scenario, "step:+90@1", settings=MPCSettings(**SHORT), duration=2.0, progress=False
+        scenario, "step:+90@1", settings=MPCSettings().updated(SHORT), duration=2.0, progress=False
     )
     s = res.summary
     assert s["reference_unreachable"] is True

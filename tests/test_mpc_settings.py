@@ -1,43 +1,56 @@
-"""The controller's settings ([mpc]): infeasible and mistyped values rejected, checked against
-the scenario, and the README's table."""
+"""The controller's settings ([mpc] and its sub-tables): infeasible and mistyped values
+rejected, the old flat keys pointed to their new place, the prediction models' defaults, the
+generated reference page and the README's example."""
+
+import dataclasses
+import typing
 
 import numpy as np
 import pytest
 
 from cobra_build import REPO
-from cobra_casadi.control import (
-    HeadingOCP,
-    MPCSettings,
-)
-from cobra_casadi.scenario import Scenario
+from cobra_casadi.control import HeadingOCP, MPCSettings
+from cobra_casadi.control.predictions import DEFAULTED_FIELDS, PREDICTION_MODELS
+from cobra_casadi.control.settings import MOVED
+from cobra_casadi.scenario import Report, Scenario, Sensor, field_names
+from cobra_casadi.settings import dotted_fields, field_docs, is_settings
 
 
 @pytest.mark.parametrize(
     "table, match",
     [
-        ({"n_min_frac": 1.2}, "m g cos"),
-        ({"n_min_frac": 0.95}, "tightened N_min"),
-        ({"b_min_frac": 0.6, "b_max_frac": 0.4}, "empty b band"),
-        ({"solver": "magic"}, "valid: rti, ipopt, fatrop"),
-        ({"horizon": 1}, "horizon"),
-        ({"db_max": -1.0}, "db_max"),
+        ({"limits": {"n_min_frac": 1.2}}, "m g cos"),
+        ({"limits": {"n_min_frac": 0.95}}, "tightened N_min"),
+        ({"limits": {"b_min_frac": 0.6, "b_max_frac": 0.4}}, "empty b band"),
+        ({"solver": {"name": "magic"}}, "valid: rti, ipopt, fatrop"),
+        ({"horizon": 1}, r"mpc.horizon = 1 must be >= 2"),
+        ({"limits": {"db_max": -1.0}}, r"mpc.limits.db_max = -1.0 must be > 0"),
         ({"bogus": 1}, "unknown key"),
-        ({"rti_state_damping": -1.0}, "rti_state_damping"),
-        ({"ring_rti_state_damping": -1e-3}, r"mpc.ring_rti_state_damping = -0.001 must be >= 0"),
-        ({"jerk_max": -1.0}, r"mpc.jerk_max = -1.0 must be >= 0"),
-        ({"ring_jerk_max": float("nan")}, r"mpc.ring_jerk_max = nan"),
-        ({"ring_rti_trial_skip": -1}, r"mpc.ring_rti_trial_skip = -1 must be >= 0"),
-        ({"ring_rti_trial_skip": 2.5}, r"mpc.ring_rti_trial_skip = 2.5 must be an integer"),
-        ({"path_checks": 3}, "divide mpc.rk_steps"),
-        ({"force_checks": -1}, r"mpc.force_checks = -1 must be >= 0"),
-        ({"ref_window_deg": -5.0}, r"mpc.ref_window_deg = -5.0 must be >= 0"),
-        ({"track_from_s": -1.0}, r"mpc.track_from_s = -1.0 must be >= 0"),
-        ({"ring_w_db": -1e-3}, r"mpc.ring_w_db = -0.001 must be >= 0"),
-        ({"ring_w_ddb": -1e-4}, r"mpc.ring_w_ddb = -0.0001 must be >= 0"),
-        ({"ring_w_terminal": float("inf")}, r"mpc.ring_w_terminal = inf"),
-        ({"ring_w_tilt_rate": -1e-3}, r"mpc.ring_w_tilt_rate = -0.001 must be >= 0"),
-        ({"disturbance_tau_s": -0.5}, r"mpc.disturbance_tau_s = -0.5 must be >= 0"),
-        ({"disturbance_tau_s": float("nan")}, r"mpc.disturbance_tau_s = nan is not finite"),
+        ({"cost": {"bogus": 1}}, r"unknown key\(s\) bogus in \[mpc.cost\]"),
+        ({"solver": {"rti": {"state_damping": -1e-3}}}, r"state_damping = -0.001 must be >= 0"),
+        ({"limits": {"jerk_max": -1.0}}, r"mpc.limits.jerk_max = -1.0 must be >= 0"),
+        ({"limits": {"jerk_max": float("nan")}}, r"mpc.limits.jerk_max = nan"),
+        ({"solver": {"rti": {"trial_skip": -1}}}, r"mpc.solver.rti.trial_skip = -1 must be >= 0"),
+        ({"solver": {"rti": {"trial_skip": 2.5}}}, r"trial_skip = 2.5 must be an integer"),
+        ({"limits": {"path_checks": 3}}, "divide mpc.model.rk_steps"),
+        ({"limits": {"force_checks": -1}}, r"mpc.limits.force_checks = -1 must be >= 0"),
+        ({"cost": {"ref_window_deg": -5.0}}, r"mpc.cost.ref_window_deg = -5.0 must be >= 0"),
+        ({"cost": {"track_from_s": -1.0}}, r"mpc.cost.track_from_s = -1.0 must be >= 0"),
+        ({"cost": {"w_db": -1e-3}}, r"mpc.cost.w_db = -0.001 must be >= 0"),
+        ({"cost": {"w_ddb": -1e-4}}, r"mpc.cost.w_ddb = -0.0001 must be >= 0"),
+        ({"cost": {"w_terminal": float("inf")}}, r"mpc.cost.w_terminal = inf"),
+        ({"cost": {"w_tilt_rate": -1e-3}}, r"mpc.cost.w_tilt_rate = -0.001 must be >= 0"),
+        ({"solver": {"hpipm": {"mode": "fast"}}}, r"mpc.solver.hpipm.mode = 'fast'; valid"),
+        ({"solver": {"ipopt": 3}}, r"mpc.solver.ipopt = 3 must be a table"),
+        (
+            {"estimation": {"disturbance_tau_s": -0.5}},
+            r"mpc.estimation.disturbance_tau_s = -0.5 must be >= 0",
+        ),
+        (
+            {"estimation": {"disturbance_tau_s": float("nan")}},
+            r"mpc.estimation.disturbance_tau_s = nan is not finite",
+        ),
+        ({"cost": 3}, r"\[mpc.cost\] must be a table"),
     ],
 )
 def test_infeasible_settings_are_rejected(table, match):
@@ -46,25 +59,147 @@ def test_infeasible_settings_are_rejected(table, match):
         Scenario.from_dict(data)
 
 
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        ({"sensor": {"noise_pose_deg": -0.1}}, r"sensor.noise_pose_deg = -0.1 must be >= 0"),
+        ({"sensor": {"noise_seed": 1.5}}, r"sensor.noise_seed = 1.5 must be an integer"),
+        ({"report": {"settle_band_deg": 0.0}}, r"report.settle_band_deg = 0.0 must be > 0"),
+        ({"report": {"rms_from_s": -1.0}}, r"report.rms_from_s = -1.0 must be >= 0"),
+    ],
+)
+def test_sensor_and_report_tables_are_checked(table, match):
+    with pytest.raises(ValueError, match=match):
+        Scenario.from_dict({"name": "x", **table})
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_every_key_of_the_flat_table_names_its_new_place(old):
+    """A key of the flat [mpc] table is an error that names the table and key it moved to, and
+    that place exists (in [mpc]'s tables, or [sensor], [report])."""
+    with pytest.raises(ValueError, match=rf"mpc.{old} (has moved|= .* is a table now)"):
+        Scenario.from_dict({"name": "x", "mpc": {old: 1.0}})
+    place = MOVED[old]
+    if place.startswith("the table "):
+        table, key = place.removeprefix("the table ").strip("[]").rsplit(".", 1)
+    else:
+        table, key = place.split(" ")[0].strip("[]"), place.split(" ")[1]
+    assert f"{table}.{key}" in field_names() or f"{table}.{key}" == "mpc.solver.ipopt"
+
+
 def test_integer_settings_are_checked_in_python_too():
     """TOML and --set check the types; MPCSettings itself rejects a non-integer count too
-    (2.5 steps would skip 3)."""
-    with pytest.raises(ValueError, match=r"mpc.ring_rti_trial_skip = 2.5 must be an integer"):
-        MPCSettings(ring_rti_trial_skip=2.5)
+    (2.5 steps would skip 3), and takes numpy's integers."""
+    with pytest.raises(ValueError, match=r"mpc.solver.rti.trial_skip = 2.5 must be an integer"):
+        MPCSettings().updated({"solver.rti.trial_skip": 2.5})
     with pytest.raises(ValueError, match=r"mpc.horizon = True must be an integer"):
-        MPCSettings(horizon=True)
-    assert MPCSettings(ring_rti_trial_skip=np.int64(3)).ring_rti_trial_skip == 3
+        MPCSettings().updated({"horizon": True})
+    with pytest.raises(ValueError, match=r"mpc.horizon = 2.0 must be an integer"):
+        MPCSettings(horizon=2.0)
+    assert MPCSettings().updated({"solver.rti.trial_skip": np.int64(3)}).solver.rti.trial_skip == 3
+    with pytest.raises(ValueError, match=r"unknown field 'mpc.cost.w_bd'"):
+        MPCSettings().updated({"cost.w_bd": 1.0})
+
+
+def test_unset_fields_take_the_prediction_model_s_defaults():
+    """Every field left unset (None) is one of DEFAULTED_FIELDS, and each prediction model sets
+    all of them; a field set keeps its value with every model; resolving twice changes nothing;
+    the prediction left "" resolves to the one named."""
+    unset = {k for k in dotted_fields(MPCSettings) if MPCSettings().get(k) is None}
+    assert unset == set(DEFAULTED_FIELDS)
+    for name, model in PREDICTION_MODELS.items():
+        resolved = MPCSettings().resolved(name)
+        assert resolved.prediction == name
+        assert all(resolved.get(k) == model.value(k) for k in DEFAULTED_FIELDS)
+        assert resolved.resolved() == resolved
+        assert all(isinstance(reason, str) and reason for _, reason in model.defaults.values())
+        chosen = MPCSettings().updated({"cost.w_db": 0.123, "horizon": 7}).resolved(name)
+        assert chosen.cost.w_db == 0.123 and chosen.horizon == 7
+    assert MPCSettings(prediction="patch").resolved("cascade").prediction == "patch"
+    assert MPCSettings().resolved("ring").horizon == 60 != MPCSettings().resolved().horizon
+    with pytest.raises(ValueError, match="mpc.prediction = 'twin'"):
+        MPCSettings(prediction="twin")
+
+
+def test_settings_round_trip_through_toml_tables_and_dotted_updates(scenario):
+    """to_dict / from_dict and with_updates reach every nested field, unset stays unset."""
+    sc = scenario.with_updates(
+        {
+            "mpc.cost.w_db": 2e-3,
+            "mpc.solver.rti.prepare_iterations": 2,
+            "mpc.solver.ipopt": {"tol": 1e-8},
+            "sensor.noise_rate": 0.1,
+            "report.reach_tol_deg": 3.0,
+        }
+    )
+    assert sc.mpc.cost.w_db == 2e-3 and sc.mpc.solver.rti.prepare_iterations == 2
+    assert sc.mpc.solver.ipopt == {"tol": 1e-8} and sc.mpc.cost.w_ddb is None
+    assert sc.sensor.noise_rate == 0.1 and sc.report.reach_tol_deg == 3.0
+    assert Scenario.from_dict(sc.to_dict()) == sc
+    assert sc.with_updates({"mpc.cost.w_db": None}).mpc.cost.w_db is None
+    with pytest.raises(ValueError, match="unknown scenario field 'mpc.w_db'"):
+        sc.with_updates({"mpc.w_db": 1e-3})
+
+
+def test_the_summary_holds_the_settings_as_they_ran(scenario):
+    """summary.json's ``settings``: every field resolved (no unset one), as the OCP ran."""
+    from cobra_casadi.experiments import run_closed_loop
+    from cobra_casadi.settings import to_table
+
+    res = run_closed_loop(
+        scenario,
+        "hold",
+        settings=MPCSettings().updated({"solver.compile": False, "horizon": 10}),
+        duration=0.1,
+        progress=False,
+        uncontrolled=False,
+    )
+    ran = res.summary["settings"]
+    assert ran == to_table(res.settings) and ran["horizon"] == 10
+    assert ran["prediction"] == "cascade" and ran["cost"]["w_db"] == 1e-4
+    for key in dotted_fields(MPCSettings):  # every field, the unset ones filled in
+        node = ran
+        for part in key.split("."):
+            node = node[part]
+        assert node is not None, key
+
+
+def test_every_settings_field_has_a_docstring():
+    """Each field of [mpc] and its sub-tables, [sensor] and [report] has the docstring under
+    it that the reference page shows."""
+
+    def tables(cls):
+        yield cls
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if is_settings(hints[f.name]):
+                yield from tables(hints[f.name])
+
+    for cls in (*tables(MPCSettings), Sensor, Report):
+        docs = field_docs(cls)
+        missing = [f.name for f in dataclasses.fields(cls) if f.init and not docs.get(f.name)]
+        assert not missing, (cls.__name__, missing)
+
+
+def test_the_settings_reference_page_is_current():
+    """docs/reference/settings.md is what ``cobra settings --write`` generates."""
+    from cobra_casadi.reference_page import PAGE, settings_page
+
+    assert (REPO / PAGE).read_text() == settings_page(), "stale: run `cobra settings --write`"
 
 
 def test_settings_checked_against_the_scenario(scenario):
     with pytest.raises(ValueError, match="initial shape"):
-        HeadingOCP(scenario.with_updates({"input.b0": 0.38}), MPCSettings(b_max_frac=0.9))
+        HeadingOCP(
+            scenario.with_updates({"input.b0": 0.38}),
+            MPCSettings().updated({"limits.b_max_frac": 0.9}),
+        )
     with pytest.raises(ValueError, match="feasible band"):
-        HeadingOCP(scenario, MPCSettings(b_min_frac=0.005))
+        HeadingOCP(scenario, MPCSettings().updated({"limits.b_min_frac": 0.005}))
 
 
 def test_readme_mpc_table_is_valid():
-    """The [mpc] example in the README parses into settings equal to the defaults it states."""
+    """The [mpc] example in the README parses, and its commented values are what it sets."""
     import re
     import tomllib
 
@@ -72,7 +207,5 @@ def test_readme_mpc_table_is_valid():
     block = re.search(r"```toml\n(\[mpc\]\n.*?)```", text, re.S).group(1)
     table = tomllib.loads(block)["mpc"]
     sc = Scenario.from_dict({"name": "readme", "mpc": table})
-    assert sc.mpc == MPCSettings(**table)
-    assert all(
-        getattr(MPCSettings(), k) == v for k, v in table.items()
-    )  # the README states the defaults
+    assert sc.mpc.prediction == "patch" and sc.mpc.cost.w_db == 1e-3
+    assert sc.mpc.limits.ddb_max == MPCSettings().limits.ddb_max  # states the default

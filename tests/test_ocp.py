@@ -1,7 +1,6 @@
 """The heading OCP and its solvers (control/ocp, controller, solvers): the dynamics equal the
 generated Functions, the path rows, the safety filter, the QP and the compiled code."""
 
-import dataclasses
 import math
 
 import numpy as np
@@ -42,8 +41,14 @@ def _random_points(ocp, rng, n=20):
 @pytest.mark.parametrize("mass_model", ["arc", "angle"])
 def test_ocp_dynamics_equal_generated_functions(model, scenario, rng, mass_model):
     params = scenario.params()
-    exact = HeadingOCP(scenario, MPCSettings(posture="exact", mass_model=mass_model, **FAST))
-    fit = HeadingOCP(scenario, MPCSettings(posture="fit", mass_model=mass_model, **FAST))
+    exact = HeadingOCP(
+        scenario,
+        MPCSettings().updated({"model.posture": "exact", "model.mass_model": mass_model, **FAST}),
+    )
+    fit = HeadingOCP(
+        scenario,
+        MPCSettings().updated({"model.posture": "fit", "model.mass_model": mass_model, **FAST}),
+    )
     rhs = model.function(f"cascade_rhs_{mass_model}")
     outs = model.function(f"cascade_outputs_{mass_model}")
     cols = model.output_columns
@@ -54,7 +59,7 @@ def test_ocp_dynamics_equal_generated_functions(model, scenario, rng, mass_model
         for ocp, tol in ((exact, 1e-12), (fit, 1e-5)):
             got = np.array(ocp.rhs(z, [ddb, 0.0])).ravel()
             assert np.allclose(got, want, rtol=tol, atol=tol * np.abs(want).max()), (
-                ocp.settings.posture,
+                ocp.settings.model.posture,
                 got,
                 want,
             )
@@ -66,14 +71,14 @@ def test_ocp_dynamics_equal_generated_functions(model, scenario, rng, mass_model
         assert ft2 == pytest.approx(
             o[cols.index("friction_x")] ** 2 + o[cols.index("friction_y")] ** 2, rel=1e-9, abs=1e-9
         )
-    assert fit.fit.error["inertia_rel"] <= fit.settings.posture_fit_tol
+    assert fit.fit.error["inertia_rel"] <= fit.settings.model.posture_fit_tol
 
 
 def test_rk4_step_matches_cvodes(model, scenario):
     """The prediction model's RK4 step against CVODES on the generated right-hand side."""
     import casadi as ca
 
-    ocp = HeadingOCP(scenario, MPCSettings(posture="exact", **FAST))
+    ocp = HeadingOCP(scenario, MPCSettings().updated({"model.posture": "exact", **FAST}))
     x0 = scenario.initial_state()
     rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
     X = ca.MX.sym("X", 10)
@@ -92,7 +97,7 @@ def test_normal_force_row_between_nodes_matches_cvodes(model, scenario):
     not a copy of the node's."""
     import casadi as ca
 
-    s = MPCSettings(posture="exact", path_checks=2, **FAST)
+    s = MPCSettings().updated({"model.posture": "exact", "limits.path_checks": 2, **FAST})
     ocp = HeadingOCP(scenario, s)
     mass, _, gravity, _ = ocp.params
     x0, b0, db0, ddb = scenario.initial_state(), 0.25, 0.4, 5.0
@@ -123,9 +128,9 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
     that passes is returned unchanged.  The OCP's shape rows (Bézier middle point b + ḃ dt/2
     and the braking reach) flag that state, and wherever they hold with both nodes in the
     band, b(t) stays in the band over the whole interval."""
-    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    ocp = HeadingOCP(scenario, MPCSettings().updated(FAST))
     lo, hi = ocp.band
-    dt, amax = ocp.dt, ocp.settings.ddb_max
+    dt, amax = ocp.dt, ocp.settings.limits.ddb_max
     z = z_from_x(scenario.initial_state(), hi - 0.002, 0.1)
     gentle = -0.5  # b would rise 2.4 mm above b_hi within the interval
     u = ocp.safety.shape_safe(z, gentle)
@@ -153,7 +158,7 @@ def test_shape_safety_is_exact_and_matches_the_ocp_rows(scenario, rng):
             # and the filter passes it unchanged where the next node's rows and |ḃ| bound hold too
             z_next = z_from_x(scenario.initial_state(), b_t[-1], db + ddb * dt)
             if (
-                abs(z_next[6]) <= ocp.settings.db_max
+                abs(z_next[6]) <= ocp.settings.limits.db_max
                 and np.array(ocp.path(z_next, [0.0, 0.0])).ravel()[[-4, -2]].min() >= 0
             ):
                 assert ocp.safety.shape_excess(z, [ddb])[0] <= 1e-9
@@ -165,10 +170,10 @@ def test_the_shape_floor_keeps_the_pointed_ends_within_the_actuators(model, scen
     [discrete] max_force to swing the ring's pointed end round, m_e (a³/b²) φ̇² (closed form,
     a from semi_axis_a); the band's bottom at the paper's spin, its top beyond all reach.  A
     b̈ that would take b below it is braked; without the limit the same b̈ passes."""
-    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    ocp = HeadingOCP(scenario, MPCSettings().updated(FAST))
     cfg, lo, hi = scenario.discrete, *ocp.band
     element_mass = (scenario.ring.mass - cfg.hub_mass) / cfg.elements
-    allowed = ocp.settings.actuator_force_frac * cfg.max_force
+    allowed = ocp.settings.limits.actuator_force_frac * cfg.max_force
     assert ocp.safety.shape_floor(2 * math.pi) == lo  # the paper's start: 2π rad/s
     for spin_rate in (50.0, 60.0, 90.0):
         b = ocp.safety.shape_floor(spin_rate)
@@ -182,7 +187,7 @@ def test_the_shape_floor_keeps_the_pointed_ends_within_the_actuators(model, scen
     u = ocp.safety.shape_safe(z, -1.0)  # b would end the interval 5 mm below the floor
     tau = np.linspace(0, ocp.dt, 2001)
     assert u > -1.0 and (z[5] + z[6] * tau + 0.5 * u * tau**2).min() >= floor - 1e-9
-    off = HeadingOCP(scenario, MPCSettings(actuator_force_frac=0.0, **FAST))
+    off = HeadingOCP(scenario, MPCSettings().updated({"limits.actuator_force_frac": 0.0, **FAST}))
     assert off.safety.shape_floor(60.0) == lo and off.safety.shape_safe(z, -1.0) == -1.0
 
 
@@ -190,7 +195,7 @@ def test_jerk_bound_clips_the_applied_input_and_yields_to_the_band(scenario):
     """With the last applied b̈ given, the filter moves b̈ by at most jerk_max · dt (here 2 m/s²)
     toward the plan's; without it (the first interval) or with jerk_max = 0 the plan's b̈ passes.
     Where only braking past that bound keeps b in its band, the band wins."""
-    ocp = HeadingOCP(scenario, MPCSettings(jerk_max=40.0, **FAST))
+    ocp = HeadingOCP(scenario, MPCSettings().updated({"limits.jerk_max": 40.0, **FAST}))
     step = 40.0 * ocp.dt
     assert step == pytest.approx(2.0)
     z = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)  # b = 0.15 m at rest
@@ -198,7 +203,7 @@ def test_jerk_bound_clips_the_applied_input_and_yields_to_the_band(scenario):
     assert ocp.safety.safe_input(z, -5.0, last=1.0) == 1.0 - step
     assert ocp.safety.safe_input(z, 1.5, last=0.0) == 1.5  # within the bound: unchanged
     assert ocp.safety.safe_input(z, 5.0) == 5.0
-    off = HeadingOCP(scenario, MPCSettings(**FAST))
+    off = HeadingOCP(scenario, MPCSettings().updated(FAST))
     assert off.safety.jerk_step == 0.0 and off.safety.safe_input(z, 5.0, last=0.0) == 5.0
     # b 2 cm below the band's top rising at 0.3 m/s: with b̈ = +3 (the bound from +5) full
     # braking from the interval's end would stop 19 mm past the top; b̈ = -1 m/s² keeps it in
@@ -212,7 +217,7 @@ def test_controller_bounds_the_jerk_of_what_it_applies(scenario):
     """The Controller hands the filter the b̈ it applied last (0 before the first interval), on
     ok and on fallback steps: plans whose first b̈ swings between ±5 m/s² are applied at most
     2 m/s² apart (jerk_max 40 m/s³), the first 2 m/s² from 0."""
-    s = MPCSettings(jerk_max=40.0, **SHORT)
+    s = MPCSettings().updated({"limits.jerk_max": 40.0, **SHORT})
     ctrl = Controller(HeadingOCP(scenario, s))
     real = ctrl.solver.solve
     calls = {"n": 0}
@@ -245,7 +250,7 @@ def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
     default |b̈| ≤ 5 m/s² no input drops N below N_min from this state: the bound is widened.)"""
     import casadi as ca
 
-    ocp = HeadingOCP(scenario, MPCSettings(ddb_max=30.0, **FAST))
+    ocp = HeadingOCP(scenario, MPCSettings().updated({"limits.ddb_max": 30.0, **FAST}))
     x0, b0, db0 = scenario.initial_state(), scenario.input.b0, 0.0
     z = z_from_x(x0, b0, db0)
     rhs = model.function(f"cascade_rhs_{scenario.ring.mass_model}")
@@ -278,7 +283,9 @@ def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
     assert n_bad.min() < ocp.n_min - 10  # the plan's input would drop N far below N_min
     u = ocp.safety.safe_input(z, bad)
     normal, ratio = plant_forces(u)
-    assert normal.min() >= ocp.n_min - 1e-3 and ratio.max() <= ocp.settings.friction_mu + 1e-6
+    assert (
+        normal.min() >= ocp.n_min - 1e-3 and ratio.max() <= ocp.settings.limits.friction_mu + 1e-6
+    )
     assert (
         ocp.safety.force_margin(z, [u - 0.05]).min() < 0
     )  # the closest such input (toward the plan's)
@@ -288,7 +295,7 @@ def test_force_filter_keeps_n_and_friction_over_the_interval(model, scenario):
 def test_reference_governor_clips_to_the_heading_window(scenario):
     """The OCP's reference stays within heading ± ref_window_deg; a reference inside the window
     is passed unchanged; 0 switches the governor off."""
-    ocp = HeadingOCP(scenario, MPCSettings(**SHORT))
+    ocp = HeadingOCP(scenario, MPCSettings().updated(SHORT))
     ctl = Controller(ocp, "ipopt")
     z = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)
     heading = math.degrees(z[1] - math.pi)
@@ -300,7 +307,9 @@ def test_reference_governor_clips_to_the_heading_window(scenario):
     )  # unreachability is judged on the real one
     p = ctl.params(z, 0.0, parse_reference("step:+10@0.5"))
     assert not ctl.governed and np.degrees(ocp.split_params(p)[1]).max() == pytest.approx(10.0)
-    off = Controller(HeadingOCP(scenario, MPCSettings(ref_window_deg=0.0, **SHORT)), "ipopt")
+    off = Controller(
+        HeadingOCP(scenario, MPCSettings().updated({"cost.ref_window_deg": 0.0, **SHORT})), "ipopt"
+    )
     p = off.params(z, 0.0, parse_reference("step:+90@0.5"))
     refs = np.degrees(off.ocp.split_params(p)[1])
     assert not off.governed and refs.max() == pytest.approx(90.0)
@@ -309,7 +318,7 @@ def test_reference_governor_clips_to_the_heading_window(scenario):
 def test_rollout_guess_stays_inside_the_state_boxes(scenario):
     """Inputs that tip the open-loop model over give a guess held at its last in-box state,
     never a tail of huge values (which once poisoned the QP data with NaN)."""
-    ocp = HeadingOCP(scenario, MPCSettings(**FAST))
+    ocp = HeadingOCP(scenario, MPCSettings().updated(FAST))
     z0 = z_from_x(scenario.initial_state(), 0.15, 0.0)
     u = np.zeros((ocp.N, 2))
     u[:, 0] = 30.0 * np.sign(np.sin(np.arange(ocp.N) * 0.7))  # bang-bang shape changes
@@ -332,8 +341,8 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     from cobra_casadi.control.solvers import RTISolver
 
     # track from 0.2 s: the first nodes of a plan made at 0 s do not count, the rest do
-    s = MPCSettings(
-        compile=False, horizon=8, ring_horizon=8, prediction=prediction, track_from_s=0.2
+    s = MPCSettings().updated(
+        {"solver.compile": False, "horizon": 8, "prediction": prediction, "cost.track_from_s": 0.2}
     )
     ocp = HeadingOCP(scenario, s)
     rti = RTISolver(ocp)
@@ -381,78 +390,61 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     # the state damping on θ, ψ, θ̇, ψ̇, φ̇ of every node
     damped = np.diag(rti.qp_data(w, p, 0.0, 0.2)[0].full()) - np.diag(H)
     assert np.allclose(damped[ocp.iz[:, :5]], 0.2) and np.allclose(damped[ocp.iz[:, 5:]], 0.0)
-    # each prediction model's RTI step takes its own state damping: the step is the QP's with
-    # rti_state_damping (cascade) or ring_rti_state_damping (ring), not the other's
-    cascade_damping, ring_damping = 0.4, 0.05
-    if prediction == "ring":
-        own, other = ring_damping, cascade_damping
-    else:
-        own, other = cascade_damping, ring_damping
+    # the RTI step takes the settings' state damping (unset: the prediction model's default),
+    # not another value
+    own, other = 0.05, 0.4
+    default = MPCSettings().resolved(prediction).solver.rti.state_damping
+    assert s.resolved().solver.rti.state_damping == default > 0
     damped_rti = RTISolver(
         HeadingOCP(
             scenario,
-            dataclasses.replace(
-                s,
-                rti_state_damping=cascade_damping,
-                ring_rti_state_damping=ring_damping,
-                rti_spin_step_max=0.0,  # the heavy QP alone, whichever model
-                ring_rti_spin_step_max=0.0,
-            ),
+            s.updated({"solver.rti.state_damping": own, "solver.rti.spin_step_max": 0.0}),
         )
     )
     w_next, status, _ = damped_rti.iterate(w, p)
     assert status == "ok"
 
     def qp_step(state_damping):
-        Hd, gd, Ad, lbad, ubad, lbxd, ubxd = damped_rti.qp_data(w, p, s.rti_damping, state_damping)
+        Hd, gd, Ad, lbad, ubad, lbxd, ubxd = damped_rti.qp_data(
+            w, p, s.solver.rti.damping, state_damping
+        )
         sol = damped_rti.qp(h=Hd, g=gd, a=Ad, lba=lbad, uba=ubad, lbx=lbxd, ubx=ubxd)
         return np.asarray(w) + np.array(sol["x"]).ravel()
 
     assert np.array_equal(w_next, qp_step(own))
     assert np.max(np.abs(qp_step(other) - w_next)) > 1e-6
-    # the adaptive trust region: the trial QP's step (its own model's rti_trial_damping) when
-    # no node's spin moves by more than its own rti_spin_step_max, else the step above
-    own_trial, other_trial = (1e-3, 0.02) if prediction == "ring" else (0.02, 1e-3)
+    # the adaptive trust region: the trial QP's step (solver.rti.trial_damping) when no node's
+    # spin moves by more than solver.rti.spin_step_max, else the step above
+    own_trial, other_trial = 1e-3, 0.02
     tiny, huge = 1e-12, 1e6
 
-    def trial_settings(own_max, other_max):
-        cascade_max, ring_max = (
-            (other_max, own_max) if prediction == "ring" else (own_max, other_max)
-        )
-        return dataclasses.replace(
-            damped_rti.ocp.settings,
-            rti_trial_damping=own_trial if prediction == "cascade" else other_trial,
-            ring_rti_trial_damping=own_trial if prediction == "ring" else other_trial,
-            rti_spin_step_max=cascade_max,
-            ring_rti_spin_step_max=ring_max,
+    def trial_settings(spin_max):
+        return damped_rti.ocp.settings.updated(
+            {"solver.rti.trial_damping": own_trial, "solver.rti.spin_step_max": spin_max}
         )
 
     heavy = damped_rti.ocp.settings
-    damped_rti.ocp.settings = trial_settings(tiny, huge)  # its own bound rejects the trial
+    damped_rti.ocp.settings = trial_settings(tiny)  # the bound rejects the trial
     assert np.array_equal(damped_rti.iterate(w, p)[0], qp_step(own))
-    damped_rti.ocp.settings = trial_settings(huge, tiny)  # its own bound takes it
+    damped_rti.ocp.settings = trial_settings(huge)  # the bound takes it
     w_trial, status, _ = damped_rti.iterate(w, p)
     assert status == "ok" and np.array_equal(w_trial, qp_step(own_trial))
     assert np.max(np.abs(qp_step(other_trial) - w_trial)) > 1e-6
     assert np.max(np.abs(w_trial - w_next)) > 1e-6
     spin = (w_trial - w)[ocp.iz[: ocp.N, 4]]
     assert np.max(np.abs(spin)) > 1e-6  # the tiny bound had something to reject
-    # a rejected trial makes the next rti_trial_skip solves (its own model's: 2, the other's 5)
-    # take the heavy QP alone, even where the trial would now be taken; then it is tried again
-    own_skip, other_skip = 2, 5
+    # a rejected trial makes the next solver.rti.trial_skip solves (2) take the heavy QP
+    # alone, even where the trial would now be taken; then it is tried again
+    own_skip = 2
 
-    def skip_settings(own_max, other_max):
-        return dataclasses.replace(
-            trial_settings(own_max, other_max),
-            rti_trial_skip=own_skip if prediction == "cascade" else other_skip,
-            ring_rti_trial_skip=own_skip if prediction == "ring" else other_skip,
-        )
+    def skip_settings(spin_max):
+        return trial_settings(spin_max).updated({"solver.rti.trial_skip": own_skip})
 
-    damped_rti.ocp.settings = skip_settings(tiny, huge)
+    damped_rti.ocp.settings = skip_settings(tiny)
     damped_rti.reset()
     assert np.array_equal(damped_rti.solve(w, p).iterate, qp_step(own))
     assert damped_rti.trial_rejected and damped_rti.trial_skip_left == own_skip
-    damped_rti.ocp.settings = skip_settings(huge, tiny)
+    damped_rti.ocp.settings = skip_settings(huge)
     for left in range(own_skip - 1, -1, -1):
         assert np.array_equal(damped_rti.solve(w, p).iterate, qp_step(own))
         assert not damped_rti.trial_rejected and damped_rti.trial_skip_left == left
@@ -474,7 +466,7 @@ def test_the_warm_start_nlp_is_built_once_per_ocp_and_starts_cold(scenario):
     from cobra_casadi.control.settings import INIT_MAX_ITER
     from cobra_casadi.control.solvers import _NLP_SOLVERS, NLPSolver
 
-    ocp = HeadingOCP(scenario, MPCSettings(compile=False, horizon=20))
+    ocp = HeadingOCP(scenario, MPCSettings().updated({"solver.compile": False, "horizon": 20}))
     z0 = z_from_x(scenario.initial_state(), 0.15, 0.0)
     first, second = Controller(ocp), Controller(ocp)
     first.reset(z0, reference=parse_reference("step:-10"))
@@ -498,9 +490,9 @@ def test_the_compiled_rti_qp_is_the_virtual_machine_s(scenario):
     subexpressions compile to the same arithmetic up to rounding)."""
     from cobra_casadi.control.solvers import RTISolver
 
-    s = MPCSettings(compile=False, horizon=8, ring_horizon=8, prediction="ring")
+    s = MPCSettings().updated({"solver.compile": False, "horizon": 8, "prediction": "ring"})
     vm = RTISolver(HeadingOCP(scenario, s))
-    c = RTISolver(HeadingOCP(scenario, dataclasses.replace(s, compile=True)))
+    c = RTISolver(HeadingOCP(scenario, s.updated({"solver.compile": True})))
     assert c.compiled and not vm.compiled
     rng = np.random.default_rng(4)
     z0 = z_from_x(scenario.initial_state(), 0.2, 0.1)

@@ -2,7 +2,6 @@
 Function must be the twin that is stepped, its adjoint gradient must be the cost's derivative,
 and IPOPT on it must improve on its start inside the shape envelope."""
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -28,7 +27,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def settings(scenario):
-    return dataclasses.replace(scenario.mpc, mass_model="angle")
+    return scenario.mpc.updated({"model.mass_model": "angle"})
 
 
 def test_shooting_is_the_stepped_twin(scenario, settings):
@@ -98,8 +97,8 @@ def test_the_optimum_improves_on_its_start_inside_the_envelope(scenario, setting
     lo, hi = settings.band(scenario.ring.perimeter)
     s = opt.summary
     assert lo - 1e-9 <= s["b_range_m"][0] and s["b_range_m"][1] <= hi + 1e-9
-    assert s["max_abs_db_m_s"] <= settings.db_max + 1e-9
-    assert np.max(np.abs(opt.ddb)) <= settings.ddb_max + 1e-9
+    assert s["max_abs_db_m_s"] <= settings.limits.db_max + 1e-9
+    assert np.max(np.abs(opt.ddb)) <= settings.limits.ddb_max + 1e-9
     held, _ = replay(scenario, np.zeros(10), settings, ref, 0.1)
     assert held["rms_heading_error_deg"] == pytest.approx(
         opt.warm_rms_at_interval_ends_deg, abs=0.3
@@ -114,7 +113,7 @@ def test_cli_writes_the_record_and_figures(tmp_path):
     out = tmp_path / "opt"
     # the controller uncompiled: the RTI's C would take most of the test's time to build
     toml = tmp_path / "s.toml"
-    toml.write_text(Path(SCENARIO).read_text() + "\n[mpc]\ncompile = false\n")
+    toml.write_text(Path(SCENARIO).read_text() + "\n[mpc.solver]\ncompile = false\n")
     args = ["--duration", "2.1", "--max-iter", "1", "--set", "discrete.elements=50"]
     assert cli_main(["optimum", str(toml), *args, "--out", str(out), "--quiet"]) == 0
     rec = json.loads((out / "optimum.json").read_text())

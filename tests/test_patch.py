@@ -2,7 +2,6 @@
 identified from the twin.  It must predict the twin's response to a shape move with the twin's
 sign, where the cascade model predicts the opposite, and beat the cascade model on the twin."""
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -56,55 +55,56 @@ def _rollout(ocp, z0, inputs):
     return np.array(zs)
 
 
-def test_each_prediction_model_weighs_its_cost_by_its_own_weights(scenario):
-    """ḃ's residual is √w ḃ with w = ring_w_db in the ring model's OCP and w_db in the cascade
-    model's, b̈'s with ring_w_ddb and w_ddb, the tilt rate's with ring_w_tilt_rate and
-    w_tilt_rate, the last node's heading error with w_heading + ring_w_terminal and w_heading +
-    w_terminal, the safety filter's jerk bound with ring_jerk_max and jerk_max: the ring's
-    weights leave the cascade plant's closed loop as it was."""
-    settings = MPCSettings(compile=False, horizon=20, ring_horizon=20, mass_model="angle")
-    settings = dataclasses.replace(
-        settings,
-        w_db=1e-4,
-        ring_w_db=4e-3,
-        w_ddb=2e-5,
-        ring_w_ddb=3e-4,
-        w_terminal=10.0,
-        ring_w_terminal=70.0,
-        w_tilt_rate=2e-5,
-        ring_w_tilt_rate=5e-3,
-        jerk_max=20.0,
-        ring_jerk_max=60.0,
+def test_each_prediction_model_weighs_its_cost_by_its_defaults_unless_set(scenario):
+    """ḃ's residual is √w ḃ with w = cost.w_db, b̈'s with cost.w_ddb, the tilt rate's with
+    cost.w_tilt_rate, the last node's heading error with w_heading + cost.w_terminal, the safety
+    filter's jerk bound limits.jerk_max: unset, each prediction model's own default (the
+    cascade model's and the ring model's differ), set, the value set, whichever model
+    predicts."""
+    from cobra_casadi.control.predictions import PREDICTION_MODELS
+
+    base = MPCSettings().updated(
+        {"solver.compile": False, "horizon": 20, "model.mass_model": "angle"}
     )
+    chosen = {
+        "cost.w_db": 4e-3,
+        "cost.w_ddb": 3e-4,
+        "cost.w_terminal": 70.0,
+        "cost.w_tilt_rate": 5e-3,
+        "limits.jerk_max": 60.0,
+    }
     z = np.array([math.pi / 2, math.pi, 0.3, 0.0, 6.0, 0.2, 0.5])
-    for prediction, w_db, w_ddb, w_terminal, w_tilt_rate, jerk in (
-        ("cascade", 1e-4, 2e-5, 10.0, 2e-5, 20.0),
-        ("ring", 4e-3, 3e-4, 70.0, 5e-3, 60.0),
-    ):
-        ocp = HeadingOCP(scenario, dataclasses.replace(settings, prediction=prediction))
-        r = np.array(ocp.residual(z, [2.0, 0.0], 0.0, 1.0)).ravel()
-        assert r[1] == pytest.approx(math.sqrt(w_db) * 0.5, rel=1e-12)
-        assert r[2] == pytest.approx(math.sqrt(w_tilt_rate) * 0.3, rel=1e-12)
-        assert r[3] == pytest.approx(math.sqrt(w_ddb) * 2.0, rel=1e-12)
-        assert r[0] == pytest.approx(0.0, abs=1e-12)  # on the reference: the heading's row is 0
-        r_end = float(ocp.terminal(z, -0.1, 1.0))
-        assert r_end == pytest.approx(math.sqrt(1.0 + w_terminal) * 0.1, rel=1e-12)
-        assert ocp.safety.jerk_step == pytest.approx(jerk * ocp.dt, rel=1e-12)
-    valid = (
-        "w_terminal, w_db, w_ddb, w_tilt_rate, rti_state_damping, rti_trial_damping, "
-        "rti_spin_step_max, rti_trial_skip, jerk_max"
-    )
-    with pytest.raises(ValueError, match=f"weight 'w_heading'; valid: {valid}"):
-        settings.weight_for("w_heading", "ring")
+    cascade, ring = PREDICTION_MODELS["cascade"], PREDICTION_MODELS["ring"]
+    assert all(cascade.value(k) != ring.value(k) for k in chosen)
+    for prediction in ("cascade", "ring"):
+        for settings, weights in (
+            (base, {k: PREDICTION_MODELS[prediction].value(k) for k in chosen}),
+            (base.updated(chosen), chosen),
+        ):
+            ocp = HeadingOCP(scenario, settings.updated({"prediction": prediction}))
+            w = {k.split(".")[1]: v for k, v in weights.items()}
+            r = np.array(ocp.residual(z, [2.0, 0.0], 0.0, 1.0)).ravel()
+            assert r[1] == pytest.approx(math.sqrt(w["w_db"]) * 0.5, rel=1e-12)
+            assert r[2] == pytest.approx(math.sqrt(w["w_tilt_rate"]) * 0.3, rel=1e-12)
+            assert r[3] == pytest.approx(math.sqrt(w["w_ddb"]) * 2.0, rel=1e-12)
+            assert r[0] == pytest.approx(0.0, abs=1e-12)  # on the reference: the heading's row
+            r_end = float(ocp.terminal(z, -0.1, 1.0))
+            assert r_end == pytest.approx(math.sqrt(1.0 + w["w_terminal"]) * 0.1, rel=1e-12)
+            assert ocp.safety.jerk_step == pytest.approx(w["jerk_max"] * ocp.dt, rel=1e-12)
+            assert ocp.settings.prediction == prediction
+    with pytest.raises(ValueError, match="mpc.cost.w_db = -1.0 must be >= 0"):
+        base.updated({"cost.w_db": -1.0})
 
 
 def test_ring_model_predicts_the_patch_s_response(scenario):
     """Raise b by 5 cm in 0.2 s at the paper's start: after 1 s the twin turns several degrees
     left of the run with b held; the cascade model turns right; the ring model turns left and
     is closer to the twin with the input and without."""
-    settings = MPCSettings(compile=False, horizon=20, ring_horizon=20, mass_model="angle")
-    cascade = HeadingOCP(scenario, dataclasses.replace(settings, prediction="cascade"))
-    ring = HeadingOCP(scenario, dataclasses.replace(settings, prediction="ring"))
+    settings = MPCSettings().updated(
+        {"solver.compile": False, "horizon": 20, "model.mass_model": "angle"}
+    )
+    cascade = HeadingOCP(scenario, settings.updated({"prediction": "cascade"}))
+    ring = HeadingOCP(scenario, settings.updated({"prediction": "ring"}))
     n = 20
     moved = RAISE + [0.0] * (n - len(RAISE))
     held = [0.0] * n
@@ -182,8 +182,10 @@ def test_the_shipped_patch_file_is_stamped_with_what_it_was_fitted_from(tmp_path
     for m in RingPatch.load().models:
         on = m.identified_on
         want = default.with_updates({"slope.angle_deg": m.slope_deg}).to_dict()
-        assert {k: v for k, v in on["scenario"].items() if k != "mpc"} == {
-            k: v for k, v in want.items() if k != "mpc"
+        # (nor the hub's sensor noise and the report windows, tables added after the fit)
+        skip = ("mpc", "sensor", "report")
+        assert {k: v for k, v in on["scenario"].items() if k not in skip} == {
+            k: v for k, v in want.items() if k not in skip
         }
         assert (on["randomised"]["runs"], on["task"]["runs"], on["closed"]["runs"]) == (60, 24, 16)
     # a file with another stamp is an error that names the remedy
@@ -246,7 +248,12 @@ def test_the_patch_interpolates_in_the_slope(scenario):
     is their mean, beyond the ends the nearest model's; the slope estimator's symbolic slope
     gives the same numbers as the numeric one."""
     patch = RingPatch.load()
-    ocp = HeadingOCP(scenario, MPCSettings(compile=False, prediction="ring", mass_model="angle"))
+    ocp = HeadingOCP(
+        scenario,
+        MPCSettings().updated(
+            {"solver.compile": False, "prediction": "ring", "model.mass_model": "angle"}
+        ),
+    )
     z = np.array([math.pi / 2 + 0.05, math.pi + 0.1, -0.2, 0.4, 8.0, 0.22, 0.3])
     u = np.array([2.0, 0.0])
     params = ocp.params
@@ -299,14 +306,16 @@ def test_the_slope_s_own_model_predicts_a_gentler_slope_better(scenario):
     from cobra_casadi.identification import fit, runs
 
     gentle = scenario.with_updates({"slope.angle_deg": 10.0})
-    settings = dataclasses.replace(
-        MPCSettings(compile=False),
-        prediction="cascade",
-        mass_model="angle",
-        b_min_frac=P.IDENT_BAND_FRAC[0],
-        b_max_frac=P.IDENT_BAND_FRAC[1],
-        db_max=P.IDENT_DB_MAX,
-        ddb_max=P.IDENT_DDB_MAX,
+    settings = MPCSettings().updated(
+        {
+            "solver.compile": False,
+            "prediction": "cascade",
+            "model.mass_model": "angle",
+            "limits.b_min_frac": P.IDENT_BAND_FRAC[0],
+            "limits.b_max_frac": P.IDENT_BAND_FRAC[1],
+            "limits.db_max": P.IDENT_DB_MAX,
+            "limits.ddb_max": P.IDENT_DDB_MAX,
+        }
     )
     ocp = HeadingOCP(gentle, settings)
     made = runs.twin_runs(gentle, settings, 2, 4.0, 8000, False, False, (0.2, 0.8), 4)
@@ -338,7 +347,7 @@ def test_patch_model_file_errors(tmp_path):
     with pytest.raises(ValueError, match="must increase"):
         RingPatch.load(bad)
     with pytest.raises(ValueError, match="prediction"):
-        MPCSettings(prediction="twin")
+        MPCSettings().updated({"prediction": "twin"})
 
 
 @pytest.mark.parametrize(
@@ -380,7 +389,7 @@ def test_discrete_plant_defaults_to_the_ring_model(scenario):
         sc,
         "hold",
         plant="discrete",
-        settings=MPCSettings(compile=False, horizon=20, ring_horizon=20),
+        settings=MPCSettings().updated({"solver.compile": False, "horizon": 20}),
         duration=0.1,
         progress=False,
     )
@@ -388,7 +397,7 @@ def test_discrete_plant_defaults_to_the_ring_model(scenario):
     res = run_closed_loop(
         scenario,
         "hold",
-        settings=MPCSettings(compile=False, horizon=20, ring_horizon=20),
+        settings=MPCSettings().updated({"solver.compile": False, "horizon": 20}),
         duration=0.1,
         progress=False,
     )
@@ -405,7 +414,7 @@ def test_identification_beats_the_cascade_model_on_held_out_runs(scenario, tmp_p
     moments before)."""
     model = identify(
         scenario,
-        MPCSettings(compile=False),
+        MPCSettings().updated({"solver.compile": False}),
         n_runs=6,
         duration=1.0,
         n_task_runs=3,
@@ -436,7 +445,7 @@ def test_robustness_perturbs_the_plant_only(scenario):
     mass) is the nominal one in every row; noise and mass change the closed loop."""
     from cobra_casadi.experiments.robustness import CASES, robustness_table, run_robustness
 
-    sc = scenario.with_updates({"mpc.ring_horizon": 20, "mpc.compile": False})
+    sc = scenario.with_updates({"mpc.horizon": 20, "mpc.solver.compile": False})
     cases = [c for c in CASES if c[0] in ("nominal", "mass +20 %", "noise 0.5° / 0.05 rad/s")]
     rows = run_robustness(sc, ("hold",), duration=2.2, progress=False, cases=cases)
     assert [r["case"] for r in rows] == [c[0] for c in cases]
@@ -469,7 +478,7 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(sce
 
     Then, on the same OCP (its NLP is built once), the robustness row whose plans drove the
     twin's N lowest: step:+10 on a 20° slope under the nominal controller.  Without the jerk
-    bound (ring_jerk_max 0) its b̈ ran bang-bang near the band's top from 1 to 3 s and the
+    bound (limits.jerk_max 0) its b̈ ran bang-bang near the band's top from 1 to 3 s and the
     10 ms-mean N fell to 7.6 N at 2.6 s (N_min 11.4 N; 6 s, compiled, 2026-12-24); with the
     default bound every applied b̈ is within 5 m/s² of the last and N stays above N_min (13.4 N
     at 2.9 s)."""
@@ -477,11 +486,11 @@ def test_the_ring_model_steers_the_twin_to_the_step_goal_and_bounds_its_jerk(sce
     from cobra_casadi.experiments.plancheck import plan_check
     from cobra_casadi.experiments.robustness import _plant_scenario
 
-    task = goal_task(scenario).with_updates({"mpc.compile": False})
+    task = goal_task(scenario).with_updates({"mpc.solver.compile": False})
     nominal = task.with_engine("twin")
     # the OCP run_closed_loop builds for the discrete plant by default
-    settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
-    assert settings.ring_jerk_max == 100.0
+    settings = nominal.mpc.updated({"model.mass_model": "angle", "prediction": "ring"})
+    assert settings.resolved().limits.jerk_max == 100.0
     ocp = HeadingOCP(nominal, settings)
     # the closed loop once, with the plan check's replays at 1.0 and 1.5 s on copies of the twin
     # (tests/test_plancheck.py checks them: the same run)

@@ -1,8 +1,6 @@
 """The plan check (issue 15): a copy of the twin must be the twin, a replay must start where the
 closed loop is, and the ring model must predict its own plans over the window it was fitted on."""
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -22,7 +20,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def settings(scenario):
-    return dataclasses.replace(scenario.mpc, mass_model="angle", prediction="ring")
+    return scenario.mpc.updated({"model.mass_model": "angle", "prediction": "ring"})
 
 
 def test_a_copy_of_the_twin_steps_as_the_twin_bit_for_bit(scenario, settings):

@@ -1,6 +1,8 @@
 """Closed-loop heading control of the tumbling ring by nonlinear MPC: one module per job.
 
-settings     MPCSettings (the [mpc] table) and every tuning constant, with its reason.
+settings     MPCSettings (the [mpc] tables) and every tuning constant, with its reason.
+predictions  the prediction models (cascade, ring, patch) and the defaults each brings.
+flat_schema  MOVED: where each key of the old flat [mpc] table went.
 model        the controller's state z, input u and the prediction model's pieces.
 ocp          HeadingOCP: dynamics, constraints, cost, variable layout, the NLP.
 safety       SafetyFilter: the input actually applied (b band, |ḃ|, N, friction over the interval).
@@ -27,6 +29,7 @@ from .estimator import DisturbanceObserver
 from .model import NU, NZ, Z_NAMES, z_from_x
 from .ocp import HeadingOCP
 from .plants import CascadePlant, DiscretePlant, Plant, make_plant
+from .predictions import PREDICTION_MODELS, PredictionModel
 from .reference import Reference, parse_reference
 from .safety import SafetyFilter
 from .settings import MPCSettings, goal_task
@@ -42,6 +45,8 @@ __all__ = [
     "DisturbanceObserver",
     "HeadingOCP",
     "MPCSettings",
+    "PREDICTION_MODELS",
+    "PredictionModel",
     "NLPSolver",
     "PatchCouple",
     "Plant",

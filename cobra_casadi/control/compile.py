@@ -25,9 +25,9 @@ from .settings import MPCSettings
 
 def cache_dir(settings: MPCSettings) -> Path:
     """The folder compiled controller libraries are cached in (created if missing):
-    ``settings.cache_dir``, else the per-user cache (cobra_build.cache_root: $COBRA_CACHE_DIR,
-    else the platform's, e.g. ~/.cache/cobra-casadi)."""
-    d = Path(settings.cache_dir) if settings.cache_dir else cache_root()
+    ``settings.solver.cache_dir``, else the per-user cache (cobra_build.cache_root:
+    $COBRA_CACHE_DIR, else the platform's, e.g. ~/.cache/cobra-casadi)."""
+    d = Path(settings.solver.cache_dir) if settings.solver.cache_dir else cache_root()
     d.mkdir(parents=True, exist_ok=True)
     return d
 

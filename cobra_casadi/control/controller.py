@@ -48,9 +48,10 @@ class StepInfo:
 class Controller:
     """Receding-horizon heading control: solve, apply the first input, shift the plan.
 
-    A solver failure, an exception, a NaN or a solve over settings.time_limit_s never stops the
-    loop: the controller applies the next input of the previous plan (shifted, so it is the
-    input that plan had for this step), counts it in ``failures`` and tries again next step.
+    A solver failure, an exception, a NaN or a solve over settings.solver.time_limit_s never
+    stops the loop: the controller applies the next input of the previous plan (shifted, so it
+    is the input that plan had for this step), counts it in ``failures`` and tries again next
+    step.
     """
 
     def __init__(self, ocp: HeadingOCP, solver=None):
@@ -84,7 +85,7 @@ class Controller:
     def params(self, z, t: float, reference) -> np.ndarray:
         """p of the OCP: z, the horizon's reference (rad) clipped to the current heading ±
         ref_window_deg (the reference governor; ``governed`` says whether it clipped), which of
-        its nodes count (settings.track_from_s), the observer's disturbance estimate d and,
+        its nodes count (settings.cost.track_from_s), the observer's disturbance estimate d and,
         with the "patch" prediction, the stage couples (``couples``): those the last
         preparation left, or, where none ran (the first step, a plan re-initialised), the stale
         set linearised along the guess ``w`` with its first node at z."""
@@ -105,7 +106,7 @@ class Controller:
         """(the horizon's references (rad), the last one unclipped, whether the governor
         clipped): reference(t + k dt) clipped to z's heading ± ref_window_deg."""
         refs = np.radians(reference(t + self.ocp.dt * np.arange(self.ocp.N + 1)))
-        window = math.radians(self.ocp.settings.ref_window_deg)
+        window = math.radians(self.ocp.settings.cost.ref_window_deg)
         if window <= 0:
             return refs, float(refs[-1]), False
         heading = float(z[1]) - math.pi
@@ -113,11 +114,12 @@ class Controller:
         return clipped, float(refs[-1]), bool(np.any(clipped != refs))
 
     def _stale_stages(self) -> np.ndarray:
-        """The stages whose couple this step re-linearises.  With settings.patch_refresh = n > 0
+        """The stages whose couple this step re-linearises.  With settings.model.couple_refresh
+        = n > 0
         (all stages with 0) and couples kept from the last step (shifted by one stage): the
         first n // 2 stages (where the plan moves most from step to step), the new last stage
         and a window of the rest cycling through the horizon."""
-        n, last = self.ocp.settings.patch_refresh, self.ocp.N - 1
+        n, last = self.ocp.settings.model.couple_refresh, self.ocp.N - 1
         if n <= 0 or n > last:
             return np.arange(self.ocp.N)
         head = max(n // 2, 1)
@@ -205,7 +207,7 @@ class Controller:
             result = self.solver.solve(guess, p)
         except Exception as exc:  # noqa: BLE001 - a failed solve must not end the loop
             result = SolveResult(guess, SolverStatus.ERROR, f"error:{type(exc).__name__}")
-        limit = ocp.settings.time_limit_s
+        limit = ocp.settings.solver.time_limit_s
         if result.ok and limit > 0 and time.perf_counter() - t0 > limit:
             result = SolveResult(result.iterate, SolverStatus.TIMEOUT, info=result.info)
         w, status = result.iterate, str(result)
@@ -252,7 +254,7 @@ class Controller:
     def _prepare(self, t: float, reference):
         """The real-time iteration's preparation phase, after the input is out, for the step at
         ``t``: re-linearise the stale stage couples along the shifted plan, then
-        settings.patch_prepare_iterations times solve the QP on them from the plan's prediction
+        settings.solver.rti.prepare_iterations times solve the QP on them from the plan's prediction
         of the next measurement and re-linearise along its solution.  The next measurement goes
         straight to the QP, which evaluates stage 0's affine couple at the measured state: what
         linearising it at the prediction drops is second order in the prediction's error.  A
@@ -263,7 +265,7 @@ class Controller:
         stages = self._stale_stages()
         # the NLP solvers converge at the measurement: a preparation solve would only repeat it
         iterations = (
-            ocp.settings.patch_prepare_iterations if isinstance(self.solver, RTISolver) else 0
+            ocp.settings.solver.rti.prepare_iterations if isinstance(self.solver, RTISolver) else 0
         )
         for i in range(iterations + 1):
             if i:

@@ -54,12 +54,13 @@ def _clip_slope(error: float) -> float:
 
 class DisturbanceObserver:
     """The model-error estimator of the module docstring: d stays where ``reset`` puts it (0, or
-    the read slope's offset) unless ``ocp.settings.disturbance_tau_s`` or ``slope_tau_s`` > 0."""
+    the read slope's offset) unless ``ocp.settings.estimation.disturbance_tau_s`` or
+    ``slope_tau_s`` > 0."""
 
     def __init__(self, ocp):
         self.ocp = ocp
-        self.tau = ocp.settings.disturbance_tau_s
-        self.tau_slope = ocp.settings.slope_tau_s
+        self.tau = ocp.settings.estimation.disturbance_tau_s
+        self.tau_slope = ocp.settings.estimation.slope_tau_s
         if self.learning:
             z, u, d = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("d", ND)
             rates = ocp.step_d(z, u, d)[2:5]

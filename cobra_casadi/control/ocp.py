@@ -45,30 +45,33 @@ from .settings import (
 
 
 class HeadingOCP:
-    """The heading OCP of one scenario (fixed ring, slope) under ``settings``; ``patch``: the
-    ring model's RingPatch instead of the one in ``settings.patch_file`` (the identification's
-    closed loops steer with the model of its first fit)."""
+    """The heading OCP of one scenario (fixed ring, slope) under ``settings`` (the scenario's
+    [mpc] by default), resolved: its unset fields take the prediction model's defaults
+    ("cascade" where the prediction is unset; ``self.settings`` holds what runs).  ``patch``:
+    the ring model's RingPatch instead of the one in ``settings.model.identified_file`` (the
+    identification's closed loops steer with the model of its first fit)."""
 
     def __init__(self, scenario: Scenario, settings: MPCSettings | None = None, patch=None):
         self.scenario = scenario
-        self.settings = s = settings if settings is not None else scenario.mpc
+        s = (settings if settings is not None else scenario.mpc).resolved()
+        self.settings = s
         s.check(scenario)
         self.params = [float(v) for v in scenario.params()]
         mass, perimeter, gravity, slope = self.params
-        self.mass_model = s.mass_model or scenario.ring.mass_model
+        self.mass_model = s.model.mass_model or scenario.ring.mass_model
         self.band = s.band(perimeter)
         self.n_min = s.n_min(mass, gravity, slope)
-        self.prediction = s.prediction or "cascade"
+        self.prediction = s.prediction
         self.dt = s.control_dt
-        self.N = s.horizon_for(self.prediction)
+        self.N = s.horizon
         model = load_model()
         self.tumbling = model.sx("tumbling_rhs")
         self.contact = model.sx("contact_force")
-        if s.posture == "fit":
+        if s.model.posture == "fit":
             lo, hi = self.band
             pad = POSTURE_FIT_PAD * (hi - lo)
             self.fit = PostureFit(
-                self.mass_model, mass, perimeter, lo - pad, hi + pad, s.posture_fit_tol
+                self.mass_model, mass, perimeter, lo - pad, hi + pad, s.model.posture_fit_tol
             )
             post = self.fit.y
         else:
@@ -86,7 +89,9 @@ class HeadingOCP:
         if self.prediction == "ring":
             from .patch import RingPatch
 
-            self.patch = patch if patch is not None else RingPatch.load(s.patch_file or None)
+            self.patch = (
+                patch if patch is not None else RingPatch.load(s.model.identified_file or None)
+            )
         # the patch model's couple enters as stage parameters l (cobra_casadi.control.couple):
         # c0 + J ξ, linearised along the plan by the controller before each solve
         self.nl = NL if self.prediction == "patch" else 0
@@ -129,10 +134,10 @@ class HeadingOCP:
         self.rhs = ca.Function("rhs", [z, u, *extra], [zdot], ["z", "u", *extra_names], ["zdot"])
         # the estimator's d (cobra_casadi.control.estimator), parameters held constant over the
         # horizon: the model's errors in (θ̈, ψ̈, φ̈) (rad/s², zero unless
-        # settings.disturbance_tau_s > 0) and in its slope (rad: with the slope read before the
-        # run or estimated, the model's slope is the scenario's plus d[3])
+        # settings.estimation.disturbance_tau_s > 0) and in its slope (rad: with the slope read
+        # before the run or estimated, the model's slope is the scenario's plus d[3])
         d = ca.SX.sym("d", ND)
-        self.slope_in_d = s.slope_start == "measured" or s.slope_tau_s > 0
+        self.slope_in_d = s.estimation.slope_start == "measured" or s.estimation.slope_tau_s > 0
         params_d = self.params
         zdot_d = zdot
         if self.slope_in_d:
@@ -163,12 +168,12 @@ class HeadingOCP:
             ["z", "u", *extra_names],
             ["out"],
         )
-        h = self.dt / s.rk_steps
+        h = self.dt / s.model.rk_steps
 
         def interval(rhs):
             """RK4 over one control interval: the end state and the RK steps' start states."""
             zj, starts = z, []
-            for _ in range(s.rk_steps):
+            for _ in range(s.model.rk_steps):
                 starts.append(zj)
                 zj = rk4(rhs, zj, u, h)
             return zj, starts
@@ -181,7 +186,7 @@ class HeadingOCP:
         )
         # without d (no estimator, the slope not read) the OCP's steps are the plain ones (d an
         # unused input): the same expression graph, so the same rounding, as before d existed
-        self.observed = observed = s.disturbance_tau_s > 0 or self.slope_in_d
+        self.observed = observed = s.estimation.disturbance_tau_s > 0 or self.slope_in_d
         z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
@@ -198,10 +203,12 @@ class HeadingOCP:
         #   leaves the band).  As fractions of the band.  Soft like the rest: as hard rows the
         #   linearised reach made late QPs infeasible (HPIPM NaN from t = 4 s on step:+10).
         mg = mass * gravity
-        th = math.radians(s.tilt_max_deg)
+        th = math.radians(s.limits.tilt_max_deg)
         tilt = z[0] - math.pi / 2
-        self.n_min_ocp = (s.n_min_frac + s.n_backoff_frac) * mass * gravity * math.cos(slope)
-        every = s.rk_steps // s.path_checks
+        self.n_min_ocp = (
+            (s.limits.n_min_frac + s.limits.n_backoff_frac) * mass * gravity * math.cos(slope)
+        )
+        every = s.model.rk_steps // s.limits.path_checks
         # the path rows on the model's slope (the read or estimated one when it is in d)
         if self.slope_in_d:
             force = contact_at(z, y, params_d)
@@ -211,12 +218,14 @@ class HeadingOCP:
         b_lo, b_hi = self.band
         b, db = z[5], z[6]
         b_end, db_end = b + db * self.dt + 0.5 * ddb * self.dt**2, db + ddb * self.dt
-        shape = ca.vertcat(b + db * self.dt / 2, b_end + db_end * ca.fabs(db_end) / (2 * s.ddb_max))
+        shape = ca.vertcat(
+            b + db * self.dt / 2, b_end + db_end * ca.fabs(db_end) / (2 * s.limits.ddb_max)
+        )
         width = b_hi - b_lo
         rows = (
             ca.vertcat(
                 *[(nj - self.n_min_ocp) / mg for nj in normal],
-                (s.friction_mu**2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg**2,
+                (s.limits.friction_mu**2 * force[2] ** 2 - force[0] ** 2 - force[1] ** 2) / mg**2,
                 1 - tilt / th,
                 1 + tilt / th,
                 (shape - b_lo) / width,
@@ -236,19 +245,19 @@ class HeadingOCP:
         )
         self.n_path = rows.shape[0]
         # least-squares residual of one stage: r(z, u, ref, c)ᵀ r is the stage cost, c (0 or 1)
-        # says whether the node's heading error counts (settings.track_from_s; with it at 0 every
-        # node counts and c is unused: the expression graph, so the rounding, of before it)
+        # says whether the node's heading error counts (settings.cost.track_from_s; with it at 0
+        # every node counts and c is unused: the expression graph, so the rounding, of before it)
         ref, count_in = ca.SX.sym("ref"), ca.SX.sym("count")
-        count = count_in if s.track_from_s > 0 else 1.0
+        count = count_in if s.cost.track_from_s > 0 else 1.0
         self.residual = ca.Function(
             "residual",
             [z, u, ref, count_in],
             [
                 ca.vertcat(
-                    math.sqrt(s.w_heading) * count * (z[1] - math.pi - ref),
-                    math.sqrt(s.weight_for("w_db", self.prediction)) * z[6],
-                    math.sqrt(s.weight_for("w_tilt_rate", self.prediction)) * z[2],
-                    math.sqrt(s.weight_for("w_ddb", self.prediction)) * u[0],
+                    math.sqrt(s.cost.w_heading) * count * (z[1] - math.pi - ref),
+                    math.sqrt(s.cost.w_db) * z[6],
+                    math.sqrt(s.cost.w_tilt_rate) * z[2],
+                    math.sqrt(s.cost.w_ddb) * u[0],
                     math.sqrt(W_SLACK) * u[1],
                 )
             ],
@@ -256,26 +265,29 @@ class HeadingOCP:
             ["r"],
         )
         self.cost_linear = np.array([0.0, W_SLACK])  # the exact-penalty part, linear in the slack
-        w_terminal = s.weight_for("w_terminal", self.prediction)
+        w_terminal = s.cost.w_terminal
         self.terminal = ca.Function(
             "terminal",
             [z, ref, count_in],
-            [math.sqrt(s.w_heading + w_terminal) * count * (z[1] - math.pi - ref)],
+            [math.sqrt(s.cost.w_heading + w_terminal) * count * (z[1] - math.pi - ref)],
             ["z", "ref", "count"],
             ["r"],
         )
         # a hard tilt box well beyond the soft bound keeps iterates away from the Euler
         # singularity of the ring lying flat (θ = 0, π)
-        hard = math.radians(min(HARD_TILT_MAX_DEG, s.tilt_max_deg + HARD_TILT_MARGIN_DEG))
+        hard = math.radians(min(HARD_TILT_MAX_DEG, s.limits.tilt_max_deg + HARD_TILT_MARGIN_DEG))
         # and boxes on the tilt and heading rates far beyond anything the ring does (|θ̇| stays
         # below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured) keep linearised plans sane
         self.z_lb = np.array(
-            [math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -SPIN_BOX, b_lo, -s.db_max]
+            [math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -SPIN_BOX, b_lo, -s.limits.db_max]
         )
         self.z_ub = np.array(
-            [math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, SPIN_BOX, b_hi, s.db_max]
+            [math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, SPIN_BOX, b_hi, s.limits.db_max]
         )
-        self.u_lb, self.u_ub = np.array([-s.ddb_max, 0.0]), np.array([s.ddb_max, np.inf])
+        self.u_lb, self.u_ub = (
+            np.array([-s.limits.ddb_max, 0.0]),
+            np.array([s.limits.ddb_max, np.inf]),
+        )
         self._layout()
         self.safety = SafetyFilter(self)
 
@@ -309,13 +321,14 @@ class HeadingOCP:
         return NZ + 2 * (self.N + 1) + ND + self.N * self.nl
 
     def counts(self, t: float) -> np.ndarray:
-        """c_k: 1 where node k (at t + k dt) is at or after settings.track_from_s, else 0."""
+        """c_k: 1 where node k (at t + k dt) is at or after settings.cost.track_from_s, else 0."""
         times = t + self.dt * np.arange(self.N + 1)
-        return (times >= self.settings.track_from_s - 1e-9).astype(float)
+        return (times >= self.settings.cost.track_from_s - 1e-9).astype(float)
 
     def params_vector(self, z0, refs, counts=None, disturbance=None, couples=None) -> np.ndarray:
         """p = [z_init, ref_0..ref_N (rad), c_0..c_N (1 = the node's heading error counts; all 1
-        by default), d (rad/s², zero by default; ignored unless settings.disturbance_tau_s > 0),
+        by default), d (rad/s², zero by default; ignored unless
+        settings.estimation.disturbance_tau_s > 0),
         then with the "patch" prediction the stage couples ``couples`` (N × NL,
         cobra_casadi.control.couple; required)]."""
         c = np.ones(self.N + 1) if counts is None else np.asarray(counts, dtype=float)
@@ -387,7 +400,9 @@ class HeadingOCP:
             rN = self.terminal(Z[N], ref[N], count[N])
             f += ca.dot(rN, rN)
         else:  # drop the tracking terms, keep the regularisation and the slack penalty
-            f -= sum(self.settings.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2 for k in range(N))
+            f -= sum(
+                self.settings.cost.w_heading * (Z[k][1] - math.pi - ref[k]) ** 2 for k in range(N)
+            )
             f += (-1.0 if objective == "max" else 1.0) * (Z[N][1] - math.pi)
         return {"x": w, "p": p, "f": f, "g": ca.vertcat(*g)}, np.array(lbg), np.array(ubg), eq
 
@@ -397,7 +412,8 @@ class HeadingOCP:
 
     def advance(self, z, u, disturbance=None, couple=None) -> np.ndarray:
         """One control interval of the OCP's model from z under u = [b̈, slack]: with the
-        observer's estimate d when the observer is on (settings.disturbance_tau_s > 0); with
+        observer's estimate d when the observer is on (settings.estimation.disturbance_tau_s >
+        0); with
         the "patch" prediction on the stage couple ``couple`` (NL; default: linearised at the
         interval's midpoint, which a first pass on the couple at z finds)."""
         extra = []

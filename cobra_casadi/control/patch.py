@@ -5,7 +5,8 @@ discrete ring touches it with a damped patch of ~5 elements (c/k = 100 ms, each 
 in the patch; docs/validity.md).  The patch resists tilting and turning, and more so when it is
 pressed: raising b pushes the patch into the ground (the normal force rises by m b̈), and the
 heading rate drops within one 50 ms interval (0.52 -> 0.07 rad/s on the twin at the paper's
-start, 0.52 -> 0.28 without input).  The cascade model predicts the opposite (docs/mpc.md).
+start, 0.52 -> 0.28 without input).  The cascade model predicts the opposite
+(docs/results/mpc-study.md).
 
 The "ring" prediction model is the cascade model plus angular accelerations linear in 21
 features of the state, of which 8 are scaled by the cascade model's normal force
@@ -35,11 +36,12 @@ closed loops of the controller steering on the first fit, fitted over the contro
 horizon, and K fitted again on all three.  The open-loop runs do not visit where the
 controller takes the ring (b held at the band's bottom for a second and more), and over 3 s of
 its own closed loops the first fit at 15° predicts the heading no better than the cascade
-model (held out: 3.04° against 3.00°; refitted: 0.38°; docs/mpc.md).
+model (held out: 3.04° against 3.00°; refitted: 0.38°; docs/results/mpc-study.md).
 
 The patch's effect changes with the slope (a slower ring on a gentler one), and one K fitted
-across slopes fits none of them well (docs/mpc.md).  So `make identify` fits one K per slope
-(the scenario's and SLOPE_OFFSETS_DEG either side, the same runs' seeds on each) and the model
+across slopes fits none of them well (docs/results/mpc-study.md).  So `make identify` fits one K
+per slope (the scenario's and SLOPE_OFFSETS_DEG either side, the same runs' seeds on each) and the
+model
 interpolates between them linearly in the slope (``RingPatch``): at the scenario's slope it is
 that slope's K exactly; with the slope read before the run (or estimated) it is at that slope.
 
@@ -102,7 +104,8 @@ FREE = np.zeros((3, len(PATCH_FEATURES)), dtype=bool)
 FREE[:2, : len(TURN_FEATURES)] = True
 FREE[2, len(TURN_FEATURES) :] = True
 #: the fit's target: tilt and heading in deg, the spin rate at this many units per rad/s (an
-#: error of 1 rad/s counts as one of 3°; the one weight measured in closed loop, docs/mpc.md)
+#: error of 1 rad/s counts as one of 3°; the one weight measured in closed loop,
+#: docs/results/mpc-study.md)
 SPIN_WEIGHT = 3.0
 SPIN_SCALE = 10.0  # rad/s: s = φ̇ / SPIN_SCALE keeps K's columns of one order
 B_REF = 0.2  # m: Δb = b − B_REF (the middle of the realistic band)
@@ -316,13 +319,13 @@ CLOSED_HEADING_RATE = (0.4, 1.6)
 CLOSED_STEP_DEG = 15.0
 
 #: the closed loops' seed is identify's plus this (5000 with the default seed: the runs whose
-#: fits and closed loops docs/mpc.md reports)
+#: fits and closed loops docs/results/mpc-study.md reports)
 CLOSED_SEED_OFFSET = 4000
 
 #: `make identify` fits one model at the scenario's slope and one at each of these offsets (deg):
 #: a robot on a hillside meets other slopes, and the fit at 15° does not carry to them (the
 #: twin's step:-10, RMS after 2 s: 7.2° on 10° and 6.0° on 20° with it, 2.6° and 1.2° with each
-#: slope's own fit and the slope read before the run; docs/mpc.md)
+#: slope's own fit and the slope read before the run; docs/results/mpc-study.md)
 SLOPE_OFFSETS_DEG = (-5.0, 0.0, 5.0)
 
 #: ``identify``'s defaults (cobra_casadi.identification), in the stamp: a test holds them equal

@@ -32,7 +32,7 @@ class SafetyFilter:
         self.settings = s = ocp.settings
         self.band, self.n_min, self.dt = ocp.band, ocp.n_min, ocp.dt
         #: the largest change of the applied b̈ from one interval to the next (m/s²; 0 = none)
-        self.jerk_step = s.weight_for("jerk_max", ocp.prediction) * ocp.dt
+        self.jerk_step = s.limits.jerk_max * ocp.dt
         # the filter's model: RK4 substeps of dt/force_checks and the contact forces
         # with the "patch" prediction: on the couple of the interval's stage (set by the
         # controller's linearisation, ``couple`` of safe_input)
@@ -47,7 +47,7 @@ class SafetyFilter:
                     lambda zz, uu: ocp.rhs(zz, uu, *lf),
                     zf,
                     ca.vertcat(uf, 0),
-                    self.dt / max(s.force_checks, 1),
+                    self.dt / max(s.limits.force_checks, 1),
                 )
             ],
         )
@@ -58,13 +58,15 @@ class SafetyFilter:
         # the two sizes the filter uses (one candidate, the grid), built here, not on first use
         # inside the loop (code generation to hash, dlopen: ~15 ms); other sizes are built per call
         self._force_functions = (
-            {n: self._force_function(n) for n in (1, FORCE_GRID + 1)} if s.force_checks else {}
+            {n: self._force_function(n) for n in (1, FORCE_GRID + 1)}
+            if s.limits.force_checks
+            else {}
         )
         # the radial force an element's actuator needs at the ring's pointed ends per unit φ̇²,
         # m_e a³/b² (N s²): the elements there move on r(s) with r'' = a (1 − a²/b²), so their
         # radial acceleration is r'' φ̇² − a φ̇² = −(a³/b²) φ̇²; it falls as b rises (a falls)
         self._end_load = None
-        if s.actuator_force_frac > 0:
+        if s.limits.actuator_force_frac > 0:
             cfg, ring = ocp.scenario.discrete, ocp.scenario.ring
             b = np.linspace(*self.band, ACTUATOR_GRID)
             a = np.array(
@@ -73,7 +75,7 @@ class SafetyFilter:
                 )[0]
             ).ravel()
             load = cfg.element_mass(ring.mass) * a**3 / b**2
-            self._end_load = (b, load, s.actuator_force_frac * cfg.max_force)
+            self._end_load = (b, load, s.limits.actuator_force_frac * cfg.max_force)
 
     def shape_floor(self, spin: float) -> float:
         """The lowest b (m) in the band whose pointed ends the actuators carry at spin rate
@@ -99,7 +101,7 @@ class SafetyFilter:
         violates least.  The OCP's rows (the Bézier middle point, which implies the band over the
         interval, the reach, |ḃ| at the nodes) are stricter, so a converged plan passes
         unchanged."""
-        amax = self.settings.ddb_max
+        amax = self.settings.limits.ddb_max
         if abs(ddb) <= amax and self.shape_excess(z, [ddb])[0] <= SHAPE_TOL:
             return float(ddb)
         cand = np.concatenate([[ddb], np.linspace(-amax, amax, SHAPE_GRID)])
@@ -124,7 +126,7 @@ class SafetyFilter:
             t_ext = np.where(cand != 0, -db / cand, -1.0)
         inside = (t_ext > 0) & (t_ext < dt)
         b_ext = np.where(inside, b + db * t_ext + 0.5 * cand * t_ext**2, b_end)
-        reach = b_end + db_end * np.abs(db_end) / (2 * s.ddb_max)
+        reach = b_end + db_end * np.abs(db_end) / (2 * s.limits.ddb_max)
         middle = b_end + db_end * dt / 2  # the next interval's Bézier middle point (an OCP row)
         b_max = np.maximum.reduce([np.full_like(cand, b), b_end, b_ext, reach, middle])
         b_min = np.minimum.reduce([np.full_like(cand, b), b_end, b_ext, reach, middle])
@@ -132,7 +134,7 @@ class SafetyFilter:
             [
                 np.maximum(b_max - hi, 0),
                 np.maximum(lo - b_min, 0),
-                np.maximum(np.abs(db_end) - s.db_max, 0),
+                np.maximum(np.abs(db_end) - s.limits.db_max, 0),
             ]
         )
 
@@ -154,17 +156,17 @@ class SafetyFilter:
 
     def _force_function(self, n: int) -> ca.Function:
         """(z (7), b̈ (1×n)) -> 2×n: the force margins of n candidates, compiled when
-        settings.compile."""
+        settings.solver.compile."""
         s = self.settings
         z, u = ca.MX.sym("z", NZ), ca.MX.sym("u")
         lm = [ca.MX.sym("l", self.nl)] if self.nl else []
         zk, n_margin, f_margin = z, [], []
-        for j in range(s.force_checks + 1):
+        for j in range(s.limits.force_checks + 1):
             if j:
                 zk = self.rk4(zk, u, *lm)
             normal, tangential = self.forces(zk, u, *lm)
             n_margin.append(normal - self.n_min)
-            f_margin.append(s.friction_mu * normal - tangential)
+            f_margin.append(s.limits.friction_mu * normal - tangential)
         one = ca.Function(
             "one",
             [z, u, *lm],
@@ -174,7 +176,7 @@ class SafetyFilter:
         ls = [ca.MX.sym("l", self.nl)] if self.nl else []
         args = [ca.repmat(zs, 1, n), us] + [ca.repmat(v, 1, n) for v in ls]
         f = ca.Function(f"cobra_force_check_{n}", [zs, us, *ls], [one.map(n, "serial")(*args)])
-        return compile_function(f, cache_dir(s)) if s.compile else f
+        return compile_function(f, cache_dir(s)) if s.solver.compile else f
 
     def _filter_checks(self, z, cand, couple=None):
         """(passes, shape passes, shape excess, min force margin) per candidate b̈."""
@@ -197,9 +199,9 @@ class SafetyFilter:
         if last is not None and self.jerk_step > 0:
             ddb = min(max(ddb, last - self.jerk_step), last + self.jerk_step)
         u = self.shape_safe(z, ddb)
-        if self.settings.force_checks == 0 or self.force_margin(z, [u], couple).min() >= 0:
+        if self.settings.limits.force_checks == 0 or self.force_margin(z, [u], couple).min() >= 0:
             return u
-        amax = self.settings.ddb_max
+        amax = self.settings.limits.ddb_max
         grid = np.concatenate([[u], np.linspace(-amax, amax, FORCE_GRID)])
         ok, shape_ok, excess, margin = self._filter_checks(z, grid, couple)
         if not ok.any():

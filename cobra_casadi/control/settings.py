@@ -1,13 +1,17 @@
-"""Settings of the heading controller: the scenario's [mpc] table, and every tuning constant.
+"""Settings of the heading controller: the scenario's [mpc] tables, and every tuning constant.
 
-Public entry points: MPCSettings (the [mpc] table; ``check(scenario)``), goal_task(scenario)
-(the goals' task), SOLVERS, POSTURES,
+Public entry points: MPCSettings (the [mpc] table; ``updated``, ``resolved``,
+``check(scenario)``) and its sub-tables ModelSettings, CostSettings, LimitSettings,
+SolverSettings, HPIPMSettings, RTISettings, EstimationSettings; MOVED (where each key of the
+old flat [mpc] table went); goal_task(scenario) (the goals' task); SOLVERS, POSTURES,
 QP_MODES, and the named constants below, each with its reason.
 
-Every field has a default chosen from measurement (docs/mpc.md); a TOML ``[mpc]`` table may set
-any of them, unknown keys are rejected with the list of valid ones.  ``check(scenario)`` rejects
-settings that cannot work for a given ring and slope (an empty b band, N_min at or above
-m g cos α, ...) before anything runs.
+Every field has a docstring with its unit (docs/reference/settings.md is generated from them);
+a field left unset (None) takes the prediction model's default
+(cobra_casadi.control.predictions).  Unknown keys are rejected with the list of valid ones, a
+key of the old flat table with its new place.  ``check(scenario)`` rejects settings that cannot
+work for a given ring and slope (an empty b band, N_min at or above m g cos α, ...) before
+anything runs.
 """
 
 from __future__ import annotations
@@ -15,15 +19,16 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 from cobra_build import MASS_MODELS
+
+from ..settings import updated
+from .flat_schema import MOVED
 
 SOLVERS = ("rti", "ipopt", "fatrop")
 POSTURES = ("fit", "exact")
 PREDICTIONS = ("", "cascade", "ring", "patch")
-#: the prediction models of the ring's contact patch: the fitted one and the derived one share
-#: the ring_ settings (both predict the same patch-resisted ring)
-PATCH_PREDICTIONS = ("ring", "patch")
 QP_MODES = ("speed_abs", "speed", "balance", "robust")
 SLOPE_STARTS = ("measured", "scenario")
 
@@ -32,19 +37,6 @@ SLOPE_STARTS = ("measured", "scenario")
 QP_INF = 1e4
 #: penalty on the path constraints' slack (per stage, scaled units): exact for multipliers below it
 W_SLACK = 100.0
-#: the cost weights, the RTI's weights on the states' steps (and its trial's) and the applied
-#: input's jerk bound, set apart for the ring prediction model (``ring_`` + name)
-RING_WEIGHTS = (
-    "w_terminal",
-    "w_db",
-    "w_ddb",
-    "w_tilt_rate",
-    "rti_state_damping",
-    "rti_trial_damping",
-    "rti_spin_step_max",
-    "rti_trial_skip",
-    "jerk_max",
-)
 #: hard bound on |θ̇| and |ψ̇| in the OCP (rad/s): far beyond anything the ring does (|θ̇| stays
 #: below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured), it keeps linearised plans sane
 RATE_BOX = 10.0
@@ -72,8 +64,8 @@ FORCE_BISECTIONS = 6
 ACTUATOR_GRID = 2001
 #: IPOPT's options for the closed loop's NLP solves (ipopt solver, and the cold start of rti):
 #: the warm start needs small bound and multiplier pushes and a small initial barrier (the
-#: default mu_init 0.1 left good guesses for worse minima; docs/mpc.md); [mpc] ipopt_options
-#: overrides or adds entries
+#: default mu_init 0.1 left good guesses for worse minima; docs/results/mpc-study.md);
+#: [mpc.solver.ipopt] overrides or adds entries
 #: IPOPT for the reachability OCPs (cold, open-loop solves of up to 80 intervals: 1000 iterations)
 REACH_IPOPT_OPTIONS = {"print_level": 0, "sb": "yes", "max_iter": 1000, "tol": 1e-6}
 #: the posture fit: the band padded by this fraction each side (the OCP keeps b inside the
@@ -91,8 +83,8 @@ GOAL_RMS_FROM_S = 2.0
 
 def goal_task(scenario):
     """The scenario as the goals pose the task: the heading counts from GOAL_RMS_FROM_S on, in
-    the controller's cost (``track_from_s``) as in the goals' RMS and the whole-run optimum."""
-    return scenario.with_updates({"mpc.track_from_s": GOAL_RMS_FROM_S})
+    the controller's cost (``cost.track_from_s``) as in the goals' RMS and the whole-run optimum."""
+    return scenario.with_updates({"mpc.cost.track_from_s": GOAL_RMS_FROM_S})
 
 
 IPOPT_OPTIONS = {
@@ -110,403 +102,353 @@ IPOPT_OPTIONS = {
 
 
 @dataclass(frozen=True)
-class MPCSettings:
-    """Heading NMPC settings (SI units unless the name says otherwise).
+class ModelSettings:
+    """[mpc.model]: how the prediction model is built."""
 
-    Timing
-      control_dt: control interval (s); the input b̈ is held constant over it.
-      horizon: prediction horizon (intervals); horizon·control_dt is the look-ahead (s).
-      ring_horizon: the horizon with the ring prediction model (intervals): its patch correction
-        is identified over 0.5 s and 2 s windows, and beyond ~3 s its plans are extrapolations
-        (on the twin, step:-10 with an earlier fit, tracking from the start: N = 60 0.72°, no
-        QP failure, solve median 3.8 ms; N = 80 0.69° with 22 failed QPs; N = 100 1.29° with
-        38, NaN in the last nodes' data).
-      rk_steps: explicit RK4 steps per control interval in the prediction model.
-      path_checks: points per control interval (the node and every rk_steps/path_checks RK
-        steps after it) where the OCP enforces N ≥ N_min; must divide rk_steps.  1 = the
-        nodes only.
-      force_checks: the input about to be applied is checked on the prediction model at
-        force_checks + 1 evenly spaced points over its interval for N ≥ N_min and |F_t| ≤ μ N;
-        if the plan's b̈ fails, the closest b̈ that passes is applied (a safety filter behind the
-        OCP's rows, which hold at the path_checks points only).  0 = no check.
-    Model
-      mass_model: "" (the scenario's ring.mass_model on the cascade plant, "angle" on the discrete
-        ring, which is built of equal lumps at equal hub angles), "arc" or "angle".
-      posture: "fit" (Chebyshev fit of the generated posture Function over the b band: the same
-        derivation output, about 4x fewer operations) or "exact" (the generated Function itself).
-      posture_fit_tol: relative accuracy the fit must reach on the inertias over the band.
-      prediction: "" ("cascade" on the cascade plant, "ring" on the discrete ring), "cascade"
-        (the generated cascade model), "ring" (the cascade model plus the contact patch's
-        correction identified from the twin, cobra_casadi.control.patch) or "patch" (the
-        derived patch model on the scenario's [discrete] contact law, its couple linearised
-        along the plan, cobra_casadi.control.couple; the ring_ settings apply to it too).
-      patch_file: the identified patch model ("" = generated/ring_patch.json, `make identify`).
-      patch_refresh: with prediction "patch", the stages whose couple is re-linearised per
-        control step (0 = all; n: the first n // 2, the new last one and a window cycling
-        through the rest, the others kept from the last step, shifted).  They are linearised in
-        the preparation phase, after the input is out (two compiled calls per stage): all 60
-        took ~8 ms of the 50 ms step in the twin's loops and leave the solve time as it is.
-      patch_prepare_iterations: with prediction "patch" and the rti solver, the QPs of the
-        preparation phase: each solves on the fresh couples from the plan's prediction of the
-        next measurement, and the couples are re-linearised along its solution.  Without it a
-        real-time iteration solves on the couples of the plan before, a step behind where the
-        plan moves most.  1 (~20 ms of the step with every stage): twin hold 0.125° (0:
-        0.150°), the robustness table's hold at heading rate -50 % 0.20° (0: 0.67°;
-        docs/mpc.md).
-    Constraints (at every node)
-      b_min_frac, b_max_frac: b band as fractions of P/4: the realistic envelope, b in
-        [0.10, 0.30] m on the paper's ring (the paper's input stays in [0.15, 0.25] m; below
-        0.10 m the ring lies almost flat (contact curvature radius 1.4 m), above 0.30 m it stands
-        on an end whose curvature radius falls from 14 cm to 4 cm at 0.36 m, where 150 elements
-        form a coarse polygon and bounce).
-      db_max: |ḃ| bound (m/s), 0.5: the paper's input peaks at 0.385 m/s.
-      ddb_max: |b̈| bound (m/s²), the input, 5: the paper's input peaks at 5.0 m/s²; at
-        10 m/s² the twin's 10 ms-mean normal force fell to 2 N on both steps (the first ring
-        model, N = 100; docs/mpc.md).
-      jerk_max: bound on the applied b̈'s change from one interval to the next, |Δb̈| ≤
-        jerk_max · control_dt (m/s³; 0 = none), from b̈ = 0 before the first interval.  The
-        safety filter clips the plan's b̈ to it before its own checks; where the clipped b̈
-        fails them, the b̈ that passes may lie outside the bound.  The OCP does not see it.
-      ring_jerk_max: jerk_max with the ring prediction model, 100 (5 m/s² per 50 ms, half the
-        b̈ range).  Without it the plans' b̈ runs bang-bang (±5 m/s², ~5 Hz) near the band's top
-        on step:+10, the ring model's N is optimistic after a jump of b̈ (by 17 N after jumps
-        above 6 m/s²), and the twin's N fell to 7.6 N on the 20° slope (N_min 11.4 N).  With
-        it (twin, goals' task, the robustness table, 2026-12-24): every row's N ≥ 13.4 N, the
-        step:+10 rows up to 0.28° worse (9.07 → 9.35° on the 10° slope), the holds and
-        step:−10 rows unchanged (the bound does not bind there); 80 gave N ≥ 16.1 N but step:+10
-        up to 0.55° worse (docs/mpc.md).
-      n_min_frac: normal force N ≥ n_min_frac · m g cos α (must be in [0, 1)).
-      n_backoff_frac: the OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that
-        the plant, between nodes and under model error, stays above N_min (constraint tightening).
-      friction_mu: friction ratio |F_t| / N ≤ friction_mu (the discrete ring's μ is 5).
-      actuator_force_frac: the safety filter keeps b at or above the flattest shape whose
-        pointed ends an element's actuator can carry at the measured spin: the radial force
-        there, m_e (a³/b²) φ̇² (m_e the element's mass), at most this fraction of [discrete]
-        max_force (0 = no limit).  A flat ring rolling fast swings its ends round hard: on
-        PyBullet's 20° ring, step:+10, b came down to 0.106 m at φ̇ = 55 rad/s, that force
-        passed 500 N (the actuators' limit), they stopped tracking (error 0.2 mm → 19 mm in
-        70 ms) and the ring bounced off (tilt 41°, contact lost); the twin, whose shape is
-        kinematic, showed nothing.  0.8 leaves a margin for what the formula leaves out (the
-        element's share of the contact force, gravity, b̈, the spin's rise over an interval).
-      tilt_max_deg: |tilt| bound (degrees).
-    Cost
-      w_heading: weight on (heading − reference)² (1/rad²) at every node from track_from_s on;
-      w_terminal: extra weight on the last node's heading error;
-      w_db, w_ddb, w_tilt_rate: regularisation of ḃ², b̈², tilt rate².
-      ring_w_db: w_db with the ring prediction model (s²/m²).  A weight against the identified
-        model's error: on the twin (goals' task, RMS after 2 s, robustness-table style) 1e-4
-        gives step:−10 0.74° and 2.38° on the 10° ring, 1e-3 0.52° and 0.67°, 1e-2 0.44° and
-        0.58° but N down to 9.9 N on step:+10, below N_min (docs/mpc.md).  The ring's own
-        optimum moves b slowly too (|ḃ| ≤ 0.05 m/s on the nominal step:−10).
-      ring_w_terminal, ring_w_ddb: w_terminal and w_ddb with the ring prediction model (1/rad²,
-        s⁴/m²).  On the twin (goals' task, step:−10, robustness-table style) 10 and 1e-5 leave
-        half the initial heading rate at 1.69° (2.66 × the nominal 0.64°), 30 and 3e-5 give
-        1.02° (nominal 0.59°; the worst robustness row 1.32°, from 1.69°), 100 and 1e-4 0.69°
-        but the holds' nominal falls to 0.02° and 6 hold rows miss 2 × it (docs/mpc.md).
-      ring_w_tilt_rate: w_tilt_rate with the ring prediction model (s²/rad²).  A weight on the
-        ring's wobble: on the twin (same task) 1e-5 leaves 1.5 × the initial heading rate's
-        step:−10 at 1.32° (1.5-2.5° past the reference at 2-3 s, the tilt rate swinging at
-        ~4.5 Hz since the overshoot at 0.9 s); 3e-3 gives 0.31° and the worst step:−10 row
-        0.98° (from 1.32°), but 1.5 × the heading rate's hold at 0.45° (from 0.34°, 2.6 × its
-        nominal 0.17°), as every value from 1.5e-3 to 5e-3 leaves it at 0.41-0.46°
-        (docs/mpc.md).
-      track_from_s: the heading error counts in the cost at nodes from this time of the run (s)
-        on, earlier nodes carry the regularisation only: a task that asks for the heading from a
-        deadline on (the goals' RMS counts from GOAL_RMS_FROM_S = 2 s; the whole-run optimum of
-        `make bench` is taken with the same window); 0 = from the start.
-    Measurement
-      noise_pose_deg, noise_rate: standard deviations of the white noise added to the measured
-        tilt and heading (deg) and to the measured tilt, heading and spin rates (rad/s) before
-        the controller sees them (a robot's hub IMU; 0 = exact measurements).
-      noise_seed: seed of that noise.
-      disturbance_tau_s: time constant (s) of the disturbance observer
-        (cobra_casadi.control.estimator): the measured minus the predicted tilt, heading and
-        spin accelerations of the last interval, low-pass filtered, are added to the prediction
-        model as constants over the horizon (offset-free MPC); 0 = off.  Off by default: on
-        the twin (goals' task, the previous fit) τ = 0.5 s took the hold at a 10° slope from
-        2.02° to 0.40° but step:-10 from 0.52° to 2.12° (docs/mpc.md).
-      slope_start: the prediction model's slope at the start: "measured" (the plant's slope as
-        the hub's IMU reads it from the gravity vector before the run, with white noise
-        noise_slope_deg) or "scenario" (the controller's own scenario's slope).  The first
-        second decides a step: on a 20° slope from the 15° prior step:-10 ends at 6.1° RMS
-        although the estimate finds the slope, from the measured slope at 1.2-1.7°
-        (docs/mpc.md).
-      slope_tau_s: time constant (s) of the slope estimator (same module): from slope_start on,
-        the slope that explains the measured minus the predicted spin rate of the last
-        interval, low-pass filtered, is the prediction model's (dynamics and contact rows).
-        0 (the default) = the model keeps the slope it starts with.  Off by default because
-        the spin's error is mostly not the slope's: on the twin (goals' task, the slope read
-        before the run) τ = 0.5 s read 15.9° on the 15° ring's hold, which blended in 18 % of
-        the 20° patch model, and met 20 of the 24 robustness rows, τ = 2 s 21, off 22
-        (docs/mpc.md); on PyBullet's step:+10 τ = 0.5 s drifted to 12.7°.  From the 15° prior
-        (slope_start = "scenario") τ = 0.5 s read 9.0° on a 10° ring and 19.9° on a 20° one
-        (means after 1 s of hold).
-      noise_slope_deg: standard deviation of that measurement's noise (deg; seeded by
-        noise_seed).
-    Reference
-      ref_window_deg: the OCP tracks the reference clipped to the current heading ±
-        ref_window_deg (a reference governor; 0 = none).  Against a reference far beyond reach
-        (90° in 1 s) every plan rode the force constraints and the plant's normal force fell
-        below N_min between the check points.  hold and step:−10 never reach the window,
-        step:+10 touches it on 6 of 120 steps (summary.json: governed_steps).
-    Solver
-      solver: "rti" (one Gauss-Newton SQP iteration per step, QP by HPIPM, compiled model
-        functions), "ipopt" (full NLP solve, exact Hessian, expand=True, warm start) or
-        "fatrop" (full NLP solve exploiting the stage structure).
-      max_iter: iteration limit of ipopt / fatrop; time_limit_s: wall-time limit of one solve
-        (ipopt, fatrop; 0 = none); a solve beyond either counts as a failure.
-      ipopt_options: IPOPT options passed through on top of IPOPT_OPTIONS (like do-mpc's
-        nlpsol_opts), e.g. {"tol" = 1e-8, "linear_solver" = "ma27"}.
-      qp_iter_max: HPIPM iteration limit (rti); qp_mode: HPIPM mode (speed_abs, speed, balance,
-      robust).
-      qp_tol: HPIPM's residual tolerances (stationarity, equality, inequality, complementarity;
-        0 = HPIPM's own defaults).
-      sqp_iterations: Gauss-Newton SQP iterations per control step (rti; 1 = real-time iteration).
-      rti_damping: Levenberg-Marquardt weight on the b̈ step of each RTI QP (a trust region:
-        the converged optimum is unchanged, one step per control step stays in the region
-        where the linearisation holds).
-      rti_state_damping: Levenberg-Marquardt weight on the steps of the tumbling states
-        (θ, ψ, θ̇, ψ̇, φ̇) in each RTI QP (rad², rad²/s² units; 0 = none): a trust region against the
-        large excursions a linearisation over a long horizon plans.
-      ring_rti_state_damping: rti_state_damping with the ring prediction model.  It sets how
-        fast the holds close their last fraction of a degree against half the heading rate's
-        step:−10.  On the twin (goals' task, the robustness table, 2026-12-23): 3e-2 holds the
-        nominal at 0.17° and 1.5 × the heading rate at 0.45° (2.6 ×, the table's one miss
-        without the adaptive trust region);
-        1e-3 0.21° and 0.19° but half the heading rate's step:−10 at 1.63° (3.2 ×, from
-        0.76°); 1e-4 0.06° and 0.08°, every hold ≤ 0.18° but three beyond 2 × that nominal;
-        0 the nominal step:+10's N at 9.6 N, below N_min.  The term on the spin is what slows
-        the holds (docs/mpc.md).
-      rti_spin_step_max, rti_trial_damping, rti_trial_skip: an adaptive trust region
-        (rti_spin_step_max in rad/s, 0 = off, the cascade model's default; rti_trial_damping in
-        rti_state_damping's units; rti_trial_skip in RTI solves: one per control step, two with
-        the patch prediction's preparation QP).  Each solve first solves the QP with the lighter
-        state damping rti_trial_damping and takes its step unless it moves some node's spin φ̇
-        by more than rti_spin_step_max; otherwise it takes the QP with rti_state_damping, and
-        the next rti_trial_skip solves take that QP alone.
-      ring_rti_spin_step_max, ring_rti_trial_damping, ring_rti_trial_skip: the same with the
-        ring model, on by default: 0.3, 5e-4, 4.  On the twin (goals' task, the robustness
-        table, 2026-12-24, one-off) they meet all 24 rows within 2 × (1.5 × the heading rate's
-        hold 0.11°, from 0.45° with the region off; worst ratio 1.58 ×, no N below N_min), and
-        the nominal runs' solve medians are 4.0-4.2 ms (3.5-4.0 off).  Without the skip (0)
-        the rejected trials of step:−10 cost a second QP on nearly every step: median 6.9 ms
-        (docs/mpc.md).
-      compile: compile the RTI functions with the C compiler (cached under cache_dir).
-      cache_dir: folder of compiled solver functions ("" = $COBRA_CACHE_DIR, else the
-        platform's cache folder, ~/.cache/cobra-casadi on Linux).
-    Reporting
-      rms_from_s: RMS heading error is taken over t ≥ rms_from_s (s); the goals use
-        GOAL_RMS_FROM_S (summary.json reports both).
-      settle_band_deg: settling time of a step: the error stays within this band afterwards.
-      reach_tol_deg: a step is reported unreachable if the plan ends farther than this from it.
+    mass_model: str = ""
+    """"" (the scenario's ring.mass_model on the cascade plant, "angle" on the discrete ring,
+    which is built of equal lumps at equal hub angles), "arc" or "angle"."""
+    posture: str = "fit"
+    """"fit" (a Chebyshev fit of the generated posture Function over the b band: the same
+    derivation output, about 4x fewer operations) or "exact" (the generated Function)."""
+    posture_fit_tol: float = 1e-7
+    """Relative accuracy the fit must reach on the inertias over the band (1)."""
+    rk_steps: int = 4
+    """Explicit RK4 steps per control interval (1)."""
+    identified_file: str = ""
+    """The "ring" model's fitted patch file ("" = generated/ring_patch.json, `cobra
+    identify`)."""
+    couple_refresh: int = 0
+    """With "patch": the stages whose couple is re-linearised per control step (0 = all; n:
+    the first n // 2, the new last one and a window cycling through the rest).  They are
+    linearised after the input is out; all 60 take ~8 ms of the 50 ms step."""
+
+
+@dataclass(frozen=True)
+class CostSettings:
+    """[mpc.cost]: the OCP's objective.  Unset weights take the prediction model's."""
+
+    w_heading: float = 1.0
+    """Weight on (heading − reference)² at every node from track_from_s on (1/rad²)."""
+    w_terminal: float | None = None
+    """Extra weight on the last node's heading error (1/rad²)."""
+    w_db: float | None = None
+    """Regularisation of ḃ² (s²/m²)."""
+    w_ddb: float | None = None
+    """Regularisation of b̈² (s⁴/m²)."""
+    w_tilt_rate: float | None = None
+    """Regularisation of the tilt rate² (s²/rad²)."""
+    track_from_s: float = 0.0
+    """The heading error counts at nodes from this time of the run on (s; 0 = from the
+    start): a task that asks for the heading from a deadline on (the goals count from
+    GOAL_RMS_FROM_S = 2 s)."""
+    ref_window_deg: float = 20.0
+    """The OCP tracks the reference clipped to the heading ± this (deg; 0 = none): a
+    reference governor.  Against a reference far beyond reach every plan rode the force
+    constraints and the plant's N fell below N_min between the check points."""
+
+
+@dataclass(frozen=True)
+class LimitSettings:
+    """[mpc.limits]: the bounds the OCP enforces and the safety filter checks."""
+
+    b_min_frac: float = 0.25
+    """Lower end of the b band (fraction of P/4): b ≥ 0.10 m on the paper's ring, below which
+    it lies almost flat (contact curvature radius 1.4 m)."""
+    b_max_frac: float = 0.75
+    """Upper end (fraction of P/4): b ≤ 0.30 m, above which the ring stands on an end whose
+    curvature radius falls to 4 cm at 0.36 m."""
+    db_max: float = 0.5
+    """|ḃ| bound (m/s); the paper's input peaks at 0.385 m/s."""
+    ddb_max: float = 5.0
+    """|b̈| bound, the input (m/s²); at 10 m/s² the twin's N fell to 2 N on both steps."""
+    jerk_max: float | None = None
+    """Bound on the applied b̈'s change per interval, |Δb̈| ≤ jerk_max · control_dt (m/s³; 0 =
+    none), applied by the safety filter, not seen by the OCP."""
+    n_min_frac: float = 0.2
+    """N ≥ n_min_frac · m g cos α (1; in [0, 1))."""
+    n_backoff_frac: float = 0.05
+    """The OCP enforces N ≥ (n_min_frac + n_backoff_frac) · m g cos α, so that between nodes
+    and under model error the plant stays above N_min (1)."""
+    friction_mu: float = 5.0
+    """|F_t| / N ≤ friction_mu (1; the discrete ring's μ is 5)."""
+    actuator_force_frac: float = 0.8
+    """b stays at or above the flattest shape whose pointed ends an actuator carries at the
+    measured spin: m_e (a³/b²) φ̇² at most this fraction of [discrete] max_force (1; 0 = no
+    limit).  On PyBullet's 20° ring a flat fast ring passed the actuators' 500 N and bounced
+    off."""
+    tilt_max_deg: float = 45.0
+    """|tilt| bound (deg; < 90)."""
+    path_checks: int = 2
+    """Points per interval where the OCP enforces N ≥ N_min (1 = the nodes); divides
+    model.rk_steps."""
+    force_checks: int = 20
+    """The input about to be applied is checked at force_checks + 1 points of its interval
+    for N ≥ N_min and |F_t| ≤ μ N; a failing b̈ is replaced by the closest that passes (0 = no
+    check)."""
+
+
+@dataclass(frozen=True)
+class HPIPMSettings:
+    """[mpc.solver.hpipm]: the QP solver of the real-time iteration."""
+
+    iter_max: int = 50
+    """HPIPM's iteration limit (1)."""
+    mode: str = "speed"
+    """HPIPM's mode: speed_abs, speed, balance or robust."""
+    tol: float = 1e-4
+    """HPIPM's residual tolerances (stationarity, equality, inequality, complementarity; 0 =
+    HPIPM's own)."""
+
+
+@dataclass(frozen=True)
+class RTISettings:
+    """[mpc.solver.rti]: the real-time iteration.  Unset fields take the prediction model's."""
+
+    iterations: int = 1
+    """Gauss-Newton SQP iterations per control step (1 = real-time iteration)."""
+    damping: float = 1e-2
+    """Levenberg-Marquardt weight on the b̈ step of each QP (s⁴/m²): a trust region that
+    leaves the converged optimum unchanged."""
+    state_damping: float | None = None
+    """Levenberg-Marquardt weight on the steps of θ, ψ, θ̇, ψ̇, φ̇ (rad², rad²/s²; 0 = none)."""
+    trial_damping: float | None = None
+    """An adaptive trust region: each solve first tries the QP with this lighter state
+    damping and takes its step unless it moves some node's spin by more than spin_step_max."""
+    spin_step_max: float | None = None
+    """The trial's bound on a node's spin step (rad/s; 0 = no trial)."""
+    trial_skip: int | None = None
+    """After a rejected trial the next trial_skip solves take the heavy QP alone (1)."""
+    prepare_iterations: int = 1
+    """With "patch": QPs of the preparation phase, each from the plan's prediction of the next
+    measurement on fresh couples, which are re-linearised along its solution (~20 ms of the
+    step): twin hold 0.125° (0: 0.150°), hold at heading rate −50 % 0.20° (0: 0.67°)."""
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """[mpc.solver]: which solver and its options."""
+
+    name: str = "rti"
+    """"rti" (Gauss-Newton real-time iteration, QPs by HPIPM, compiled functions), "ipopt"
+    (a full NLP solve per step, exact Hessian, warm start) or "fatrop" (a full NLP solve
+    exploiting the stage structure)."""
+    max_iter: int = 100
+    """Iteration limit of ipopt and fatrop (1)."""
+    time_limit_s: float = 0.0
+    """Wall-time limit of one ipopt or fatrop solve (s; 0 = none); beyond it a failure."""
+    compile: bool = True
+    """Compile the solver functions with the C compiler (cached by hash in cache_dir)."""
+    cache_dir: str = ""
+    """Folder of compiled solver functions ("" = $COBRA_CACHE_DIR, else the platform's cache
+    folder, ~/.cache/cobra-casadi on Linux)."""
+    ipopt: dict = field(default_factory=dict, hash=False)
+    """IPOPT options on top of IPOPT_OPTIONS ([mpc.solver.ipopt], as do-mpc's nlpsol_opts),
+    e.g. tol = 1e-8, linear_solver = "ma27"."""
+    hpipm: HPIPMSettings = field(default_factory=HPIPMSettings)
+    """[mpc.solver.hpipm]."""
+    rti: RTISettings = field(default_factory=RTISettings)
+    """[mpc.solver.rti]."""
+
+
+@dataclass(frozen=True)
+class EstimationSettings:
+    """[mpc.estimation]: what the controller estimates beside the measured state."""
+
+    disturbance_tau_s: float = 0.0
+    """Time constant of the disturbance observer (s; 0 = off): the measured minus predicted
+    accelerations, low-pass filtered, added to the model over the horizon (offset-free MPC).
+    Off by default: τ = 0.5 s took a 10° slope's hold from 2.02° to 0.40° but step:-10 from
+    0.52° to 2.12°."""
+    slope_tau_s: float = 0.0
+    """Time constant of the slope estimator (s; 0 = the model keeps its starting slope).  Off
+    by default: the spin's error is mostly not the slope's (τ = 0.5 s read 15.9° on a 15°
+    ring)."""
+    slope_start: str = "measured"
+    """The model's slope at the start: "measured" (the hub's IMU before the run, with
+    [sensor] noise_slope_deg) or "scenario" (the controller's scenario's slope)."""
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """[mpc]: the heading NMPC (SI units unless a name says otherwise).
+
+    Its sub-tables: [mpc.model], [mpc.cost], [mpc.limits], [mpc.solver] (with
+    [mpc.solver.ipopt], [mpc.solver.hpipm], [mpc.solver.rti]) and [mpc.estimation].  A field
+    whose default is None is set by the prediction model (``resolved``,
+    cobra_casadi.control.predictions).  The hub's sensor noise is the scenario's [sensor]
+    table, the closed loop's report windows its [report] table.
     """
 
+    MOVED: ClassVar[dict] = MOVED
+
     control_dt: float = 0.05
-    horizon: int = 100
-    ring_horizon: int = 60
-    rk_steps: int = 4
-    path_checks: int = 2
-    force_checks: int = 20
-    mass_model: str = ""
-    posture: str = "fit"
-    posture_fit_tol: float = 1e-7
+    """Control interval (s); the input b̈ is held constant over it."""
+    horizon: int | None = None
+    """Prediction horizon (intervals); horizon · control_dt is the look-ahead."""
     prediction: str = ""
-    patch_file: str = ""
-    patch_refresh: int = 0
-    patch_prepare_iterations: int = 1
-    b_min_frac: float = 0.25
-    b_max_frac: float = 0.75
-    db_max: float = 0.5
-    ddb_max: float = 5.0
-    jerk_max: float = 0.0
-    ring_jerk_max: float = 100.0
-    n_min_frac: float = 0.2
-    n_backoff_frac: float = 0.05
-    friction_mu: float = 5.0
-    actuator_force_frac: float = 0.8
-    tilt_max_deg: float = 45.0
-    w_heading: float = 1.0
-    w_terminal: float = 10.0
-    w_db: float = 1e-4
-    ring_w_db: float = 1e-3
-    w_ddb: float = 1e-5
-    ring_w_terminal: float = 30.0
-    ring_w_ddb: float = 3e-5
-    w_tilt_rate: float = 1e-5
-    ring_w_tilt_rate: float = 3e-3
-    track_from_s: float = 0.0
-    noise_pose_deg: float = 0.0
-    noise_rate: float = 0.0
-    noise_seed: int = 0
-    disturbance_tau_s: float = 0.0
-    slope_tau_s: float = 0.0
-    slope_start: str = "measured"
-    noise_slope_deg: float = 0.0
-    ref_window_deg: float = 20.0
-    solver: str = "rti"
-    max_iter: int = 100
-    time_limit_s: float = 0.0
-    ipopt_options: dict = field(default_factory=dict, hash=False)
-    qp_iter_max: int = 50
-    qp_mode: str = "speed"
-    qp_tol: float = 1e-4
-    rti_damping: float = 1e-2
-    rti_state_damping: float = 3e-2
-    ring_rti_state_damping: float = 3e-2
-    rti_trial_damping: float = 5e-4
-    ring_rti_trial_damping: float = 5e-4
-    rti_spin_step_max: float = 0.0
-    ring_rti_spin_step_max: float = 0.3
-    rti_trial_skip: int = 0
-    ring_rti_trial_skip: int = 4
-    sqp_iterations: int = 1
-    compile: bool = True
-    cache_dir: str = ""
-    rms_from_s: float = 1.0
-    settle_band_deg: float = 1.0
-    reach_tol_deg: float = 5.0
+    """"" ("cascade" on the cascade plant, "ring" on the discrete ring), "cascade" (the
+    generated cascade model), "ring" (plus the contact patch's correction fitted to twin runs)
+    or "patch" (the derived patch model on the scenario's [discrete] contact law, no
+    identification)."""
+    model: ModelSettings = field(default_factory=ModelSettings)
+    """[mpc.model]."""
+    cost: CostSettings = field(default_factory=CostSettings)
+    """[mpc.cost]."""
+    limits: LimitSettings = field(default_factory=LimitSettings)
+    """[mpc.limits]."""
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    """[mpc.solver]."""
+    estimation: EstimationSettings = field(default_factory=EstimationSettings)
+    """[mpc.estimation]."""
 
     def __post_init__(self):
         self.validate()
 
+    def updated(self, updates: dict) -> "MPCSettings":
+        """A copy with the dotted fields of ``updates`` replaced, e.g. ``{"cost.w_db": 1e-3,
+        "solver.name": "ipopt"}`` (None unsets a field)."""
+        return updated(self, updates, "mpc.")
+
+    def resolved(self, default_prediction: str = "cascade") -> "MPCSettings":
+        """The settings with the prediction model named (``default_prediction`` where
+        ``prediction`` is "") and every unset field set to that model's default."""
+        from .predictions import DEFAULTED_FIELDS, prediction_model
+
+        name = self.prediction or default_prediction
+        model = prediction_model(name)
+        fill = {f: model.value(f) for f in DEFAULTED_FIELDS if self.get(f) is None}
+        return self.updated({**fill, "prediction": name}) if fill or not self.prediction else self
+
+    def get(self, dotted: str):
+        """The value of the dotted field (``"cost.w_db"``)."""
+        value = self
+        for part in dotted.split("."):
+            value = getattr(value, part)
+        return value
+
     def validate(self) -> None:
-        """Checks that need no scenario: names, signs, orders."""
-        if self.solver not in SOLVERS:
-            raise ValueError(f"mpc.solver = {self.solver!r}; valid: {', '.join(SOLVERS)}")
-        if self.qp_mode not in QP_MODES:
-            raise ValueError(f"mpc.qp_mode = {self.qp_mode!r}; valid: {', '.join(QP_MODES)}")
-        if not isinstance(self.ipopt_options, dict):
-            raise ValueError(
-                f"mpc.ipopt_options = {self.ipopt_options!r} must be a table of IPOPT options"
-            )
-        if self.posture not in POSTURES:
-            raise ValueError(f"mpc.posture = {self.posture!r}; valid: {', '.join(POSTURES)}")
+        """Checks that need no scenario: names, signs, orders (unset fields pass)."""
+        so, lim, est, mo = self.solver, self.limits, self.estimation, self.model
+        for where, value, valid in (
+            ("mpc.solver.name", so.name, SOLVERS),
+            ("mpc.solver.hpipm.mode", so.hpipm.mode, QP_MODES),
+            ("mpc.model.posture", mo.posture, POSTURES),
+            ("mpc.estimation.slope_start", est.slope_start, SLOPE_STARTS),
+        ):
+            if value not in valid:
+                raise ValueError(f"{where} = {value!r}; valid: {', '.join(valid)}")
+        if not isinstance(so.ipopt, dict):
+            raise ValueError(f"mpc.solver.ipopt = {so.ipopt!r} must be a table of IPOPT options")
         if self.prediction not in PREDICTIONS:
             raise ValueError(
                 f"mpc.prediction = {self.prediction!r}; valid: '' (by plant), "
                 + ", ".join(PREDICTIONS[1:])
             )
-        if self.prediction == "patch" and (self.disturbance_tau_s > 0 or self.slope_tau_s > 0):
+        if self.prediction == "patch" and (est.disturbance_tau_s > 0 or est.slope_tau_s > 0):
             raise ValueError(
-                f"mpc.disturbance_tau_s = {self.disturbance_tau_s}, mpc.slope_tau_s = "
-                f"{self.slope_tau_s}: the estimators are not available with prediction = "
-                "'patch' (both must be 0)"
+                f"mpc.estimation.disturbance_tau_s = {est.disturbance_tau_s}, "
+                f"mpc.estimation.slope_tau_s = {est.slope_tau_s}: the estimators are not "
+                "available with prediction = 'patch' (both must be 0)"
             )
-        if self.slope_start not in SLOPE_STARTS:
+        if mo.mass_model not in ("", *MASS_MODELS):
             raise ValueError(
-                f"mpc.slope_start = {self.slope_start!r}; valid: {', '.join(SLOPE_STARTS)}"
+                f"mpc.model.mass_model = {mo.mass_model!r}; valid: '' (the scenario's), arc, angle"
             )
-        if self.mass_model not in ("", *MASS_MODELS):
-            raise ValueError(
-                f"mpc.mass_model = {self.mass_model!r}; valid: '' (the scenario's), arc, angle"
-            )
-        positive = (
+        for name in (
             "control_dt",
-            "db_max",
-            "ddb_max",
-            "tilt_max_deg",
-            "w_heading",
-            "posture_fit_tol",
-            "settle_band_deg",
-            "reach_tol_deg",
-        )
-        for name in positive:
-            v = getattr(self, name)
+            "limits.db_max",
+            "limits.ddb_max",
+            "limits.tilt_max_deg",
+            "limits.friction_mu",
+            "cost.w_heading",
+            "model.posture_fit_tol",
+        ):
+            v = self.get(name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"mpc.{name} = {v} must be > 0")
         for name in (
-            # every weight beside its ring_ twin
-            *(n for weight in RING_WEIGHTS for n in (weight, f"ring_{weight}")),
-            "rti_damping",
-            "qp_tol",
-            "ref_window_deg",
-            "n_backoff_frac",
-            "time_limit_s",
-            "rms_from_s",
-            "friction_mu",
-            "actuator_force_frac",
-            "noise_pose_deg",
-            "noise_rate",
-            "disturbance_tau_s",
-            "slope_tau_s",
-            "noise_slope_deg",
-            "track_from_s",
+            "cost.w_terminal",
+            "cost.w_db",
+            "cost.w_ddb",
+            "cost.w_tilt_rate",
+            "cost.track_from_s",
+            "cost.ref_window_deg",
+            "limits.jerk_max",
+            "limits.n_backoff_frac",
+            "limits.actuator_force_frac",
+            "solver.time_limit_s",
+            "solver.hpipm.tol",
+            "solver.rti.damping",
+            "solver.rti.state_damping",
+            "solver.rti.trial_damping",
+            "solver.rti.spin_step_max",
+            "estimation.disturbance_tau_s",
+            "estimation.slope_tau_s",
         ):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
+            v = self.get(name)
+            if v is not None and not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"mpc.{name} = {v} must be >= 0")
         for name, lo in (
             ("horizon", 2),
-            ("ring_horizon", 2),
-            ("rk_steps", 1),
-            ("force_checks", 0),
-            ("max_iter", 1),
-            ("qp_iter_max", 1),
-            ("sqp_iterations", 1),
-            ("rti_trial_skip", 0),
-            ("patch_refresh", 0),
-            ("patch_prepare_iterations", 0),
-            ("ring_rti_trial_skip", 0),
+            ("model.rk_steps", 1),
+            ("model.couple_refresh", 0),
+            ("limits.path_checks", 1),
+            ("limits.force_checks", 0),
+            ("solver.max_iter", 1),
+            ("solver.hpipm.iter_max", 1),
+            ("solver.rti.iterations", 1),
+            ("solver.rti.trial_skip", 0),
+            ("solver.rti.prepare_iterations", 0),
         ):
-            v = getattr(self, name)
+            v = self.get(name)
+            if v is None:
+                continue
             if not isinstance(v, numbers.Integral) or isinstance(v, bool):
                 raise ValueError(f"mpc.{name} = {v!r} must be an integer")
             if v < lo:
                 raise ValueError(f"mpc.{name} = {v} must be >= {lo}")
-        if self.path_checks < 1 or self.rk_steps % self.path_checks:
+        if mo.rk_steps % lim.path_checks:
             raise ValueError(
-                f"mpc.path_checks = {self.path_checks} must be >= 1 and divide mpc.rk_steps = "
-                f"{self.rk_steps}"
+                f"mpc.limits.path_checks = {lim.path_checks} must divide mpc.model.rk_steps = "
+                f"{mo.rk_steps}"
             )
-        if self.friction_mu <= 0:
-            raise ValueError(f"mpc.friction_mu = {self.friction_mu} must be > 0")
-        if not 0 < self.b_min_frac < 1 or not 0 < self.b_max_frac < 1:
+        if not 0 < lim.b_min_frac < 1 or not 0 < lim.b_max_frac < 1:
             raise ValueError(
-                f"mpc.b_min_frac = {self.b_min_frac}, mpc.b_max_frac = {self.b_max_frac}: "
-                "both must lie in (0, 1) (fractions of P/4)"
+                f"mpc.limits.b_min_frac = {lim.b_min_frac}, mpc.limits.b_max_frac = "
+                f"{lim.b_max_frac}: both must lie in (0, 1) (fractions of P/4)"
             )
-        if self.b_min_frac >= self.b_max_frac:
+        if lim.b_min_frac >= lim.b_max_frac:
             raise ValueError(
-                f"empty b band: mpc.b_min_frac = {self.b_min_frac} >= mpc.b_max_frac = "
-                f"{self.b_max_frac}"
+                f"empty b band: mpc.limits.b_min_frac = {lim.b_min_frac} >= "
+                f"mpc.limits.b_max_frac = {lim.b_max_frac}"
             )
-        if not 0 <= self.n_min_frac < 1:
+        if not 0 <= lim.n_min_frac < 1:
             raise ValueError(
-                f"mpc.n_min_frac = {self.n_min_frac}: N_min must lie in [0, 1) x m g cos(alpha); "
-                "at or above m g cos(alpha) (the mean normal force) no motion keeps it"
+                f"mpc.limits.n_min_frac = {lim.n_min_frac}: N_min must lie in [0, 1) x m g "
+                "cos(alpha); at or above m g cos(alpha) (the mean normal force) no motion keeps it"
             )
-        if self.n_min_frac + self.n_backoff_frac >= 1:
+        if lim.n_min_frac + lim.n_backoff_frac >= 1:
             raise ValueError(
-                f"mpc.n_min_frac + mpc.n_backoff_frac = {self.n_min_frac + self.n_backoff_frac:g}: "
-                "the tightened N_min must stay below m g cos(alpha)"
+                f"mpc.limits.n_min_frac + mpc.limits.n_backoff_frac = "
+                f"{lim.n_min_frac + lim.n_backoff_frac:g}: the tightened N_min must stay below "
+                "m g cos(alpha)"
             )
-        if self.tilt_max_deg >= 90:
-            raise ValueError(f"mpc.tilt_max_deg = {self.tilt_max_deg} must be < 90 degrees")
+        if lim.tilt_max_deg >= 90:
+            raise ValueError(f"mpc.limits.tilt_max_deg = {lim.tilt_max_deg} must be < 90 degrees")
 
-    def horizon_for(self, prediction: str) -> int:
-        """The horizon (intervals) with the ``prediction`` model: ring_horizon for the models of
-        the ring's patch ("ring", "patch")."""
-        return self.ring_horizon if prediction in PATCH_PREDICTIONS else self.horizon
-
-    def weight_for(self, name: str, prediction: str) -> float:
-        """The weight ``name`` (one of RING_WEIGHTS) with the ``prediction`` model: its ring_
-        twin for the models of the ring's patch ("ring", "patch")."""
-        if name not in RING_WEIGHTS:
-            raise ValueError(f"weight {name!r}; valid: {', '.join(RING_WEIGHTS)}")
-        return getattr(self, f"ring_{name}" if prediction in PATCH_PREDICTIONS else name)
-
-    def lookahead(self, prediction: str = "cascade") -> float:
-        """The prediction horizon in seconds (with the ``prediction`` model)."""
-        return self.horizon_for(prediction) * self.control_dt
+    def lookahead(self) -> float:
+        """The prediction horizon in seconds (resolved settings)."""
+        return self.horizon * self.control_dt
 
     # --- what depends on the ring ---------------------------------------------------------------
     def band(self, perimeter: float) -> tuple[float, float]:
         """(b_min, b_max) in m for a ring of this perimeter."""
-        return self.b_min_frac * perimeter / 4, self.b_max_frac * perimeter / 4
+        return self.limits.b_min_frac * perimeter / 4, self.limits.b_max_frac * perimeter / 4
 
     def n_min(self, mass: float, gravity: float, slope_rad: float) -> float:
-        """N_min (N) = n_min_frac · m g cos α."""
-        return self.n_min_frac * mass * gravity * math.cos(slope_rad)
+        """N_min (N) = limits.n_min_frac · m g cos α."""
+        return self.limits.n_min_frac * mass * gravity * math.cos(slope_rad)
 
     def check(self, scenario) -> None:
         """Reject settings that cannot work for this scenario, naming the value and the bound."""
@@ -532,8 +474,8 @@ class MPCSettings:
             raise ValueError(
                 f"N_min = {self.n_min(m, g, alpha):.4g} N is not below m g cos(alpha) = {mg:.4g} N"
             )
-        if abs(scenario.initial.tilt_deg) > self.tilt_max_deg:
+        if abs(scenario.initial.tilt_deg) > self.limits.tilt_max_deg:
             raise ValueError(
                 f"initial.tilt_deg = {scenario.initial.tilt_deg} is outside the mpc tilt bound "
-                f"+-{self.tilt_max_deg} deg"
+                f"+-{self.limits.tilt_max_deg} deg"
             )

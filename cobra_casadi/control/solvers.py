@@ -8,7 +8,7 @@ SolveResult, SolverStatus   the iterate, a status (OK, FAILED, TIMEOUT, ERROR) a
                         and solver information (iterations).
 RTISolver(ocp)          real-time iteration: Gauss-Newton SQP steps, QPs by HPIPM (compiled data).
 NLPSolver(ocp, name)    a full NLP solve per step: IPOPT (warm-started) or fatrop.
-make_solver(ocp, name)  the solver of that name (settings.solver by default).
+make_solver(ocp, name)  the solver of that name (settings.solver.name by default).
 """
 
 from __future__ import annotations
@@ -159,15 +159,17 @@ class RTISolver:
             ["w", "p", "damping", "state_damping"],
             ["h", "g", "a", "lba", "uba", "lbx", "ubx"],
         )
-        self.qp_data = compile_function(qp_data, cache_dir(s)) if s.compile else qp_data
+        self.qp_data = compile_function(qp_data, cache_dir(s)) if s.solver.compile else qp_data
         self.compiled = self.qp_data is not qp_data
         # HPIPM's own residual tolerances (~1e-8) made 29 of 120 QPs of a step:+10 run stop at the
         # iteration limit (87-200 iterations needed); at 1e-4 they converge in 13-21 to the same
         # cost
         tol = (
             {}
-            if s.qp_tol <= 0
-            else {k: s.qp_tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")}
+            if s.solver.hpipm.tol <= 0
+            else {
+                k: s.solver.hpipm.tol for k in ("res_g_max", "res_b_max", "res_d_max", "res_m_max")
+            }
         )
         opts = {
             "N": N,
@@ -175,7 +177,7 @@ class RTISolver:
             "nu": [NU] * N + [0],
             "ng": [ocp.n_path] * N + [0],
             "inf": QP_INF,
-            "hpipm": {"iter_max": s.qp_iter_max, "mode": s.qp_mode, **tol},
+            "hpipm": {"iter_max": s.solver.hpipm.iter_max, "mode": s.solver.hpipm.mode, **tol},
             "error_on_fail": False,
             "print_problem": False,
         }
@@ -183,7 +185,7 @@ class RTISolver:
         # the same QP in HPIPM's robust mode, tried once when the fast mode fails: late in a run
         # (spin 50-70 rad/s at the horizon's end) its sensitivities are large and the speed
         # mode can return NaN where the robust one converges
-        if s.qp_mode != "robust":
+        if s.solver.hpipm.mode != "robust":
             opts_robust = {**opts, "hpipm": {**opts["hpipm"], "mode": "robust"}}
             self.qps = [
                 self.qp,
@@ -202,17 +204,17 @@ class RTISolver:
         rti_spin_step_max > 0 and ``trial`` the QP with the lighter rti_trial_damping on the
         states is tried first, and its step taken unless it moves some node's spin by more than
         that; ``trial_rejected`` says whether it was tried and not taken."""
-        s, prediction = self.ocp.settings, self.ocp.prediction
-        damping = s.rti_damping if damping is None else damping
-        spin_max = s.weight_for("rti_spin_step_max", prediction)
+        s = self.ocp.settings
+        damping = s.solver.rti.damping if damping is None else damping
+        spin_max = s.solver.rti.spin_step_max
         dw, self.trial_rejected = None, False
         if spin_max > 0 and trial:
-            dw, _ = self._qp_step(w, p, damping, s.weight_for("rti_trial_damping", prediction))
+            dw, _ = self._qp_step(w, p, damping, s.solver.rti.trial_damping)
             # the spin φ̇ (state 4) of nodes 0 … N−1: the steps the heavy damping is for
             if dw is not None and np.max(np.abs(self.ocp.split(dw)[0][:-1, 4])) > spin_max:
                 dw, self.trial_rejected = None, True
         if dw is None:
-            dw, stats = self._qp_step(w, p, damping, s.weight_for("rti_state_damping", prediction))
+            dw, stats = self._qp_step(w, p, damping, s.solver.rti.state_damping)
             if dw is None:
                 code = stats.get("return_status")
                 return np.asarray(w), f"qp:{HPIPM_STATUS.get(code, code)}", np.inf
@@ -238,13 +240,13 @@ class RTISolver:
         trial = self.trial_skip_left == 0
         self.trial_skip_left = max(self.trial_skip_left - 1, 0)
         done = 0
-        for _ in range(s.sqp_iterations):
+        for _ in range(s.solver.rti.iterations):
             w_new, status, _ = self.iterate(w, p, trial=trial)
             if self.trial_rejected:
                 # the steps that need the heavy damping come in runs (the twin's step:−10:
                 # every trial from 0.25 s on moves a spin 0.32-1.05 rad/s): one QP per step
                 # there, not two
-                self.trial_skip_left = s.weight_for("rti_trial_skip", self.ocp.prediction)
+                self.trial_skip_left = s.solver.rti.trial_skip
                 trial = False
             if status != "ok":
                 break
@@ -274,9 +276,9 @@ def _nlpsol(ocp: HeadingOCP, name: str, max_iter: int):
     s = ocp.settings
     nlp, lbg, ubg, eq = ocp.nlp()
     if name == "ipopt":
-        ip = {**IPOPT_OPTIONS, "max_iter": max_iter, **s.ipopt_options}
-        if s.time_limit_s > 0:
-            ip["max_wall_time"] = s.time_limit_s
+        ip = {**IPOPT_OPTIONS, "max_iter": max_iter, **s.solver.ipopt}
+        if s.solver.time_limit_s > 0:
+            ip["max_wall_time"] = s.solver.time_limit_s
         opts = {"expand": True, "print_time": False, "ipopt": ip}
     elif name == "fatrop":
         opts = {
@@ -297,7 +299,7 @@ class NLPSolver:
 
     def __init__(self, ocp: HeadingOCP, name: str, max_iter: int | None = None):
         self.ocp, self.name = ocp, name
-        max_iter = max_iter or ocp.settings.max_iter
+        max_iter = max_iter or ocp.settings.solver.max_iter
         cache = _NLP_SOLVERS.setdefault(ocp, {})
         if (name, max_iter) not in cache:
             cache[name, max_iter] = _nlpsol(ocp, name, max_iter)
@@ -349,6 +351,6 @@ class NLPSolver:
 
 
 def make_solver(ocp, name: str | None = None) -> Solver:
-    """The solver ``name`` (rti, ipopt, fatrop; default: the OCP's settings.solver)."""
-    name = name or ocp.settings.solver
+    """The solver ``name`` (rti, ipopt, fatrop; default: the OCP's settings.solver.name)."""
+    name = name or ocp.settings.solver.name
     return RTISolver(ocp) if name == "rti" else NLPSolver(ocp, name)

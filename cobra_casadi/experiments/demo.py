@@ -52,32 +52,40 @@ def _folder(plant: str, ref: str) -> str:
 def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_engine="twin") -> str:
     """The demo's Markdown report: settings, reach, one line per run and the unreachable cases."""
     s = scenario.mpc
+    cascade, ring = s.resolved("cascade"), s.resolved("ring")
+    lim = s.limits
+    lo, hi = s.band(scenario.ring.perimeter)
+    mass_model = s.model.mass_model or scenario.ring.mass_model
     lines = [
         "# Closed-loop heading control (NMPC): demo report",
         "",
         f"Scenario `{scenario.name}` (paper initial state: upright, heading 0, spin 2π rad/s, "
         f"heading rate π/6 rad/s, 15° slope, b0 = {scenario.input.b0} m), {duration:g} s per run.",
-        f"Controller: solver `{s.solver}`, horizon N = {s.horizon} intervals ({s.lookahead():g} s "
-        f"look-ahead; {s.ring_horizon} intervals, {s.lookahead('ring'):g} s, with the ring "
-        f"model; control interval {s.control_dt} s), RK4 × {s.rk_steps} per interval, posture "
-        f"`{s.posture}` of the `{s.mass_model or scenario.ring.mass_model}` mass model (`angle` on "
-        f"the discrete ring unless set); |ḃ| ≤ {s.db_max} m/s, |b̈| ≤ {s.ddb_max} m/s², N ≥ "
-        f"{s.n_min_frac}·m g cos α (OCP: +{s.n_backoff_frac}), friction ratio ≤ {s.friction_mu}, "
-        f"|tilt| ≤ {s.tilt_max_deg}°, b in [{s.band(scenario.ring.perimeter)[0]:.2f}, "
-        f"{s.band(scenario.ring.perimeter)[1]:.2f}] m.",
-        f"Task: the heading error counts from t = {s.track_from_s:g} s on, in the controller's "
+        f"Controller: solver `{s.solver.name}`, horizon N = {cascade.horizon} intervals "
+        f"({cascade.lookahead():g} s look-ahead; {ring.horizon} intervals, {ring.lookahead():g} s, "
+        f"with the ring model; control interval {s.control_dt} s), RK4 × {s.model.rk_steps} per "
+        f"interval, posture `{s.model.posture}` of the `{mass_model}` mass model (`angle` on the "
+        f"discrete ring unless set); |ḃ| ≤ {lim.db_max} m/s, |b̈| ≤ {lim.ddb_max} m/s², N ≥ "
+        f"{lim.n_min_frac}·m g cos α (OCP: +{lim.n_backoff_frac}), friction ratio ≤ "
+        f"{lim.friction_mu}, |tilt| ≤ {lim.tilt_max_deg}°, b in [{lo:.2f}, {hi:.2f}] m.",
+        f"Task: the heading error counts from t = {s.cost.track_from_s:g} s on, in the "
+        "controller's "
         "cost (`track_from_s`) as in the goals' RMS and the whole-run optimum; earlier nodes "
         "carry the regularisation only. Disturbance observer: "
-        + (f"τ = {s.disturbance_tau_s:g} s." if s.disturbance_tau_s > 0 else "off.")
+        + (
+            f"τ = {s.estimation.disturbance_tau_s:g} s."
+            if s.estimation.disturbance_tau_s > 0
+            else "off."
+        )
         + " The model's slope: "
         + (
-            f"the plant's, read before the run (noise {s.noise_slope_deg:g}°)"
-            if s.slope_start == "measured"
+            f"the plant's, read before the run (noise {scenario.sensor.noise_slope_deg:g}°)"
+            if s.estimation.slope_start == "measured"
             else f"the scenario's {scenario.slope.angle_deg:g}°"
         )
         + (
-            f", then estimated from the measured spin (τ = {s.slope_tau_s:g} s)."
-            if s.slope_tau_s > 0
+            f", then estimated from the measured spin (τ = {s.estimation.slope_tau_s:g} s)."
+            if s.estimation.slope_tau_s > 0
             else ", held (slope estimator off)."
         ),
         "Prediction model: `cascade` on the cascade plant; on the discrete ring `ring` (the "
@@ -131,10 +139,10 @@ def report(rows, reach, scenario, duration, unreachable=(), robust=(), robust_en
         lines += [
             "## Unreachable references (cascade plant)",
             "",
-            f"The OCP tracks the reference clipped to the heading ± {s.ref_window_deg:g}° "
+            f"The OCP tracks the reference clipped to the heading ± {s.cost.ref_window_deg:g}° "
             "(`ref_window_deg`); every applied b̈ passes the safety filter (b band, |ḃ|, and N ≥ "
-            f"N_min, friction ratio ≤ μ at {s.force_checks + 1} points of its interval on the "
-            "prediction model).",
+            f"N_min, friction ratio ≤ μ at {s.limits.force_checks + 1} points of its interval on "
+            "the prediction model).",
             "",
             "| reference | reported unreachable | unreachable steps | governed steps | final "
             "heading (deg) | samples below N_min | friction | tilt | b band | ḃ | b̈ | min N (N) | "

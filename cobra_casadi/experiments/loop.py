@@ -12,7 +12,6 @@ run_open_loop(scenario, plant, ddb, control_dt, b_range)   the plant driven by g
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -27,6 +26,7 @@ from ..control.reference import Reference, parse_reference
 from ..control.settings import GOAL_RMS_FROM_S, MPCSettings
 from ..geometry import unwrap
 from ..scenario import Scenario
+from ..settings import to_table
 
 
 @dataclass
@@ -43,6 +43,9 @@ class MPCResult:
     steps: dict
     summary: dict = field(default_factory=dict)
     uncontrolled: dict | None = None
+    #: where the loop's slope estimate started ([mpc.estimation] slope_start of the loop's
+    #: settings: the loop reads the slope, a passed-in controller's OCP does not)
+    slope_start: str = "measured"
 
 
 def _join(pieces: list[dict]) -> dict:
@@ -101,13 +104,13 @@ def run_closed_loop(
     from tqdm import tqdm
 
     settings = settings if settings is not None else scenario.mpc
-    if plant == "discrete" and not settings.mass_model:
+    if plant == "discrete" and not settings.model.mass_model:
         # the discrete ring is built of equal lumps at equal hub angles: the "angle" mass model
-        settings = dataclasses.replace(settings, mass_model="angle")
+        settings = settings.updated({"model.mass_model": "angle"})
     if plant == "discrete" and not settings.prediction:
         # the cascade model predicts the input's effect on the ring with the wrong sign (the
         # contact patch, docs/validity.md): steer the ring on the identified patch model
-        settings = dataclasses.replace(settings, prediction="ring")
+        settings = settings.updated({"prediction": "ring"})
     ref = parse_reference(reference)
     duration = float(scenario.run.duration if duration is None else duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -143,31 +146,33 @@ def run_closed_loop(
         unit="s",
         disable=not progress,
         leave=False,
-        desc=label or f"mpc {ref.text} ({plant}, {settings.solver})",
+        desc=label or f"mpc {ref.text} ({plant}, {settings.solver.name})",
         bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {postfix}",
     )
     psi_prev = None
     u = 0.0
     plant_failure = None
-    noise = np.random.default_rng(settings.noise_seed)
-    sigma = np.radians([settings.noise_pose_deg] * 2)
+    sensor = scenario.sensor
+    noise = np.random.default_rng(sensor.noise_seed)
+    sigma = np.radians([sensor.noise_pose_deg] * 2)
 
     def measured():
         # what the controller sees: the hub's pose and rates with the settings' white noise
         x, b, db = sim.estimated_state()
         x = np.array(x, dtype=float)
-        if settings.noise_pose_deg > 0 or settings.noise_rate > 0:
+        if sensor.noise_pose_deg > 0 or sensor.noise_rate > 0:
             x[:2] += sigma * noise.standard_normal(2)
-            x[3:6] += settings.noise_rate * noise.standard_normal(3)
+            x[3:6] += sensor.noise_rate * noise.standard_normal(3)
         return x, b, db
 
     x, b, db = measured()
     slope = None
-    if settings.slope_start == "measured":
+    # the loop reads the slope (the hub's IMU), not the OCP: its settings' slope_start counts
+    if settings.estimation.slope_start == "measured":
         # the hub's IMU reads the gravity vector before the run: the plant's slope, with noise
         # of its own (a generator of its own: the pose and rate noise stay as they were)
-        draw = np.random.default_rng([settings.noise_seed, 1]).standard_normal()
-        slope = math.radians(scenario.slope.angle_deg + settings.noise_slope_deg * draw)
+        draw = np.random.default_rng([sensor.noise_seed, 1]).standard_normal()
+        slope = math.radians(scenario.slope.angle_deg + sensor.noise_slope_deg * draw)
     # one BLAS thread: OpenBLAS's idle worker threads spin against the control loop's own thread
     # on this 2-core machine (step:+10 solve median 5.15-5.35 ms in 2 of 3 runs, 3.73-3.93 ms in
     # 3 of 3 with one thread; none of the loop's linear algebra is large enough to gain from more)
@@ -242,7 +247,8 @@ def run_closed_loop(
     columns = _join(pieces)
     steps = {k: np.array(v) for k, v in steps.items()}
     steps["disturbance"] = steps["disturbance"].reshape(-1, ND)
-    result = MPCResult(scenario, ref, plant, settings, columns, steps)
+    result = MPCResult(scenario, ref, plant, ocp.settings, columns, steps)
+    result.slope_start = settings.estimation.slope_start
     result.summary = summarize(result, ocp, controller)
     result.summary["plant_failure"] = plant_failure
     if plant == "discrete":
@@ -262,13 +268,14 @@ def _rms(v):
 def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dict:
     """The closed-loop figures of merit: RMS heading error (deg), settling time (s), solve-time
     percentiles (ms), constraint violations, fallbacks and governor activity."""
-    c, s, st = result.columns, result.settings, result.steps
+    c, s, st = result.columns, ocp.settings, result.steps
+    report = result.scenario.report
     t = c["t"]
     err = c["heading_deg"] - c["heading_ref_deg"]
     ref = result.reference
     settle = None
     if ref.step_time is not None:
-        band = max(s.settle_band_deg, 0.0)
+        band = max(report.settle_band_deg, 0.0)
         after = t >= ref.step_time
         outside = np.nonzero(after & (np.abs(err) > band))[0]
         if outside.size == 0:
@@ -281,12 +288,12 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     viol = {
         "normal_force_below_n_min": int(np.sum(c["normal_force"] < n_min - tol)),
         "friction_ratio_above_mu": int(
-            np.sum(np.nan_to_num(c["friction_ratio"]) > s.friction_mu + tol)
+            np.sum(np.nan_to_num(c["friction_ratio"]) > s.limits.friction_mu + tol)
         ),
-        "tilt_beyond_bound": int(np.sum(np.abs(c["tilt_deg"]) > s.tilt_max_deg + tol)),
+        "tilt_beyond_bound": int(np.sum(np.abs(c["tilt_deg"]) > s.limits.tilt_max_deg + tol)),
         "b_outside_band": int(np.sum((c["b"] < b_lo - tol) | (c["b"] > b_hi + tol))),
-        "db_beyond_bound": int(np.sum(np.abs(c["db"]) > s.db_max + tol)),
-        "ddb_beyond_bound": int(np.sum(np.abs(st["u"]) > s.ddb_max + tol)),
+        "db_beyond_bound": int(np.sum(np.abs(c["db"]) > s.limits.db_max + tol)),
+        "ddb_beyond_bound": int(np.sum(np.abs(st["u"]) > s.limits.ddb_max + tol)),
     }
     if "lift_off" in c:
         viol["lift_off_samples"] = int(np.sum(np.nan_to_num(c["lift_off"]) > 0))
@@ -294,10 +301,10 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     dist = st["disturbance"]  # (steps, ND)
     adjusted = ~st["fallback"].astype(bool) & (np.abs(st["u"] - st["planned_u"]) > 1e-9)
     statuses, counts = np.unique(st["status"], return_counts=True)
-    miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > s.reach_tol_deg
+    miss = np.abs(st["predicted_end_deg"] - st["ref_end_deg"]) > report.reach_tol_deg
     final_err = float(err[-1])
     last_s = st["t"] >= st["t"][-1] - 1.0
-    unreachable = bool(np.all(miss[last_s]) and abs(final_err) > s.reach_tol_deg)
+    unreachable = bool(np.all(miss[last_s]) and abs(final_err) > report.reach_tol_deg)
     out = {
         "scenario": result.scenario.name,
         "plant": result.plant,
@@ -305,9 +312,9 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "controller_mass_model": ocp.mass_model,
         "prediction": ocp.prediction,
         # the "patch" prediction's settings: stages re-linearised per step, preparation QPs
-        "patch_refresh": s.patch_refresh if ocp.nl else None,
-        "patch_prepare_iterations": s.patch_prepare_iterations if ocp.nl else None,
-        "posture": s.posture,
+        "patch_refresh": s.model.couple_refresh if ocp.nl else None,
+        "patch_prepare_iterations": s.solver.rti.prepare_iterations if ocp.nl else None,
+        "posture": s.model.posture,
         "posture_fit": ocp.fit.error if ocp.fit is not None else None,
         "reference": ref.text,
         "solver": controller.solver_name,
@@ -316,13 +323,13 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "horizon": ocp.N,
         "lookahead_s": ocp.N * ocp.dt,
         "duration_s": float(t[-1]),
-        "rms_heading_error_deg": _rms(err[t >= s.rms_from_s]),
-        "rms_from_s": s.rms_from_s,
+        "rms_heading_error_deg": _rms(err[t >= report.rms_from_s]),
+        "rms_from_s": report.rms_from_s,
         "rms_heading_error_after_2s_deg": _rms(err[t >= GOAL_RMS_FROM_S]),
         "final_heading_error_deg": final_err,
         "final_heading_deg": float(c["heading_deg"][-1]),
         "settling_time_s": settle,
-        "settle_band_deg": s.settle_band_deg if ref.step_time is not None else None,
+        "settle_band_deg": report.settle_band_deg if ref.step_time is not None else None,
         "max_abs_tilt_deg": float(np.max(np.abs(c["tilt_deg"]))),
         "min_normal_force_N": float(np.nanmin(c["normal_force"])),
         "n_min_N": n_min,
@@ -354,19 +361,18 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
         "unreachable_steps": int(np.sum(miss)),
         # steps whose horizon reference the governor clipped to heading ± ref_window_deg
         "governed_steps": int(np.sum(st["governed"])),
-        "ref_window_deg": s.ref_window_deg,
+        "ref_window_deg": s.cost.ref_window_deg,
         "reference_unreachable": unreachable,
-        "reach_tol_deg": s.reach_tol_deg,
-        # the controller's own settings (a passed-in controller may differ from ``settings``)
-        "track_from_s": ocp.settings.track_from_s,
-        "disturbance_tau_s": ocp.settings.disturbance_tau_s,
+        "reach_tol_deg": report.reach_tol_deg,
+        "track_from_s": s.cost.track_from_s,
+        "disturbance_tau_s": s.estimation.disturbance_tau_s,
         # the observer's estimate of the model's (θ̈, ψ̈, φ̈) error (rad/s²): largest and last
         "disturbance_max_abs": [float(v) for v in np.max(np.abs(dist[:, :3]), 0, initial=0)],
         "disturbance_final": [float(v) for v in dist[-1, :3]] if len(solve) else None,
         # the slope the controller's model ran on (deg): the plant's, the model's own, and
         # the estimator's last (the read slope, or the model's own, when slope_tau_s = 0)
-        "slope_tau_s": ocp.settings.slope_tau_s,
-        "slope_start": result.settings.slope_start,  # the loop reads the slope, not the OCP
+        "slope_tau_s": s.estimation.slope_tau_s,
+        "slope_start": result.slope_start,
         "slope_estimate_start_deg": controller.init.get("slope_start_deg"),
         "plant_slope_deg": result.scenario.slope.angle_deg,
         "model_slope_deg": ocp.scenario.slope.angle_deg,
@@ -376,4 +382,7 @@ def summarize(result: MPCResult, ocp: HeadingOCP, controller: Controller) -> dic
     }
     if "lift_off" in c:
         out["lift_off"] = bool(viol["lift_off_samples"] > 0)
+    # the controller's settings as they ran: every field, the prediction model's defaults filled
+    # in (a passed-in controller's, which may differ from the loop's ``settings``)
+    out["settings"] = to_table(s)
     return out

@@ -1,13 +1,13 @@
 """The whole-run optimum on the twin itself: the best heading the converged ring allows.
 
-The cascade plant's whole-run optimum (benchmarks.bench_mpc.whole_run_optimum) is IPOPT over the
-6 s on the controller's own model.  On the ring the model is not the plant, and the ring model's
-own optimum says what that model allows, not what the ring does (its plan for the 10° ring's
-step:−10 predicts 0.29° for itself and gets 3.60° on the twin; docs/mpc.md).  This optimises the
-b̈ of every control interval through the twin itself: single shooting over the twin's CVODES
-(``TwinRing.shooting``; gradients by CVODES's adjoint sensitivities), IPOPT with a
-limited-memory Hessian, the cost the goals' metric: the mean square heading error (deg²) at the
-interval ends from GOAL_RMS_FROM_S on.
+The cascade plant's whole-run optimum (benchmarks.bench_mpc.whole_run_optimum) is IPOPT over the 6
+s on the controller's own model. On the ring the model is not the plant, and the ring model's own
+optimum says what that model allows, not what the ring does (its plan for the 10° ring's step:−10
+predicts 0.29° for itself and gets 3.60° on the twin; docs/results/mpc-study.md). This optimises
+the b̈ of every control interval through the twin itself: single shooting over the twin's CVODES
+(``TwinRing.shooting``; gradients by CVODES's adjoint sensitivities), IPOPT with a limited-memory
+Hessian, the cost the goals' metric: the mean square heading error (deg²) at the interval ends from
+GOAL_RMS_FROM_S on.
 
 Constraints: the controller's shape envelope, b in its band, |ḃ| ≤ db_max (linear in b̈: b and ḃ
 integrate it) and |b̈| ≤ ddb_max.  Not the normal-force, friction and tilt bounds: each needs the
@@ -199,8 +199,8 @@ def heading_problem(scenario, reference, settings: MPCSettings, duration: float,
     for k in range(n):  # b and ḃ integrate b̈ exactly: linear constraints, no twin needed
         b, db = b + db * dt + 0.5 * U[k] * dt**2, db + U[k] * dt
         g += [b, db]
-    lbg = np.tile([lo, -settings.db_max], n)
-    ubg = np.tile([hi, settings.db_max], n)
+    lbg = np.tile([lo, -settings.limits.db_max], n)
+    ubg = np.tile([hi, settings.limits.db_max], n)
     return U, cost, ca.vertcat(*g), lbg, ubg
 
 
@@ -244,7 +244,9 @@ def ring_optimum(
     )
     wall = time.perf_counter()
     try:
-        sol = solver(x0=u0, lbx=-settings.ddb_max, ubx=settings.ddb_max, lbg=lbg, ubg=ubg)
+        sol = solver(
+            x0=u0, lbx=-settings.limits.ddb_max, ubx=settings.limits.ddb_max, lbg=lbg, ubg=ubg
+        )
     finally:
         bar.close()
     wall = time.perf_counter() - wall
@@ -311,7 +313,6 @@ def _number(text: str, item: str):
 def main_optimum(args) -> int:
     """``cobra optimum``: the ring controller's closed loop on the twin, then the twin's
     whole-run optimum warm-started from it (exit status 2 on bad input)."""
-    import dataclasses
 
     from ..control.settings import goal_task
     from ..output import atomic_output, write_csv, write_json
@@ -331,7 +332,7 @@ def main_optimum(args) -> int:
                 raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
             updates[key] = _number(value, item)
         plant = nominal.with_updates(updates) if updates else nominal
-        settings = dataclasses.replace(nominal.mpc, mass_model="angle", prediction="ring")
+        settings = nominal.mpc.updated({"model.mass_model": "angle", "prediction": "ring"})
         dt = settings.control_dt
         intervals(args.duration, dt, "--duration")  # before the closed loop, not after it
     except (OSError, ValueError) as exc:
@@ -370,8 +371,8 @@ def main_optimum(args) -> int:
         "twin": {"elements": ring.elements, "rtol": ring.rtol, "atol": ring.atol},
         "envelope": {
             "band_m": list(settings.band(plant.ring.perimeter)),
-            "db_max_m_s": settings.db_max,
-            "ddb_max_m_s2": settings.ddb_max,
+            "db_max_m_s": settings.limits.db_max,
+            "ddb_max_m_s2": settings.limits.ddb_max,
             "not_constrained": "normal force, friction, tilt (reported by the replay)",
         },
         "closed_loop": {

@@ -3,12 +3,13 @@
 At the times asked, the plan the controller holds after its step (the states it predicts from
 the next control step on and the b̈ it would apply) is replayed open loop on a copy of the twin
 taken at that moment (``DiscretePlant.clone``), and the twin's heading is compared with the
-plan's at every node.  The fits of the ring model (docs/mpc.md) score it on the identification
-runs' windows; this scores it where the controller takes the ring, on its own plans, which is
+plan's at every node.  The fits of the ring model (docs/results/mpc-study.md) score it on the
+identification runs' windows; this scores it where the controller takes the ring, on its own plans,
+which is
 where a closed loop that misses a goal goes wrong: on the 15° ring's step:−10 from half the
 heading rate, the twin under the plan made at 2 s is within 0.3° of it 0.5 s and 1 s ahead, and
-2.7° above it 3 s ahead, from where the plan raises b off the band's bottom (docs/mpc.md, "Where
-the plans part from the ring").
+2.7° above it 3 s ahead, from where the plan raises b off the band's bottom
+(docs/results/mpc-study.md, "Where the plans part from the ring").
 
 Public entry points
 -------------------

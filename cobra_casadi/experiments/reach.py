@@ -5,7 +5,6 @@ Public entry point: reachable_headings(scenario, times, settings) -> rows of min
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -33,7 +32,7 @@ def reachable_headings(
     z0 = None
     for T in times:
         N = max(2, int(round(T / settings.control_dt)))
-        ocp = HeadingOCP(scenario, dataclasses.replace(settings, horizon=N))
+        ocp = HeadingOCP(scenario, settings.updated({"horizon": N}))
         if z0 is None:
             z0 = z_from_x(scenario.initial_state(), scenario.input.b0, 0.0)
         row = {"time_s": N * ocp.dt}

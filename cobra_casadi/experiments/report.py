@@ -11,7 +11,6 @@ MPC_COLUMNS                      the columns a closed loop adds to trajectory.cs
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -102,9 +101,9 @@ def main_mpc(args) -> int:
     scenario = Scenario.from_toml(args.scenario, engine=getattr(args, "engine", None))
     settings = scenario.mpc
     if getattr(args, "solver", None):
-        settings = dataclasses.replace(settings, solver=args.solver)
+        settings = settings.updated({"solver.name": args.solver})
     if getattr(args, "prediction", None):
-        settings = dataclasses.replace(settings, prediction=args.prediction)
+        settings = settings.updated({"prediction": args.prediction})
     settings.check(scenario)
     ref = parse_reference(args.reference)
     duration = (

@@ -14,7 +14,6 @@ fell(summary)               the ring fell (|tilt| ≥ FALL_TILT_DEG or the plant
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 from ..control.controller import Controller
@@ -33,8 +32,8 @@ CASES = (
     ("heading rate +50 %", {"initial.heading_rate": 1.5}, {}),
     (
         "noise 0.5° / 0.05 rad/s",
+        {"sensor.noise_pose_deg": 0.5, "sensor.noise_rate": 0.05, "sensor.noise_slope_deg": 0.5},
         {},
-        {"noise_pose_deg": 0.5, "noise_rate": 0.05, "noise_slope_deg": 0.5},
     ),
 )
 #: the fields of CASES whose value is a factor on the nominal one
@@ -78,11 +77,11 @@ def run_robustness(
     from .loop import run_closed_loop
 
     nominal = scenario.with_engine(engine)
-    base = dataclasses.replace(nominal.mpc, mass_model="angle", prediction=prediction)
+    base = nominal.mpc.updated({"model.mass_model": "angle", "prediction": prediction})
     rows, nominal_rms, ocps = [], {}, {}
     for name, plant_updates, settings_updates in cases:
         plant = _plant_scenario(nominal, plant_updates)
-        settings = dataclasses.replace(base, **settings_updates)
+        settings = base.updated(settings_updates)
         # the controller knows the nominal ring and slope: one OCP per distinct settings, not
         # per case, so its warm-start NLP (10-30 s to build) is built once for all of them
         key = tuple(sorted(settings_updates.items()))

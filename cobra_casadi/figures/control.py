@@ -18,7 +18,9 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
     out_dir = Path(out_dir)
     c, st, s = result.columns, result.steps, result.settings
     summ = result.summary
-    title = f"{result.reference.text} on the {result.plant} plant ({summ.get('solver', s.solver)})"
+    title = (
+        f"{result.reference.text} on the {result.plant} plant ({summ.get('solver', s.solver.name)})"
+    )
     paths = []
 
     def save(fig, ax, name, which="major"):
@@ -43,7 +45,11 @@ def plot_result(result, out_dir, prefix: str = "") -> list[Path]:
     ax.plot(c["t"], c["tilt_deg"], label="tilt")
     for sign in (1, -1):
         ax.axhline(
-            sign * s.tilt_max_deg, color="r", ls=":", lw=1, label="bound" if sign > 0 else None
+            sign * s.limits.tilt_max_deg,
+            color="r",
+            ls=":",
+            lw=1,
+            label="bound" if sign > 0 else None,
         )
     ax.set(xlabel="time t (s)", ylabel="tilt (deg)", title="Tilt (positive: CoM left of contact)")
     save(fig, ax, "tilt.png")

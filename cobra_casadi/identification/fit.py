@@ -43,8 +43,8 @@ def _step_with(ocp, K):
     uu = ca.vertcat(u, 0)
     zdot = ocp.rhs_cascade(z, uu) + patch_correction(ocp, z, uu, K)
     f = ca.Function("f", [z, u, K], [zdot])
-    zk, h = z, ocp.dt / ocp.settings.rk_steps
-    for _ in range(ocp.settings.rk_steps):
+    zk, h = z, ocp.dt / ocp.settings.model.rk_steps
+    for _ in range(ocp.settings.model.rk_steps):
         zk = rk4(lambda zz, uu_: f(zz, uu_, K), zk, u, h)
     return ca.Function("step_k", [z, u, K], [zk])
 
@@ -134,16 +134,15 @@ def identification_settings(settings):
     """The settings the identification's open-loop runs and its fit use: ``settings`` with the
     cascade prediction, the angle mass model and the identification's wider shape envelope
     (IDENT_BAND_FRAC, IDENT_DB_MAX, IDENT_DDB_MAX)."""
-    import dataclasses
-
-    return dataclasses.replace(
-        settings,
-        prediction="cascade",
-        mass_model="angle",
-        b_min_frac=IDENT_BAND_FRAC[0],
-        b_max_frac=IDENT_BAND_FRAC[1],
-        db_max=IDENT_DB_MAX,
-        ddb_max=max(settings.ddb_max, IDENT_DDB_MAX),
+    return settings.updated(
+        {
+            "prediction": "cascade",
+            "model.mass_model": "angle",
+            "limits.b_min_frac": IDENT_BAND_FRAC[0],
+            "limits.b_max_frac": IDENT_BAND_FRAC[1],
+            "limits.db_max": IDENT_DB_MAX,
+            "limits.ddb_max": max(settings.limits.ddb_max, IDENT_DDB_MAX),
+        }
     )
 
 

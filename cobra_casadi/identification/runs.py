@@ -92,8 +92,7 @@ def closed_runs(scenario, settings, model, n_runs: int, duration: float, seed: i
     (``goal_task``), from the scenario's start with the heading rate scaled (CLOSED_HEADING_RATE)
     and random references (CLOSED_STEP_DEG): [(Z, U), ...] as ``twin_runs``.  The model is fitted
     on the states its controller takes the ring to, which the open-loop runs do not visit (b
-    held at the band's bottom for a second and more, then raised: docs/mpc.md)."""
-    import dataclasses
+    held at the band's bottom for a second and more, then raised: docs/results/mpc-study.md)."""
 
     from tqdm import tqdm
 
@@ -104,8 +103,12 @@ def closed_runs(scenario, settings, model, n_runs: int, duration: float, seed: i
     from ..experiments.loop import run_closed_loop
 
     task = goal_task(scenario).with_engine("twin")
-    rs = dataclasses.replace(
-        settings, mass_model="angle", prediction="ring", track_from_s=task.mpc.track_from_s
+    rs = settings.updated(
+        {
+            "model.mass_model": "angle",
+            "prediction": "ring",
+            "cost.track_from_s": task.mpc.cost.track_from_s,
+        }
     )
     ocp = HeadingOCP(task, rs, patch=RingPatch([model]))
     rng = np.random.default_rng(seed)
