@@ -17,7 +17,7 @@ import numpy as np
 
 from ..output import write_atomic
 from ..sweep.spec import Axis, Sweep
-from ..sweep.worker import suffix
+from ..sweep.table import suffix
 from . import plt
 
 LABELS = {

@@ -3,6 +3,7 @@ the discrete ring, and where the two agree (compare sweeps), on every core or on
 
 spec       Sweep, Axis, load_sweep: what a sweep is.
 worker     run_chunk, point_metrics, ring_point_metrics: one chunk in whatever process runs it.
+table      columns, suffix: the results table's columns, in order.
 executors  Execution; local processes or Dask.
 store      the output folder: chunks, sweep.json, the assembled table.
 run        run_sweep, main_sweep (``cobra sweep``).

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..output import write_atomic
 from .spec import Sweep, field_type
-from .worker import columns
+from .table import columns
 
 
 def schema(sweep: Sweep):
