@@ -55,7 +55,7 @@ def _numeric(d, prefix="") -> dict:
 def snapshot() -> dict:
     from cobra_casadi import Scenario, simulate
     from cobra_casadi.cli import main as cli_main
-    from cobra_sim.ring import simulate_discrete
+    from cobra_sim.run import simulate_discrete
 
     out = {}
     scen = {

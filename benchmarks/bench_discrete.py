@@ -32,7 +32,7 @@ def _paper() -> Scenario:
 
 
 def _run(sc: Scenario, **updates):
-    from cobra_sim.ring import simulate_discrete
+    from cobra_sim.run import simulate_discrete
 
     return simulate_discrete(sc.with_updates(updates), progress=False)
 
@@ -127,7 +127,8 @@ def _held_near_a_circle(sc: Scenario) -> None:
 def _free_flight() -> None:
     """The cause of PyBullet's first-order error, without any contact: spin of an ellipse in
     flight."""
-    from cobra_sim.ring import DiscreteRing, scenario_shape
+    from cobra_sim.ring import DiscreteRing
+    from cobra_sim.run import scenario_shape
 
     base = Scenario.from_toml(REPO / "scenarios" / "circle.toml").with_updates(
         {"input.b0": 0.15, "discrete.drop_height": 50.0, "run.duration": 0.5}

@@ -291,7 +291,7 @@ def bench_patch():
     from cobra_casadi.simulate import integrate_grid, simulate
 
     simulate_module = sys.modules["cobra_casadi.simulate"]  # the package exports simulate()
-    from cobra_sim.ring import simulate_discrete
+    from cobra_sim.run import simulate_discrete
 
     sc = Scenario.from_toml(REPO / "scenarios" / "paper_impulse.toml").with_updates(
         {"ring.mass_model": "angle"}

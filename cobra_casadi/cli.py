@@ -50,7 +50,7 @@ def _simulate(args) -> int:
     for sc in scenarios:
         try:
             if args.model == "discrete":
-                from cobra_sim.ring import simulate_discrete
+                from cobra_sim.run import simulate_discrete
 
                 traj = simulate_discrete(sc, progress=not args.quiet)
             else:

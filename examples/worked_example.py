@@ -31,7 +31,7 @@ from cobra_casadi.figures.runs import plot_runs
 from cobra_casadi.sweep import Execution, Sweep, run_sweep
 from cobra_casadi.sweep.validity import classes
 from cobra_casadi.validation.metrics import compare, input_effect
-from cobra_sim.ring import simulate_discrete
+from cobra_sim.run import simulate_discrete
 
 
 def dynamics_at_start(scenario: Scenario) -> None:

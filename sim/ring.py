@@ -2,7 +2,8 @@
 
 Public entry points
 -------------------
-DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant):
+DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant; the Ring
+                                       interface, cobra_sim.interface):
     .t                                 simulated time (s)
     .step_to(t_end, shape)             step until t_end; shape(t) -> (b, ḃ, b̈) in m, m/s, m/s²
     .estimated_state()                 x = [θ, ψ, φ, θ̇, ψ̇, φ̇, p_cx, p_cy] from the hub and the
@@ -14,12 +15,9 @@ DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant)
     .max_tracking_error                worst radial error of the actuators (m)
     .max_weld_error                    worst distance of a sub-hub from the first hub at the
                                        measure() times (m)
-    .render(width, height)             an RGB image (TinyRenderer)
     .close()                           (also a context manager)
-scenario_shape(scenario)               shape(t) of the scenario's input, for step_to.
-simulate_discrete(scenario, progress=True, on_sample=None) -> Trajectory   a whole run, on the
-                                       scenario's engine ([discrete] engine: this ring or the twin).
-make_ring(scenario, b_range=None)      the ring object of the scenario's engine.
+Its bodies are built by cobra_sim.bodies, its pictures drawn by cobra_sim.render, whole runs
+and the engine's choice are cobra_sim.run.
 
 How it is built (docs/discrete.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
 joint from a light hub.  A PyBullet multibody holds at most 128 degrees of freedom, so the
@@ -39,7 +37,6 @@ see its docstring); "pybullet" is PyBullet's own solver contact (k, c as ERP/CFM
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -54,29 +51,21 @@ from cobra_casadi.geometry import (
 )
 from cobra_casadi.model import check_shape, load_model
 from cobra_casadi.scenario import GRAVITY, Scenario
-from cobra_casadi.trajectory import Trajectory
 
+from .bodies import build_bodies
 from .contact import (
-    INTERVAL_COLUMNS,
     PYBULLET_WINDOWS,
     WINDOWS,
     LiftOff,
-    WindowTooSmall,
     contact_window,
     discrete_vector,
-    ring_columns,
     ring_start,
-    simulated_time_bar,
 )
+from .interface import measured_row
+from .ring_contact import apply_contact_law, contact_buffers, solver_contacts
 
-#: the paper's element: 2 cm radial × P/N tangential × 1 cm thick (the box's inertia for both
-#: shapes)
-ELEMENT_RADIAL = 0.02
-ELEMENT_THICKNESS = 0.01
 #: PyBullet's own contact starts the lowest sphere this far in, so the first step has a contact
 INITIAL_PENETRATION = 1.0e-4  # m
-WELD_MAX_FORCE = 1.0e6
-WELD_ERP = 0.8
 
 
 def _pybullet():
@@ -133,155 +122,15 @@ class DiscreteRing:
         self.cid = p.connect(p.DIRECT)
         self._closed = False
         try:
-            self._build()
+            build_bodies(self)
             if self.paper:
-                self._contact_buffers()
+                contact_buffers(self)
             self._set_initial_state()
         except Exception:
             self.close()
             raise
 
-    # --- construction ---------------------------------------------------------------------------
-    def _build(self):
-        p, cfg, cid = self.p, self.settings, self.cid
-        p.setGravity(*self.gravity, physicsClientId=cid)
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.dt,
-            numSolverIterations=cfg.iterations,
-            numSubSteps=0,
-            enableConeFriction=1,
-            deterministicOverlappingPairs=1,
-            physicsClientId=cid,
-        )
-        plane_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
-        plane_vis = p.createVisualShape(
-            p.GEOM_BOX,
-            halfExtents=[500, 500, 0.001],
-            rgbaColor=[0.82, 0.85, 0.8, 1],
-            visualFramePosition=[0, 0, -0.001],
-            physicsClientId=cid,
-        )
-        self.plane = p.createMultiBody(0, plane_col, plane_vis, physicsClientId=cid)
-        # friction multiplies across the pair: the plane carries 1, the elements the coefficient;
-        # stiffness and damping on the elements only (they would combine in series / add).
-        p.changeDynamics(self.plane, -1, lateralFriction=1.0, restitution=0.0, physicsClientId=cid)
-        p.setCollisionFilterGroupMask(self.plane, -1, 1, 2, physicsClientId=cid)
-
-        tangential = self.perimeter / self.n
-        half = np.array([ELEMENT_RADIAL / 2, tangential / 2, ELEMENT_THICKNESS / 2])
-        # the box's corners in the element frame (x radial, y tangential, z along the ring normal)
-        self.corners = half * np.array(
-            [[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float
-        )
-        rs = max(cfg.sphere_radius, 1e-3)  # a visible marker also for r_s = 0
-        if cfg.collision_shape == "box":
-            col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=cid)
-            vis = p.createVisualShape(
-                p.GEOM_BOX,
-                halfExtents=half.tolist(),
-                rgbaColor=[0.15, 0.35, 0.8, 1],
-                physicsClientId=cid,
-            )
-        else:
-            col = p.createCollisionShape(p.GEOM_SPHERE, radius=rs, physicsClientId=cid)
-            vis = p.createVisualShape(
-                p.GEOM_SPHERE, radius=rs, rgbaColor=[0.15, 0.35, 0.8, 1], physicsClientId=cid
-            )
-        if self.paper:
-            col = -1  # the law replaces PyBullet's contact: no collision shapes at all
-        mark = p.createVisualShape(
-            p.GEOM_SPHERE, radius=rs, rgbaColor=[0.9, 0.5, 0.1, 1], physicsClientId=cid
-        )
-        hub_vis = p.createVisualShape(
-            p.GEOM_SPHERE, radius=0.02, rgbaColor=[0.3, 0.3, 0.3, 1], physicsClientId=cid
-        )
-        # the same brick inertia for both collision shapes: only the contact geometry differs
-        me = self.element_mass
-        lx, ly, lz = ELEMENT_RADIAL, tangential, ELEMENT_THICKNESS
-        self.element_inertia = np.array(
-            [me / 12 * (ly**2 + lz**2), me / 12 * (lx**2 + lz**2), me / 12 * (lx**2 + ly**2)]
-        )
-        hub_mass = cfg.hub_mass / self.n_bodies
-        self.bodies = []
-        for k, idx in enumerate(self.groups):
-            m = len(idx)
-            body = p.createMultiBody(
-                baseMass=hub_mass,
-                baseCollisionShapeIndex=-1,
-                baseVisualShapeIndex=hub_vis if k == 0 else -1,
-                basePosition=[0, 0, 1.0],
-                linkMasses=[me] * m,
-                linkCollisionShapeIndices=[col] * m,
-                linkVisualShapeIndices=[mark if i % max(1, self.n // 8) == 0 else vis for i in idx],
-                linkPositions=[[0, 0, 0]] * m,
-                linkOrientations=[
-                    p.getQuaternionFromEuler([0, 0, float(self.beta[i])]) for i in idx
-                ],
-                linkInertialFramePositions=[[0, 0, 0]] * m,
-                linkInertialFrameOrientations=[[0, 0, 0, 1]] * m,
-                linkParentIndices=[0] * m,
-                linkJointTypes=[p.JOINT_PRISMATIC] * m,
-                linkJointAxis=[[1, 0, 0]] * m,
-                physicsClientId=cid,
-            )
-            if p.getNumJoints(body, physicsClientId=cid) != m:
-                raise RuntimeError(
-                    f"PyBullet kept {p.getNumJoints(body, physicsClientId=cid)} of {m} links"
-                )
-            p.changeDynamics(
-                body,
-                -1,
-                linearDamping=0.0,
-                angularDamping=0.0,
-                localInertiaDiagonal=[cfg.hub_inertia / self.n_bodies] * 3,
-                physicsClientId=cid,
-            )
-            p.setCollisionFilterGroupMask(body, -1, 0, 0, physicsClientId=cid)
-            for j in range(m):
-                if self.paper:
-                    p.changeDynamics(
-                        body,
-                        j,
-                        jointDamping=0.0,
-                        linearDamping=0.0,
-                        angularDamping=0.0,
-                        localInertiaDiagonal=list(self.element_inertia),
-                        physicsClientId=cid,
-                    )
-                else:
-                    p.changeDynamics(
-                        body,
-                        j,
-                        lateralFriction=cfg.friction,
-                        restitution=0.0,
-                        contactStiffness=cfg.contact_stiffness,
-                        contactDamping=cfg.contact_damping,
-                        jointDamping=0.0,
-                        linearDamping=0.0,
-                        angularDamping=0.0,
-                        localInertiaDiagonal=list(self.element_inertia),
-                        frictionAnchor=int(cfg.friction_anchor),
-                        physicsClientId=cid,
-                    )
-                    p.setCollisionFilterGroupMask(body, j, 2, 1, physicsClientId=cid)
-                # no joint motor until the first step commands one
-                p.setJointMotorControl2(body, j, p.VELOCITY_CONTROL, force=0, physicsClientId=cid)
-            self.bodies.append(body)
-        for body in self.bodies[1:]:
-            weld = p.createConstraint(
-                self.bodies[0],
-                -1,
-                body,
-                -1,
-                p.JOINT_FIXED,
-                [0, 0, 0],
-                [0, 0, 0],
-                [0, 0, 0],
-                physicsClientId=cid,
-            )
-            p.changeConstraint(weld, maxForce=WELD_MAX_FORCE, erp=WELD_ERP, physicsClientId=cid)
-        self.joint_indices = [list(range(len(idx))) for idx in self.groups]
-
+    # --- construction: cobra_sim.bodies ---------------------------------------------------------
     def _set_initial_state(self):
         p, cid, sc = self.p, self.cid, self.scenario
         start = ring_start(sc)
@@ -381,7 +230,7 @@ class DiscreteRing:
         """One step to the shape (a, b, ȧ, ḃ, b̈) at its end."""
         p, cid, cfg, dt = self.p, self.cid, self.settings, self.dt
         if self.paper:
-            self._apply_contact_law()
+            apply_contact_law(self)
         # where the hub's spin will have carried every element at the end of the step
         phi_next = self.hub["euler"][2] + self.hub["rates"][2] * dt
         dphi = self.hub["rates"][2]
@@ -409,117 +258,7 @@ class DiscreteRing:
         self._shape = (a, b, da, db, ddb)
         self._read_hub()
         if not self.paper:
-            self._accumulate(*self._solver_contacts())
-
-    def _window(self):
-        """Element indices of the contact window's slots, as the generated step orders them:
-        slot j holds the element at G-angle −π/2 + δ + jΔβ (cobra_derivation.discrete)."""
-        step = 2 * math.pi / self.n
-        shift = math.floor((self.hub["euler"][2] + math.pi / 2) / step + 0.5)
-        return [(j - shift) % self.n for j in range(-self.window, self.window + 1)]
-
-    def _contact_buffers(self):
-        """The generated contact step with its arguments and results in numpy arrays (CasADi's
-        buffer interface: no conversion per call).  Arrays are C-ordered point by point, which
-        is CasADi's column-major 3 × P."""
-        S, K = (
-            2 * self.window + 1,
-            len(self.corners) if self.settings.collision_shape == "box" else 1,
-        )
-        buf, evaluate = self._contact_step.buffer()
-        arrays = {
-            "x": np.zeros(12),
-            "shape": np.zeros(3),
-            "params": self.params.copy(),
-            "discrete": self.discrete.copy(),
-            "points": np.zeros((S * K, 3)),
-            "velocities": np.zeros((S * K, 3)),
-            "offsets": np.zeros((S * K, 3)),
-            "dt": np.array([self.dt]),
-        }
-        results = {"forces": np.zeros((S * K, 3)), "patch": np.zeros(8)}
-        for i, name in enumerate(arrays):
-            buf.set_arg(i, memoryview(arrays[name]))
-        for i, name in enumerate(results):
-            buf.set_res(i, memoryview(results[name]))
-        self._buffers = (buf, evaluate, arrays, results, S, K)
-
-    def _apply_contact_law(self):
-        """The law's forces on the window's elements for the coming step, from their link states."""
-        p, cid, cfg = self.p, self.cid, self.settings
-        _, evaluate, args, res, S, K = self._buffers
-        idx = self._window()
-        by_body = {}
-        for slot, i in enumerate(idx):
-            by_body.setdefault(i % self.n_bodies, []).append((slot, i // self.n_bodies))
-        pos, vel, omg, rot = np.empty((S, 3)), np.empty((S, 3)), np.empty((S, 3)), np.empty((S, 4))
-        for k, links in by_body.items():
-            states = p.getLinkStates(
-                self.bodies[k],
-                [link for _, link in links],
-                computeLinkVelocity=1,
-                physicsClientId=cid,
-            )
-            for (slot, _), st in zip(links, states):
-                pos[slot], rot[slot], vel[slot], omg[slot] = st[0], st[1], st[6], st[7]
-        if K > 1:
-            R = np.array([p.getMatrixFromQuaternion(q) for q in rot]).reshape(S, 3, 3)
-            offsets = np.einsum("sij,kj->ski", R, self.corners)  # S × 8 × 3
-        else:
-            offsets = np.broadcast_to(np.array([0.0, 0.0, -cfg.sphere_radius]), (S, 1, 3))
-        args["offsets"][:] = offsets.reshape(S * K, 3)
-        args["points"][:] = (pos[:, None, :] + offsets).reshape(S * K, 3)
-        args["velocities"][:] = (vel[:, None, :] + np.cross(omg[:, None, :], offsets)).reshape(
-            S * K, 3
-        )
-        hub = self.hub
-        args["x"][:3] = hub["euler"]
-        args["x"][3:6], args["x"][6:9], args["x"][9:12] = hub["pos"], hub["vel"], hub["omega"]
-        args["shape"][:] = self._shape[1], self._shape[3], self._shape[4]
-        evaluate()
-        forces, patch = res["forces"], res["patch"]
-        if patch[7] <= 0:
-            tilt = math.degrees(hub["euler"][0] - math.pi / 2)
-            raise WindowTooSmall.at("discrete ring", S, self.t, tilt)
-        points = args["points"]
-        for k in np.nonzero(forces[:, 2] > 0)[0]:
-            i = idx[k // K]
-            p.applyExternalForce(
-                self.bodies[i % self.n_bodies],
-                i // self.n_bodies,
-                forces[k].tolist(),
-                points[k].tolist(),
-                p.WORLD_FRAME,
-                physicsClientId=cid,
-            )
-        self._accumulate(
-            patch[:3].copy(), patch[3:5].copy(), int(patch[5]), float(patch[6]), float(patch[7])
-        )
-
-    def _solver_contacts(self):
-        """PyBullet's own contact points with the plane: force, centre of pressure, count, pivot."""
-        p, cid = self.p, self.cid
-        points, forces = [], []
-        for body in self.bodies:
-            for c in p.getContactPoints(bodyA=body, bodyB=self.plane, physicsClientId=cid):
-                if c[9] > 0.0:
-                    points.append(c[6])
-                    forces.append(
-                        c[9] * np.array(c[7]) + c[10] * np.array(c[11]) + c[12] * np.array(c[13])
-                    )
-        if not forces:
-            return np.zeros(3), self._lowest_point()[:2], 0, 0.0, math.nan
-        points, forces = np.array(points), np.array(forces)
-        total = forces.sum(axis=0)
-        cop = (forces[:, 2] @ points[:, :2]) / total[2]
-        arm = points[:, :2] - cop
-        return (
-            total,
-            cop,
-            len(forces),
-            float(np.sum(arm[:, 0] * forces[:, 1] - arm[:, 1] * forces[:, 0])),
-            math.nan,
-        )
+            self._accumulate(*solver_contacts(self))
 
     def _accumulate(self, force, cop, touching, pivot, clearance):
         """One step's contact into the interval's means (the force of the coming step, for the
@@ -632,72 +371,30 @@ class DiscreteRing:
             force, contacts, lift, pivot = np.full(3, np.nan), np.nan, np.nan, np.nan
         pc = self._lowest_point()
         cop = acc["cop"] / acc["cop_weight"] if acc["cop_weight"] > 0 else pc
-        normal = float(force[2])
-        friction = math.hypot(force[0], force[1])
-        out = {
-            "t": self.t,
-            "heading_deg": math.degrees(psi - math.pi),
-            "tilt_deg": math.degrees(theta - math.pi / 2),
-            "spin_rate": dphi,
-            "heading_rate": dpsi,
-            "tilt_rate": dtheta,
-            "com_x": com[0],
-            "com_y": com[1],
-            "com_z": com[2],
-            "contact_x": cop[0],
-            "contact_y": cop[1],
-            "speed": float(vcom @ travel),
-            "a": a,
-            "b": b,
-            "normal_force": normal,
-            "friction_x": force[0],
-            "friction_y": force[1],
-            "friction_ratio": friction / normal if normal > 0 else np.nan,
-            "theta": theta,
-            "psi": psi,
-            "phi": phi,
-            "dtheta": dtheta,
-            "dpsi": dpsi,
-            "dphi": dphi,
-            "pc_x": pc[0],
-            "pc_y": pc[1],
-            "da": da,
-            "db": db,
-            "ddb": ddb,
-            "I1": I1,
-            "I2": I2,
-            "I3": I3,
-            "kinetic_energy": kinetic,
-            "potential_energy": -self.mass * float(self.gravity @ com),
-            "contacts": contacts,
-            "tracking_error_mm": 1000.0 * self._tracking_error(),
-            "lift_off": lift,
-            "pivot_torque": pivot,
-            "window_clearance_mm": 1000.0 * acc["clearance"]
-            if math.isfinite(acc["clearance"])
-            else np.nan,
-        }
-        self._reset_accumulators()
-        return {k: float(v) for k, v in out.items()}
-
-    # --- rendering ------------------------------------------------------------------------------
-    def render(self, width: int = 480, height: int = 360, distance: float = 1.1) -> np.ndarray:
-        """RGB image (height × width × 3, uint8) from PyBullet's TinyRenderer, looking at the hub
-        from behind-left with the true vertical (against gravity) up, so the slope shows."""
-        p, cid = self.p, self.cid
-        target = self.hub["pos"]
-        up = -self.gravity / GRAVITY
-        psi = self.hub["euler"][1]
-        travel = -np.array([math.cos(psi), math.sin(psi), 0.0])
-        side = np.cross(up, travel)
-        eye = target - 0.9 * distance * travel + 0.45 * distance * side + 0.35 * distance * up
-        view = p.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist(), physicsClientId=cid)
-        proj = p.computeProjectionMatrixFOV(50, width / height, 0.05, 50, physicsClientId=cid)
-        img = p.getCameraImage(
-            width, height, view, proj, renderer=p.ER_TINY_RENDERER, shadow=0, physicsClientId=cid
+        clearance = acc["clearance"] if math.isfinite(acc["clearance"]) else np.nan
+        row = measured_row(
+            t=self.t,
+            euler=(theta, psi, phi),
+            rates=(dtheta, dpsi, dphi),
+            heading=psi - math.pi,
+            tilt=theta - math.pi / 2,
+            com=com,
+            cop=cop,
+            speed=float(vcom @ travel),
+            shape=(a, b, da, db, ddb),
+            force=force,
+            lowest=pc,
+            inertia=(I1, I2, I3),
+            kinetic_energy=kinetic,
+            potential_energy=-self.mass * float(self.gravity @ com),
+            contacts=contacts,
+            tracking_error_mm=1000.0 * self._tracking_error(),
+            lift_off=lift,
+            pivot_torque=pivot,
+            clearance=clearance,
         )
-        rgba = np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))
-        return rgba[:, :, :3].copy()
+        self._reset_accumulators()
+        return row
 
     def close(self) -> None:
         if not self._closed:
@@ -718,81 +415,3 @@ class DiscreteRing:
             self.close()
         except Exception:
             pass
-
-
-def scenario_shape(scenario: Scenario):
-    """shape(t) -> (b, ḃ, b̈) of the scenario's input at a time or an array of times, for step_to."""
-    from cobra_casadi.scenario import shape_signal
-
-    signal = scenario.signal_vector()
-
-    def shape(t):
-        b, db, ddb = shape_signal(t, signal)
-        return (b, db, ddb) if np.ndim(t) else (float(b[0]), float(db[0]), float(ddb[0]))
-
-    return shape
-
-
-def make_ring(scenario: Scenario, b_range=None):
-    """The discrete ring of the scenario's engine: DiscreteRing (PyBullet) or TwinRing."""
-    if scenario.discrete.engine == "twin":
-        from .twin import TwinRing
-
-        return TwinRing(scenario, b_range)
-    return DiscreteRing(scenario, b_range)
-
-
-def simulate_discrete(scenario: Scenario, progress: bool = True, on_sample=None) -> Trajectory:
-    """Run ``scenario`` on the discrete ring of its engine; outputs on the scenario's output grid.
-
-    ``on_sample(ring)`` (optional, PyBullet only) is called at every output time (e.g. to render
-    frames).  The contact columns of the t = 0 row repeat the first interval's (nothing touches
-    before a step).  ``contact_loss_time`` is the start of the first time span of at least
-    [discrete] lift_off_duration with no element touching the plane (ballistic flight).
-    """
-    if scenario.discrete.engine == "twin":
-        from .twin import simulate_twin
-
-        return simulate_twin(scenario, progress=progress)
-    times = scenario.output_times()
-    shape = scenario_shape(scenario)
-    rows = []
-    wall0 = time.perf_counter()
-    bar = simulated_time_bar(scenario, "discrete", progress)
-    with DiscreteRing(scenario) as ring:
-        for k, t in enumerate(times):
-            ring.step_to(t, shape)
-            rows.append(ring.measure())
-            if on_sample is not None:
-                on_sample(ring)
-            if k:
-                wall = time.perf_counter() - wall0
-                bar.update(float(t - times[k - 1]))
-                bar.set_postfix_str(f"real-time factor {ring.t / wall:.3f}", refresh=False)
-        bar.close()
-        wall = time.perf_counter() - wall0
-        # the clearance, too, is a minimum over the steps of the interval
-        columns = ring_columns(rows, (*INTERVAL_COLUMNS, "window_clearance_mm"))
-        cfg = ring.settings
-        stats = {
-            "engine": "pybullet",
-            "contact": cfg.contact,
-            "window": getattr(ring, "window", None),
-            "critical_velocity": cfg.critical_velocity,
-            "elements": ring.n,
-            "bodies": ring.n_bodies,
-            "time_step_s": ring.dt,
-            "solver_iterations": cfg.iterations,
-            "collision_shape": cfg.collision_shape,
-            "steps": ring._step_count,
-            "wall_time_s": wall,
-            "wall_per_sim_s": wall / max(ring.t, 1e-12),
-            "max_tracking_error_mm": 1000.0 * ring.max_tracking_error,
-            "max_weld_error_mm": 1000.0 * ring.max_weld_error,
-            "links_per_body": ring.settings.body_size,
-            "friction_anchor": ring.settings.friction_anchor,
-        }
-        lift = ring.lift_off_time
-    return Trajectory(
-        scenario=scenario, columns=columns, model="discrete", contact_loss_time=lift, stats=stats
-    )

@@ -23,7 +23,8 @@ from cobra_casadi.output import read_csv
 from cobra_casadi.scenario import GRAVITY, Scenario
 from cobra_casadi.trajectory import CSV_COLUMNS
 from cobra_sim.contact import EXTRA_COLUMNS, ring_start
-from cobra_sim.ring import DiscreteRing, scenario_shape, simulate_discrete
+from cobra_sim.ring import DiscreteRing
+from cobra_sim.run import scenario_shape, simulate_discrete
 
 SLOPE = math.radians(15.0)
 

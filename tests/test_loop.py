@@ -168,7 +168,7 @@ def test_the_twin_is_a_discrete_plant_too(tmp_path):
     # the uncontrolled ring beside it, in the summary and the animation: the twin's own run with
     # b held (the loop restarts CVODES every output, so they agree to its tolerance: measured
     # 6e-4 deg at rtol 1e-5)
-    from cobra_sim.ring import simulate_discrete
+    from cobra_sim.run import simulate_discrete
 
     summary = json.loads((out / "summary.json").read_text())
     held = Scenario.from_toml(toml).with_updates(

@@ -13,7 +13,7 @@ from cobra_casadi.cli import main
 from cobra_casadi.output import read_csv
 from cobra_casadi.simulate import simulate
 from cobra_sim.power import patch_ground_power, twin_ground_power
-from cobra_sim.ring import simulate_discrete
+from cobra_sim.run import simulate_discrete
 
 #: the patch model is compared with the ring's continuum limit, the 'angle' mass model
 ANGLE = {"ring.mass_model": "angle", "discrete.engine": "twin"}

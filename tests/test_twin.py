@@ -19,7 +19,7 @@ from cobra_casadi.simulate import simulate
 from cobra_casadi.trajectory import CSV_COLUMNS
 from cobra_casadi.validation import continuum_scenario
 from cobra_sim.contact import EXTRA_COLUMNS
-from cobra_sim.ring import scenario_shape
+from cobra_sim.run import scenario_shape
 from cobra_sim.twin import SAMPLE_DT, TwinRing, WindowTooSmall, simulate_twin
 
 SLOPE = math.radians(15.0)

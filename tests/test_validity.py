@@ -28,7 +28,7 @@ from cobra_casadi.sweep.store import schema, task
 from cobra_casadi.sweep.validity import classes, classify, write_validity
 from cobra_casadi.trajectory import Trajectory
 from cobra_casadi.validation.metrics import agreement_time, compare, input_effect
-from cobra_sim.ring import simulate_discrete
+from cobra_sim.run import simulate_discrete
 
 PAPER = str(REPO / "scenarios" / "paper_impulse.toml")
 QUIET = dict(progress=False)

@@ -128,7 +128,7 @@ class DiscretePlant:
         self.reset()
 
     def reset(self) -> None:
-        from cobra_sim.ring import make_ring
+        from cobra_sim.run import make_ring
 
         if self.ring is not None:
             self.ring.close()

@@ -126,7 +126,7 @@ def ring_point_metrics(scenario: Scenario, times) -> dict:
 
 
 def _ring_run(scenario: Scenario):
-    from cobra_sim.ring import simulate_discrete
+    from cobra_sim.run import simulate_discrete
 
     return simulate_discrete(scenario, progress=False)
 

@@ -78,7 +78,9 @@ class FrameRecorder:
     def __call__(self, ring):
         k = round(ring.t / GIF_DT)
         if abs(ring.t - k * GIF_DT) < 1e-6 * max(1.0, ring.t):
-            self.frames[round(k * GIF_DT, 6)] = ring.render(self.width, self.height)
+            from cobra_sim.render import render
+
+            self.frames[round(k * GIF_DT, 6)] = render(ring, self.width, self.height)
 
 
 def continuum_scenario(scenario: Scenario, elements: int = CONTINUUM_ELEMENTS) -> Scenario:
@@ -203,7 +205,7 @@ def run_job(job, progress: bool = False):
         return slot, _quiet_cascade(sc), None
     if kind == "patch":
         return slot, simulate(sc, model="patch"), None
-    from cobra_sim.ring import simulate_discrete
+    from cobra_sim.run import simulate_discrete
 
     recorder = FrameRecorder() if kind == "ring_frames" else None
     traj = simulate_discrete(sc, progress=progress, on_sample=recorder)

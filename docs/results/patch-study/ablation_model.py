@@ -23,7 +23,7 @@ from common import CASES, scenario
 
 from cobra_casadi.model import load_model
 from cobra_derivation import codegen, patch
-from cobra_sim.ring import simulate_discrete
+from cobra_sim.run import simulate_discrete
 
 # The package re-exports the function simulate under the module's name.
 simulate_module = importlib.import_module("cobra_casadi.simulate")

@@ -9,7 +9,7 @@ import _snap  # noqa: F401
 import numpy as np
 from cobra_casadi.scenario import Scenario
 from cobra_casadi.simulate import simulate
-from cobra_sim.ring import simulate_discrete
+from cobra_sim.run import simulate_discrete
 
 SC = os.path.join(_snap.SNAP, "scenarios", "paper_impulse.toml")
 DATA = os.path.join(_snap.OUT, "data")
