@@ -87,6 +87,38 @@ def test_every_key_of_the_flat_table_names_its_new_place(old):
     assert f"{table}.{key}" in field_names() or f"{table}.{key}" == "mpc.solver.ipopt"
 
 
+def test_a_record_of_the_flat_table_translates():
+    """translate_flat: a flat [mpc] table of earlier versions (the fitted ring model's record)
+    as nested tables, noise and report windows in [sensor] and [report]; a field and its ring_
+    twin at their models' defaults become one unset field; a twin off its model's default is an
+    error naming both."""
+    from cobra_casadi.control.flat_schema import translate_flat
+
+    flat = {
+        "name": "old",
+        "mpc": {
+            "horizon": 100,
+            "ring_horizon": 60,
+            "w_db": 1e-4,
+            "ring_w_db": 1e-3,
+            "solver": "ipopt",
+            "qp_mode": "robust",
+            "ipopt_options": {"tol": 1e-8},
+            "noise_rate": 0.05,
+            "rms_from_s": 2.0,
+            "b_min_frac": 0.3,
+        },
+    }
+    sc = Scenario.from_dict(translate_flat(flat))
+    assert sc.mpc.horizon is None and sc.mpc.cost.w_db is None
+    assert sc.mpc.solver.name == "ipopt" and sc.mpc.solver.hpipm.mode == "robust"
+    assert sc.mpc.solver.ipopt == {"tol": 1e-8} and sc.mpc.limits.b_min_frac == 0.3
+    assert sc.sensor.noise_rate == 0.05 and sc.report.rms_from_s == 2.0
+    assert translate_flat(sc.to_dict()) == sc.to_dict()  # a nested table passes unchanged
+    with pytest.raises(ValueError, match=r"mpc.ring_w_db = 0.01 is not the ring model's"):
+        translate_flat({"mpc": {"ring_w_db": 1e-2}})
+
+
 def test_integer_settings_are_checked_in_python_too():
     """TOML and --set check the types; MPCSettings itself rejects a non-integer count too
     (2.5 steps would skip 3), and takes numpy's integers."""

@@ -235,7 +235,10 @@ def test_the_shipped_fit_is_what_its_coefficients_give():
     from cobra_casadi.identification import held_out_rms
 
     model = next(m for m in RingPatch.load().models if m.slope_deg == 15.0)
-    scenario = Scenario.from_dict(model.identified_on["scenario"])
+    from cobra_casadi.control.flat_schema import translate_flat
+
+    # (the record holds the flat [mpc] table of its time)
+    scenario = Scenario.from_dict(translate_flat(model.identified_on["scenario"]))
     got = held_out_rms(scenario, model, "randomised")
     stated = model.fit["randomised"]["rms_tilt_heading_deg_spin_rad_s"]
     for key, value in got.items():

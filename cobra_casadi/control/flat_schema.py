@@ -4,6 +4,8 @@ Public entry points
 -------------------
 MOVED   {old key: its new place}, which ``MPCSettings`` (its ``MOVED``) names in the error a
         file with an old key gets.
+translate_flat(scenario)   a scenario table written with the flat [mpc] table (a record of
+        earlier versions) in the nested schema.
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ MOVED = {
     **{k: f"[report] {k}" for k in ("rms_from_s", "settle_band_deg", "reach_tol_deg")},
 }
 # the ring_ twins: one field each now, whose default the prediction model brings
-for _old in (
+_RING_TWINS = (
     "w_terminal",
     "w_db",
     "w_ddb",
@@ -65,9 +67,66 @@ for _old in (
     "rti_trial_damping",
     "rti_spin_step_max",
     "rti_trial_skip",
-):
+)
+for _old in _RING_TWINS:
     MOVED[f"ring_{_old}"] = (
         MOVED[_old] + " (one field for every prediction model; unset, it takes the model's "
         "default: cobra_casadi.control.predictions)"
     )
 MOVED["ring_horizon"] = "[mpc] horizon (one field; unset, it takes the prediction model's)"
+
+
+def _dotted(place: str) -> str:
+    """'[mpc.cost] w_db' -> 'cost.w_db'; '[sensor] noise_rate' -> 'sensor.noise_rate'; 'the
+    table [mpc.solver.ipopt]' -> 'solver.ipopt'."""
+    if place.startswith("the table "):
+        return place.removeprefix("the table ").strip("[]").removeprefix("mpc.")
+    table, key = place.split(" ")[:2]
+    table = table.strip("[]")
+    return key if table == "mpc" else f"{table.removeprefix('mpc.')}.{key}"
+
+
+#: each flat key's dotted new place (MPCSettings' dotted fields; sensor. and report. tables)
+_DOTTED = {old: _dotted(place) for old, place in MOVED.items() if not old.startswith("ring_")}
+_DOTTED.update({"control_dt": "control_dt", "horizon": "horizon", "prediction": "prediction"})
+
+#: the ring_ twins and the field each stood beside
+_TWINS = {f"ring_{k}": k for k in (*_RING_TWINS, "horizon")}
+
+
+def translate_flat(scenario: dict) -> dict:
+    """A scenario table written with the flat [mpc] table (a record of earlier versions, such
+    as the base scenario in generated/ring_patch.json) in the nested schema: each key at its
+    new place, the hub's noise in [sensor], the report windows in [report].  A field and its
+    ring_ twin become one: the field left unset where the cascade model's value and the twin
+    the ring model's default (what the record's defaults were), else an error naming both."""
+    from .predictions import PREDICTION_MODELS
+
+    flat = scenario.get("mpc")
+    # (solver is a key of both schemas: a table in the nested one)
+    if not isinstance(flat, dict) or not any(
+        k in MOVED and not isinstance(v, dict) for k, v in flat.items()
+    ):
+        return scenario
+    out = {k: v for k, v in scenario.items() if k != "mpc"}
+    nested: dict = {}
+    cascade, ring = PREDICTION_MODELS["cascade"], PREDICTION_MODELS["ring"]
+    for key, value in flat.items():
+        twin = _TWINS.get(key)
+        dotted = _DOTTED.get(twin or key, twin or key)
+        if twin is not None or dotted in cascade.defaults:
+            default = (ring if twin is not None else cascade).value(dotted)
+            if value != default:
+                raise ValueError(
+                    f"mpc.{key} = {value!r} is not the {'ring' if twin else 'cascade'} model's "
+                    f"default {default!r}: set [{dotted.rpartition('.')[0] or 'mpc'}] "
+                    f"{dotted.rpartition('.')[2]} for the prediction it was meant for"
+                )
+            continue
+        node = out if dotted.split(".")[0] in ("sensor", "report") else nested
+        *path, leaf = dotted.split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    out["mpc"] = nested
+    return out
