@@ -25,7 +25,7 @@ from cobra_build import MASS_MODELS
 
 from .discrete_settings import DiscreteSettings
 from .model import check_shape, shape_band
-from .settings import dotted_fields, from_table, read_toml, to_table
+from .settings import dotted_fields, from_table, read_toml, set_dotted, to_table
 
 GRAVITY = 9.81  # m/s²
 INPUT_KINDS = ("constant", "impulse", "step")
@@ -217,11 +217,7 @@ class Scenario:
                 raise ValueError(
                     f"unknown scenario field {key!r}; valid fields: {', '.join(field_names())}"
                 )
-            *tables, leaf = key.split(".")
-            node = data
-            for t in tables:
-                node = node.setdefault(t, {})
-            node[leaf] = value
+            set_dotted(data, key, value)
         return Scenario.from_dict(data)
 
     def with_engine(self, engine: str | None) -> "Scenario":

@@ -9,8 +9,9 @@ sub-table (``[mpc.cost]``).  Every settings table of a scenario ([ring], [run], 
 [mpc], ...) goes through it.  ``coerce(value, tp, where)`` is its check of one value;
 ``to_table(obj)`` is the way back (fields left unset are None).
 ``updated(obj, {"cost.w_db": 1e-3})`` is a copy with dotted fields replaced;
-``dotted_fields(cls)`` lists them; ``field_docs(cls)`` reads the docstring under each field;
-``is_settings(tp)`` and ``is_optional(tp)`` tell a sub-table's and an unset-able field's type.
+``dotted_fields(cls)`` lists them, ``set_dotted(table, key, value)`` sets one in a table;
+``field_docs(cls)`` reads the docstring under each field; ``is_settings(tp)`` and
+``is_optional(tp)`` tell a sub-table's and an unset-able field's type.
 """
 
 from __future__ import annotations
@@ -188,12 +189,18 @@ def updated(obj, updates: dict, where: str = ""):
             raise ValueError(
                 f"unknown field {where + key!r}; valid fields: {', '.join(sorted(valid))}"
             )
-        *tables, leaf = key.split(".")
-        node = data
-        for t in tables:
-            node = node.setdefault(t, {})
-        node[leaf] = value
+        set_dotted(data, key, value)
     return from_table(cls, data, where.rstrip(".") or cls.__name__)
+
+
+def set_dotted(table: dict, key: str, value) -> None:
+    """``table``'s entry at the dotted ``key`` (``cost.w_db``) set to ``value``, its
+    sub-tables created where missing."""
+    *tables, leaf = key.split(".")
+    node = table
+    for t in tables:
+        node = node.setdefault(t, {})
+    node[leaf] = value
 
 
 @functools.lru_cache(maxsize=None)

@@ -7,9 +7,12 @@ import numpy as np
 import pytest
 from paper import paper
 
+from cobra_casadi.trajectory import CSV_COLUMNS, EXTRA_COLUMNS
 from cobra_sim.interface import Ring, measured_row
 from cobra_sim.run import make_ring, scenario_shape
 
+#: the row: trajectory.csv's columns and the discrete rings' own
+COLUMNS = [*CSV_COLUMNS, *EXTRA_COLUMNS]
 ENGINES = [pytest.param("pybullet", marks=pytest.mark.pybullet), "twin"]
 
 
@@ -70,46 +73,3 @@ def test_the_row_is_assembled_once():
     assert row["spin_rate"] == row["dphi"] == 6.0 and row["psi"] == 3.2
     airborne = measured_row(**{**base, "force": (0.0, 0.0, 0.0), "clearance": math.nan})
     assert math.isnan(airborne["friction_ratio"]) and math.isnan(airborne["window_clearance_mm"])
-
-
-COLUMNS = [
-    "t",
-    "heading_deg",
-    "tilt_deg",
-    "spin_rate",
-    "heading_rate",
-    "tilt_rate",
-    "com_x",
-    "com_y",
-    "com_z",
-    "contact_x",
-    "contact_y",
-    "speed",
-    "a",
-    "b",
-    "normal_force",
-    "friction_x",
-    "friction_y",
-    "friction_ratio",
-    "theta",
-    "psi",
-    "phi",
-    "dtheta",
-    "dpsi",
-    "dphi",
-    "pc_x",
-    "pc_y",
-    "da",
-    "db",
-    "ddb",
-    "I1",
-    "I2",
-    "I3",
-    "kinetic_energy",
-    "potential_energy",
-    "contacts",
-    "tracking_error_mm",
-    "lift_off",
-    "pivot_torque",
-    "window_clearance_mm",
-]
