@@ -33,3 +33,14 @@ def test_a_documented_python_block_runs(code):
     if 'print(f"heading' in code:  # the steering quickstart: the step reached
         heading = float(re.search(r"heading (-?[\d.]+) deg", out.stdout).group(1))
         assert abs(heading + 10.0) < 1.0, out.stdout
+
+
+def test_the_pages_links_resolve():
+    """Every relative link of the README and the guides names a file of the repository."""
+    missing = []
+    for page in PAGES:
+        folder = (REPO / page).parent
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", (REPO / page).read_text()):
+            if "://" not in target and not (folder / target).exists():
+                missing.append(f"{page}: {target}")
+    assert not missing, missing

@@ -1,6 +1,6 @@
 """The controller's settings ([mpc] and its sub-tables): infeasible and mistyped values
 rejected, the old flat keys pointed to their new place, the prediction models' defaults, the
-generated reference page and the README's example."""
+generated reference page and the control guide's example."""
 
 import dataclasses
 import typing
@@ -230,12 +230,13 @@ def test_settings_checked_against_the_scenario(scenario):
         HeadingOCP(scenario, MPCSettings().updated({"limits.b_min_frac": 0.005}))
 
 
-def test_readme_mpc_table_is_valid():
-    """The [mpc] example in the README parses, and its commented values are what it sets."""
+def test_the_guide_s_mpc_table_is_valid():
+    """The [mpc] example in docs/guide/control.md parses, and its commented values are what it
+    sets."""
     import re
     import tomllib
 
-    text = (REPO / "README.md").read_text()
+    text = (REPO / "docs/guide/control.md").read_text()
     block = re.search(r"```toml\n(\[mpc\]\n.*?)```", text, re.S).group(1)
     table = tomllib.loads(block)["mpc"]
     sc = Scenario.from_dict({"name": "readme", "mpc": table})
