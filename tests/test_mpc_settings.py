@@ -242,3 +242,13 @@ def test_the_guide_s_mpc_table_is_valid():
     sc = Scenario.from_dict({"name": "readme", "mpc": table})
     assert sc.mpc.prediction == "patch" and sc.mpc.cost.w_db == 1e-3
     assert sc.mpc.limits.ddb_max == MPCSettings().limits.ddb_max  # states the default
+
+
+def test_cobra_settings_prints_the_page(capsys):
+    """``cobra settings`` prints what --write writes (and lists among the subcommands)."""
+    from cobra_casadi.cli import build_parser, main
+    from cobra_casadi.reference_page import settings_page
+
+    assert main(["settings"]) == 0
+    assert capsys.readouterr().out == settings_page()
+    assert "settings" in build_parser().format_help()
