@@ -4,7 +4,8 @@ settings     MPCSettings (the [mpc] tables) and every tuning constant, with its 
 predictions  the prediction models (cascade, ring, patch) and the defaults each brings.
 flat_schema  MOVED: where each key of the old flat [mpc] table went.
 model        the controller's state z, input u and the prediction model's pieces.
-ocp          HeadingOCP: dynamics, constraints, cost, variable layout, the NLP.
+ocp          HeadingOCP: the problem (dynamics, constraints, cost, bounds).
+transcription  MultipleShooting: its layout, parameters, NLP and initial guess.
 safety       SafetyFilter: the input actually applied (b band, |ḃ|, N, friction over the interval).
 compile      compile_function: compiled solver functions, cached by hash.
 solvers      the Solver protocol, SolveResult/SolverStatus, RTISolver, NLPSolver, make_solver.
