@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import typing
 
-from .settings import field_docs, is_optional, is_settings
+from .settings import field_docs, is_optional, is_settings, sub_tables
 
 PAGE = "docs/reference/settings.md"
 
@@ -35,15 +35,6 @@ def _default(f) -> str:
         value = f.default_factory()
         return "`{}`" if value == {} else ""
     return ""
-
-
-def _tables(cls, name: str):
-    """(table name, class) of ``cls`` and its sub-tables, depth first."""
-    yield name, cls
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        if f.init and is_settings(hints[f.name]):
-            yield from _tables(hints[f.name], f"{name}.{f.name}")
 
 
 def _table_lines(name: str, cls) -> list[str]:
@@ -75,7 +66,7 @@ def settings_page() -> str:
         "key of the flat `[mpc]` table of earlier versions is an error that names its new place.",
         "",
     ]
-    for name, cls in _tables(MPCSettings, "mpc"):
+    for name, cls in sub_tables(MPCSettings, "mpc"):
         lines += _table_lines(name, cls)
     lines += [
         "## The prediction models' defaults",

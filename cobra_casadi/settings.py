@@ -9,7 +9,8 @@ sub-table (``[mpc.cost]``).  Every settings table of a scenario ([ring], [run], 
 [mpc], ...) goes through it.  ``coerce(value, tp, where)`` is its check of one value;
 ``to_table(obj)`` is the way back (fields left unset are None).
 ``updated(obj, {"cost.w_db": 1e-3})`` is a copy with dotted fields replaced;
-``dotted_fields(cls)`` lists them, ``set_dotted(table, key, value)`` sets one in a table;
+``dotted_fields(cls)`` lists them, ``sub_tables(cls, name)`` the tables,
+``set_dotted(table, key, value)`` sets one in a table;
 ``field_docs(cls)`` reads the docstring under each field; ``is_settings(tp)`` and
 ``is_optional(tp)`` tell a sub-table's and an unset-able field's type.
 """
@@ -175,6 +176,16 @@ def dotted_fields(cls, prefix: str = "") -> list[str]:
         else:
             names.append(f"{prefix}{f.name}")
     return names
+
+
+def sub_tables(cls, name: str):
+    """(dotted table name, class) of the settings dataclass ``cls`` (named ``name``) and of each
+    of its sub-tables, depth first: ("mpc", MPCSettings), ("mpc.model", ModelSettings), ..."""
+    yield name, cls
+    hints, _ = _schema(cls)
+    for f in dataclasses.fields(cls):
+        if f.init and is_settings(hints[f.name]):
+            yield from sub_tables(hints[f.name], f"{name}.{f.name}")
 
 
 def updated(obj, updates: dict, where: str = ""):

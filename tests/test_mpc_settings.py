@@ -3,7 +3,6 @@ rejected, the old flat keys pointed to their new place, the prediction models' d
 generated reference page and the control guide's example."""
 
 import dataclasses
-import typing
 
 import numpy as np
 import pytest
@@ -13,7 +12,7 @@ from cobra_casadi.control import HeadingOCP, MPCSettings
 from cobra_casadi.control.predictions import DEFAULTED_FIELDS, PREDICTION_MODELS
 from cobra_casadi.control.settings import MOVED
 from cobra_casadi.scenario import Report, Scenario, Sensor, field_names
-from cobra_casadi.settings import dotted_fields, field_docs, is_settings
+from cobra_casadi.settings import dotted_fields, field_docs, sub_tables
 
 
 @pytest.mark.parametrize(
@@ -200,14 +199,7 @@ def test_every_settings_field_has_a_docstring():
     """Each field of [mpc] and its sub-tables, [sensor] and [report] has the docstring under
     it that the reference page shows."""
 
-    def tables(cls):
-        yield cls
-        hints = typing.get_type_hints(cls)
-        for f in dataclasses.fields(cls):
-            if is_settings(hints[f.name]):
-                yield from tables(hints[f.name])
-
-    for cls in (*tables(MPCSettings), Sensor, Report):
+    for cls in (*(c for _, c in sub_tables(MPCSettings, "mpc")), Sensor, Report):
         docs = field_docs(cls)
         missing = [f.name for f in dataclasses.fields(cls) if f.init and not docs.get(f.name)]
         assert not missing, (cls.__name__, missing)

@@ -2,27 +2,37 @@
 
 Public entry points
 -------------------
-MOVED   {old key: its new place}, which ``MPCSettings`` (its ``MOVED``) names in the error a
-        file with an old key gets.
+NEW_PLACE   {old key: its dotted new place}, and MOVED, the same as the error a file with an old
+        key gets names it (``MPCSettings.MOVED``).
 translate_flat(scenario)   a scenario table written with the flat [mpc] table (a record of
         earlier versions) in the nested schema.
 """
 
 from __future__ import annotations
 
-#: where each key of the flat [mpc] table (before the nested schema) went
-MOVED = {
-    **{k: f"[mpc.model] {k}" for k in ("mass_model", "posture", "posture_fit_tol", "rk_steps")},
-    "patch_file": "[mpc.model] identified_file",
-    "patch_refresh": "[mpc.model] couple_refresh",
-    "patch_prepare_iterations": "[mpc.solver.rti] prepare_iterations",
+from ..settings import set_dotted
+
+#: each key of the flat [mpc] table (before the nested schema): its dotted new place
+#: (MPCSettings' dotted fields, or the scenario's sensor. and report. tables)
+NEW_PLACE = {
+    **{k: f"model.{k}" for k in ("mass_model", "posture", "posture_fit_tol", "rk_steps")},
+    "patch_file": "model.identified_file",
+    "patch_refresh": "model.couple_refresh",
+    "patch_prepare_iterations": "solver.rti.prepare_iterations",
     **{
-        k: f"[mpc.cost] {k}"
-        for k in ("w_heading", "w_terminal", "w_db", "w_ddb", "w_tilt_rate", "track_from_s")
+        f"{k}": f"cost.{k}"
+        for k in (
+            "w_heading",
+            "w_terminal",
+            "w_db",
+            "w_ddb",
+            "w_tilt_rate",
+            "track_from_s",
+            "ref_window_deg",
+        )
     },
-    "ref_window_deg": "[mpc.cost] ref_window_deg",
     **{
-        k: f"[mpc.limits] {k}"
+        k: f"limits.{k}"
         for k in (
             "b_min_frac",
             "b_max_frac",
@@ -38,25 +48,22 @@ MOVED = {
             "force_checks",
         )
     },
-    "solver": "[mpc.solver] name",
-    **{k: f"[mpc.solver] {k}" for k in ("max_iter", "time_limit_s", "compile", "cache_dir")},
-    "ipopt_options": "the table [mpc.solver.ipopt]",
-    "qp_iter_max": "[mpc.solver.hpipm] iter_max",
-    "qp_mode": "[mpc.solver.hpipm] mode",
-    "qp_tol": "[mpc.solver.hpipm] tol",
-    "sqp_iterations": "[mpc.solver.rti] iterations",
+    "solver": "solver.name",
+    **{k: f"solver.{k}" for k in ("max_iter", "time_limit_s", "compile", "cache_dir")},
+    "ipopt_options": "solver.ipopt",
+    "qp_iter_max": "solver.hpipm.iter_max",
+    "qp_mode": "solver.hpipm.mode",
+    "qp_tol": "solver.hpipm.tol",
+    "sqp_iterations": "solver.rti.iterations",
     **{
-        f"rti_{k}": f"[mpc.solver.rti] {k}"
+        f"rti_{k}": f"solver.rti.{k}"
         for k in ("damping", "state_damping", "trial_damping", "spin_step_max", "trial_skip")
     },
-    **{k: f"[mpc.estimation] {k}" for k in ("disturbance_tau_s", "slope_tau_s", "slope_start")},
-    **{
-        k: f"[sensor] {k}"
-        for k in ("noise_pose_deg", "noise_rate", "noise_slope_deg", "noise_seed")
-    },
-    **{k: f"[report] {k}" for k in ("rms_from_s", "settle_band_deg", "reach_tol_deg")},
+    **{k: f"estimation.{k}" for k in ("disturbance_tau_s", "slope_tau_s", "slope_start")},
+    **{k: f"sensor.{k}" for k in ("noise_pose_deg", "noise_rate", "noise_slope_deg", "noise_seed")},
+    **{k: f"report.{k}" for k in ("rms_from_s", "settle_band_deg", "reach_tol_deg")},
 }
-# the ring_ twins: one field each now, whose default the prediction model brings
+#: the ring_ twins: one field each now, whose default the prediction model brings
 _RING_TWINS = (
     "w_terminal",
     "w_db",
@@ -68,30 +75,28 @@ _RING_TWINS = (
     "rti_spin_step_max",
     "rti_trial_skip",
 )
+#: the ring_ twins and the field each stood beside
+_TWINS = {f"ring_{k}": k for k in (*_RING_TWINS, "horizon")}
+
+
+def _place(dotted: str) -> str:
+    """A dotted new place as the error names it: 'cost.w_db' -> '[mpc.cost] w_db',
+    'sensor.noise_rate' -> '[sensor] noise_rate', 'solver.ipopt' -> 'the table
+    [mpc.solver.ipopt]'."""
+    if dotted == "solver.ipopt":
+        return "the table [mpc.solver.ipopt]"
+    table, _, key = dotted.rpartition(".")
+    return f"[{table}] {key}" if table in ("sensor", "report") else f"[mpc.{table}] {key}"
+
+
+#: where each key of the flat [mpc] table went, as the error a file with it gets names it
+MOVED = {old: _place(dotted) for old, dotted in NEW_PLACE.items()}
 for _old in _RING_TWINS:
     MOVED[f"ring_{_old}"] = (
         MOVED[_old] + " (one field for every prediction model; unset, it takes the model's "
         "default: cobra_casadi.control.predictions)"
     )
 MOVED["ring_horizon"] = "[mpc] horizon (one field; unset, it takes the prediction model's)"
-
-
-def _dotted(place: str) -> str:
-    """'[mpc.cost] w_db' -> 'cost.w_db'; '[sensor] noise_rate' -> 'sensor.noise_rate'; 'the
-    table [mpc.solver.ipopt]' -> 'solver.ipopt'."""
-    if place.startswith("the table "):
-        return place.removeprefix("the table ").strip("[]").removeprefix("mpc.")
-    table, key = place.split(" ")[:2]
-    table = table.strip("[]")
-    return key if table == "mpc" else f"{table.removeprefix('mpc.')}.{key}"
-
-
-#: each flat key's dotted new place (MPCSettings' dotted fields; sensor. and report. tables)
-_DOTTED = {old: _dotted(place) for old, place in MOVED.items() if not old.startswith("ring_")}
-_DOTTED.update({"control_dt": "control_dt", "horizon": "horizon", "prediction": "prediction"})
-
-#: the ring_ twins and the field each stood beside
-_TWINS = {f"ring_{k}": k for k in (*_RING_TWINS, "horizon")}
 
 
 def translate_flat(scenario: dict) -> dict:
@@ -113,7 +118,7 @@ def translate_flat(scenario: dict) -> dict:
     cascade, ring = PREDICTION_MODELS["cascade"], PREDICTION_MODELS["ring"]
     for key, value in flat.items():
         twin = _TWINS.get(key)
-        dotted = _DOTTED.get(twin or key, twin or key)
+        dotted = NEW_PLACE.get(twin or key, twin or key)
         if twin is not None or dotted in cascade.defaults:
             default = (ring if twin is not None else cascade).value(dotted)
             if value != default:
@@ -123,10 +128,6 @@ def translate_flat(scenario: dict) -> dict:
                     f"{dotted.rpartition('.')[2]} for the prediction it was meant for"
                 )
             continue
-        node = out if dotted.split(".")[0] in ("sensor", "report") else nested
-        *path, leaf = dotted.split(".")
-        for part in path:
-            node = node.setdefault(part, {})
-        node[leaf] = value
+        set_dotted(out if dotted.split(".")[0] in ("sensor", "report") else nested, dotted, value)
     out["mpc"] = nested
     return out

@@ -247,8 +247,15 @@ def run_closed_loop(
     columns = _join(pieces)
     steps = {k: np.array(v) for k, v in steps.items()}
     steps["disturbance"] = steps["disturbance"].reshape(-1, ND)
-    result = MPCResult(scenario, ref, plant, ocp.settings, columns, steps)
-    result.slope_start = settings.estimation.slope_start
+    result = MPCResult(
+        scenario,
+        ref,
+        plant,
+        ocp.settings,
+        columns,
+        steps,
+        slope_start=settings.estimation.slope_start,
+    )
     result.summary = summarize(result, ocp, controller)
     result.summary["plant_failure"] = plant_failure
     if plant == "discrete":
