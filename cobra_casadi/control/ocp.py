@@ -69,24 +69,48 @@ class HeadingOCP(MultipleShooting):
         model = load_model()
         self.tumbling = model.sx("tumbling_rhs")
         self.contact = model.sx("contact_force")
+        self._z, self._u = ca.SX.sym("z", NZ), ca.SX.sym("u", NU)
+        self._build_posture(model)
+        self._build_prediction(model, patch)
+        self._build_steps()
+        self._build_path()
+        self._build_cost()
+        self._build_bounds()
+        self._layout()
+        self.safety = SafetyFilter(self)
+
+    def _build_posture(self, model):
+        """self.posture(b, ḃ) -> y: the generated posture, or its Chebyshev fit over the band."""
+        s, (mass, perimeter, _, _) = self.settings, self.params
         if s.model.posture == "fit":
             lo, hi = self.band
             pad = POSTURE_FIT_PAD * (hi - lo)
             self.fit = PostureFit(
-                self.mass_model, mass, perimeter, lo - pad, hi + pad, s.model.posture_fit_tol
+                self.mass_model,
+                mass,
+                perimeter,
+                lo - pad,
+                hi + pad,
+                s.model.posture_fit_tol,
             )
-            post = self.fit.y
-        else:
-            self.fit = None
-            post_f = model.sx(f"posture_{self.mass_model}")
+            self.posture = self.fit.y
+            return
+        self.fit = None
+        post_f = model.sx(f"posture_{self.mass_model}")
 
-            def post(b, db):
-                _, _, inertia, rate = post_f(b, db, mass, perimeter)
-                return ca.vertcat(inertia, rate, b, db)
+        def post(b, db):
+            _, _, inertia, rate = post_f(b, db, mass, perimeter)
+            return ca.vertcat(inertia, rate, b, db)
 
-        z, u = ca.SX.sym("z", NZ), ca.SX.sym("u", NU)
-        y = post(z[5], z[6])
         self.posture = post
+
+    def _build_prediction(self, model, patch):
+        """The prediction model's right-hand sides (rhs_cascade, rhs, the estimator's rhs_d),
+        its contact force and outputs; the patch model's stage couple l and the ring model's
+        fitted patch term."""
+        s, z, u = self.settings, self._z, self._u
+        mass, perimeter, gravity, slope = self.params
+        self._y = self.posture(z[5], z[6])
         self.patch = None
         if self.prediction == "ring":
             from .patch import RingPatch
@@ -97,66 +121,42 @@ class HeadingOCP(MultipleShooting):
         # the patch model's couple enters as stage parameters l (cobra_casadi.control.couple):
         # c0 + J ξ, linearised along the plan by the controller before each solve
         self.nl = NL if self.prediction == "patch" else 0
-        l = ca.SX.sym("l", self.nl)
-        extra, extra_names = ([l], ["l"]) if self.nl else ([], [])
+        self._l = ca.SX.sym("l", self.nl)
+        self._extra, self._extra_names = ([self._l], ["l"]) if self.nl else ([], [])
         self.couple = None
         if self.nl:
-            self.couple = PatchCouple(self.mass_model, scenario.discrete.vector)
-            torus, torus_force = model.sx("torus_rhs"), model.sx("torus_contact_force")
-            sphere = scenario.discrete.sphere_radius
-
-        def contact_at(zz, yy, params):
-            """The contact force [Fx, Fy, N] (N) at zz under b̈ = u[0] on [m, P, g, α] (with
-            "patch": on the stage couple l)."""
-            if self.nl:
-                return torus_force(full_x(zz), yy, u[0], affine_couple(l, zz, u), params, sphere)
-            return self.contact(full_x(zz), yy, u[0], params)
-
-        def cascade_zdot(params):
-            """ż of the cascade model on [m, P, g, α] (with "patch": of the torus with the stage's
-            couple): the generated tumbling right-hand side and the shape's double integrator."""
-            if self.nl:
-                xdot = torus(full_x(z), y, u[0], affine_couple(l, z, u), params, sphere)
-            else:
-                xdot = self.tumbling(full_x(z), y, params)
-            return ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
-
-        def model_zdot(zdot_cascade, params=None):
-            """The prediction model's ż: the cascade model's plus the patch term (ring) at the
-            slope of ``params`` (default the scenario's)."""
-            if self.patch is None:
-                return zdot_cascade
-            return zdot_cascade + self.patch.correction(self, z, u, params)
-
-        zdot = cascade_zdot(self.params)
+            self.couple = PatchCouple(self.mass_model, self.scenario.discrete.vector)
+            self._torus = model.sx("torus_rhs")
+            self._torus_force = model.sx("torus_contact_force")
+        extra, names = self._extra, self._extra_names
+        zdot = self._cascade_zdot(self.params)
         self.rhs_cascade = ca.Function(
-            "rhs_cascade", [z, u, *extra], [zdot], ["z", "u", *extra_names], ["zdot"]
+            "rhs_cascade", [z, u, *extra], [zdot], ["z", "u", *names], ["zdot"]
         )
-        zdot = model_zdot(zdot)
-        self.rhs = ca.Function("rhs", [z, u, *extra], [zdot], ["z", "u", *extra_names], ["zdot"])
+        zdot = self._model_zdot(zdot)
+        self.rhs = ca.Function("rhs", [z, u, *extra], [zdot], ["z", "u", *names], ["zdot"])
         # the estimator's d (cobra_casadi.control.estimator), parameters held constant over the
         # horizon: the model's errors in (θ̈, ψ̈, φ̈) (rad/s², zero unless
         # settings.estimation.disturbance_tau_s > 0) and in its slope (rad: with the slope read
         # before the run or estimated, the model's slope is the scenario's plus d[3])
-        d = ca.SX.sym("d", ND)
+        self._d = d = ca.SX.sym("d", ND)
         self.slope_in_d = s.estimation.slope_start == "measured" or s.estimation.slope_tau_s > 0
-        params_d = self.params
+        self._params_d = self.params
         zdot_d = zdot
         if self.slope_in_d:
-            params_d = ca.vertcat(mass, perimeter, gravity, slope + d[3])
-            zdot_d = model_zdot(cascade_zdot(params_d), params_d)
-        rhs_d = ca.Function(
+            self._params_d = ca.vertcat(mass, perimeter, gravity, slope + d[3])
+            zdot_d = self._model_zdot(self._cascade_zdot(self._params_d), self._params_d)
+        self._rhs_d = ca.Function(
             "rhs_d",
             [z, u, d, *extra],
             [zdot_d + ca.vertcat(0, 0, d[:3], 0, 0)],
-            ["z", "u", "d", *extra_names],
+            ["z", "u", "d", *names],
             ["zdot"],
         )
-        ddb, slack = u[0], u[1]
-        force = contact_at(z, y, self.params)
+        self._force = force = self._contact_at(z, self._y, self.params)
         # [Fx, Fy, N] on the scenario's slope: what the safety filter checks
         self.contact_force = ca.Function(
-            "contact_force", [z, u, *extra], [force], ["z", "u", *extra_names], ["force"]
+            "contact_force", [z, u, *extra], [force], ["z", "u", *names], ["force"]
         )
         # outputs: heading (rad), tilt (rad), N (N), |F_t|² (N²), on the scenario's slope
         self.outputs = ca.Function(
@@ -164,12 +164,50 @@ class HeadingOCP(MultipleShooting):
             [z, u, *extra],
             [
                 ca.vertcat(
-                    z[1] - math.pi, z[0] - math.pi / 2, force[2], force[0] ** 2 + force[1] ** 2
+                    z[1] - math.pi,
+                    z[0] - math.pi / 2,
+                    force[2],
+                    force[0] ** 2 + force[1] ** 2,
                 )
             ],
-            ["z", "u", *extra_names],
+            ["z", "u", *names],
             ["out"],
         )
+
+    def _contact_at(self, zz, yy, params):
+        """The contact force [Fx, Fy, N] (N) at zz under b̈ = u[0] on [m, P, g, α] (with
+        "patch": on the stage couple l)."""
+        u = self._u
+        if self.nl:
+            sphere = self.scenario.discrete.sphere_radius
+            return self._torus_force(
+                full_x(zz), yy, u[0], affine_couple(self._l, zz, u), params, sphere
+            )
+        return self.contact(full_x(zz), yy, u[0], params)
+
+    def _cascade_zdot(self, params):
+        """ż of the cascade model on [m, P, g, α] (with "patch": of the torus with the stage's
+        couple): the generated tumbling right-hand side and the shape's double integrator."""
+        z, u, y = self._z, self._u, self._y
+        if self.nl:
+            sphere = self.scenario.discrete.sphere_radius
+            xdot = self._torus(full_x(z), y, u[0], affine_couple(self._l, z, u), params, sphere)
+        else:
+            xdot = self.tumbling(full_x(z), y, params)
+        return ca.vertcat(xdot[list(X_OF_Z)], z[6], u[0])
+
+    def _model_zdot(self, zdot_cascade, params=None):
+        """The prediction model's ż: the cascade model's plus the patch term (ring) at the
+        slope of ``params`` (default the scenario's)."""
+        if self.patch is None:
+            return zdot_cascade
+        return zdot_cascade + self.patch.correction(self, self._z, self._u, params)
+
+    def _build_steps(self):
+        """step and step_d: RK4 over one control interval (without and with d); the OCP's
+        steps and the RK stages its path rows check."""
+        s, z, u, d = self.settings, self._z, self._u, self._d
+        extra, names = self._extra, self._extra_names
         h = self.dt / s.model.rk_steps
 
         def interval(rhs):
@@ -181,15 +219,24 @@ class HeadingOCP(MultipleShooting):
             return zj, starts
 
         zk, inner_k = interval(lambda zz, uu: self.rhs(zz, uu, *extra))
-        zd, inner_d = interval(lambda zz, uu: rhs_d(zz, uu, d, *extra))
-        self.step = ca.Function("step", [z, u, *extra], [zk], ["z", "u", *extra_names], ["z_next"])
+        zd, inner_d = interval(lambda zz, uu: self._rhs_d(zz, uu, d, *extra))
+        self.step = ca.Function("step", [z, u, *extra], [zk], ["z", "u", *names], ["z_next"])
         self.step_d = ca.Function(
-            "step_d", [z, u, d, *extra], [zd], ["z", "u", "d", *extra_names], ["z_next"]
+            "step_d", [z, u, d, *extra], [zd], ["z", "u", "d", *names], ["z_next"]
         )
         # without d (no estimator, the slope not read) the OCP's steps are the plain ones (d an
         # unused input): the same expression graph, so the same rounding, as before d existed
-        self.observed = observed = s.estimation.disturbance_tau_s > 0 or self.slope_in_d
-        z_next, inner = (zd, inner_d) if observed else (zk, inner_k)
+        self.observed = s.estimation.disturbance_tau_s > 0 or self.slope_in_d
+        self._z_next, self._inner = (zd, inner_d) if self.observed else (zk, inner_k)
+
+    def _build_path(self):
+        """The path rows h(z, u) + slack ≥ 0 (path, and step_path with the step)."""
+        s, z, u, d, y = self.settings, self._z, self._u, self._d, self._y
+        extra, names = self._extra, self._extra_names
+        mass, _, gravity, slope = self.params
+        ddb, slack = u[0], u[1]
+        force, params_d, inner = self._force, self._params_d, self._inner
+        z_next, observed, post = self._z_next, self.observed, self.posture
         # path constraints h(z, u) + slack ≥ 0, scaled to O(1).  The slack (≥ 0, an extra input
         # per stage, penalised by w_slack·s + w_slack·s²) keeps every QP feasible; it is 0 unless
         # the constraints cannot all hold.  Rows:
@@ -213,15 +260,16 @@ class HeadingOCP(MultipleShooting):
         every = s.model.rk_steps // s.limits.path_checks
         # the path rows on the model's slope (the read or estimated one when it is in d)
         if self.slope_in_d:
-            force = contact_at(z, y, params_d)
+            force = self._contact_at(z, y, params_d)
         normal = [force[2]] + [
-            contact_at(zj, post(zj[5], zj[6]), params_d)[2] for zj in inner[every::every]
+            self._contact_at(zj, post(zj[5], zj[6]), params_d)[2] for zj in inner[every::every]
         ]
         b_lo, b_hi = self.band
         b, db = z[5], z[6]
         b_end, db_end = b + db * self.dt + 0.5 * ddb * self.dt**2, db + ddb * self.dt
         shape = ca.vertcat(
-            b + db * self.dt / 2, b_end + db_end * ca.fabs(db_end) / (2 * s.limits.ddb_max)
+            b + db * self.dt / 2,
+            b_end + db_end * ca.fabs(db_end) / (2 * s.limits.ddb_max),
         )
         width = b_hi - b_lo
         rows = (
@@ -236,16 +284,20 @@ class HeadingOCP(MultipleShooting):
             + slack
         )
         rows_0 = ca.substitute(rows, d, ca.DM.zeros(ND)) if observed else rows
-        self.path = ca.Function("path", [z, u, *extra], [rows_0], ["z", "u", *extra_names], ["h"])
+        self.path = ca.Function("path", [z, u, *extra], [rows_0], ["z", "u", *names], ["h"])
         # one Function for both, so that the RK stages are built once in the QP data and the NLP
         self.step_path = ca.Function(
             "step_path",
             [z, u, d, *extra],
             [z_next, rows],
-            ["z", "u", "d", *extra_names],
+            ["z", "u", "d", *names],
             ["z_next", "h"],
         )
         self.n_path = rows.shape[0]
+
+    def _build_cost(self):
+        """The least-squares stage residual and the terminal residual."""
+        s, z, u = self.settings, self._z, self._u
         # least-squares residual of one stage: r(z, u, ref, c)ᵀ r is the stage cost, c (0 or 1)
         # says whether the node's heading error counts (settings.cost.track_from_s; with it at 0
         # every node counts and c is unused: the expression graph, so the rounding, of before it)
@@ -275,23 +327,42 @@ class HeadingOCP(MultipleShooting):
             ["z", "ref", "count"],
             ["r"],
         )
+
+    def _build_bounds(self):
+        """The state and input boxes z_lb, z_ub, u_lb, u_ub."""
+        s = self.settings
+        b_lo, b_hi = self.band
         # a hard tilt box well beyond the soft bound keeps iterates away from the Euler
         # singularity of the ring lying flat (θ = 0, π)
         hard = math.radians(min(HARD_TILT_MAX_DEG, s.limits.tilt_max_deg + HARD_TILT_MARGIN_DEG))
         # and boxes on the tilt and heading rates far beyond anything the ring does (|θ̇| stays
         # below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured) keep linearised plans sane
         self.z_lb = np.array(
-            [math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -SPIN_BOX, b_lo, -s.limits.db_max]
+            [
+                math.pi / 2 - hard,
+                -np.inf,
+                -RATE_BOX,
+                -RATE_BOX,
+                -SPIN_BOX,
+                b_lo,
+                -s.limits.db_max,
+            ]
         )
         self.z_ub = np.array(
-            [math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, SPIN_BOX, b_hi, s.limits.db_max]
+            [
+                math.pi / 2 + hard,
+                np.inf,
+                RATE_BOX,
+                RATE_BOX,
+                SPIN_BOX,
+                b_hi,
+                s.limits.db_max,
+            ]
         )
         self.u_lb, self.u_ub = (
             np.array([-s.limits.ddb_max, 0.0]),
             np.array([s.limits.ddb_max, np.inf]),
         )
-        self._layout()
-        self.safety = SafetyFilter(self)
 
     def stage_couples_of(self, Z, U, disturbance=None, stages=None) -> np.ndarray:
         """The stage couples (len(stages) × NL; all N stages by default) of the plan Z (N + 1
