@@ -10,7 +10,8 @@
 4. A whole `cobra simulate` process on the paper scenario, figures included.
 5. The patch model's 4 s paper run (`simulate(..., model="patch")`) beside the cascade model's and
    the twin's (the ring it predicts), at the scenario's rtol 1e-8 and at 1e-6 (the patch model's
-   heading at 4 s moves by < 1e-4 deg between them, docs/model.md); goal: at most 3x the cascade.
+   heading at 4 s moves by < 1e-4 deg between them, docs/guide/model.md); goal: at most 3x the
+   cascade.
    Beside it, CVODES' share and right-hand-side count, and the floor: the same torus and
    integrator with the couple left at zero.
 """
@@ -68,12 +69,12 @@ def _median_time(fn, repeat=7, number=1):
 
 
 def bench_derive():
-    from cobra_derivation import codegen
+    from cobra_derivation import emit
 
     with tempfile.TemporaryDirectory() as d:
-        manifest = codegen.write_sources(Path(d))
+        manifest = emit.write_sources(Path(d))
         t0 = time.perf_counter()
-        codegen.compile_libraries(Path(d), manifest)
+        emit.compile_libraries(Path(d), manifest)
         compile_s = time.perf_counter() - t0
     tm = manifest["_timing"]
     total = tm["derive_s"] + tm["codegen_s"] + compile_s

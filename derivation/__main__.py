@@ -58,7 +58,7 @@ def main(argv=None) -> int:
             return 0
         print(f"derive: {args.out} is up to date (source hash {source_hash()[:12]})")
         return 0
-    from .codegen import generate  # imports SymPy and CasADi only when there is work to do
+    from .emit import generate  # imports SymPy and CasADi only when there is work to do
 
     t0 = time.perf_counter()
     manifest = generate(args.out, compile_c=not args.no_compile)

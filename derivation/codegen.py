@@ -1,15 +1,12 @@
-"""SymPy expressions -> named CasADi SX Functions -> C code, shared library and manifest.
+"""SymPy expressions -> the named CasADi SX Functions of every model, with their docstrings.
 
 Public entry points
 -------------------
-build_functions()   every model Function (casadi.Function, SX) with its docstring.
-generate(out_dir)   write generated/: C sources and headers (three libraries, see
-                    cobra_build.library_of), serialized SX functions, manifest.json; compile the
-                    shared libraries.  Atomic and locked.
-write_sources(out_dir)   the same without compiling.
-sx_of(exprs, symbols, values)   SymPy expressions evaluated as CasADi SX.
-source_hash()       (cobra_build's) hash of the derivation sources and settings, which the
-                    manifest records.
+build_functions()   every model Function (casadi.Function, SX) with its docstring: the posture
+                    subsystem, the tumbling and cascade models, the torus and patch models
+                    (cobra_derivation.torus_functions), the discrete ring's contact law and twin
+                    (cobra_derivation.discrete).  cobra_derivation.emit writes them to generated/.
+sx_of(exprs, symbols, values)   SymPy expressions evaluated as CasADi SX (cobra_derivation.sx).
 
 Canonical parameter vector of every Function that needs one:
 ``params = [mass (kg), perimeter (m), gravity (m/s²), slope (rad)]``.
@@ -17,32 +14,16 @@ Canonical parameter vector of every Function that needs one:
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-import shutil
-import tempfile
-import time
-from pathlib import Path
-
 import casadi as ca
 import numpy as np
 import sympy as sp
 
-from cobra_build import (
-    LIBRARY_STEMS,
-    MASS_MODELS,
-    SETTINGS,
-    BuildLock,
-    compile_libraries,
-    library_name,
-    library_of,
-    package_version,
-    source_hash,
-)
+from cobra_build import MASS_MODELS, SETTINGS
 
 from . import discrete, patch, posture, signal, tumbling
-from .sx import sx_of
+from .sx import PARAMS_DOC, POSTURE_Y_DOC, STATE_DOC, sx_of
+from .sx import named_function as _fn
+from .torus_functions import patch_model_functions, torus_functions
 
 NEWTON_STEPS = SETTINGS["newton_steps"]
 PARAM_NAMES = ("mass", "perimeter", "gravity", "slope")
@@ -74,29 +55,6 @@ OUTPUT_COLUMNS = (
     "kinetic_energy",
     "potential_energy",
 )
-
-
-def _fn(name, inputs, outputs, doc):
-    """A named Function from [(name, SX, doc)] lists; the docstring lists order and units."""
-    # Common subexpressions are merged jointly across outputs: SX does not do it by itself,
-    # and the composites repeat the perimeter's AGM several times.
-    outs = ca.cse([v for _, v, _ in outputs])
-    f = ca.Function(
-        name, [v for _, v, _ in inputs], outs, [n for n, _, _ in inputs], [n for n, _, _ in outputs]
-    )
-    lines = [doc.strip(), "", "Inputs:"]
-    lines += [f"  {i}. {n} [{v.size1()}x{v.size2()}]: {d}" for i, (n, v, d) in enumerate(inputs)]
-    lines += ["Outputs:"]
-    lines += [f"  {i}. {n} [{v.size1()}x{v.size2()}]: {d}" for i, (n, v, d) in enumerate(outputs)]
-    return f, "\n".join(lines)
-
-
-PARAMS_DOC = "[mass (kg), perimeter (m), gravity (m/s^2), slope (rad)]"
-STATE_DOC = (
-    "x = [theta (rad, pi/2 upright), psi (rad), phi (rad), dtheta, dpsi, dphi (rad/s), "
-    "pc_x, pc_y (m, contact point in the plane frame)]"
-)
-POSTURE_Y_DOC = "y = [I1, I2, I3 (kg m^2), dI1, dI2, dI3 (kg m^2/s), b (m), db (m/s)]"
 
 
 def build_functions():
@@ -303,7 +261,7 @@ def build_functions():
         "Energy of the ring; conserved for a rigid circular ring.",
     )
 
-    funcs.update(_torus_functions(x_sx, y_sx, par_sx, ddb_sx))
+    funcs.update(torus_functions(x_sx, y_sx, par_sx, ddb_sx))
     funcs.update(patch.build_functions(_fn))
 
     # --- input signal ----------------------------------------------------------------------------
@@ -427,8 +385,8 @@ def build_functions():
     )
     for model in MASS_MODELS:
         funcs.update(
-            _patch_model_functions(
-                model, posture_fns[model], shape_fn, couple_fn, funcs, (x_sx, par_sx)
+            patch_model_functions(
+                model, posture_fns[model], shape_fn, couple_fn, funcs, OUTPUT_COLUMNS
             )
         )
 
@@ -439,266 +397,3 @@ def build_functions():
         )
     )
     return funcs
-
-
-TORUS_DOC = "sphere radius r_s (m): the tube radius of the torus the ring's contact spheres make"
-COUPLE_DOC = "patch couple about the contact [tilt, pivot, rolling] (N m, gimbal-frame components)"
-
-
-def _torus_functions(x_sx, y_sx, par_sx, ddb_sx):
-    """The tumbling model of the ring as a torus of tube radius r_s with a patch couple
-    (``derive_tumbling(tube=True)``): its right-hand side, contact force, CoM and energy."""
-    tm = tumbling.derive_tumbling(tube=True)
-    rs_sx, couple_sx = ca.SX.sym("sphere_radius"), ca.SX.sym("couple", 3)
-    syms = list(tm.x) + list(tm.y) + list(tm.params) + [tm.ddb] + list(tm.couple)
-    vals = (
-        [x_sx[i] for i in range(8)]
-        + [y_sx[i] for i in range(8)]
-        + [par_sx[0], par_sx[2], par_sx[3], rs_sx, ddb_sx]
-        + [couple_sx[i] for i in range(3)]
-    )
-    M3 = ca.reshape(ca.vertcat(*sx_of(list(tm.mass_matrix[3:6, 3:6].T), syms, vals)), 3, 3)
-    N = ca.vertcat(*sx_of(list(tm.forcing), syms, vals))
-    # M3 is full with r_s > 0 (the offset couples the rows) and well conditioned: an SX solve
-    qdd = ca.solve(M3, N[3:6])
-    xdot = ca.vertcat(N[0:3], qdd, N[6:8])
-    F = ca.vertcat(
-        *sx_of(list(tm.contact_force), syms + list(tm.qdd), vals + [qdd[i] for i in range(3)])
-    )
-    pos = ca.vertcat(*sx_of(list(tm.com_position), syms, vals))
-    vel = ca.vertcat(*sx_of(list(tm.com_velocity), syms, vals))
-    ke, pe = sx_of([tm.kinetic_energy, tm.potential_energy], syms, vals)
-    common = [
-        ("x", x_sx, STATE_DOC),
-        ("y", y_sx, POSTURE_Y_DOC),
-        ("ddb", ddb_sx, "d2b/dt2 (m/s^2)"),
-        ("couple", couple_sx, COUPLE_DOC),
-        ("params", par_sx, PARAMS_DOC),
-        ("sphere_radius", rs_sx, TORUS_DOC),
-    ]
-    no_dynamics = [common[0], common[1], common[4], common[5]]
-    return {
-        "torus_rhs": _fn(
-            "torus_rhs",
-            common,
-            [("xdot", xdot, "dx/dt, the state's rate")],
-            "Tumbling of the ring as a torus: the no-slip contact at the sphere's lowest point "
-            "r_c = -b g2 - r_s e_z, with the patch couple about it (M3 qdd = N3 + couple).",
-        ),
-        "torus_contact_force": _fn(
-            "torus_contact_force",
-            common,
-            [
-                (
-                    "force",
-                    F,
-                    "contact force on the ring in the plane frame [Fx, Fy (friction), Fz "
-                    "(normal)] (N)",
-                )
-            ],
-            "Contact force F = m (a_cm - g) of the torus, with its accelerations.",
-        ),
-        "torus_center_of_mass": _fn(
-            "torus_center_of_mass",
-            no_dynamics,
-            [
-                ("position", pos, "CoM in the plane frame (m): p_c + b g2 + r_s e_z"),
-                ("velocity", vel, "CoM velocity (m/s)"),
-            ],
-            "Centre of mass of the torus and its velocity under rolling without slip.",
-        ),
-        "torus_energy": _fn(
-            "torus_energy",
-            no_dynamics,
-            [
-                ("kinetic", ke, "1/2 m |v|^2 + 1/2 w^T I w (J)"),
-                ("potential", pe, "-m g . p_cm (J), zero at the plane origin"),
-            ],
-            "Energy of the torus; conserved for a rigid circular ring without couple.",
-        ),
-    }
-
-
-def _patch_model_functions(model, posture_fn, shape_fn, couple_fn, funcs, sx):
-    """patch_ode_<model> and patch_outputs_<model>: the torus driven by the posture subsystem,
-    with the patch couple of the scenario's contact law (MX: they call the SX pieces)."""
-    torus_rhs = funcs["torus_rhs"][0]
-    com_fn, energy_fn = funcs["torus_center_of_mass"][0], funcs["torus_energy"][0]
-    x, params = ca.MX.sym("x", 8), ca.MX.sym("params", 4)
-    disc = ca.MX.sym("discrete", 8)
-    t, sig = ca.MX.sym("t"), ca.MX.sym("signal", len(signal.SIGNAL_NAMES))
-
-    def state(b, db):
-        a, da, inertia, rate = posture_fn(b, db, params[0], params[1])
-        return ca.vertcat(inertia, rate, b, db), a, da, inertia
-
-    b, db, ddb = shape_fn(t, sig)
-    y, a, da, _ = state(b, db)
-    couple = couple_fn(x, y, ddb, a, da, params, disc)[0]
-    xdot = torus_rhs(x, y, ddb, couple, params, disc[1])
-    ode = _fn(
-        f"patch_ode_{model}",
-        [
-            ("t", t, "time (s)"),
-            ("x", x, STATE_DOC),
-            ("signal", sig, "shape_signal parameters"),
-            ("params", params, PARAMS_DOC),
-            ("discrete", disc, patch.DISCRETE_DOC),
-        ],
-        [("xdot", xdot, "dx/dt")],
-        f"Patch model ODE (mass model '{model}'): the ring as a torus with the patch couple "
-        "of its contact law, driven by b(t); what CVODES integrates.",
-    )
-    shape = ca.MX.sym("shape", 3)
-    y, a, da, inertia = state(shape[0], shape[1])
-    couple, force, sink, offset, slip = couple_fn(x, y, shape[2], a, da, params, disc)
-    pos, vel = com_fn(x, y, params, disc[1])
-    ke, pe = energy_fn(x, y, params, disc[1])
-    psi = x[1]
-    travel = ca.vertcat(-ca.cos(psi), -ca.sin(psi), 0)
-    outs = ca.vertcat(
-        psi - np.pi,
-        x[0] - np.pi / 2,
-        x[5],
-        x[4],
-        x[3],
-        pos,
-        x[6],
-        x[7],
-        ca.dot(vel, travel),
-        a,
-        shape[0],
-        force[2],
-        force[0],
-        force[1],
-        ca.sqrt(force[0] ** 2 + force[1] ** 2) / force[2],
-        da,
-        shape[1],
-        inertia,
-        ke,
-        pe,
-        sink,
-        offset,
-        couple,
-        slip,
-    )
-    columns = OUTPUT_COLUMNS + patch.PATCH_COLUMNS
-    outputs = _fn(
-        f"patch_outputs_{model}",
-        [
-            ("x", x, STATE_DOC),
-            ("shape", shape, "[b (m), db (m/s), ddb (m/s^2)]"),
-            ("params", params, PARAMS_DOC),
-            ("discrete", disc, patch.DISCRETE_DOC),
-        ],
-        [
-            (
-                "outputs",
-                outs,
-                "[" + ", ".join(columns) + "] in SI units (rad, rad/s, m, m/s, N, N m, J)",
-            )
-        ],
-        f"User-facing outputs of the patch model (mass model '{model}'): the cascade model's "
-        "columns, then the sink, centre-of-pressure offset, patch couple (G) and slip.",
-    )
-    return {f"patch_ode_{model}": ode, f"patch_outputs_{model}": outputs}
-
-
-def _signature(f):
-    return {
-        "inputs": [[f.name_in(i), f.size1_in(i), f.size2_in(i)] for i in range(f.n_in())],
-        "outputs": [[f.name_out(i), f.size1_out(i), f.size2_out(i)] for i in range(f.n_out())],
-    }
-
-
-#: Functions that CVODES differentiates through casadi.external get their Jacobian compiled too.
-WITH_JACOBIAN = (
-    tuple(f"cascade_{k}_{m}" for k in ("ode", "rhs") for m in MASS_MODELS)
-    + ("tumbling_rhs", "torus_rhs")
-    + tuple(f"twin_rhs_w{w}" for w in SETTINGS["contact_windows"])
-)
-
-
-def write_sources(out_dir: Path, funcs=None) -> dict:
-    """Write the C source, header, serialized SX functions and manifest into ``out_dir``."""
-    t0 = time.perf_counter()
-    funcs = funcs if funcs is not None else build_functions()
-    t_derive = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    libraries, combined = {}, hashlib.sha256()
-    for stem in LIBRARY_STEMS:
-        mine = {name: fd for name, fd in funcs.items() if library_of(name) == stem}
-        cg = ca.CodeGenerator(f"{stem}.c", {"with_header": True})
-        for name, (f, _doc) in mine.items():
-            cg.add(f)
-            if name in WITH_JACOBIAN:
-                cg.add(f.jacobian())
-        cg.generate(str(out_dir) + os.sep)
-        c_path = out_dir / f"{stem}.c"
-        header = ["/* cobra-casadi generated model: DO NOT EDIT, run `make derive`.", " *"]
-        for name, (_f, doc) in mine.items():
-            header += (
-                [f" * {name}"]
-                + [f" *   {line}" if line else " *" for line in doc.splitlines()]
-                + [" *"]
-            )
-        header += [" */", ""]
-        c_path.write_text("\n".join(header) + c_path.read_text())
-        c_hash = hashlib.sha256(c_path.read_bytes()).hexdigest()
-        combined.update(c_hash.encode())
-        libraries[stem] = {
-            "c_source": c_path.name,
-            "c_sha256": c_hash,
-            "library": library_name(stem, c_hash),
-        }
-    serialized = {name: f.serialize() for name, (f, _doc) in funcs.items()}
-    (out_dir / "functions.json").write_text(json.dumps(serialized, indent=0, sort_keys=True) + "\n")
-    manifest = {
-        "source_hash": source_hash(),
-        "package_version": package_version(),  # which release of cobra-casadi derived it
-        "settings": SETTINGS,
-        "casadi_version": ca.__version__,
-        "sympy_version": sp.__version__,
-        "c_sha256": combined.hexdigest(),  # of all the C: what sweeps fingerprint
-        "libraries": libraries,
-        "parameters": list(PARAM_NAMES),
-        "output_columns": list(OUTPUT_COLUMNS),
-        "patch_columns": list(patch.PATCH_COLUMNS),
-        "twin_output_columns": list(discrete.TWIN_OUTPUT_COLUMNS),
-        "functions": {
-            name: {**_signature(f), "doc": doc, "library": library_of(name)}
-            for name, (f, doc) in funcs.items()
-        },
-    }
-    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    manifest["_timing"] = {"derive_s": t_derive, "codegen_s": time.perf_counter() - t0}
-    return manifest
-
-
-def generate(out_dir: Path, compile_c: bool = True) -> dict:
-    """Regenerate ``out_dir`` (normally generated/): build in a temporary folder, then rename.
-
-    Returns the manifest with a ``_timing`` entry (derive_s, codegen_s, compile_s).
-    """
-    out_dir = Path(out_dir)
-    with BuildLock(out_dir):
-        tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=out_dir))
-        try:
-            manifest = write_sources(tmp)
-            t0 = time.perf_counter()
-            if compile_c:
-                compile_libraries(tmp, manifest, reuse=out_dir)
-            manifest["_timing"]["compile_s"] = time.perf_counter() - t0
-            # Old libraries go first; the manifest is renamed last, so a reader that sees the
-            # new manifest also finds the new C sources and libraries.
-            keep = {lib["library"] for lib in manifest["libraries"].values()}
-            for stem in LIBRARY_STEMS:
-                for old in out_dir.glob(f"lib{stem}_*.so"):
-                    if old.name not in keep:
-                        old.unlink()
-            for item in sorted(tmp.iterdir(), key=lambda p: p.name == "manifest.json"):
-                os.replace(item, out_dir / item.name)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
-    return manifest

@@ -13,13 +13,13 @@ import pytest
 import cobra_casadi.model as model_mod
 from cobra_build import LIBRARY_STEMS, REPO, source_hash
 from cobra_casadi.model import ModelOutOfDate, load_model
-from cobra_derivation import codegen
+from cobra_derivation import emit
 
 GEN = REPO / "generated"
 
 
 def test_committed_generated_code_is_up_to_date(tmp_path):
-    manifest = codegen.write_sources(tmp_path)
+    manifest = emit.write_sources(tmp_path)
     committed = json.loads((GEN / "manifest.json").read_text())
     assert committed["source_hash"] == source_hash() == manifest["source_hash"]
     for stem in LIBRARY_STEMS:
