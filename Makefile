@@ -1,11 +1,12 @@
 # cobra-casadi: every target creates .venv/ and installs what it needs on first use.
+SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell sha256sum pyproject.toml | cut -c1-12)
 OUT ?= out
 
-.PHONY: all derive validate lint test test-fast bench mpc robustness-pybullet identify sweep-demo \
+.PHONY: all derive validate lint test test-fast bench results mpc robustness-pybullet identify sweep-demo \
 	validity example clean
 
 all: validate
@@ -40,9 +41,16 @@ test-fast: derive
 	$(PY) -m pytest -q -n auto --dist worksteal -m "not slow"
 
 ## bench: speed figures against the baselines the issues name (installs do-mpc for the comparison)
+## -> $(OUT)/bench/BENCH.txt as well
 bench: derive
 	$(PY) -m pip install -q -e '.[test,bench]'
-	$(PY) -m benchmarks
+	mkdir -p $(OUT)/bench
+	set -o pipefail; $(PY) -m benchmarks | tee $(OUT)/bench/.BENCH.txt
+	mv $(OUT)/bench/.BENCH.txt $(OUT)/bench/BENCH.txt
+
+## results: docs/results/{validate,mpc,bench}.md regenerated from the three reports (~1 h on 2 cores)
+results: validate mpc bench
+	$(PY) -m cobra_casadi results --runs $(OUT)
 
 ## mpc: closed-loop heading-control demos on both plants -> $(OUT)/mpc/REPORT.md
 mpc: derive

@@ -10,7 +10,8 @@
   cobra optimum [SCENARIO] --out DIR [--reference REF] [--set FIELD=VALUE ...]
   cobra identify [SCENARIO] [--out FILE] (make identify: generated/ring_patch.json)
   cobra scenarios [NAME [--out FILE]]
-  cobra settings [--write]               (the settings reference, docs/reference/settings.md)
+  cobra reference [--write]              (the settings and command-line references, docs/reference/)
+  cobra results [--runs DIR]             (make results: docs/results/ from the runs' reports)
   cobra --version
 
 A scenario or a sweep is a TOML file, or a shipped one by name (``cobra simulate paper_impulse``:
@@ -88,14 +89,11 @@ def _simulate(args) -> int:
     return 0
 
 
-def _add_engine(parser, what):
+def _add_engine(parser, what, default="the scenario's [discrete] engine"):
     from .discrete_settings import ENGINES
 
     parser.add_argument(
-        "--engine",
-        choices=ENGINES,
-        default=None,
-        help=f"{what} (default: the scenario's [discrete] engine)",
+        "--engine", choices=ENGINES, default=None, help=f"{what} (default: {default})"
     )
 
 
@@ -161,20 +159,31 @@ def _scenarios(args) -> int:
     return 0
 
 
-def _settings(args) -> int:
+def _reference(args) -> int:
     from cobra_build import REPO
 
     from .output import write_atomic
-    from .reference_page import PAGE, settings_page
+    from .reference_page import pages
 
-    text = settings_page()
+    texts = pages(build_parser())
     if not args.write:
-        print(text, end="")
+        print("\n".join(texts.values()), end="")
         return 0
-    path = REPO / PAGE
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(path, lambda tmp: tmp.write_text(text))
-    print(f"wrote {path}")
+    for page, text in texts.items():
+        path = REPO / page
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, lambda tmp, text=text: tmp.write_text(text))
+        print(f"wrote {path}")
+    return 0
+
+
+def _results(args) -> int:
+    from cobra_build import REPO
+
+    from .results_page import collect
+
+    for page in collect(args.runs, REPO / "docs" / "results", repo=REPO):
+        print(f"wrote {page}")
     return 0
 
 
@@ -196,7 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help="scenario TOML files or shipped scenarios by name (several: overlaid figures)",
     )
-    sp.add_argument("--out", required=True, type=Path, help="output folder")
+    sp.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     sp.add_argument(
         "--model",
         choices=("cascade", "patch", "discrete"),
@@ -214,7 +223,13 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument(
         "scenarios", nargs="*", type=Path, help="scenario pair (default: the paper's two)"
     )
-    vp.add_argument("--out", required=True, type=Path)
+    vp.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="output folder: REPORT.md, metrics.json, metrics.csv, the figures, one folder per run",
+    )
     vp.add_argument(
         "--thresholds",
         type=Path,
@@ -227,13 +242,20 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="runs at once, one process each (default: every core; 1: in this process)",
     )
-    vp.add_argument("--quiet", action="store_true")
-    _add_engine(vp, "run only this engine's ring (default: both, PyBullet and the twin)")
+    vp.add_argument("--quiet", action="store_true", help="no progress bars")
+    _add_engine(vp, "run only this engine's ring", default="both, PyBullet and the twin")
     vp.set_defaults(func=_validate)
 
     mp = sub.add_parser("mpc", help="closed-loop heading control")
-    mp.add_argument("scenario", type=Path)
-    mp.add_argument("--plant", choices=("cascade", "discrete"), default="cascade")
+    mp.add_argument(
+        "scenario", type=Path, help="a scenario TOML file or a shipped scenario by name"
+    )
+    mp.add_argument(
+        "--plant",
+        choices=("cascade", "discrete"),
+        default="cascade",
+        help="what the controller steers: the cascade model or the discrete ring (--engine)",
+    )
     mp.add_argument(
         "--reference", default="hold", help="hold | step:+10 | step:-10 | CSV of (t, heading_deg)"
     )
@@ -245,14 +267,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="override [mpc] prediction (patch: the derived patch model, nothing identified)",
     )
     mp.add_argument("--duration", type=float, default=None, help="override run.duration (s)")
-    mp.add_argument("--out", required=True, type=Path)
-    mp.add_argument("--quiet", action="store_true")
+    mp.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
+    mp.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_engine(mp, "the discrete plant's engine")
     mp.set_defaults(func=_mpc)
 
     wp = sub.add_parser("sweep", help="parameter sweeps of the input's heading effect")
-    wp.add_argument("sweep", type=Path)
-    wp.add_argument("--out", required=True, type=Path)
+    wp.add_argument("sweep", type=Path, help="a sweep TOML file or a shipped sweep by name")
+    wp.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="output folder: sweep.json, chunks/, results.parquet, results.csv, the figures",
+    )
     wp.add_argument(
         "--dask", default=None, help="tcp://host:port of a dask.distributed scheduler, or 'local'"
     )
@@ -261,22 +289,33 @@ def build_parser() -> argparse.ArgumentParser:
     )
     wp.add_argument("--resume", action="store_true", help="skip points already in DIR")
     wp.add_argument("--yes", action="store_true", help="allow more points than max_points")
-    wp.add_argument("--quiet", action="store_true")
+    wp.add_argument("--quiet", action="store_true", help="no progress bar")
     wp.set_defaults(func=_sweep)
 
     dp = sub.add_parser(
         "demo", help="make mpc: the heading-control demos and robustness table, REPORT.md"
     )
-    dp.add_argument("--out", type=Path, default=Path("out/mpc"))
-    dp.add_argument("--scenario", type=Path, default=Path("paper_no_input"))
-    dp.add_argument("--duration", type=float, default=6.0)
+    dp.add_argument(
+        "--out", type=Path, default=Path("out/mpc"), metavar="DIR", help="output folder"
+    )
+    dp.add_argument(
+        "--scenario",
+        type=Path,
+        default=Path("paper_no_input"),
+        help="the scenario the closed loops start from (a file or a shipped name)",
+    )
+    dp.add_argument("--duration", type=float, default=6.0, help="each closed loop's duration (s)")
     dp.add_argument(
         "--plants",
         default="cascade,twin,pybullet",
         help="cascade, twin, pybullet (the converged discrete ring on that engine) or discrete "
         "(the scenario's engine)",
     )
-    dp.add_argument("--references", default="hold,step:+10,step:-10")
+    dp.add_argument(
+        "--references",
+        default="hold,step:+10,step:-10",
+        help="the references run on every plant, comma-separated",
+    )
     dp.add_argument(
         "--unreachable",
         default="step:+90@1,step:-90@1",
@@ -299,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the robustness table's cases, by name, comma-separated (default: all)",
     )
-    dp.add_argument("--quiet", action="store_true")
+    dp.add_argument("--quiet", action="store_true", help="no progress bars")
     dp.set_defaults(func=_demo)
 
     op = sub.add_parser(
@@ -307,9 +346,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="the whole-run optimum of the heading on the twin ring (IPOPT through its CVODES), "
         "beside the ring controller's closed loop it starts from",
     )
-    op.add_argument("scenario", nargs="?", default="paper_no_input")
-    op.add_argument("--reference", default="step:-10")
-    op.add_argument("--duration", type=float, default=6.0)
+    op.add_argument(
+        "scenario", nargs="?", default="paper_no_input", help="a scenario file or a shipped name"
+    )
+    op.add_argument("--reference", default="step:-10", help="the heading reference (as for mpc)")
+    op.add_argument("--duration", type=float, default=6.0, help="the run's duration (s)")
     op.add_argument(
         "--set",
         action="append",
@@ -319,17 +360,23 @@ def build_parser() -> argparse.ArgumentParser:
         "discrete.elements=60 (repeatable)",
     )
     op.add_argument("--max-iter", type=int, default=60, help="IPOPT iterations (~1 min each)")
-    op.add_argument("--out", default="out/optimum")
-    op.add_argument("--quiet", action="store_true")
+    op.add_argument("--out", default="out/optimum", metavar="DIR", help="output folder")
+    op.add_argument("--quiet", action="store_true", help="no progress output")
     op.set_defaults(func=_optimum)
 
     ip = sub.add_parser(
         "identify", help="identify the ring prediction model's patch correction from twin runs"
     )
-    ip.add_argument("scenario", nargs="?", default="paper_no_input")
+    ip.add_argument(
+        "scenario",
+        nargs="?",
+        default="paper_no_input",
+        help="the scenario the runs start from (a file or a shipped name)",
+    )
     ip.add_argument(
         "--out",
         default=None,
+        metavar="FILE",
         help="the model file (default: the shipped generated/ring_patch.json)",
     )
     ip.add_argument("--runs", type=int, default=60, help="randomised runs of 2.5 s")
@@ -351,21 +398,43 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DEG",
         help="one model per slope (deg; default: the scenario's and 5 deg either side)",
     )
-    ip.add_argument("--quiet", action="store_true")
+    ip.add_argument("--quiet", action="store_true", help="no progress bars")
     ip.set_defaults(func=_identify)
 
     cp = sub.add_parser(
         "scenarios", help="list the shipped scenarios, print one, or write a copy to edit"
     )
     cp.add_argument("name", nargs="?", default=None, help="a shipped scenario (default: list)")
-    cp.add_argument("--out", type=Path, default=None, help="write a copy here (a new file)")
+    cp.add_argument(
+        "--out", type=Path, default=None, metavar="FILE", help="write a copy here (a new file)"
+    )
     cp.set_defaults(func=_scenarios)
 
     rp = sub.add_parser(
-        "settings", help="the settings reference: every [mpc], [sensor] and [report] field"
+        "reference",
+        help="the reference pages: every [mpc], [sensor] and [report] field, every command",
     )
-    rp.add_argument("--write", action="store_true", help="write it to docs/reference/settings.md")
-    rp.set_defaults(func=_settings)
+    rp.add_argument(
+        "--write",
+        action="store_true",
+        help="write them to docs/reference/settings.md and docs/reference/cli.md",
+    )
+    rp.set_defaults(func=_reference)
+
+    xp = sub.add_parser(
+        "results",
+        help="docs/results/{validate,mpc,bench}.md from the reports of make validate, make mpc "
+        "and make bench",
+    )
+    xp.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("out"),
+        metavar="DIR",
+        help="the folder the three targets wrote into (their OUT): DIR/validate/REPORT.md, "
+        "DIR/mpc/REPORT.md, DIR/bench/BENCH.txt",
+    )
+    xp.set_defaults(func=_results)
     return ap
 
 

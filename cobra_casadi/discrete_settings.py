@@ -6,7 +6,7 @@ COLLISION_SHAPES, SOLVER_DEFAULTS.  Both rings (cobra_sim.ring, cobra_sim.twin) 
 One table for both engines, so both rings share one set of defaults: the paper's Simscape ring
 (150 elements, contact spring 1e4 N/m, damper 1e3 N·s/m, transition width 1 mm, friction 5,
 Simscape's critical velocity 1e-3 m/s, 1 cm contact spheres), at the step and tolerances
-measured in docs/discrete.md.  Unknown keys are rejected (the message lists the valid ones);
+measured in docs/guide/rings.md.  Unknown keys are rejected (the message lists the valid ones);
 out-of-range values raise ValueError naming the value and its bound.
 """
 
@@ -40,7 +40,7 @@ MIN_LAW_ELEMENTS = 2 * SETTINGS["contact_windows"][0] + 2
 #: box corners use the second window (cobra_derivation.discrete)
 MIN_BOX_ELEMENTS = 2 * SETTINGS["contact_windows"][1] + 2
 #: (time_step, solver_iterations, links_per_body) of each contact where the table leaves them
-#: unset (measured in docs/discrete.md): the paper's law on 6 welded bodies of 25 at 0.0625 ms
+#: unset (measured in docs/guide/rings.md): the paper's law on 6 welded bodies of 25 at 0.0625 ms
 #: and 15 iterations. At 0.125 ms PyBullet converges on the paper's run (0.13 deg heading RMS
 #: from the twin) but not with b held near a circle: a tilt wobble the twin damps in 1 s keeps
 #: going, 0.5-0.9 deg RMS at b = 0.20-0.25 m with 30 or 60 iterations (2.3 deg at 0.23 m with
@@ -56,7 +56,7 @@ class DiscreteSettings:
     ------------
     engine: "pybullet" (150 rigid links on prismatic motors, hosted by PyBullet) or "twin" (the
         engine-free twin: the same elements as point masses on prescribed radii, one body,
-        integrated by CVODES; docs/twin.md).
+        integrated by CVODES; docs/guide/rings.md).
     elements: number of elements N (even, so every element has a diametrically opposite twin at
         the same radius): up to 1200 on PyBullet, 100000 on the twin; at least 18 with the
         paper's law (4 with PyBullet's contact).

@@ -52,7 +52,8 @@ def local_pool(fn, tasks, n_workers: int):
     they finish (``fn`` must be importable: a module-level function).
 
     fork when this process has a single thread (the CLI: the pool starts before a progress
-    bar's thread), else forkserver; measured in docs/sweep.md (forkserver: +0.5 s start-up)."""
+    bar's thread), else forkserver; measured in docs/guide/sweeps.md (forkserver: +0.5 s
+    start-up)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 

@@ -140,7 +140,7 @@ def integrator(
     (fixed-point) iteration needs none, and took 91 ms against Newton's 436 ms on the paper run
     at rtol 1e-8 (its finite-difference Jacobian costs 16 evaluations of the right-hand side),
     98 ms against 525 ms on the ground k 1e5, c 1e2, with the same heading at 4 s to 1e-6 deg
-    (docs/model.md).
+    (docs/guide/model.md).
     """
     key = (model, mass_model, times, rtol, atol)
     if key not in _INTEGRATORS:

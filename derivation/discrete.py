@@ -9,7 +9,7 @@ build_functions(semi_axis)               {name: (Function, doc)} for codegen: co
                                          ring_contact_step_w<W> (the PyBullet windows) and
                                          ring_contact_step_box8_w<W> (box corners) for the second.
 
-The twin (docs/twin.md): N point masses (mass − hub)/N at hub angles β_i = 2πi/N whose radii
+The twin (docs/guide/rings.md): N point masses (mass − hub)/N at hub angles β_i = 2πi/N whose radii
 follow r_i = r(β_i + φ) on the ellipse fixed in the gimbal frame G, so the ring is one body
 with a time- and state-dependent mass distribution.  State x = [θ, ψ, φ, p (3), v (3), H (3)]:
 z-x-z Euler angles of the hub, CoM position and velocity in the plane frame C, angular
@@ -125,7 +125,7 @@ def lattice_inertia(a, b, phi, n, mass):
     s_i = φ + 2πi/n on the ellipse r(s) = ab/√(b² cos² s + a² sin² s), n even.
 
     Exact for every n, by aliasing: r² = ab Σ_k q^|k| e^{2iks} with q = (a − b)/(a + b), and a
-    sum over the lattice keeps only the frequencies that are multiples of n (docs/twin.md).
+    sum over the lattice keeps only the frequencies that are multiples of n (docs/guide/rings.md).
     With z = q^M e^{inφ}, M = n/2:  Σ r² = n ab (1 − |z|²)/|1 − z|² and
     Σ r² e^{2is} = n ab [q + q^{M−1} e^{inφ}/(1 − z) + q^{M+1} e^{−inφ}/(1 − z̄)].
     As n → ∞ these tend to the 'angle' mass model: I_xx = m ab²/(a+b), I_yy = m a²b/(a+b).

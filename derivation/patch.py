@@ -7,7 +7,7 @@ prediction linearises at the fixed point) and ``build_functions(fn)`` (the piece
 generation, with the ``_refine`` variants of COUPLE_PIECES); codegen composes the patch model's
 ODE and outputs from them.
 
-Quadrature, chosen for cost (the right-hand side calls it every step; docs/model.md, "Cost"):
+Quadrature, chosen for cost (the right-hand side calls it every step; docs/guide/model.md, "Cost"):
 the bed's Gauss points are exact, the friction's follow the slip field, and the couple's second
 pass starts from the first pass's sink and slip (REFINE_STEPS).
 """

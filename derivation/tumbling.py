@@ -3,7 +3,7 @@
 Public entry point: ``derive_tumbling()`` returns a ``TumblingModel`` of SymPy expressions;
 ``rot_x(q)`` and ``rot_z(q)`` are the elementary rotations it composes.
 
-Method (see docs/model.md): vectors are written in components of the gimbal frame
+Method (see docs/guide/model.md): vectors are written in components of the gimbal frame
 G = R_z(ψ) R_x(θ) (heading and tilt, no spin), in which the inertia is diagonal, I = diag(I₁, I₂,
 I₃).
 1. Kinematics: ω = Ω_G + φ̇ e₃ with Ω_G = (θ̇, ψ̇ sin θ, ψ̇ cos θ); CoM p = p_c + b e₂.

@@ -13,7 +13,7 @@ generated model to a validity map.
 5. Run a small compare sweep (slope × spin) and draw its validity map.
 
 ``--short`` runs 1 s instead of 4 s (the impulse at 0.5 s) and a 2 × 2 map: what CI runs.
-Numbers of the full run: docs/validity.md.
+Numbers of the full run: docs/guide/sweeps.md.
 """
 
 from __future__ import annotations

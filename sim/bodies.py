@@ -9,7 +9,7 @@ ELEMENT_RADIAL, ELEMENT_THICKNESS, WELD_MAX_FORCE, WELD_ERP   the element's size
                      between the hubs.
 
 A PyBullet multibody holds at most 128 degrees of freedom, so the elements are dealt
-round-robin onto ``ring.n_bodies`` bodies whose hubs are welded together (docs/discrete.md).
+round-robin onto ``ring.n_bodies`` bodies whose hubs are welded together (docs/guide/rings.md).
 """
 
 from __future__ import annotations

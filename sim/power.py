@@ -1,4 +1,4 @@
-"""The ground's power on the twin and on the patch model (docs/model.md, "Power").
+"""The ground's power on the twin and on the patch model (docs/guide/model.md, "Power").
 
 Public entry points
 -------------------

@@ -19,7 +19,7 @@ DiscreteRing(scenario)                 the ring, stepped by hand (the MPC plant;
 Its bodies are built by cobra_sim.bodies, its pictures drawn by cobra_sim.render, whole runs
 and the engine's choice are cobra_sim.run.
 
-How it is built (docs/discrete.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
+How it is built (docs/guide/rings.md): element i sits at hub angle β_i = 2πi/N on a radial prismatic
 joint from a light hub.  A PyBullet multibody holds at most 128 degrees of freedom, so the
 elements are dealt round-robin onto ⌈N/links_per_body⌉ bodies whose hubs are welded together.
 The plane frame C of the cascade model is PyBullet's world frame: the plane is flat (z = 0) and

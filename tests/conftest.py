@@ -62,3 +62,35 @@ def _pybullet_is_marked(request, monkeypatch):
     yield
     if built and request.node.get_closest_marker("pybullet") is None:
         pytest.fail("built a PyBullet ring (cobra_sim.ring.DiscreteRing): mark it pybullet")
+
+
+@pytest.fixture(autouse=True)
+def _compiler_is_marked(request, monkeypatch):
+    """A test that asks for C to be compiled in this process (the controller's QP data and
+    safety filter, ``compile_function``; generated/'s libraries, ``compile_libraries``) carries
+    ``@pytest.mark.compiler``, even when the library comes from the cache, so that
+    ``-m "not compiler"`` runs on a machine without gcc; one that compiles unmarked fails here.
+    (Compilation in worker processes, by ``cobra mpc`` or ``cobra demo``, is marked by hand.)"""
+    import cobra_derivation.emit as emit
+    from cobra_casadi.control import compile as compile_mod
+    from cobra_casadi.control import safety, solvers
+
+    asked = []
+
+    def counted(original):
+        def wrapper(*args, **kwargs):
+            asked.append(original.__name__)
+            return original(*args, **kwargs)
+
+        return wrapper
+
+    for module, name in (
+        (compile_mod, "compile_function"),
+        (solvers, "compile_function"),
+        (safety, "compile_function"),
+        (emit, "compile_libraries"),
+    ):
+        monkeypatch.setattr(module, name, counted(getattr(module, name)))
+    yield
+    if asked and request.node.get_closest_marker("compiler") is None:
+        pytest.fail(f"compiled C ({asked[0]}): mark it compiler")

@@ -205,11 +205,16 @@ def test_every_settings_field_has_a_docstring():
         assert not missing, (cls.__name__, missing)
 
 
-def test_the_settings_reference_page_is_current():
-    """docs/reference/settings.md is what ``cobra settings --write`` generates."""
-    from cobra_casadi.reference_page import PAGE, settings_page
+def test_the_reference_pages_are_current():
+    """docs/reference/settings.md and docs/reference/cli.md are what ``cobra reference --write``
+    generates."""
+    from cobra_casadi.cli import build_parser
+    from cobra_casadi.reference_page import CLI_PAGE, SETTINGS_PAGE, pages
 
-    assert (REPO / PAGE).read_text() == settings_page(), "stale: run `cobra settings --write`"
+    generated = pages(build_parser())
+    assert set(generated) == {SETTINGS_PAGE, CLI_PAGE}
+    for page, text in generated.items():
+        assert (REPO / page).read_text() == text, f"{page} is stale: run `cobra reference --write`"
 
 
 def test_settings_checked_against_the_scenario(scenario):
@@ -236,11 +241,31 @@ def test_the_guide_s_mpc_table_is_valid():
     assert sc.mpc.limits.ddb_max == MPCSettings().limits.ddb_max  # states the default
 
 
-def test_cobra_settings_prints_the_page(capsys):
-    """``cobra settings`` prints what --write writes (and lists among the subcommands)."""
+def test_cobra_reference_prints_the_pages(capsys):
+    """``cobra reference`` prints what --write writes (and lists among the subcommands)."""
     from cobra_casadi.cli import build_parser, main
-    from cobra_casadi.reference_page import settings_page
+    from cobra_casadi.reference_page import pages
 
-    assert main(["settings"]) == 0
-    assert capsys.readouterr().out == settings_page()
-    assert "settings" in build_parser().format_help()
+    assert main(["reference"]) == 0
+    assert capsys.readouterr().out == "\n".join(pages(build_parser()).values())
+    assert "reference" in build_parser().format_help()
+
+
+def test_the_cli_page_names_every_command_and_option_whatever_the_terminal(monkeypatch):
+    """docs/reference/cli.md has a section per subcommand and a row per option, and is the same
+    page on a narrow and a wide terminal (argparse wraps at $COLUMNS unless told a width)."""
+    import argparse
+
+    from cobra_casadi.cli import build_parser
+    from cobra_casadi.reference_page import cli_page
+
+    monkeypatch.setenv("COLUMNS", "40")
+    narrow = cli_page(build_parser())
+    monkeypatch.setenv("COLUMNS", "240")
+    assert cli_page(build_parser()) == narrow
+    (commands,) = (a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in commands.choices.items():
+        section = narrow.split(f"## cobra {name}\n", 1)[1].split("\n## ", 1)[0]
+        for action in parser._actions:
+            for flag in action.option_strings:
+                assert flag in ("-h", "--help") or f"| `{flag}" in section, (name, flag)

@@ -483,6 +483,7 @@ def test_the_warm_start_nlp_is_built_once_per_ocp_and_starts_cold(scenario):
         NLPSolver(ocp, "snopt")
 
 
+@pytest.mark.compiler
 def test_the_compiled_rti_qp_is_the_virtual_machine_s(scenario):
     """The RTI's QP data as the controller runs it by default (C, -O3 -march=native, cached)
     against the same Function in CasADi's virtual machine, at a perturbed plan (N = 8, the ring
@@ -504,6 +505,7 @@ def test_the_compiled_rti_qp_is_the_virtual_machine_s(scenario):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
 
 
+@pytest.mark.compiler
 def test_compiled_functions_are_cached(tmp_path):
     import casadi as ca
 

@@ -87,6 +87,7 @@ def _run(cmd, cwd, env, timeout=600):
 
 
 @pytest.mark.slow
+@pytest.mark.compiler
 def test_the_wheel_runs_outside_the_checkout(tmp_path):
     """`pip wheel .` and an install into a fresh virtual environment: from a folder outside the
     checkout, `cobra simulate` on a shipped scenario by name and on a copied file gives the

@@ -119,7 +119,7 @@ def test_the_patch_takes_the_power_the_twins_elements_take():
     point, which moves with the shape change (v + omega x r_c = db e_2).  Twin: its element
     forces' on the rigid-body motion.  On the paper run every 0.5 s window agrees, through the
     shape impulse at 1.5-2 s, where F . db e_2 makes the power positive; measured over 0.5-4 s:
-    -10.46 W (twin) against -10.60 W, 99 % of it rolling resistance (docs/model.md)."""
+    -10.46 W (twin) against -10.60 W, 99 % of it rolling resistance (docs/guide/model.md)."""
     scenario = paper(**ANGLE)
     twin = twin_ground_power(scenario)
     t, twin_power = twin["t"], twin["rigid"]

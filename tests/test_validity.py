@@ -375,7 +375,7 @@ def test_a_pybullet_compare_point(tmp_path):
 
 @pytest.mark.slow
 def test_a_stiffer_contact_removes_the_reversal_of_the_input_effect(tmp_path):
-    # docs/validity.md: on the paper's contact (c/k = 0.1 s) the input moves the ring's CoM
+    # docs/guide/sweeps.md: on the paper's contact (c/k = 0.1 s) the input moves the ring's CoM
     # left where the cascade model moves it right; with k 10x (c/k = 10 ms) it goes right too
     sw = load_sweep(REPO / "sweeps" / "validity_contact_from_paper.toml")
     two = Sweep.from_dict(

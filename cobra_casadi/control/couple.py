@@ -1,11 +1,11 @@
 """The derived patch couple for the "patch" prediction model, linearised along the plan.
 
-The patch model (``cobra simulate --model patch``, docs/model.md) is the ring as a torus plus the
-couple its contact patch exerts: rolling resistance of the damped bed and the friction field's
-pivot moment, each from nested Newton solves (the sink, the slip).  One evaluation costs ~40 µs
-compiled; its Jacobian through the unrolled solves is 340 k instructions, which gcc took over
-four minutes to compile.  An OCP that evaluated the couple at every RK stage of every interval
-would spend ~0.66 s per SQP step (60 intervals × 4 RK4 steps × 4 stages).
+The patch model (``cobra simulate --model patch``, docs/guide/model.md) is the ring as a torus plus
+the couple its contact patch exerts: rolling resistance of the damped bed and the friction field's
+pivot moment, each from nested Newton solves (the sink, the slip). One evaluation costs ~40 µs
+compiled; its Jacobian through the unrolled solves is 340 k instructions, which gcc took over four
+minutes to compile. An OCP that evaluated the couple at every RK stage of every interval would spend
+~0.66 s per SQP step (60 intervals × 4 RK4 steps × 4 stages).
 
 So the OCP sees the couple as affine in the stage's state and input,
 

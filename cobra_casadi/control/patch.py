@@ -2,7 +2,7 @@
 
 The cascade model touches the ground at one point that rolls without slip; the converged
 discrete ring touches it with a damped patch of ~5 elements (c/k = 100 ms, each element 15-50 ms
-in the patch; docs/validity.md).  The patch resists tilting and turning, and more so when it is
+in the patch; docs/guide/sweeps.md).  The patch resists tilting and turning, and more so when it is
 pressed: raising b pushes the patch into the ground (the normal force rises by m b̈), and the
 heading rate drops within one 50 ms interval (0.52 -> 0.07 rad/s on the twin at the paper's
 start, 0.52 -> 0.28 without input).  The cascade model predicts the opposite

@@ -109,7 +109,7 @@ def run_closed_loop(
         settings = settings.updated({"model.mass_model": "angle"})
     if plant == "discrete" and not settings.prediction:
         # the cascade model predicts the input's effect on the ring with the wrong sign (the
-        # contact patch, docs/validity.md): steer the ring on the identified patch model
+        # contact patch, docs/guide/sweeps.md): steer the ring on the identified patch model
         settings = settings.updated({"prediction": "ring"})
     ref = parse_reference(reference)
     duration = float(scenario.run.duration if duration is None else duration)

@@ -12,7 +12,7 @@ Figures: cobra_casadi.figures.sweep, cobra_casadi.figures.validity.
 
 Public entry points
 -------------------
-load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/sweep.md).
+load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/guide/sweeps.md).
 Sweep.from_dict(data, where, root)   the same from a dict (``root``: folder for a relative base).
 run_sweep(sweep, out, ...) -> SweepResult    run it (local processes or Dask), write DIR.
 point_metrics(scenario, times)       the numbers one run contributes (equal to simulate()'s).

@@ -2,7 +2,7 @@
 
 Public entry points
 -------------------
-load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/sweep.md).
+load_sweep(path) -> Sweep            parse and check a sweep file (schema: docs/guide/sweeps.md).
 Sweep.from_dict(data, where, root)   the same from a dict (``root``: folder for a relative base).
 Axis, sweepable_fields(model), SWEEPABLE_TABLES, STATUSES, MODELS, PREDICTIONS, PATCH_FIELDS
 field_type(base, name)               the Python type of a swept field.

@@ -4,7 +4,7 @@ Public entry points
 -------------------
 columns(fields, times, compare, prediction)   the table's columns: an effect sweep's, or a
                               compare sweep's with ``prediction`` against the ring.
-COMPARE_COLUMNS, compare_columns(prediction)  a compare sweep's own columns (docs/sweep.md).
+COMPARE_COLUMNS, compare_columns(prediction)  a compare sweep's own columns (docs/guide/sweeps.md).
 suffix(t)                     the column-name suffix of output time t (_t2, _t2.5).
 """
 
@@ -16,8 +16,8 @@ def suffix(t: float) -> str:
     return f"_t{t:g}"
 
 
-#: the columns of a compare sweep after the swept fields, status and reason (docs/sweep.md), for
-#: the cascade model as its prediction (compare_columns: any prediction)
+#: the columns of a compare sweep after the swept fields, status and reason
+#: (docs/guide/sweeps.md), for the cascade model as its prediction (compare_columns: any prediction)
 COMPARE_COLUMNS = (
     "heading_diff_final_deg",
     "heading_diff_rms_deg",

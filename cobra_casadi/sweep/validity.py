@@ -198,8 +198,8 @@ def write_validity(sweep: Sweep, table, out, figures=()) -> Path:
         lines += ["", "## Figures", ""] + [f"- `{Path(p).name}`" for p in figures]
     lines += [
         "",
-        "Columns of `results.csv`: docs/sweep.md (compare sweeps). Convergence of the ring's "
-        "numbers: docs/twin.md and docs/validation.md.",
+        "Columns of `results.csv`: docs/guide/sweeps.md (compare sweeps). Convergence of the "
+        "ring's numbers: docs/guide/rings.md and docs/guide/validation.md.",
         "",
     ]
     path = out / "VALIDITY.md"

@@ -5,7 +5,7 @@ Public entry points
 compare(ring, cascade)              heading, tilt, CoM and speed differences over the common span.
 agreement_time(ring, cascade, tolerance_deg)   how long the headings stay within a tolerance.
 input_effect(with_input, without)   what the input changes, at the end and over the last second.
-flat_metrics(result)                every metric under a dotted name (docs/validation.md).
+flat_metrics(result)                every metric under a dotted name (docs/guide/validation.md).
 REFERENCE_MASS_MODEL, REDUCED_MODELS, FINAL_WINDOW
 RING_LABELS, rings_of(runs), ring_tag(ring, mass_model)   which rings ran, and their names.
 """

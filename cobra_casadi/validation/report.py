@@ -119,8 +119,8 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
         "",
         "Thresholds compare the rings with the cascade model of the same mass distribution "
         f"(`{REFERENCE_MASS_MODEL}`), and the rings with each other; `arc` (the paper's ROM) is "
-        "reported beside. How the rings are built: docs/discrete.md and docs/twin.md; what is "
-        "measured and why each bound has its value: docs/validation.md.",
+        "reported beside. How the rings are built: docs/guide/rings.md; what is measured and why "
+        "each bound has its value: docs/guide/validation.md.",
         "",
     ]
     if marks:
@@ -152,7 +152,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
         "",
         "The cascade model in its two mass models, and the patch model (`cobra simulate --model "
         "patch`: the ring as a torus with its contact patch, on the rings' law, `angle` mass "
-        "model; docs/model.md).",
+        "model; docs/guide/model.md).",
         "",
     ]
     table = []
@@ -325,7 +325,7 @@ def write_report(path, result: dict, rows: list[dict], marks, figures) -> None:
                 + (
                     ": the ring falls. The corners' soft springs (k per corner) give the 1 cm face "
                     "little roll stiffness, so the ring tips onto the boxes' edges, whose many "
-                    "sticking corners resist the turn that would right it (docs/discrete.md)."
+                    "sticking corners resist the turn that would right it (docs/guide/rings.md)."
                     if m["box.max_abs_tilt_deg"] > 45
                     else "."
                 )
@@ -422,7 +422,7 @@ def _explanation(m: dict, rings) -> str:
             f"{m[p + '.engines.tilt_rms_deg']:.2f} deg, speed at the end "
             f"{100 * m[p + '.engines.speed_final_rel']:+.1f} %. PyBullet's semi-implicit Euler "
             "loses the ellipse's spin at first order in the step even in free flight "
-            "(docs/discrete.md), so its speed converges to the twin's only as the step goes to "
+            "(docs/guide/rings.md), so its speed converges to the twin's only as the step goes to "
             "zero."
         )
     out.append(

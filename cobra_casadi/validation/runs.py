@@ -32,7 +32,8 @@ DEFAULT_SCENARIOS = (
 #: the model keys of the two rings in runs[role] and in the metric names
 RING_KEYS = {"pybullet": "discrete", "twin": "twin"}
 TALL_B = 0.32  # m: b held here stands the ring on its pointed end (curvature radius 4 cm)
-#: the twin's continuum limit in the report: N up with k ∝ N³, c ∝ N^1.5, w ∝ N⁻³ (docs/twin.md)
+#: the twin's continuum limit in the report: N up with k ∝ N³, c ∝ N^1.5, w ∝ N⁻³
+#: (docs/guide/rings.md)
 CONTINUUM_ELEMENTS = 1200
 
 
@@ -87,7 +88,7 @@ def continuum_scenario(scenario: Scenario, elements: int = CONTINUUM_ELEMENTS) -
     """The twin towards its continuum limit: N elements, k ∝ N³, c ∝ N^1.5, w ∝ N⁻³ from the
     scenario's (N, k, c, w), point contacts (r_s = 0), v_c = 1e-4 m/s and no hub: the patch
     shrinks faster than the spacing, so its pivot torque and its rolling resistance vanish
-    (docs/twin.md)."""
+    (docs/guide/rings.md)."""
     cfg = scenario.discrete
     f = elements / cfg.elements
     return scenario.with_updates(

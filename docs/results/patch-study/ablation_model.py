@@ -1,4 +1,4 @@
-"""The ablation of the generated patch model's terms against the twin (docs/model.md's table).
+"""The ablation of the generated patch model's terms against the twin (docs/guide/model.md's table).
 
 Each row is the patch model of `cobra simulate --model patch` with some terms left out: the same
 compiled pieces (torus_rhs, torus_contact_force, patch_rolling_resistance, patch_pivot, the
