@@ -239,7 +239,7 @@ class RingStart:
 
 
 def ring_start(scenario: Scenario) -> RingStart:
-    """The initial state both rings use (docs/discrete.md, "How a ring starts")."""
+    """The initial state both rings use (docs/guide/rings.md, "How a ring starts")."""
     from cobra_casadi.scenario import shape_signal
 
     cfg = scenario.discrete

@@ -10,7 +10,7 @@ simulate_twin(scenario, progress=True) -> Trajectory   a whole run, in one CVODE
 WindowTooSmall                     (cobra_sim.contact's) raised when contact reaches the edge
                                    of the window.
 
-The equations (docs/twin.md) are generated with the rest of generated/ from
+The equations (docs/guide/rings.md) are generated with the rest of generated/ from
 ``cobra_derivation.discrete``: ``twin_rhs_w<W>`` and ``twin_outputs_w<W>``, W the contact
 window chosen by ``cobra_sim.contact.contact_window``.  Contact quantities are reported like the
 PyBullet ring's: the force is the mean over each output interval (from the impulse, a
@@ -41,6 +41,7 @@ from .contact import (
     ring_start,
     simulated_time_bar,
 )
+from .interface import measured_row
 
 __all__ = ["TwinRing", "WindowTooSmall", "simulate_twin"]
 
@@ -350,55 +351,33 @@ class TwinRing:
             if acc["cop_weight"] > 0
             else np.array([r["patch_cop_x"], r["patch_cop_y"]])
         )
-        normal = float(force[2])
-        friction = math.hypot(force[0], force[1])
         gravity = self.params[2] * np.array(
             [math.sin(self.params[3]), 0.0, -math.cos(self.params[3])]
         )
         com = self.x[3:6]
-        out = {
-            "t": self.t,
-            "heading_deg": math.degrees(r["heading"]),
-            "tilt_deg": math.degrees(r["tilt"]),
-            "spin_rate": r["spin_rate"],
-            "heading_rate": r["heading_rate"],
-            "tilt_rate": r["tilt_rate"],
-            "com_x": com[0],
-            "com_y": com[1],
-            "com_z": com[2],
-            "contact_x": cop[0],
-            "contact_y": cop[1],
-            "speed": r["speed"],
-            "a": r["a"],
-            "b": self.b,
-            "normal_force": normal,
-            "friction_x": force[0],
-            "friction_y": force[1],
-            "friction_ratio": friction / normal if normal > 0 else np.nan,
-            "theta": self.x[0],
-            "psi": self.x[1],
-            "phi": self.x[2],
-            "dtheta": r["tilt_rate"],
-            "dpsi": r["heading_rate"],
-            "dphi": r["spin_rate"],
-            "pc_x": r["lowest_x"],
-            "pc_y": r["lowest_y"],
-            "da": r["da"],
-            "db": self.db,
-            "ddb": self.ddb,
-            "I1": r["I1"],
-            "I2": r["I2"],
-            "I3": r["I3"],
-            "kinetic_energy": self.kinetic_energy(),
-            "potential_energy": -self.scenario.ring.mass * float(gravity @ com),
-            "contacts": contacts,
-            "tracking_error_mm": 0.0,
-            "lift_off": lift,
-            "pivot_torque": pivot,
-            "window_clearance_mm": 1000.0 * float(r["patch_edge_clearance"]),
-        }
+        row = measured_row(
+            t=self.t,
+            euler=self.x[0:3],
+            rates=(r["tilt_rate"], r["heading_rate"], r["spin_rate"]),
+            heading=r["heading"],
+            tilt=r["tilt"],
+            com=com,
+            cop=cop,
+            speed=r["speed"],
+            shape=(r["a"], self.b, r["da"], self.db, self.ddb),
+            force=force,
+            lowest=(r["lowest_x"], r["lowest_y"]),
+            inertia=(r["I1"], r["I2"], r["I3"]),
+            kinetic_energy=self.kinetic_energy(),
+            potential_energy=-self.scenario.ring.mass * float(gravity @ com),
+            contacts=contacts,
+            tracking_error_mm=0.0,
+            lift_off=lift,
+            pivot_torque=pivot,
+            clearance=float(r["patch_edge_clearance"]),
+        )
         self._reset_accumulators()
-        return {k: float(v) for k, v in out.items()}
+        return row
 
     def close(self) -> None:
         pass

@@ -227,6 +227,7 @@ def test_the_stamp_hashes_identify_s_own_defaults():
 
 
 @pytest.mark.slow
+@pytest.mark.compiler
 def test_the_shipped_fit_is_what_its_coefficients_give():
     """The scenario's slope's model: its 12 held-out randomised runs made again on the twin
     from their seeds and rolled out with the file's K and with K = 0 give the held-out RMS the
