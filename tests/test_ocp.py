@@ -353,7 +353,9 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     p = ocp.params_vector(
         z0 * (1 + 1e-3), np.radians(np.linspace(-2, -5, ocp.N + 1)), ocp.counts(0.0)
     )
-    H, g, A, lba, uba, lbx, ubx = (np.array(v.full()) for v in rti.qp_data(w, p, 0.0, 0.0))
+    H, g, A, lba, uba, lbx, ubx = (
+        np.array(v.full()) for v in rti.qp_data(w, p, 0.0, 0.0, ocp.cost_sqrt_weights)
+    )
     nlp, _, _, _ = ocp.nlp()
     x, pp = nlp["x"], nlp["p"]
     f = ca.Function("f", [x, pp], [ca.hessian(nlp["f"], x)[0], ca.gradient(nlp["f"], x)])
@@ -377,7 +379,8 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     floor[ocp.iu[:, 0]] = 0.0
     assert np.allclose(H - np.diag(floor), 0.5 * hess, rtol=1e-12, atol=1e-12)
     assert np.array_equal(
-        np.diag(rti.qp_data(w, p, 0.3, 0.0)[0].full())[ocp.iu[:, 0]], np.diag(H)[ocp.iu[:, 0]] + 0.3
+        np.diag(rti.qp_data(w, p, 0.3, 0.0, ocp.cost_sqrt_weights)[0].full())[ocp.iu[:, 0]],
+        np.diag(H)[ocp.iu[:, 0]] + 0.3,
     )
     penalty = np.zeros(ocp.nw)
     for k in range(ocp.N):
@@ -388,7 +391,7 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
     assert 0 < counts.sum() < ocp.N + 1  # both kinds of node in the plan
     assert np.all(grad[ocp.iz[counts == 0, 1]] == 0.0)  # heading errors that do not count
     # the state damping on θ, ψ, θ̇, ψ̇, φ̇ of every node
-    damped = np.diag(rti.qp_data(w, p, 0.0, 0.2)[0].full()) - np.diag(H)
+    damped = np.diag(rti.qp_data(w, p, 0.0, 0.2, ocp.cost_sqrt_weights)[0].full()) - np.diag(H)
     assert np.allclose(damped[ocp.iz[:, :5]], 0.2) and np.allclose(damped[ocp.iz[:, 5:]], 0.0)
     # the RTI step takes the settings' state damping (unset: the prediction model's default),
     # not another value
@@ -406,7 +409,7 @@ def test_rti_qp_is_the_gauss_newton_model_of_the_nlp(scenario, prediction):
 
     def qp_step(state_damping):
         Hd, gd, Ad, lbad, ubad, lbxd, ubxd = damped_rti.qp_data(
-            w, p, s.solver.rti.damping, state_damping
+            w, p, s.solver.rti.damping, state_damping, damped_rti.ocp.cost_sqrt_weights
         )
         sol = damped_rti.qp(h=Hd, g=gd, a=Ad, lba=lbad, uba=ubad, lbx=lbxd, ubx=ubxd)
         return np.asarray(w) + np.array(sol["x"]).ravel()
@@ -499,10 +502,51 @@ def test_the_compiled_rti_qp_is_the_virtual_machine_s(scenario):
     z0 = z_from_x(scenario.initial_state(), 0.2, 0.1)
     w = vm.ocp.initial_guess(z0) * (1 + 1e-3 * rng.standard_normal(vm.ocp.nw))
     p = vm.ocp.params_vector(z0, np.radians(np.linspace(-2, -5, vm.ocp.N + 1)))
-    for a, b in zip(vm.qp_data(w, p, 0.0, 0.0), c.qp_data(w, p, 0.0, 0.0)):
+    sw = vm.ocp.cost_sqrt_weights
+    for a, b in zip(vm.qp_data(w, p, 0.0, 0.0, sw), c.qp_data(w, p, 0.0, 0.0, sw)):
         a, b = np.array(a.full()), np.array(b.full())
         scale = max(1.0, float(np.nanmax(np.abs(np.where(np.isfinite(a), a, 0.0)))))
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+
+
+@pytest.mark.compiler
+def test_a_retuned_weight_compiles_nothing(scenario, monkeypatch):
+    """The compiled QP data take the cost's √weights as an input, not as constants of their C:
+    an OCP with another w_db and w_terminal loads the library built for the first (gcc is not
+    called), and its QP data are the virtual machine's for the new weights (the Gauss-Newton
+    Hessian's ḃ entry of every stage moves by the change of w_db)."""
+    from cobra_casadi.control import compile as compile_mod
+    from cobra_casadi.control.solvers import RTISolver
+
+    s = MPCSettings().updated({"horizon": 8, "prediction": "cascade"})
+    first = RTISolver(HeadingOCP(scenario, s))
+    assert first.compiled
+    built = []
+    original = compile_mod.compile_library
+
+    def counted(*args, **kwargs):
+        built.append(args)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(compile_mod, "compile_library", counted)
+    cost = first.ocp.settings.cost
+    changed = {"cost.w_db": 10 * cost.w_db, "cost.w_terminal": 3 * cost.w_terminal + 1.0}
+    retuned = RTISolver(HeadingOCP(scenario, s.updated(changed)))
+    assert retuned.compiled and built == []
+    vm = RTISolver(HeadingOCP(scenario, s.updated({**changed, "solver.compile": False})))
+    ocp = vm.ocp
+    z0 = z_from_x(scenario.initial_state(), 0.2, 0.1)
+    w = ocp.initial_guess(z0) * (1 + 1e-3 * np.random.default_rng(5).standard_normal(ocp.nw))
+    p = ocp.params_vector(z0, np.radians(np.linspace(-2, -5, ocp.N + 1)))
+    new = retuned.qp_data(w, p, 0.0, 0.0, retuned.ocp.cost_sqrt_weights)
+    for a, b in zip(vm.qp_data(w, p, 0.0, 0.0, ocp.cost_sqrt_weights), new):
+        a, b = np.array(a.full()), np.array(b.full())
+        scale = max(1.0, float(np.nanmax(np.abs(np.where(np.isfinite(a), a, 0.0)))))
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * scale)
+    old = first.qp_data(w, p, 0.0, 0.0, first.ocp.cost_sqrt_weights)
+    moved = np.diag(np.array(new[0].full()) - np.array(old[0].full()))
+    np.testing.assert_allclose(moved[ocp.iz[: ocp.N, 6]], 9 * cost.w_db, rtol=1e-9)
+    assert np.max(np.abs(np.delete(moved, ocp.iz[: ocp.N, 6]))) > 0  # and the terminal's
 
 
 @pytest.mark.compiler

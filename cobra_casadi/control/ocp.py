@@ -296,36 +296,56 @@ class HeadingOCP(MultipleShooting):
         self.n_path = rows.shape[0]
 
     def _build_cost(self):
-        """The least-squares stage residual and the terminal residual."""
+        """The least-squares stage residual and the terminal residual: with the settings'
+        weights (residual, terminal: the NLP solvers'), and with the weights' square roots as an
+        input (residual_weighted, terminal_weighted: the compiled QP's, so that retuning a weight
+        compiles nothing; cost_sqrt_weights holds the settings' values for them)."""
         s, z, u = self.settings, self._z, self._u
         # least-squares residual of one stage: r(z, u, ref, c)ᵀ r is the stage cost, c (0 or 1)
         # says whether the node's heading error counts (settings.cost.track_from_s; with it at 0
         # every node counts and c is unused: the expression graph, so the rounding, of before it)
         ref, count_in = ca.SX.sym("ref"), ca.SX.sym("count")
         count = count_in if s.cost.track_from_s > 0 else 1.0
-        self.residual = ca.Function(
-            "residual",
-            [z, u, ref, count_in],
+        #: √ of [w_heading, w_db, w_tilt_rate, w_ddb, W_SLACK, w_heading + w_terminal]
+        self.cost_sqrt_weights = np.sqrt(
             [
-                ca.vertcat(
-                    math.sqrt(s.cost.w_heading) * count * (z[1] - math.pi - ref),
-                    math.sqrt(s.cost.w_db) * z[6],
-                    math.sqrt(s.cost.w_tilt_rate) * z[2],
-                    math.sqrt(s.cost.w_ddb) * u[0],
-                    math.sqrt(W_SLACK) * u[1],
-                )
-            ],
-            ["z", "u", "ref", "count"],
-            ["r"],
+                s.cost.w_heading,
+                s.cost.w_db,
+                s.cost.w_tilt_rate,
+                s.cost.w_ddb,
+                W_SLACK,
+                s.cost.w_heading + s.cost.w_terminal,
+            ]
+        )
+
+        def stage(sw):
+            return ca.vertcat(
+                sw[0] * count * (z[1] - math.pi - ref),
+                sw[1] * z[6],
+                sw[2] * z[2],
+                sw[3] * u[0],
+                sw[4] * u[1],
+            )
+
+        def terminal(sw):
+            return sw[5] * count * (z[1] - math.pi - ref)
+
+        sw = ca.SX.sym("sqrt_weights", len(self.cost_sqrt_weights))
+        values = [float(v) for v in self.cost_sqrt_weights]
+        names = ["z", "u", "ref", "count"]
+        self.residual = ca.Function(
+            "residual", [z, u, ref, count_in], [stage(values)], names, ["r"]
+        )
+        self.residual_weighted = ca.Function(
+            "residual_weighted", [z, u, ref, count_in, sw], [stage(sw)], [*names, "sw"], ["r"]
         )
         self.cost_linear = np.array([0.0, W_SLACK])  # the exact-penalty part, linear in the slack
-        w_terminal = s.cost.w_terminal
+        names = ["z", "ref", "count"]
         self.terminal = ca.Function(
-            "terminal",
-            [z, ref, count_in],
-            [math.sqrt(s.cost.w_heading + w_terminal) * count * (z[1] - math.pi - ref)],
-            ["z", "ref", "count"],
-            ["r"],
+            "terminal", [z, ref, count_in], [terminal(values)], names, ["r"]
+        )
+        self.terminal_weighted = ca.Function(
+            "terminal_weighted", [z, ref, count_in, sw], [terminal(sw)], [*names, "sw"], ["r"]
         )
 
     def _build_bounds(self):

@@ -94,11 +94,14 @@ class RTISolver:
         s, N = ocp.settings, ocp.N
         zs, us, zn, rs = ca.SX.sym("z", NZ), ca.SX.sym("u", NU), ca.SX.sym("zn", NZ), ca.SX.sym("r")
         cs, ds_ = ca.SX.sym("c"), ca.SX.sym("d", ND)
+        # the cost's √weights are an input of the compiled data, not constants in its C: a
+        # retuned weight reuses the library (its hash is the C's)
+        sws = ca.SX.sym("sw", len(ocp.cost_sqrt_weights))
         # the stage's couple with the "patch" prediction (none otherwise)
         ls = [ca.SX.sym("l", ocp.nl)] if ocp.nl else []
         v = ca.vertcat(zs, us)
         F, h = ocp.step_path(zs, us, ds_, *ls)
-        r = ocp.residual(zs, us, rs, cs)
+        r = ocp.residual_weighted(zs, us, rs, cs, sws)
         Jr = ca.jacobian(r, v)
         stage_out = [
             zn - F,
@@ -112,11 +115,12 @@ class RTISolver:
         # subexpressions separately: merged, the stage is 73 k instead of 131 k instructions with
         # the ring model (the compiled QP data 1.8 -> 1.2 ms), the same bits in casadi's virtual
         # machine and within 2e-13 compiled (gcc fuses other multiply-adds)
-        stage = ca.Function("stage", [zs, us, zn, rs, cs, ds_, *ls], ca.cse(stage_out))
-        rN = ocp.terminal(zs, rs, cs)
+        stage = ca.Function("stage", [zs, us, zn, rs, cs, ds_, sws, *ls], ca.cse(stage_out))
+        rN = ocp.terminal_weighted(zs, rs, cs, sws)
         JN = ca.jacobian(rN, zs)
-        term = ca.Function("term", [zs, rs, cs], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
+        term = ca.Function("term", [zs, rs, cs, sws], [ca.mtimes(JN.T, JN), ca.mtimes(JN.T, rN)])
         W, P = ca.MX.sym("w", ocp.nw), ca.MX.sym("p", ocp.n_params)
+        SW = ca.MX.sym("sqrt_weights", len(ocp.cost_sqrt_weights))
         D, DS = ca.MX.sym("damping"), ca.MX.sym("state_damping")
         ZU = ca.reshape(W[: N * (NZ + NU)], NZ + NU, N)
         zN = W[N * (NZ + NU) :]
@@ -125,9 +129,9 @@ class RTISolver:
         _, ref, count, dist = ocp.split_params(P)
         couples = [ocp.stage_couples(P)] if ocp.nl else []
         defect, Jf, Hk, gk, hk, Jh = stage.map(N, "serial")(
-            Zk, Uk, Zk1, ref[:N].T, count[:N].T, dist, *couples
+            Zk, Uk, Zk1, ref[:N].T, count[:N].T, dist, SW, *couples
         )
-        HN, gN = term(zN, ref[N], count[N])
+        HN, gN = term(zN, ref[N], count[N], SW)
         nv = NZ + NU
         # Levenberg-Marquardt damping of the input step (b̈): a trust region for the one
         # Gauss-Newton step per control step, without changing the OCP's optimum
@@ -154,9 +158,9 @@ class RTISolver:
         ubx = ca.vertcat(dz0, ubw[NZ:] - W[NZ:])
         qp_data = ca.Function(
             "cobra_rti_qp",
-            [W, P, D, DS],
+            [W, P, D, DS, SW],
             [H, g, A, lba, uba, lbx, ubx],
-            ["w", "p", "damping", "state_damping"],
+            ["w", "p", "damping", "state_damping", "sqrt_weights"],
             ["h", "g", "a", "lba", "uba", "lbx", "ubx"],
         )
         self.qp_data = compile_function(qp_data, cache_dir(s)) if s.solver.compile else qp_data
@@ -222,7 +226,9 @@ class RTISolver:
 
     def _qp_step(self, w, p, damping, state_damping):
         """The QP's step dw from w (None if HPIPM fails in both modes) and its last stats."""
-        H, g, A, lba, uba, lbx, ubx = self.qp_data(w, p, damping, state_damping)
+        H, g, A, lba, uba, lbx, ubx = self.qp_data(
+            w, p, damping, state_damping, self.ocp.cost_sqrt_weights
+        )
         for qp in self.qps:
             sol = qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
             stats = qp.stats()
