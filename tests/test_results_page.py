@@ -16,6 +16,7 @@ def _runs(tmp_path, big=False):
     )
     (runs / "mpc").mkdir()
     (runs / "mpc" / "REPORT.md").write_text("# MPC\n\nhold 0.12°\n")
+    (runs / "mpc" / "COMMIT").write_text("abc1234\n")
     (runs / "bench").mkdir()
     (runs / "bench" / "BENCH.txt").write_text("== bench_model ==\nrhs 1.0 us\n")
     return runs
@@ -36,6 +37,8 @@ def test_collect_writes_the_three_pages_with_their_figures(tmp_path):
     assert "metrics (`metrics.json` in the run's folder)" in text
     assert "[the guide](https://example.org/guide)" in text and "[top](#validation)" in text
     assert "hold 0.12°" in (docs / "mpc.md").read_text()
+    assert "at commit `abc1234`" in (docs / "mpc.md").read_text()  # its COMMIT file's
+    assert "at commit `abc1234`" not in text
     bench = (docs / "bench.md").read_text()
     assert "```text\n== bench_model ==\nrhs 1.0 us\n```" in bench
 
