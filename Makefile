@@ -48,7 +48,7 @@ bench: derive
 	set -o pipefail; $(PY) -m benchmarks | tee $(OUT)/bench/.BENCH.txt
 	mv $(OUT)/bench/.BENCH.txt $(OUT)/bench/BENCH.txt
 
-## results: docs/results/{validate,mpc,bench}.md regenerated from the three reports (~1 h on 2 cores)
+## results: docs/results/{validate,mpc,bench}.md regenerated from the three reports (~1.5 h on 2 cores)
 results: validate mpc bench
 	$(PY) -m cobra_casadi results --runs $(OUT)
 
