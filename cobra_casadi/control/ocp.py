@@ -268,8 +268,7 @@ class HeadingOCP(MultipleShooting):
         b, db = z[5], z[6]
         b_end, db_end = b + db * self.dt + 0.5 * ddb * self.dt**2, db + ddb * self.dt
         shape = ca.vertcat(
-            b + db * self.dt / 2,
-            b_end + db_end * ca.fabs(db_end) / (2 * s.limits.ddb_max),
+            b + db * self.dt / 2, b_end + db_end * ca.fabs(db_end) / (2 * s.limits.ddb_max)
         )
         width = b_hi - b_lo
         rows = (
@@ -358,26 +357,10 @@ class HeadingOCP(MultipleShooting):
         # and boxes on the tilt and heading rates far beyond anything the ring does (|θ̇| stays
         # below ~3 rad/s, |ψ̇| below ~2 rad/s in every run measured) keep linearised plans sane
         self.z_lb = np.array(
-            [
-                math.pi / 2 - hard,
-                -np.inf,
-                -RATE_BOX,
-                -RATE_BOX,
-                -SPIN_BOX,
-                b_lo,
-                -s.limits.db_max,
-            ]
+            [math.pi / 2 - hard, -np.inf, -RATE_BOX, -RATE_BOX, -SPIN_BOX, b_lo, -s.limits.db_max]
         )
         self.z_ub = np.array(
-            [
-                math.pi / 2 + hard,
-                np.inf,
-                RATE_BOX,
-                RATE_BOX,
-                SPIN_BOX,
-                b_hi,
-                s.limits.db_max,
-            ]
+            [math.pi / 2 + hard, np.inf, RATE_BOX, RATE_BOX, SPIN_BOX, b_hi, s.limits.db_max]
         )
         self.u_lb, self.u_ub = (
             np.array([-s.limits.ddb_max, 0.0]),
